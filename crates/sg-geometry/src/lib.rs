@@ -1,0 +1,10 @@
+#![doc = include_str!("../README.md")]
+
+pub mod camera;
+pub mod error;
+pub mod se3;
+pub mod settings;
+
+pub use camera::{BrownConrady, PinholeCamera};
+pub use error::{GeometryError, Result};
+pub use settings::{OrbSettings, RgbdCameraSettings};

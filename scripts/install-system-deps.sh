@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# Installs the system libraries the sg-slam workspace needs, idempotently.
+#
+#  - OpenCV 4.6 development files (the `opencv` crate: tracking, the OpenCV detector backend,
+#    the root package) and clang/libclang (the `opencv` crate generates its bindings with it);
+#  - PCL (`pcl-sys`, the reference peer of sg-pointcloud);
+#  - liboctomap + octomap-tools (`octomap-sys`, the reference peer of sg-octree);
+#  - pkg-config and a C++ compiler for the small C++ shims.
+#
+# Safe to run many times: when every package is already installed it does nothing and needs
+# no network. Set SG_SKIP_SYSTEM_DEPS=1 to skip it entirely (e.g. on a machine you manage).
+set -euo pipefail
+
+if [ "${SG_SKIP_SYSTEM_DEPS:-0}" = "1" ]; then
+  exit 0
+fi
+
+packages=(
+  pkg-config build-essential
+  clang libclang-dev
+  libopencv-dev
+  libpcl-dev
+  liboctomap-dev octomap-tools
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+
+if [ "${#missing[@]}" -eq 0 ]; then
+  exit 0
+fi
+
+echo "install-system-deps: installing ${missing[*]}" >&2
+SUDO=""
+if [ "$(id -u)" != "0" ]; then
+  SUDO="sudo"
+fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+echo "install-system-deps: done" >&2

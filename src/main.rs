@@ -1,0 +1,4 @@
+//! The `sg-slam` command-line interface.
+fn main() {
+    println!("sg-slam: work in progress");
+}
