@@ -1,0 +1,73 @@
+//! ORB extraction: this crate's ORB-SLAM2-style extractor next to OpenCV's own `cv::ORB`
+//! (1000 features, 8 levels, scale 1.2, Harris score, FAST threshold 20, the settings of
+//! `../shared/tools/anchor-opencv-frontend.py`) on the same fr1_xyz frames.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use opencv::core::{Mat, Vector};
+use opencv::prelude::*;
+use sg_tracking::{FeatureExtractor, GrayImage, OrbExtractor, OrbSettings};
+
+fn load_frames(count: usize) -> Vec<(Mat, GrayImage)> {
+    let seq = sg_testdata::require("data/tum/fr1_xyz");
+    let mut paths: Vec<_> = std::fs::read_dir(seq.join("rgb"))
+        .expect("rgb folder")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    paths.sort();
+    paths
+        .iter()
+        .step_by(20)
+        .take(count)
+        .map(|p| {
+            let bgr = opencv::imgcodecs::imread(&p.to_string_lossy(), opencv::imgcodecs::IMREAD_COLOR)
+                .expect("readable frame");
+            let mut grey = Mat::default();
+            opencv::imgproc::cvt_color_def(&bgr, &mut grey, opencv::imgproc::COLOR_BGR2GRAY)
+                .expect("grey");
+            let data = grey.data_bytes().expect("continuous").to_vec();
+            let image = GrayImage::new(grey.cols() as u32, grey.rows() as u32, data).expect("image");
+            (grey, image)
+        })
+        .collect()
+}
+
+fn orb(c: &mut Criterion) {
+    let frames = load_frames(10);
+    let mut ours = OrbExtractor::new(OrbSettings::default()).expect("extractor");
+    let mut opencv_orb = opencv::features2d::ORB::create(
+        1000,
+        1.2,
+        8,
+        31,
+        0,
+        2,
+        opencv::features2d::ORB_ScoreType::HARRIS_SCORE,
+        31,
+        20,
+    )
+    .expect("cv::ORB");
+    let mut group = c.benchmark_group("orb_fr1_xyz");
+    group.sample_size(30);
+    let mut k = 0;
+    group.bench_function("sg_tracking_orb_slam2_style", |b| {
+        b.iter(|| {
+            k = (k + 1) % frames.len();
+            ours.extract(&frames[k].1).expect("extract").len()
+        })
+    });
+    group.bench_function("opencv_orb", |b| {
+        b.iter(|| {
+            k = (k + 1) % frames.len();
+            let mut keypoints = Vector::new();
+            let mut descriptors = Mat::default();
+            opencv_orb
+                .detect_and_compute(&frames[k].0, &opencv::core::no_array(), &mut keypoints, &mut descriptors, false)
+                .expect("detect");
+            keypoints.len()
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, orb);
+criterion_main!(benches);

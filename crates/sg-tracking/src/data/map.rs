@@ -1,0 +1,387 @@
+//! The map database: keyframes, map points, the covisibility graph and the spanning tree.
+//!
+//! Ownership: the map is one value; threads share it as a [`SharedMap`]
+//! (`Arc<parking_lot::RwLock<Map>>`) and hold the lock only for short reads (tracking copies
+//! the local map out, then matches and optimises without the lock) and short writes (keyframe
+//! insertion, statistics). A local-mapping thread can do the same: copy a BA problem out under a
+//! read lock, optimise unlocked, write the result back under a write lock.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::Arc;
+
+use nalgebra::{Point3, Vector3};
+use parking_lot::RwLock;
+
+use super::{KeyFrame, KeyFrameId, MapPoint, MapPointId};
+use crate::feature::Descriptor;
+
+/// A map shared between threads.
+pub type SharedMap = Arc<RwLock<Map>>;
+
+/// Minimum number of shared map points for a covisibility edge.
+pub const COVISIBILITY_THRESHOLD: usize = 15;
+
+/// Keyframes and map points, indexed by id (ordered maps, so iteration is deterministic).
+#[derive(Debug, Clone, Default)]
+pub struct Map {
+    keyframes: BTreeMap<KeyFrameId, KeyFrame>,
+    map_points: BTreeMap<MapPointId, MapPoint>,
+    next_keyframe: u64,
+    next_map_point: u64,
+    /// First keyframe of each map segment (a new segment starts after re-initialisation).
+    origins: Vec<KeyFrameId>,
+}
+
+impl Map {
+    /// An empty map.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Wraps a map for sharing.
+    pub fn into_shared(self) -> SharedMap {
+        Arc::new(RwLock::new(self))
+    }
+
+    /// Number of keyframes.
+    pub fn keyframe_count(&self) -> usize {
+        self.keyframes.len()
+    }
+
+    /// Number of map points.
+    pub fn map_point_count(&self) -> usize {
+        self.map_points.len()
+    }
+
+    /// A keyframe by id.
+    pub fn keyframe(&self, id: KeyFrameId) -> Option<&KeyFrame> {
+        self.keyframes.get(&id)
+    }
+
+    /// A keyframe by id, mutable.
+    pub fn keyframe_mut(&mut self, id: KeyFrameId) -> Option<&mut KeyFrame> {
+        self.keyframes.get_mut(&id)
+    }
+
+    /// A map point by id.
+    pub fn map_point(&self, id: MapPointId) -> Option<&MapPoint> {
+        self.map_points.get(&id)
+    }
+
+    /// A map point by id, mutable.
+    pub fn map_point_mut(&mut self, id: MapPointId) -> Option<&mut MapPoint> {
+        self.map_points.get_mut(&id)
+    }
+
+    /// All keyframes in id order.
+    pub fn keyframes(&self) -> impl Iterator<Item = &KeyFrame> {
+        self.keyframes.values()
+    }
+
+    /// All map points in id order.
+    pub fn map_points(&self) -> impl Iterator<Item = &MapPoint> {
+        self.map_points.values()
+    }
+
+    /// First keyframe of each map segment.
+    pub fn origins(&self) -> &[KeyFrameId] {
+        &self.origins
+    }
+
+    /// The id the next inserted keyframe gets.
+    pub fn next_keyframe_id(&self) -> KeyFrameId {
+        KeyFrameId(self.next_keyframe)
+    }
+
+    /// Inserts a keyframe (its `id` must be [`next_keyframe_id`](Self::next_keyframe_id); it is
+    /// overwritten with it). Observations of the map points the keyframe references are added,
+    /// and each such point's descriptor, normal and distance range are refreshed. Returns the id.
+    pub fn insert_keyframe(&mut self, mut keyframe: KeyFrame) -> KeyFrameId {
+        let id = KeyFrameId(self.next_keyframe);
+        self.next_keyframe += 1;
+        keyframe.id = id;
+        let links: Vec<(usize, MapPointId)> = keyframe
+            .map_points
+            .iter()
+            .enumerate()
+            .filter_map(|(i, m)| m.map(|m| (i, m)))
+            .collect();
+        if self.keyframes.is_empty() || keyframe.parent.is_none() && links.is_empty() {
+            self.origins.push(id);
+        }
+        self.keyframes.insert(id, keyframe);
+        for (index, point) in links {
+            if !self.add_observation(point, id, index) {
+                if let Some(kf) = self.keyframes.get_mut(&id) {
+                    kf.map_points[index] = None;
+                }
+            }
+        }
+        id
+    }
+
+    /// Starts a new map segment at `keyframe` (used after re-initialisation).
+    pub fn mark_origin(&mut self, keyframe: KeyFrameId) {
+        if !self.origins.contains(&keyframe) {
+            self.origins.push(keyframe);
+        }
+    }
+
+    /// Creates a map point at `position` observed by keypoint `index` of `keyframe` and links it.
+    /// `None` when the keyframe does not exist or the keypoint is out of range or taken.
+    pub fn create_map_point(
+        &mut self,
+        position: Point3<f64>,
+        keyframe: KeyFrameId,
+        index: usize,
+    ) -> Option<MapPointId> {
+        let kf = self.keyframes.get(&keyframe)?;
+        if index >= kf.keypoints.len() || kf.map_points[index].is_some() {
+            return None;
+        }
+        let id = MapPointId(self.next_map_point);
+        self.next_map_point += 1;
+        let point = MapPoint {
+            id,
+            position,
+            descriptor: kf.descriptors[index],
+            normal: Vector3::z(),
+            min_distance: 0.0,
+            max_distance: 0.0,
+            observations: BTreeMap::new(),
+            reference_keyframe: keyframe,
+            visible: 1,
+            found: 1,
+        };
+        self.map_points.insert(id, point);
+        if let Some(kf) = self.keyframes.get_mut(&keyframe) {
+            kf.map_points[index] = Some(id);
+        }
+        if let Some(p) = self.map_points.get_mut(&id) {
+            p.observations.insert(keyframe, index);
+        }
+        self.update_normal_and_depth(id);
+        Some(id)
+    }
+
+    /// Records that keypoint `index` of `keyframe` observes `point`, then refreshes the point's
+    /// descriptor, normal and range. False (and nothing changes) when either does not exist or
+    /// the keyframe already observes the point through another keypoint.
+    pub fn add_observation(&mut self, point: MapPointId, keyframe: KeyFrameId, index: usize) -> bool {
+        let Some(kf) = self.keyframes.get_mut(&keyframe) else {
+            return false;
+        };
+        if index >= kf.map_points.len() {
+            return false;
+        }
+        let Some(p) = self.map_points.get_mut(&point) else {
+            return false;
+        };
+        if p.observations.get(&keyframe).is_some_and(|&i| i != index) {
+            return false;
+        }
+        p.observations.insert(keyframe, index);
+        kf.map_points[index] = Some(point);
+        self.compute_distinctive_descriptor(point);
+        self.update_normal_and_depth(point);
+        true
+    }
+
+    /// Recomputes the covisibility edges of `keyframe` (and the reverse edges of its
+    /// neighbours) from the map points it shares, and sets its spanning-tree parent to its best
+    /// covisible keyframe when it has none yet.
+    pub fn update_connections(&mut self, keyframe: KeyFrameId) {
+        let Some(kf) = self.keyframes.get(&keyframe) else {
+            return;
+        };
+        let mut counts: BTreeMap<KeyFrameId, usize> = BTreeMap::new();
+        for id in kf.map_points.iter().flatten() {
+            if let Some(p) = self.map_points.get(id) {
+                for other in p.observations.keys() {
+                    if *other != keyframe {
+                        *counts.entry(*other).or_default() += 1;
+                    }
+                }
+            }
+        }
+        if counts.is_empty() {
+            return;
+        }
+        let mut connections: BTreeMap<KeyFrameId, usize> = counts
+            .iter()
+            .filter(|(_, &w)| w >= COVISIBILITY_THRESHOLD)
+            .map(|(k, w)| (*k, *w))
+            .collect();
+        if connections.is_empty() {
+            if let Some((k, w)) = counts.iter().max_by_key(|(k, w)| (**w, std::cmp::Reverse(**k))) {
+                connections.insert(*k, *w);
+            }
+        }
+        for (other, weight) in &connections {
+            if let Some(o) = self.keyframes.get_mut(other) {
+                o.connections.insert(keyframe, *weight);
+                o.ordered_connections = sorted_connections(&o.connections);
+            }
+        }
+        let ordered = sorted_connections(&connections);
+        let best = ordered.first().map(|(k, _)| *k);
+        let is_origin = self.origins.contains(&keyframe);
+        let mut new_parent = None;
+        if let Some(kf) = self.keyframes.get_mut(&keyframe) {
+            kf.connections = connections;
+            kf.ordered_connections = ordered;
+            if kf.parent.is_none() && !is_origin {
+                kf.parent = best;
+                new_parent = best;
+            }
+        }
+        if let Some(parent) = new_parent {
+            if let Some(p) = self.keyframes.get_mut(&parent) {
+                p.children.insert(keyframe);
+            }
+        }
+    }
+
+    /// The local keyframes of a set of observed map points, as ORB-SLAM2's local-map tracking
+    /// builds them: every keyframe observing one of `points` (weighted by how many), then for
+    /// each of those (while fewer than `max_keyframes`) its 10 best covisibles, its children
+    /// and its parent. Returns the keyframes (first-level ones first, by decreasing count) and
+    /// the keyframe sharing the most points (the new reference keyframe).
+    pub fn local_keyframes(
+        &self,
+        points: impl IntoIterator<Item = MapPointId>,
+        max_keyframes: usize,
+    ) -> (Vec<KeyFrameId>, Option<KeyFrameId>) {
+        let mut counts: BTreeMap<KeyFrameId, usize> = BTreeMap::new();
+        for id in points {
+            if let Some(p) = self.map_points.get(&id) {
+                for kf in p.observations.keys() {
+                    *counts.entry(*kf).or_default() += 1;
+                }
+            }
+        }
+        let mut first: Vec<(KeyFrameId, usize)> = counts.into_iter().collect();
+        first.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+        let reference = first.first().map(|(k, _)| *k);
+        let mut selected: Vec<KeyFrameId> = Vec::new();
+        let mut seen: BTreeSet<KeyFrameId> = BTreeSet::new();
+        for (k, _) in &first {
+            if selected.len() >= max_keyframes {
+                break;
+            }
+            if seen.insert(*k) {
+                selected.push(*k);
+            }
+        }
+        let first_level = selected.clone();
+        for k in first_level {
+            if selected.len() >= max_keyframes {
+                break;
+            }
+            let Some(kf) = self.keyframes.get(&k) else { continue };
+            let neighbours = kf
+                .best_covisibles(10)
+                .chain(kf.children.iter().copied())
+                .chain(kf.parent);
+            for n in neighbours {
+                if selected.len() >= max_keyframes {
+                    break;
+                }
+                if self.keyframes.contains_key(&n) && seen.insert(n) {
+                    selected.push(n);
+                }
+            }
+        }
+        (selected, reference)
+    }
+
+    /// Sets a map point's descriptor to the observation descriptor with the least median
+    /// Hamming distance to the others (ORB-SLAM2's distinctive descriptor).
+    pub fn compute_distinctive_descriptor(&mut self, point: MapPointId) {
+        let Some(p) = self.map_points.get(&point) else { return };
+        let descriptors: Vec<Descriptor> = p
+            .observations
+            .iter()
+            .filter_map(|(kf, &i)| self.keyframes.get(kf).and_then(|k| k.descriptors.get(i)))
+            .copied()
+            .collect();
+        if descriptors.is_empty() {
+            return;
+        }
+        let n = descriptors.len();
+        let mut best = (u32::MAX, 0usize);
+        let mut row = vec![0u32; n];
+        for i in 0..n {
+            for j in 0..n {
+                row[j] = descriptors[i].distance(&descriptors[j]);
+            }
+            row.sort_unstable();
+            let median = row[(n - 1) / 2];
+            if median < best.0 {
+                best = (median, i);
+            }
+        }
+        if let Some(p) = self.map_points.get_mut(&point) {
+            p.descriptor = descriptors[best.1];
+        }
+    }
+
+    /// Recomputes a map point's mean viewing direction and its scale-invariance distance range
+    /// from its reference keyframe: `max = |P - O_ref| · s^octave`, `min = max / s^(L-1)`.
+    pub fn update_normal_and_depth(&mut self, point: MapPointId) {
+        let Some(p) = self.map_points.get(&point) else { return };
+        let mut normal = Vector3::zeros();
+        let mut n = 0usize;
+        for kf in p.observations.keys() {
+            if let Some(k) = self.keyframes.get(kf) {
+                let ray = p.position - k.camera_centre();
+                let len = ray.norm();
+                if len > 0.0 {
+                    normal += ray / len;
+                    n += 1;
+                }
+            }
+        }
+        let reference = p
+            .observations
+            .get(&p.reference_keyframe)
+            .map(|&i| (p.reference_keyframe, i))
+            .or_else(|| p.observations.iter().next().map(|(k, i)| (*k, *i)));
+        let Some((ref_kf, ref_index)) = reference else { return };
+        let Some(k) = self.keyframes.get(&ref_kf) else { return };
+        let pyramid = &k.calibration.pyramid;
+        let distance = (p.position - k.camera_centre()).norm();
+        let octave = k.keypoints.get(ref_index).map_or(0, |kp| kp.octave);
+        let level_scale = pyramid.scale_factors.get(octave).copied().unwrap_or(1.0);
+        let top_scale = pyramid.scale_factors.last().copied().unwrap_or(1.0);
+        let max_distance = distance * level_scale;
+        let min_distance = max_distance / top_scale;
+        if let Some(p) = self.map_points.get_mut(&point) {
+            if n > 0 && normal.norm() > 0.0 {
+                p.normal = normal.normalize();
+            }
+            p.max_distance = max_distance;
+            p.min_distance = min_distance;
+        }
+    }
+
+    /// Adds visibility/found statistics to map points (tracking reports them per frame).
+    pub fn add_statistics(&mut self, visible: &[MapPointId], found: &[MapPointId]) {
+        for id in visible {
+            if let Some(p) = self.map_points.get_mut(id) {
+                p.visible += 1;
+            }
+        }
+        for id in found {
+            if let Some(p) = self.map_points.get_mut(id) {
+                p.found += 1;
+            }
+        }
+    }
+}
+
+fn sorted_connections(connections: &BTreeMap<KeyFrameId, usize>) -> Vec<(KeyFrameId, usize)> {
+    let mut v: Vec<(KeyFrameId, usize)> = connections.iter().map(|(k, w)| (*k, *w)).collect();
+    v.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    v
+}

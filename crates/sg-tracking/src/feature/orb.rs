@@ -1,0 +1,588 @@
+//! ORB extraction in the manner of ORB-SLAM2 (Mur-Artal & Tardós 2017), on OpenCV primitives.
+//!
+//! 1. An image pyramid of `levels` levels, each `scale_factor` smaller than the previous
+//!    (bilinear `cv::resize`).
+//! 2. The feature budget is split over the levels geometrically, level `i` getting
+//!    `N (1 - 1/s) / (1 - (1/s)^L) · (1/s)^i` features (the last level takes the remainder).
+//! 3. FAST-9 (`cv::FAST`, non-maximum suppression) on a grid of 30 px cells: each cell keeps the
+//!    corners with score ≥ the initial threshold (20) and only when it has none, those with score
+//!    ≥ the minimum threshold (7). FAST runs once per level at the minimum threshold and cells
+//!    are filled from its scores: with non-maximum suppression this gives exactly the corners a
+//!    per-cell run at the higher threshold would give (a corner scoring ≥ 20 can only be
+//!    suppressed by a neighbour scoring higher still), without hundreds of tiny calls.
+//! 4. A quadtree distributes the corners over the level: nodes split into four until there are
+//!    as many nodes as the level's budget (nodes with one corner stop splitting, empty ones are
+//!    dropped; when a full round of splits would overshoot, the most populated nodes split
+//!    first), then each node keeps its strongest corner.
+//! 5. Orientation from the intensity centroid of a circular patch of radius 15.5 (Rosin; ORB).
+//! 6. 256-bit steered BRIEF on the level image smoothed by a 7x7 Gaussian (σ = 2): each test
+//!    pair of [`super::pattern`] is rotated by the keypoint angle.
+//!
+//! Keypoints are returned in level-0 pixel coordinates (pixel centres mapped between levels).
+
+use opencv::core::{self, Mat, Rect, Size, Vector};
+use opencv::prelude::*;
+
+use super::pattern::{brief_pattern, TestPair};
+use super::{Descriptor, FeatureExtractor, Features, KeyPoint, ScalePyramid};
+use crate::error::{Result, TrackingError};
+use crate::image::GrayImage;
+
+/// Keypoints stay this far (px) from a level's border so every patch and test fits.
+const EDGE_THRESHOLD: i32 = 19;
+/// Radius of the orientation patch.
+const HALF_PATCH: i32 = 15;
+/// Side of a FAST grid cell (level pixels).
+const CELL_SIZE: i32 = 30;
+
+/// Parameters of [`OrbExtractor`] (ORB-SLAM2's `ORBextractor.*` settings).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrbSettings {
+    /// Total feature budget over all levels (`nFeatures`, 1000).
+    pub features: usize,
+    /// Scale between pyramid levels (`scaleFactor`, 1.2).
+    pub scale_factor: f64,
+    /// Number of pyramid levels (`nLevels`, 8).
+    pub levels: usize,
+    /// Initial FAST threshold (`iniThFAST`, 20).
+    pub initial_fast_threshold: u8,
+    /// Minimum FAST threshold used in cells without corners at the initial one (`minThFAST`, 7).
+    pub min_fast_threshold: u8,
+}
+
+impl Default for OrbSettings {
+    fn default() -> Self {
+        Self {
+            features: 1000,
+            scale_factor: 1.2,
+            levels: 8,
+            initial_fast_threshold: 20,
+            min_fast_threshold: 7,
+        }
+    }
+}
+
+impl OrbSettings {
+    /// Checks the ranges: at least one feature and level, a scale factor in `(1, 4]`, and
+    /// `0 < min_fast_threshold <= initial_fast_threshold`.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name, reason: String| Err(TrackingError::InvalidParameter { name, reason });
+        if self.features == 0 {
+            return bad("features", "must be at least 1".into());
+        }
+        if self.levels == 0 || self.levels > 32 {
+            return bad("levels", format!("must be in 1..=32, got {}", self.levels));
+        }
+        if !(self.scale_factor > 1.0 && self.scale_factor <= 4.0) {
+            return bad("scale_factor", format!("must be in (1, 4], got {}", self.scale_factor));
+        }
+        if self.min_fast_threshold == 0 || self.min_fast_threshold > self.initial_fast_threshold {
+            return bad(
+                "min_fast_threshold",
+                format!(
+                    "must be in 1..=initial ({}), got {}",
+                    self.initial_fast_threshold, self.min_fast_threshold
+                ),
+            );
+        }
+        Ok(())
+    }
+
+    /// Feature budget of each level (geometric split, remainder to the last level).
+    pub fn features_per_level(&self) -> Vec<usize> {
+        let factor = 1.0 / self.scale_factor;
+        let n = self.features as f64;
+        let mut per_level = Vec::with_capacity(self.levels);
+        let mut desired = n * (1.0 - factor) / (1.0 - factor.powi(self.levels as i32));
+        let mut total = 0usize;
+        for _ in 0..self.levels.saturating_sub(1) {
+            let count = desired.round() as usize;
+            per_level.push(count);
+            total += count;
+            desired *= factor;
+        }
+        per_level.push(self.features.saturating_sub(total));
+        per_level
+    }
+}
+
+/// A FAST corner on one level, before distribution.
+#[derive(Debug, Clone, Copy)]
+struct Corner {
+    x: f32,
+    y: f32,
+    response: f32,
+}
+
+/// The ORB-SLAM2-style ORB extractor; see the module docs for the algorithm.
+pub struct OrbExtractor {
+    settings: OrbSettings,
+    pyramid: ScalePyramid,
+    features_per_level: Vec<usize>,
+    pattern: Vec<TestPair>,
+    /// `u_max[v]`: half-width of the circular orientation patch at row offset `v`.
+    u_max: Vec<i32>,
+    /// Reused level images (index 0 = input copy).
+    levels: Vec<Mat>,
+    blurred: Mat,
+}
+
+impl std::fmt::Debug for OrbExtractor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OrbExtractor").field("settings", &self.settings).finish_non_exhaustive()
+    }
+}
+
+impl OrbExtractor {
+    /// An extractor with the given settings (validated).
+    pub fn new(settings: OrbSettings) -> Result<Self> {
+        settings.validate()?;
+        // The patch is {(u, v) : u² + v² <= (r + 1/2)²}: symmetric under 90° rotations.
+        let r2 = (f64::from(HALF_PATCH) + 0.5).powi(2);
+        let u_max = (0..=HALF_PATCH)
+            .map(|v| (r2 - f64::from(v * v)).max(0.0).sqrt().floor() as i32)
+            .collect();
+        Ok(Self {
+            settings,
+            pyramid: ScalePyramid::new(settings.levels, settings.scale_factor),
+            features_per_level: settings.features_per_level(),
+            pattern: brief_pattern(),
+            u_max,
+            levels: Vec::new(),
+            blurred: Mat::default(),
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &OrbSettings {
+        &self.settings
+    }
+
+    fn build_pyramid(&mut self, image: &GrayImage) -> Result<()> {
+        let rows = image.height() as i32;
+        let cols = image.width() as i32;
+        let base = Mat::new_rows_cols_with_data(rows, cols, image.data())?;
+        self.levels.resize_with(self.settings.levels, Mat::default);
+        base.copy_to(&mut self.levels[0])?;
+        for level in 1..self.settings.levels {
+            let scale = self.pyramid.scale_factors[level];
+            let size = Size::new(
+                (f64::from(cols) / scale).round() as i32,
+                (f64::from(rows) / scale).round() as i32,
+            );
+            let (done, rest) = self.levels.split_at_mut(level);
+            if size.width <= 2 * EDGE_THRESHOLD || size.height <= 2 * EDGE_THRESHOLD {
+                rest[0] = Mat::default();
+                continue;
+            }
+            opencv::imgproc::resize(
+                &done[level - 1],
+                &mut rest[0],
+                size,
+                0.0,
+                0.0,
+                opencv::imgproc::INTER_LINEAR,
+            )?;
+        }
+        Ok(())
+    }
+
+    /// FAST corners of one level with the cell rule of the module docs.
+    fn detect_level(&self, level_image: &Mat) -> Result<Vec<Corner>> {
+        let cols = level_image.cols();
+        let rows = level_image.rows();
+        let min_border = EDGE_THRESHOLD - 3;
+        let width = cols - 2 * min_border;
+        let height = rows - 2 * min_border;
+        if width <= 6 || height <= 6 {
+            return Ok(Vec::new());
+        }
+        let roi = Mat::roi(level_image, Rect::new(min_border, min_border, width, height))?;
+        let mut keypoints: Vector<core::KeyPoint> = Vector::new();
+        opencv::features2d::fast(
+            &roi,
+            &mut keypoints,
+            i32::from(self.settings.min_fast_threshold),
+            true,
+        )?;
+        let n_cols = (width / CELL_SIZE).max(1);
+        let n_rows = (height / CELL_SIZE).max(1);
+        let cell_w = f64::from(width) / f64::from(n_cols);
+        let cell_h = f64::from(height) / f64::from(n_rows);
+        let initial = f32::from(self.settings.initial_fast_threshold);
+        let mut cell_of = Vec::with_capacity(keypoints.len());
+        let mut strong_in_cell = vec![false; (n_cols * n_rows) as usize];
+        for kp in keypoints.iter() {
+            let pt = kp.pt();
+            let cx = ((f64::from(pt.x) / cell_w) as i32).clamp(0, n_cols - 1);
+            let cy = ((f64::from(pt.y) / cell_h) as i32).clamp(0, n_rows - 1);
+            let cell = (cy * n_cols + cx) as usize;
+            if kp.response() >= initial {
+                strong_in_cell[cell] = true;
+            }
+            cell_of.push(cell);
+        }
+        let offset = min_border as f32;
+        let corners = keypoints
+            .iter()
+            .zip(cell_of)
+            .filter(|(kp, cell)| !strong_in_cell[*cell] || kp.response() >= initial)
+            .map(|(kp, _)| {
+                let pt = kp.pt();
+                Corner { x: pt.x + offset, y: pt.y + offset, response: kp.response() }
+            })
+            // FAST keeps a 3 px margin inside the ROI, so corners are >= EDGE_THRESHOLD inside.
+            .filter(|c| {
+                c.x >= EDGE_THRESHOLD as f32
+                    && c.y >= EDGE_THRESHOLD as f32
+                    && c.x < (cols - EDGE_THRESHOLD) as f32
+                    && c.y < (rows - EDGE_THRESHOLD) as f32
+            })
+            .collect();
+        Ok(corners)
+    }
+
+    /// Orientation (degrees, `[0, 360)`) from the intensity centroid around `(x, y)`.
+    fn orientation(&self, data: &[u8], step: usize, x: i32, y: i32) -> f64 {
+        let mut m01: i64 = 0;
+        let mut m10: i64 = 0;
+        let centre = y as usize * step + x as usize;
+        for v in -HALF_PATCH..=HALF_PATCH {
+            let half = self.u_max[v.unsigned_abs() as usize];
+            let row = (centre as isize + v as isize * step as isize) as usize;
+            let mut row_sum: i64 = 0;
+            for u in -half..=half {
+                let value = i64::from(data[(row as isize + u as isize) as usize]);
+                m10 += i64::from(u) * value;
+                row_sum += value;
+            }
+            m01 += i64::from(v) * row_sum;
+        }
+        let angle = (m01 as f64).atan2(m10 as f64).to_degrees();
+        if angle < 0.0 {
+            angle + 360.0
+        } else {
+            angle
+        }
+    }
+
+    /// Steered BRIEF on the blurred level image.
+    fn describe(&self, data: &[u8], step: usize, x: i32, y: i32, angle_deg: f64) -> Descriptor {
+        let (sin, cos) = angle_deg.to_radians().sin_cos();
+        let centre = (y as isize) * step as isize + x as isize;
+        let at = |(px, py): (f64, f64)| -> u8 {
+            let rx = (px * cos - py * sin).round() as isize;
+            let ry = (px * sin + py * cos).round() as isize;
+            data[(centre + ry * step as isize + rx) as usize]
+        };
+        let mut bytes = [0u8; 32];
+        for (i, pair) in self.pattern.iter().enumerate() {
+            if at(pair.a) < at(pair.b) {
+                bytes[i / 8] |= 1 << (i % 8);
+            }
+        }
+        Descriptor(bytes)
+    }
+}
+
+/// A quadtree node over a rectangle, holding corner indices.
+struct Node {
+    x0: f32,
+    x1: f32,
+    y0: f32,
+    y1: f32,
+    members: Vec<usize>,
+}
+
+impl Node {
+    fn can_split(&self) -> bool {
+        self.members.len() > 1 && (self.x1 - self.x0) > 1.0 && (self.y1 - self.y0) > 1.0
+    }
+
+    fn split(self, corners: &[Corner]) -> Vec<Node> {
+        let xm = 0.5 * (self.x0 + self.x1);
+        let ym = 0.5 * (self.y0 + self.y1);
+        let mut children = [
+            Node { x0: self.x0, x1: xm, y0: self.y0, y1: ym, members: Vec::new() },
+            Node { x0: xm, x1: self.x1, y0: self.y0, y1: ym, members: Vec::new() },
+            Node { x0: self.x0, x1: xm, y0: ym, y1: self.y1, members: Vec::new() },
+            Node { x0: xm, x1: self.x1, y0: ym, y1: self.y1, members: Vec::new() },
+        ];
+        for &i in &self.members {
+            let c = &corners[i];
+            let k = usize::from(c.x >= xm) + 2 * usize::from(c.y >= ym);
+            children[k].members.push(i);
+        }
+        children.into_iter().filter(|n| !n.members.is_empty()).collect()
+    }
+}
+
+/// Distributes corners over `[x0, x1) x [y0, y1)` with a quadtree and keeps at most `target`
+/// of them, the strongest of each node. Deterministic (ties broken by index).
+fn distribute_quadtree(
+    corners: &[Corner],
+    (x0, x1, y0, y1): (f32, f32, f32, f32),
+    target: usize,
+) -> Vec<usize> {
+    if corners.is_empty() || target == 0 {
+        return Vec::new();
+    }
+    let width = (x1 - x0).max(1.0);
+    let height = (y1 - y0).max(1.0);
+    let initial = ((width / height).round() as usize).max(1);
+    let step = width / initial as f32;
+    let mut nodes: Vec<Node> = (0..initial)
+        .map(|k| Node {
+            x0: x0 + step * k as f32,
+            x1: if k + 1 == initial { x1 } else { x0 + step * (k + 1) as f32 },
+            y0,
+            y1,
+            members: Vec::new(),
+        })
+        .collect();
+    for (i, c) in corners.iter().enumerate() {
+        let k = (((c.x - x0) / step) as usize).min(initial - 1);
+        nodes[k].members.push(i);
+    }
+    nodes.retain(|n| !n.members.is_empty());
+
+    // Breadth-first rounds while a whole round cannot overshoot the target.
+    loop {
+        if nodes.len() >= target {
+            break;
+        }
+        let splittable = nodes.iter().filter(|n| n.can_split()).count();
+        if splittable == 0 {
+            break;
+        }
+        if nodes.len() + 3 * splittable > target {
+            // Finish by splitting the most populated nodes one at a time.
+            while nodes.len() < target {
+                let Some((best, _)) = nodes
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, n)| n.can_split())
+                    .max_by_key(|(i, n)| (n.members.len(), std::cmp::Reverse(*i)))
+                else {
+                    break;
+                };
+                let node = nodes.swap_remove(best);
+                nodes.extend(node.split(corners));
+            }
+            break;
+        }
+        let mut next = Vec::with_capacity(nodes.len() * 4);
+        for node in nodes {
+            if node.can_split() {
+                next.extend(node.split(corners));
+            } else {
+                next.push(node);
+            }
+        }
+        nodes = next;
+    }
+    let mut kept: Vec<usize> = nodes
+        .iter()
+        .filter_map(|n| {
+            n.members.iter().copied().max_by(|&a, &b| {
+                corners[a].response.total_cmp(&corners[b].response).then(b.cmp(&a))
+            })
+        })
+        .collect();
+    if kept.len() > target {
+        kept.sort_by(|&a, &b| corners[b].response.total_cmp(&corners[a].response).then(a.cmp(&b)));
+        kept.truncate(target);
+    }
+    kept.sort_unstable();
+    kept
+}
+
+impl FeatureExtractor for OrbExtractor {
+    fn extract(&mut self, image: &GrayImage) -> Result<Features> {
+        self.build_pyramid(image)?;
+        let mut features = Features::default();
+        for level in 0..self.settings.levels {
+            let level_image = self.levels[level].clone();
+            if level_image.empty() {
+                continue;
+            }
+            let corners = self.detect_level(&level_image)?;
+            let bounds = (
+                EDGE_THRESHOLD as f32,
+                (level_image.cols() - EDGE_THRESHOLD) as f32,
+                EDGE_THRESHOLD as f32,
+                (level_image.rows() - EDGE_THRESHOLD) as f32,
+            );
+            let kept = distribute_quadtree(&corners, bounds, self.features_per_level[level]);
+            if kept.is_empty() {
+                continue;
+            }
+            opencv::imgproc::gaussian_blur(
+                &level_image,
+                &mut self.blurred,
+                Size::new(7, 7),
+                2.0,
+                2.0,
+                core::BORDER_REFLECT_101,
+            )?;
+            let step = level_image.cols() as usize;
+            let raw = level_image.data_bytes()?;
+            let blurred = self.blurred.data_bytes()?;
+            let scale = self.pyramid.scale_factors[level];
+            for i in kept {
+                let c = corners[i];
+                let (x, y) = (c.x.round() as i32, c.y.round() as i32);
+                let angle = self.orientation(raw, step, x, y);
+                let descriptor = self.describe(blurred, step, x, y, angle);
+                features.keypoints.push(KeyPoint {
+                    x: (f64::from(c.x) + 0.5) * scale - 0.5,
+                    y: (f64::from(c.y) + 0.5) * scale - 0.5,
+                    angle,
+                    octave: level,
+                    response: c.response,
+                });
+                features.descriptors.push(descriptor);
+            }
+        }
+        Ok(features)
+    }
+
+    fn scale_pyramid(&self) -> &ScalePyramid {
+        &self.pyramid
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn budget_split_matches_orb_slam2_formula() {
+        let per_level = OrbSettings::default().features_per_level();
+        assert_eq!(per_level.len(), 8);
+        assert_eq!(per_level.iter().sum::<usize>(), 1000);
+        // N (1 - 1/1.2) / (1 - 1.2^-8) = 217.0...
+        assert_eq!(per_level[0], 217);
+        assert_eq!(per_level[1], 181);
+        assert!(per_level.windows(2).all(|w| w[0] >= w[1]));
+    }
+
+    #[test]
+    fn settings_are_validated() {
+        assert!(OrbSettings { features: 0, ..Default::default() }.validate().is_err());
+        assert!(OrbSettings { scale_factor: 1.0, ..Default::default() }.validate().is_err());
+        assert!(OrbSettings { min_fast_threshold: 30, ..Default::default() }.validate().is_err());
+        assert!(OrbSettings::default().validate().is_ok());
+    }
+
+    #[test]
+    fn quadtree_spreads_and_respects_budget() {
+        // A dense cluster in one corner and a sparse line elsewhere: the quadtree must keep
+        // corners from both instead of only the strongest cluster.
+        let mut corners = Vec::new();
+        for i in 0..400 {
+            corners.push(Corner {
+                x: 20.0 + (i % 20) as f32,
+                y: 20.0 + (i / 20) as f32,
+                response: 100.0 + i as f32,
+            });
+        }
+        for i in 0..10 {
+            corners.push(Corner { x: 300.0 + 20.0 * i as f32, y: 400.0, response: 10.0 });
+        }
+        let kept = distribute_quadtree(&corners, (0.0, 640.0, 0.0, 480.0), 50);
+        assert!(kept.len() <= 50 && kept.len() >= 40, "{}", kept.len());
+        let sparse = kept.iter().filter(|&&i| i >= 400).count();
+        // Picking the 50 strongest would keep none of them (all weaker than the cluster).
+        assert!(sparse >= 5, "isolated corners kept: {sparse}");
+        // Fewer corners than the budget: all kept.
+        assert_eq!(distribute_quadtree(&corners[400..], (0.0, 640.0, 0.0, 480.0), 50).len(), 10);
+    }
+
+    fn textured_image(width: u32, height: u32, shift: f64) -> GrayImage {
+        // Smooth random blobs: deterministic texture with corners at many scales.
+        let mut data = vec![0u8; (width * height) as usize];
+        for y in 0..height {
+            for x in 0..width {
+                let (xf, yf) = (f64::from(x) - shift, f64::from(y));
+                let v = 128.0
+                    + 50.0 * ((xf * 0.11).sin() * (yf * 0.07).cos())
+                    + 40.0 * ((xf * 0.031 + yf * 0.047).sin()).signum()
+                    + 30.0 * (((xf * 0.013).floor() + (yf * 0.019).floor()) % 2.0);
+                data[(y * width + x) as usize] = v.clamp(0.0, 255.0) as u8;
+            }
+        }
+        GrayImage::new(width, height, data).unwrap()
+    }
+
+    #[test]
+    fn extracts_budgeted_features_inside_the_border() {
+        let mut orb = OrbExtractor::new(OrbSettings::default()).unwrap();
+        let image = textured_image(640, 480, 0.0);
+        let f = orb.extract(&image).unwrap();
+        assert!(f.len() > 300 && f.len() <= 1000, "{}", f.len());
+        assert_eq!(f.keypoints.len(), f.descriptors.len());
+        for kp in &f.keypoints {
+            let s = 1.2f64.powi(kp.octave as i32);
+            assert!(kp.x >= 19.0 * s - 1.0 && kp.x < 640.0 - 19.0 * s + 1.0, "{kp:?}");
+            assert!((0.0..360.0).contains(&kp.angle));
+        }
+        assert!(f.keypoints.iter().any(|k| k.octave > 3));
+        // Deterministic.
+        assert_eq!(orb.extract(&image).unwrap(), f);
+        // A uniform image has no corners at all.
+        let black = GrayImage::new(640, 480, vec![0; 640 * 480]).unwrap();
+        assert!(orb.extract(&black).unwrap().is_empty());
+        // A tiny image gives no features, not a panic.
+        let tiny = GrayImage::new(20, 20, vec![9; 400]).unwrap();
+        assert!(orb.extract(&tiny).unwrap().is_empty());
+    }
+
+    #[test]
+    fn orientation_follows_a_rotated_gradient() {
+        // A linear ramp increasing along direction theta: the intensity centroid lies in that
+        // direction, so the angle must be theta.
+        let orb = OrbExtractor::new(OrbSettings::default()).unwrap();
+        for theta_deg in [0.0f64, 37.0, 90.0, 200.0, 315.0] {
+            let (s, c) = theta_deg.to_radians().sin_cos();
+            let size = 64usize;
+            let mut data = vec![0u8; size * size];
+            for y in 0..size {
+                for x in 0..size {
+                    let (dx, dy) = (x as f64 - 32.0, y as f64 - 32.0);
+                    data[y * size + x] = (128.0 + 3.0 * (dx * c + dy * s)) as u8;
+                }
+            }
+            let angle = orb.orientation(&data, size, 32, 32);
+            let diff = (angle - theta_deg + 540.0) % 360.0 - 180.0;
+            assert!(diff.abs() < 1.0, "theta {theta_deg}: got {angle}");
+        }
+    }
+
+    #[test]
+    fn descriptors_are_rotation_invariant_for_rotated_patches() {
+        // Rotating the image by 90 degrees about a keypoint and adding 90 to its angle must give
+        // (nearly) the same descriptor: only rounding of rotated test points differs.
+        let orb = OrbExtractor::new(OrbSettings::default()).unwrap();
+        let size = 61usize;
+        let centre = 30i32;
+        let image = textured_image(size as u32, size as u32, 3.0);
+        let src = image.data();
+        let mut rotated = vec![0u8; size * size];
+        // rotated(x, y) = src at the point rotated by -90 degrees about the centre.
+        for y in 0..size as i32 {
+            for x in 0..size as i32 {
+                let (dx, dy) = (x - centre, y - centre);
+                let (sx, sy) = (centre + dy, centre - dx);
+                rotated[(y as usize) * size + x as usize] = src[sy as usize * size + sx as usize];
+            }
+        }
+        let a0 = orb.orientation(src, size, centre, centre);
+        let a1 = orb.orientation(&rotated, size, centre, centre);
+        let diff = (a1 - a0 + 540.0) % 360.0 - 180.0;
+        assert!((diff - 90.0).abs() < 1e-9, "angles {a0} {a1}");
+        let d0 = orb.describe(src, size, centre, centre, a0);
+        let d1 = orb.describe(&rotated, size, centre, centre, a0 + 90.0);
+        assert!(d0.distance(&d1) <= 8, "distance {}", d0.distance(&d1));
+    }
+}

@@ -1,0 +1,3 @@
+//! Processing modules: the frame tracker (with its keyframe inserter).
+
+pub mod tracker;

@@ -1,0 +1,677 @@
+//! The RGB-D frame tracker: ORB-SLAM2's tracking thread without relocalisation.
+//!
+//! Per frame: ORB extraction, then
+//! 1. *motion model*: predict `T_cw = V · T_lw` with the constant velocity `V = T_cl`, match the
+//!    last frame's points by projection (window 7 px · scale, 14 if fewer than 20 matches),
+//!    optimise the pose (at least 10 inliers);
+//! 2. *reference keyframe* when that fails (or there is no velocity): project the reference
+//!    keyframe's points with the last pose and match them in a wide window with a strict
+//!    descriptor threshold, ratio test and rotation check (no vocabulary needed), optimise;
+//! 3. *local map*: local keyframes (those sharing points with the frame, their best covisibles,
+//!    children and parents), their points projected into the frame and matched (window 3),
+//!    optimise again; at least 30 inliers (50 after a re-initialisation) make the frame tracked;
+//! 4. *keyframe decision* as ORB-SLAM2 for RGB-D, including the close-point criterion, and
+//!    keyframe insertion with new map points from depth (the closest keypoints, all those
+//!    closer than `ThDepth` baselines and at least 100).
+//!
+//! A frame that cannot be tracked is `Lost`. While lost, each frame is tried against the
+//! reference keyframe from the last good pose with a wider window; after
+//! [`TrackerSettings::reinit_after_lost`] lost frames with enough depth, a new map segment is
+//! started at the last good pose (full relocalisation is future work).
+//!
+//! The map is shared ([`SharedMap`]); the tracker copies what it needs under short read locks
+//! and writes under short write locks, so a local-mapping thread can share it.
+
+use std::collections::BTreeSet;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use nalgebra::Isometry3;
+use sg_geometry::RgbdCameraSettings;
+
+use crate::data::{Frame, KeyFrame, KeyFrameId, Map, MapPointId, MatchedPoint, RgbdCalibration, SharedMap};
+use crate::error::{Result, TrackingError};
+use crate::feature::{FeatureExtractor, Features, OrbExtractor, OrbSettings};
+use crate::image::{DepthImage, GrayImage};
+use crate::matching::{
+    project_in_frustum, search_by_projection, search_last_frame, MapPointView, ProjectionSearch,
+    TH_LOW,
+};
+use crate::optimize::{optimize_pose, PoseObservation, PoseOptimizerSettings, StereoIntrinsics};
+
+/// Tracking state of a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum TrackingState {
+    /// No map yet (waiting for a frame with enough features with depth).
+    NotInitialized,
+    /// The frame was tracked.
+    Ok,
+    /// Tracking failed for this frame.
+    Lost,
+}
+
+/// Parameters of the [`Tracker`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackerSettings {
+    /// ORB extraction.
+    pub orb: OrbSettings,
+    /// Keypoints with depth a frame needs to initialise a map (ORB-SLAM2: 500).
+    pub min_init_features: usize,
+    /// Motion-model search window in pixels at level 0 (ORB-SLAM2 RGB-D: 7).
+    pub motion_window: f64,
+    /// Matches the motion-model search needs before optimisation (20).
+    pub min_motion_matches: usize,
+    /// Inliers a first-stage pose needs (10).
+    pub min_pose_inliers: usize,
+    /// Window multiplier of the reference-keyframe search (the radius is this times 2.5 or 4
+    /// times the level scale).
+    pub reference_window: f64,
+    /// Matches the reference-keyframe search needs before optimisation (15).
+    pub min_reference_matches: usize,
+    /// Window multiplier of the local-map search (ORB-SLAM2 RGB-D: 3).
+    pub local_map_window: f64,
+    /// Maximum number of local keyframes (80).
+    pub max_local_keyframes: usize,
+    /// Inliers local-map tracking needs (30).
+    pub min_local_inliers: usize,
+    /// Inliers local-map tracking needs right after a re-initialisation (50).
+    pub min_local_inliers_after_reinit: usize,
+    /// Frames after which a keyframe is due regardless of mapping (ORB-SLAM2: fps).
+    pub max_frames_between_keyframes: u64,
+    /// Frames that must pass before a keyframe may be inserted (0).
+    pub min_frames_between_keyframes: u64,
+    /// Insert keyframes whenever the tracked-points criterion holds, as ORB-SLAM2 does when
+    /// local mapping is idle (true while there is no local-mapping thread).
+    pub mapping_idle: bool,
+    /// Close-point criterion: a keyframe is needed when fewer than this many close points are
+    /// tracked ... (100)
+    pub close_tracked_max: usize,
+    /// ... and more than this many close points could be created (70).
+    pub close_untracked_min: usize,
+    /// Ratio of the reference keyframe's tracked points below which a keyframe is needed (0.75).
+    pub reference_ratio: f64,
+    /// Minimum number of map points created from depth per keyframe (100).
+    pub min_new_points: usize,
+    /// Consecutive lost frames after which a new map segment is started (5).
+    pub reinit_after_lost: u64,
+    /// Pose optimiser.
+    pub pose: PoseOptimizerSettings,
+}
+
+impl Default for TrackerSettings {
+    fn default() -> Self {
+        Self {
+            orb: OrbSettings::default(),
+            min_init_features: 500,
+            motion_window: 7.0,
+            min_motion_matches: 20,
+            min_pose_inliers: 10,
+            reference_window: 8.0,
+            min_reference_matches: 15,
+            local_map_window: 3.0,
+            max_local_keyframes: 80,
+            min_local_inliers: 30,
+            min_local_inliers_after_reinit: 50,
+            max_frames_between_keyframes: 30,
+            min_frames_between_keyframes: 0,
+            mapping_idle: true,
+            close_tracked_max: 100,
+            close_untracked_min: 70,
+            reference_ratio: 0.75,
+            min_new_points: 100,
+            reinit_after_lost: 5,
+            pose: PoseOptimizerSettings::default(),
+        }
+    }
+}
+
+/// Wall-clock time of each tracking stage of one frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimes {
+    /// Feature extraction.
+    pub orb: Duration,
+    /// Frame construction and first-stage matching (motion model / reference keyframe).
+    pub matching: Duration,
+    /// First-stage pose optimisation.
+    pub pose: Duration,
+    /// Local-map tracking (local map update, search, optimisation).
+    pub local_map: Duration,
+    /// Keyframe decision and insertion.
+    pub keyframe: Duration,
+    /// Everything from extraction to the end of tracking.
+    pub total: Duration,
+}
+
+/// What happened to one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameReport {
+    /// Frame number (0-based, in input order).
+    pub frame_id: u64,
+    /// Capture time.
+    pub timestamp: f64,
+    /// State after this frame.
+    pub state: TrackingState,
+    /// Keypoints extracted.
+    pub keypoints: usize,
+    /// Keypoints with a valid depth.
+    pub keypoints_with_depth: usize,
+    /// Inliers after the final pose optimisation (0 when lost).
+    pub inliers: usize,
+    /// True when a keyframe was made from this frame.
+    pub keyframe: bool,
+    /// True when this frame started a new map segment (initialisation or re-initialisation).
+    pub new_segment: bool,
+    /// Estimated `T_wc` when tracked.
+    pub world_from_camera: Option<Isometry3<f64>>,
+    /// Stage timings.
+    pub times: StageTimes,
+}
+
+/// A tracked frame's pose relative to its reference keyframe (so later keyframe corrections,
+/// e.g. by bundle adjustment, carry over to the frame trajectory).
+#[derive(Debug, Clone, Copy)]
+struct FrameRecord {
+    timestamp: f64,
+    reference: KeyFrameId,
+    camera_from_reference: Isometry3<f64>,
+}
+
+/// The RGB-D tracker (see the module docs).
+pub struct Tracker {
+    settings: TrackerSettings,
+    calibration: Arc<RgbdCalibration>,
+    extractor: Box<dyn FeatureExtractor>,
+    map: SharedMap,
+    state: TrackingState,
+    next_frame_id: u64,
+    last_frame: Option<Frame>,
+    /// `T_cl`: last frame to current frame.
+    velocity: Option<Isometry3<f64>>,
+    reference_keyframe: Option<KeyFrameId>,
+    last_keyframe_frame: u64,
+    last_reinit_frame: Option<u64>,
+    last_good_pose: Option<Isometry3<f64>>,
+    lost_frames: u64,
+    records: Vec<FrameRecord>,
+}
+
+impl std::fmt::Debug for Tracker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Tracker")
+            .field("state", &self.state)
+            .field("frames", &self.next_frame_id)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Tracker {
+    /// A tracker with the ORB-SLAM2-style ORB extractor of `settings.orb`.
+    pub fn new(settings: TrackerSettings, camera: &RgbdCameraSettings) -> Result<Self> {
+        let extractor = OrbExtractor::new(settings.orb)?;
+        Self::with_extractor(settings, camera, Box::new(extractor))
+    }
+
+    /// A tracker with any feature extractor.
+    pub fn with_extractor(
+        settings: TrackerSettings,
+        camera: &RgbdCameraSettings,
+        extractor: Box<dyn FeatureExtractor>,
+    ) -> Result<Self> {
+        let calibration = Arc::new(RgbdCalibration::new(camera, extractor.scale_pyramid().clone())?);
+        Ok(Self {
+            settings,
+            calibration,
+            extractor,
+            map: Map::new().into_shared(),
+            state: TrackingState::NotInitialized,
+            next_frame_id: 0,
+            last_frame: None,
+            velocity: None,
+            reference_keyframe: None,
+            last_keyframe_frame: 0,
+            last_reinit_frame: None,
+            last_good_pose: None,
+            lost_frames: 0,
+            records: Vec::new(),
+        })
+    }
+
+    /// The shared map.
+    pub fn map(&self) -> SharedMap {
+        self.map.clone()
+    }
+
+    /// The calibration frames are built with.
+    pub fn calibration(&self) -> &Arc<RgbdCalibration> {
+        &self.calibration
+    }
+
+    /// State after the last frame.
+    pub fn state(&self) -> TrackingState {
+        self.state
+    }
+
+    /// The last processed frame.
+    pub fn last_frame(&self) -> Option<&Frame> {
+        self.last_frame.as_ref()
+    }
+
+    /// Extracts features from a grey image after checking its size against the camera.
+    pub fn extract(&mut self, grey: &GrayImage) -> Result<Features> {
+        let camera = &self.calibration.camera;
+        if grey.width() != camera.width || grey.height() != camera.height {
+            return Err(TrackingError::InvalidImage {
+                what: "grey",
+                reason: format!(
+                    "{}x{} image but the camera is {}x{} (wrong settings file?)",
+                    grey.width(),
+                    grey.height(),
+                    camera.width,
+                    camera.height
+                ),
+            });
+        }
+        self.extractor.extract(grey)
+    }
+
+    /// Tracks one RGB-D frame: extraction, then [`track_features`](Self::track_features).
+    pub fn track_rgbd(&mut self, grey: &GrayImage, depth: &DepthImage, timestamp: f64) -> Result<FrameReport> {
+        let start = Instant::now();
+        let features = self.extract(grey)?;
+        let orb = start.elapsed();
+        let mut report = self.track_features(features, depth, timestamp)?;
+        report.times.orb = orb;
+        report.times.total = start.elapsed();
+        Ok(report)
+    }
+
+    /// Tracks a frame from already extracted (and possibly filtered) features: the entry point
+    /// for stages that run between extraction and matching, such as dynamic-feature rejection.
+    pub fn track_features(
+        &mut self,
+        features: Features,
+        depth: &DepthImage,
+        timestamp: f64,
+    ) -> Result<FrameReport> {
+        let start = Instant::now();
+        let camera = &self.calibration.camera;
+        if depth.width() != camera.width || depth.height() != camera.height {
+            return Err(TrackingError::InvalidImage {
+                what: "depth",
+                reason: format!(
+                    "{}x{} depth image but the camera is {}x{}",
+                    depth.width(),
+                    depth.height(),
+                    camera.width,
+                    camera.height
+                ),
+            });
+        }
+        let id = self.next_frame_id;
+        self.next_frame_id += 1;
+        let mut frame = Frame::new(id, timestamp, features, Some(depth), self.calibration.clone());
+        let mut times = StageTimes::default();
+        let mut report = FrameReport {
+            frame_id: id,
+            timestamp,
+            state: self.state,
+            keypoints: frame.len(),
+            keypoints_with_depth: frame.depth_count(),
+            inliers: 0,
+            keyframe: false,
+            new_segment: false,
+            world_from_camera: None,
+            times,
+        };
+
+        if self.state == TrackingState::NotInitialized {
+            if frame.depth_count() >= self.settings.min_init_features {
+                self.start_segment(&mut frame, Isometry3::identity());
+                report.new_segment = true;
+                report.keyframe = true;
+                report.inliers = frame.inlier_count();
+            }
+        } else {
+            let t0 = Instant::now();
+            let mut ok = false;
+            if self.state == TrackingState::Ok {
+                if self.velocity.is_some() {
+                    ok = self.track_motion_model(&mut frame, &mut times);
+                }
+                if !ok {
+                    ok = self.track_reference_keyframe(&mut frame, self.settings.reference_window, &mut times);
+                }
+            } else {
+                ok = self.track_reference_keyframe(&mut frame, 2.0 * self.settings.reference_window, &mut times);
+            }
+            times.matching = t0.elapsed().saturating_sub(times.pose);
+            if ok {
+                let t1 = Instant::now();
+                ok = self.track_local_map(&mut frame);
+                times.local_map = t1.elapsed();
+            }
+            if ok {
+                self.state = TrackingState::Ok;
+                self.lost_frames = 0;
+                let t2 = Instant::now();
+                if self.need_new_keyframe(&frame) {
+                    self.insert_keyframe(&mut frame);
+                    report.keyframe = true;
+                }
+                times.keyframe = t2.elapsed();
+                report.inliers = frame.inlier_count();
+            } else {
+                self.state = TrackingState::Lost;
+                self.lost_frames += 1;
+                self.velocity = None;
+                if self.lost_frames >= self.settings.reinit_after_lost
+                    && frame.depth_count() >= self.settings.min_init_features
+                {
+                    let pose = self.last_good_pose.unwrap_or_else(Isometry3::identity);
+                    self.start_segment(&mut frame, pose);
+                    self.last_reinit_frame = Some(frame.id);
+                    report.new_segment = true;
+                    report.keyframe = true;
+                    report.inliers = frame.inlier_count();
+                }
+            }
+        }
+
+        // Velocity and bookkeeping.
+        if self.state == TrackingState::Ok {
+            if let Some(tcw) = frame.camera_from_world {
+                self.velocity = self
+                    .last_frame
+                    .as_ref()
+                    .and_then(|l| l.camera_from_world)
+                    .filter(|_| report.state != TrackingState::Lost || report.new_segment)
+                    .map(|tlw| tcw * tlw.inverse());
+                if report.new_segment {
+                    self.velocity = None;
+                }
+                self.last_good_pose = Some(tcw);
+                report.world_from_camera = Some(tcw.inverse());
+                if let Some(reference) = self.reference_keyframe {
+                    let map = self.map.read();
+                    if let Some(kf) = map.keyframe(reference) {
+                        self.records.push(FrameRecord {
+                            timestamp,
+                            reference,
+                            camera_from_reference: tcw * kf.world_from_camera(),
+                        });
+                    }
+                }
+                frame.reference_keyframe = self.reference_keyframe;
+            }
+        }
+        report.state = self.state;
+        if self.state != TrackingState::Ok {
+            frame.camera_from_world = None;
+        }
+        self.last_frame = Some(frame);
+        times.total = start.elapsed();
+        report.times = times;
+        Ok(report)
+    }
+
+    /// Starts a map segment from `frame` at `camera_from_world`: a keyframe with a map point
+    /// for every keypoint with depth.
+    fn start_segment(&mut self, frame: &mut Frame, camera_from_world: Isometry3<f64>) {
+        frame.camera_from_world = Some(camera_from_world);
+        frame.map_points.iter_mut().for_each(|m| *m = None);
+        frame.outliers.iter_mut().for_each(|o| *o = false);
+        let mut map = self.map.write();
+        let next_id = map.next_keyframe_id();
+        let kf_id = map.insert_keyframe(KeyFrame::from_frame(next_id, frame, camera_from_world));
+        map.mark_origin(kf_id);
+        for i in 0..frame.len() {
+            if let Some(position) = frame.unproject_to_world(i) {
+                if let Some(id) = map.create_map_point(position, kf_id, i) {
+                    frame.map_points[i] = Some(MatchedPoint { id, position });
+                }
+            }
+        }
+        drop(map);
+        self.reference_keyframe = Some(kf_id);
+        self.last_keyframe_frame = frame.id;
+        self.state = TrackingState::Ok;
+        self.lost_frames = 0;
+        self.velocity = None;
+    }
+
+    fn intrinsics(&self) -> StereoIntrinsics {
+        let c = &self.calibration.camera;
+        StereoIntrinsics { fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, bf: self.calibration.bf }
+    }
+
+    /// Optimises the frame pose from its matches; flags outliers; returns the inlier count.
+    fn optimise_frame(&self, frame: &mut Frame) -> usize {
+        let Some(initial) = frame.camera_from_world else { return 0 };
+        let inv_sigma2 = &self.calibration.pyramid.inv_level_sigma2;
+        let mut indices = Vec::new();
+        let mut observations = Vec::new();
+        for (i, m) in frame.map_points.iter().enumerate() {
+            let Some(m) = m else { continue };
+            let kp = &frame.keypoints_undistorted[i];
+            let ur = frame.right_u[i];
+            observations.push(PoseObservation {
+                point: m.position,
+                u: kp.x,
+                v: kp.y,
+                right_u: (ur >= 0.0).then_some(ur),
+                inv_sigma2: inv_sigma2.get(kp.octave).copied().unwrap_or(1.0),
+            });
+            indices.push(i);
+        }
+        let result = optimize_pose(&initial, &observations, &self.intrinsics(), &self.settings.pose);
+        frame.camera_from_world = Some(result.camera_from_world);
+        for (k, &i) in indices.iter().enumerate() {
+            frame.outliers[i] = !result.inliers[k];
+        }
+        result.inlier_count
+    }
+
+    fn track_motion_model(&mut self, frame: &mut Frame, times: &mut StageTimes) -> bool {
+        let (Some(last), Some(velocity)) = (self.last_frame.as_ref(), self.velocity) else {
+            return false;
+        };
+        let Some(tlw) = last.camera_from_world else { return false };
+        frame.camera_from_world = Some(velocity * tlw);
+        let mut matches = search_last_frame(frame, last, self.settings.motion_window, true);
+        if matches < self.settings.min_motion_matches {
+            frame.map_points.iter_mut().for_each(|m| *m = None);
+            matches = search_last_frame(frame, last, 2.0 * self.settings.motion_window, true);
+        }
+        if matches < self.settings.min_motion_matches {
+            frame.map_points.iter_mut().for_each(|m| *m = None);
+            return false;
+        }
+        let t = Instant::now();
+        let inliers = self.optimise_frame(frame);
+        times.pose += t.elapsed();
+        frame.discard_outliers();
+        inliers >= self.settings.min_pose_inliers
+    }
+
+    fn track_reference_keyframe(&mut self, frame: &mut Frame, window: f64, times: &mut StageTimes) -> bool {
+        let Some(reference) = self.reference_keyframe else { return false };
+        let Some(pose) = self.last_good_pose else { return false };
+        frame.map_points.iter_mut().for_each(|m| *m = None);
+        frame.camera_from_world = Some(pose);
+        let centre = pose.inverse() * nalgebra::Point3::origin();
+        let mut candidates = Vec::new();
+        let mut angles = Vec::new();
+        {
+            let map = self.map.read();
+            let Some(kf) = map.keyframe(reference) else { return false };
+            for (i, id) in kf.map_points.iter().enumerate() {
+                let Some(p) = id.and_then(|id| map.map_point(id)) else { continue };
+                let view = MapPointView::from(p);
+                if let Some(proj) = project_in_frustum(&view, &pose, &centre, &self.calibration, 0.5) {
+                    candidates.push((view, proj));
+                    angles.push(kf.keypoints[i].angle);
+                }
+            }
+        }
+        let search = ProjectionSearch {
+            threshold: window,
+            ratio: 0.7,
+            max_distance: TH_LOW,
+            check_orientation: true,
+            levels_below: 1,
+            levels_above: 1,
+        };
+        let matches = search_by_projection(frame, &candidates, Some(&angles), &search);
+        if matches < self.settings.min_reference_matches {
+            return false;
+        }
+        let t = Instant::now();
+        let inliers = self.optimise_frame(frame);
+        times.pose += t.elapsed();
+        frame.discard_outliers();
+        inliers >= self.settings.min_pose_inliers
+    }
+
+    fn track_local_map(&mut self, frame: &mut Frame) -> bool {
+        let Some(pose) = frame.camera_from_world else { return false };
+        let centre = pose.inverse() * nalgebra::Point3::origin();
+        let matched: Vec<MapPointId> = frame.map_points.iter().flatten().map(|m| m.id).collect();
+        let matched_set: BTreeSet<MapPointId> = matched.iter().copied().collect();
+        let mut candidates = Vec::new();
+        let mut visible: Vec<MapPointId> = matched.clone();
+        {
+            let map = self.map.read();
+            let (local_keyframes, reference) =
+                map.local_keyframes(matched.iter().copied(), self.settings.max_local_keyframes);
+            if let Some(r) = reference {
+                self.reference_keyframe = Some(r);
+            }
+            let mut seen: BTreeSet<MapPointId> = BTreeSet::new();
+            for kf_id in &local_keyframes {
+                let Some(kf) = map.keyframe(*kf_id) else { continue };
+                for id in kf.map_points.iter().flatten() {
+                    if matched_set.contains(id) || !seen.insert(*id) {
+                        continue;
+                    }
+                    let Some(p) = map.map_point(*id) else { continue };
+                    let view = MapPointView::from(p);
+                    if let Some(proj) = project_in_frustum(&view, &pose, &centre, &self.calibration, 0.5) {
+                        candidates.push((view, proj));
+                        visible.push(*id);
+                    }
+                }
+            }
+        }
+        let threshold = if self.last_reinit_frame.is_some_and(|f| frame.id < f + 2) {
+            5.0
+        } else {
+            self.settings.local_map_window
+        };
+        let search = ProjectionSearch { threshold, ..ProjectionSearch::default() };
+        search_by_projection(frame, &candidates, None, &search);
+        let inliers = self.optimise_frame(frame);
+        let found: Vec<MapPointId> = frame
+            .map_points
+            .iter()
+            .zip(&frame.outliers)
+            .filter(|(_, &o)| !o)
+            .filter_map(|(m, _)| m.map(|m| m.id))
+            .collect();
+        self.map.write().add_statistics(&visible, &found);
+        frame.discard_outliers();
+        let needed = if self.last_reinit_frame.is_some_and(|f| frame.id < f + self.settings.max_frames_between_keyframes) {
+            self.settings.min_local_inliers_after_reinit
+        } else {
+            self.settings.min_local_inliers
+        };
+        inliers >= needed
+    }
+
+    fn need_new_keyframe(&self, frame: &Frame) -> bool {
+        let s = &self.settings;
+        let since = frame.id.saturating_sub(self.last_keyframe_frame);
+        let map = self.map.read();
+        let keyframes = map.keyframe_count();
+        let min_observations = if keyframes <= 2 { 2 } else { 3 };
+        let reference_matches = self
+            .reference_keyframe
+            .and_then(|r| map.keyframe(r))
+            .map_or(0, |kf| kf.tracked_map_points(&map, min_observations));
+        drop(map);
+        let inliers = frame.inlier_count();
+        let close = self.calibration.close_depth;
+        let mut tracked_close = 0;
+        let mut untracked_close = 0;
+        for i in 0..frame.len() {
+            let z = frame.depths[i];
+            if z > 0.0 && z < close {
+                if frame.map_points[i].is_some() && !frame.outliers[i] {
+                    tracked_close += 1;
+                } else {
+                    untracked_close += 1;
+                }
+            }
+        }
+        let need_close = tracked_close < s.close_tracked_max && untracked_close > s.close_untracked_min;
+        let ratio = if keyframes < 2 { 0.4 } else { s.reference_ratio };
+        let c1a = since >= s.max_frames_between_keyframes;
+        let c1b = since >= s.min_frames_between_keyframes && s.mapping_idle;
+        let c1c = (inliers as f64) < 0.25 * reference_matches as f64 || need_close;
+        let c2 = ((inliers as f64) < ratio * reference_matches as f64 || need_close) && inliers > 15;
+        (c1a || c1b || c1c) && c2
+    }
+
+    /// Makes a keyframe of `frame`, links its matches and creates map points from depth.
+    fn insert_keyframe(&mut self, frame: &mut Frame) {
+        let Some(pose) = frame.camera_from_world else { return };
+        let mut map = self.map.write();
+        let keyframe = KeyFrame::from_frame(map.next_keyframe_id(), frame, pose);
+        let kf_id = map.insert_keyframe(keyframe);
+        let mut by_depth: Vec<(f64, usize)> = frame
+            .depths
+            .iter()
+            .enumerate()
+            .filter(|(_, &z)| z > 0.0)
+            .map(|(i, &z)| (z, i))
+            .collect();
+        by_depth.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let mut points = 0;
+        for (z, i) in by_depth {
+            let has_point = map.keyframe(kf_id).is_some_and(|k| k.map_points[i].is_some());
+            if !has_point {
+                if let Some(position) = frame.unproject_to_world(i) {
+                    if let Some(id) = map.create_map_point(position, kf_id, i) {
+                        frame.map_points[i] = Some(MatchedPoint { id, position });
+                        frame.outliers[i] = false;
+                    }
+                }
+            }
+            points += 1;
+            if z > self.calibration.close_depth && points > self.settings.min_new_points {
+                break;
+            }
+        }
+        // Covisibility edges and the spanning-tree parent (best covisible keyframe).
+        map.update_connections(kf_id);
+        drop(map);
+        self.reference_keyframe = Some(kf_id);
+        self.last_keyframe_frame = frame.id;
+    }
+
+    /// `(timestamp, T_wc)` of every tracked frame, from its reference keyframe's current pose.
+    pub fn camera_trajectory(&self) -> Vec<(f64, Isometry3<f64>)> {
+        let map = self.map.read();
+        self.records
+            .iter()
+            .filter_map(|r| {
+                let kf = map.keyframe(r.reference)?;
+                Some((r.timestamp, (r.camera_from_reference * kf.camera_from_world).inverse()))
+            })
+            .collect()
+    }
+
+    /// `(timestamp, T_wc)` of every keyframe.
+    pub fn keyframe_trajectory(&self) -> Vec<(f64, Isometry3<f64>)> {
+        self.map.read().keyframes().map(|k| (k.timestamp, k.world_from_camera())).collect()
+    }
+}

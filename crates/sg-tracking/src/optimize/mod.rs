@@ -1,0 +1,5 @@
+//! Optimisation: motion-only pose optimisation (bundle adjustment comes with local mapping).
+
+pub mod pose;
+
+pub use pose::{optimize_pose, PoseObservation, PoseOptimizerSettings, PoseResult, StereoIntrinsics};
