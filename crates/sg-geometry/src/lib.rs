@@ -4,6 +4,7 @@ pub mod camera;
 pub mod error;
 pub mod se3;
 pub mod settings;
+pub mod trajectory;
 
 pub use camera::{BrownConrady, PinholeCamera};
 pub use error::{GeometryError, Result};
