@@ -34,7 +34,13 @@ pub struct BrownConrady {
 
 impl BrownConrady {
     /// No distortion.
-    pub const NONE: Self = Self { k1: 0.0, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 };
+    pub const NONE: Self = Self {
+        k1: 0.0,
+        k2: 0.0,
+        p1: 0.0,
+        p2: 0.0,
+        k3: 0.0,
+    };
 
     /// True when every coefficient is zero.
     pub fn is_identity(&self) -> bool {
@@ -114,7 +120,15 @@ impl PinholeCamera {
         width: u32,
         height: u32,
     ) -> Result<Self> {
-        let camera = Self { fx, fy, cx, cy, distortion, width, height };
+        let camera = Self {
+            fx,
+            fy,
+            cx,
+            cy,
+            distortion,
+            width,
+            height,
+        };
         camera.validate()?;
         Ok(camera)
     }
@@ -132,7 +146,10 @@ impl PinholeCamera {
         if !(self.cx.is_finite() && self.cy.is_finite()) {
             return Err(GeometryError::InvalidParameter {
                 name: "cx/cy",
-                reason: format!("principal point must be finite, got ({}, {})", self.cx, self.cy),
+                reason: format!(
+                    "principal point must be finite, got ({}, {})",
+                    self.cx, self.cy
+                ),
             });
         }
         let d = self.distortion;
@@ -145,7 +162,10 @@ impl PinholeCamera {
         if self.width == 0 || self.height == 0 {
             return Err(GeometryError::InvalidParameter {
                 name: "width/height",
-                reason: format!("image size must be positive, got {}x{}", self.width, self.height),
+                reason: format!(
+                    "image size must be positive, got {}x{}",
+                    self.width, self.height
+                ),
             });
         }
         Ok(())
@@ -323,7 +343,13 @@ mod tests {
     #[test]
     fn distortion_matches_hand_computed_value() {
         // x = 0.2, y = -0.1: r2 = 0.05.
-        let d = BrownConrady { k1: 0.1, k2: 0.01, p1: 0.001, p2: 0.002, k3: 0.001 };
+        let d = BrownConrady {
+            k1: 0.1,
+            k2: 0.01,
+            p1: 0.001,
+            p2: 0.002,
+            k3: 0.001,
+        };
         let (xd, yd) = d.distort(0.2, -0.1);
         let r2: f64 = 0.05;
         let radial = 1.0 + 0.1 * r2 + 0.01 * r2 * r2 + 0.001 * r2 * r2 * r2;

@@ -87,7 +87,11 @@ mod tests {
         let pose = isometry_from_tum([1.0, -2.0, 0.5], [0.1, 0.2, -0.3, 0.9]).unwrap();
         let (t, q) = isometry_to_tum(&pose);
         let again = isometry_from_tum(t, q).unwrap();
-        assert_relative_eq!(pose.to_homogeneous(), again.to_homogeneous(), epsilon = 1e-14);
+        assert_relative_eq!(
+            pose.to_homogeneous(),
+            again.to_homogeneous(),
+            epsilon = 1e-14
+        );
         assert!(isometry_from_tum([0.0; 3], [0.0; 4]).is_none());
         assert!(isometry_from_tum([f64::NAN, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]).is_none());
     }

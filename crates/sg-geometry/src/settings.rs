@@ -85,10 +85,16 @@ impl OrbSettings {
                 .unwrap_or(value);
             values.insert(
                 key.to_string(),
-                SettingValue { text: unquoted.to_string(), line: line_no },
+                SettingValue {
+                    text: unquoted.to_string(),
+                    line: line_no,
+                },
             );
         }
-        Ok(Self { source_name: source_name.to_string(), values })
+        Ok(Self {
+            source_name: source_name.to_string(),
+            values,
+        })
     }
 
     /// The raw value of a key.
@@ -193,7 +199,14 @@ impl RgbdCameraSettings {
     }
 
     fn tum_defaults(camera: PinholeCamera, depth_map_factor: f64) -> Self {
-        Self { camera, depth_map_factor, bf: 40.0, th_depth: 40.0, fps: 30.0, rgb_order: true }
+        Self {
+            camera,
+            depth_map_factor,
+            bf: 40.0,
+            th_depth: 40.0,
+            fps: 30.0,
+            rgb_order: true,
+        }
     }
 
     /// Maximum depth (metres) of a "close" point: `th_depth * bf / fx`.
@@ -263,16 +276,30 @@ impl RgbdCameraSettings {
         };
         let depth_map_factor = positive(
             "DepthMapFactor",
-            settings.first_f64(&["DepthMapFactor", "RGBD.DepthMapFactor"])?.unwrap_or(5000.0),
+            settings
+                .first_f64(&["DepthMapFactor", "RGBD.DepthMapFactor"])?
+                .unwrap_or(5000.0),
         )?;
         let bf = positive("Camera.bf", get("bf")?.unwrap_or(40.0))?;
         let th_depth = positive(
             "ThDepth",
-            settings.first_f64(&["ThDepth", "Stereo.ThDepth"])?.unwrap_or(40.0),
+            settings
+                .first_f64(&["ThDepth", "Stereo.ThDepth"])?
+                .unwrap_or(40.0),
         )?;
         let fps = positive("Camera.fps", get("fps")?.unwrap_or(30.0))?;
-        let rgb_order = settings.first_f64(&["Camera.RGB", "Camera1.RGB"])?.unwrap_or(1.0) != 0.0;
-        Ok(Self { camera, depth_map_factor, bf, th_depth, fps, rgb_order })
+        let rgb_order = settings
+            .first_f64(&["Camera.RGB", "Camera1.RGB"])?
+            .unwrap_or(1.0)
+            != 0.0;
+        Ok(Self {
+            camera,
+            depth_map_factor,
+            bf,
+            th_depth,
+            fps,
+            rgb_order,
+        })
     }
 }
 
@@ -326,7 +353,10 @@ Viewer.KeyFrameSize: 0.05
         let settings = OrbSettings::parse(TUM1, "TUM1.yaml").unwrap();
         let rgbd = RgbdCameraSettings::from_orb_settings(&settings).unwrap();
         assert_eq!(rgbd, RgbdCameraSettings::tum_freiburg1());
-        assert_eq!(settings.get_f64("ORBextractor.nFeatures").unwrap(), Some(1000.0));
+        assert_eq!(
+            settings.get_f64("ORBextractor.nFeatures").unwrap(),
+            Some(1000.0)
+        );
         assert_eq!(settings.get("Camera.fx").unwrap().line, 8);
         assert!((rgbd.close_depth_threshold() - 40.0 * 40.0 / 517.306408).abs() < 1e-12);
     }
@@ -343,12 +373,16 @@ Viewer.KeyFrameSize: 0.05
     fn errors_name_the_line_and_key() {
         let bad = TUM1.replace("Camera.fx: 517.306408", "Camera.fx: abc");
         let settings = OrbSettings::parse(&bad, "TUM1.yaml").unwrap();
-        let err = RgbdCameraSettings::from_orb_settings(&settings).unwrap_err().to_string();
+        let err = RgbdCameraSettings::from_orb_settings(&settings)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("line 8") && err.contains("Camera.fx"), "{err}");
 
         let missing = TUM1.replace("Camera.fy: 516.469215", "");
         let settings = OrbSettings::parse(&missing, "TUM1.yaml").unwrap();
-        let err = RgbdCameraSettings::from_orb_settings(&settings).unwrap_err().to_string();
+        let err = RgbdCameraSettings::from_orb_settings(&settings)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("Camera.fy"), "{err}");
 
         let zero = TUM1.replace("DepthMapFactor: 5000.0", "DepthMapFactor: 0");
