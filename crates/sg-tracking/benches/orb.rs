@@ -19,13 +19,15 @@ fn load_frames(count: usize) -> Vec<(Mat, GrayImage)> {
         .step_by(20)
         .take(count)
         .map(|p| {
-            let bgr = opencv::imgcodecs::imread(&p.to_string_lossy(), opencv::imgcodecs::IMREAD_COLOR)
-                .expect("readable frame");
+            let bgr =
+                opencv::imgcodecs::imread(&p.to_string_lossy(), opencv::imgcodecs::IMREAD_COLOR)
+                    .expect("readable frame");
             let mut grey = Mat::default();
             opencv::imgproc::cvt_color_def(&bgr, &mut grey, opencv::imgproc::COLOR_BGR2GRAY)
                 .expect("grey");
             let data = grey.data_bytes().expect("continuous").to_vec();
-            let image = GrayImage::new(grey.cols() as u32, grey.rows() as u32, data).expect("image");
+            let image =
+                GrayImage::new(grey.cols() as u32, grey.rows() as u32, data).expect("image");
             (grey, image)
         })
         .collect()
@@ -61,7 +63,13 @@ fn orb(c: &mut Criterion) {
             let mut keypoints = Vector::new();
             let mut descriptors = Mat::default();
             opencv_orb
-                .detect_and_compute(&frames[k].0, &opencv::core::no_array(), &mut keypoints, &mut descriptors, false)
+                .detect_and_compute(
+                    &frames[k].0,
+                    &opencv::core::no_array(),
+                    &mut keypoints,
+                    &mut descriptors,
+                    false,
+                )
                 .expect("detect");
             keypoints.len()
         })

@@ -15,7 +15,11 @@ impl GrayImage {
     /// Wraps a buffer; fails when its length is not `width * height` or the image is empty.
     pub fn new(width: u32, height: u32, data: Vec<u8>) -> Result<Self> {
         check_len("grey", width, height, data.len())?;
-        Ok(Self { width, height, data })
+        Ok(Self {
+            width,
+            height,
+            data,
+        })
     }
 
     /// Converts interleaved 8-bit RGB (`rgb = true`) or BGR to grey with the ITU-R BT.601 weights
@@ -40,11 +44,19 @@ impl GrayImage {
         let data = pixels
             .chunks_exact(3)
             .map(|p| {
-                let (r, g, b) = if rgb { (p[0], p[1], p[2]) } else { (p[2], p[1], p[0]) };
+                let (r, g, b) = if rgb {
+                    (p[0], p[1], p[2])
+                } else {
+                    (p[2], p[1], p[0])
+                };
                 ((u32::from(r) * R + u32::from(g) * G + u32::from(b) * B + (1 << 13)) >> 14) as u8
             })
             .collect();
-        Ok(Self { width, height, data })
+        Ok(Self {
+            width,
+            height,
+            data,
+        })
     }
 
     /// Width in pixels.
@@ -64,7 +76,9 @@ impl GrayImage {
 
     /// True when every pixel has the same value (e.g. a black frame): no texture to track.
     pub fn is_uniform(&self) -> bool {
-        self.data.first().is_none_or(|&first| self.data.iter().all(|&p| p == first))
+        self.data
+            .first()
+            .is_none_or(|&first| self.data.iter().all(|&p| p == first))
     }
 }
 
@@ -81,7 +95,11 @@ impl DepthImage {
     /// Wraps a buffer; fails when its length is not `width * height` or the image is empty.
     pub fn new(width: u32, height: u32, data: Vec<u16>) -> Result<Self> {
         check_len("depth", width, height, data.len())?;
-        Ok(Self { width, height, data })
+        Ok(Self {
+            width,
+            height,
+            data,
+        })
     }
 
     /// Width in pixels.
@@ -104,7 +122,9 @@ impl DepthImage {
         if u < 0 || v < 0 || u >= i64::from(self.width) || v >= i64::from(self.height) {
             return None;
         }
-        self.data.get(v as usize * self.width as usize + u as usize).copied()
+        self.data
+            .get(v as usize * self.width as usize + u as usize)
+            .copied()
     }
 }
 

@@ -8,8 +8,12 @@ pub mod matching;
 pub mod module;
 pub mod optimize;
 
-pub use data::{Frame, KeyFrame, KeyFrameId, Map, MapPoint, MapPointId, RgbdCalibration, SharedMap};
+pub use data::{
+    Frame, KeyFrame, KeyFrameId, Map, MapPoint, MapPointId, RgbdCalibration, SharedMap,
+};
 pub use error::{Result, TrackingError};
-pub use feature::{Descriptor, FeatureExtractor, Features, KeyPoint, OrbExtractor, OrbSettings, ScalePyramid};
+pub use feature::{
+    Descriptor, FeatureExtractor, Features, KeyPoint, OrbExtractor, OrbSettings, ScalePyramid,
+};
 pub use image::{DepthImage, GrayImage};
 pub use module::tracker::{FrameReport, StageTimes, Tracker, TrackerSettings, TrackingState};

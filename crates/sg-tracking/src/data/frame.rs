@@ -65,13 +65,20 @@ impl Frame {
         depth: Option<&DepthImage>,
         calibration: Arc<RgbdCalibration>,
     ) -> Self {
-        let Features { keypoints, descriptors } = features;
+        let Features {
+            keypoints,
+            descriptors,
+        } = features;
         let camera = &calibration.camera;
         let keypoints_undistorted: Vec<KeyPoint> = keypoints
             .iter()
             .map(|kp| {
                 let p = camera.undistort_pixel(&Point2::new(kp.x, kp.y));
-                KeyPoint { x: p.x, y: p.y, ..*kp }
+                KeyPoint {
+                    x: p.x,
+                    y: p.y,
+                    ..*kp
+                }
             })
             .collect();
         let n = keypoints.len();
@@ -80,7 +87,9 @@ impl Frame {
         if let Some(depth) = depth {
             for i in 0..n {
                 let raw = &keypoints[i];
-                let value = depth.get(raw.x.round() as i64, raw.y.round() as i64).unwrap_or(0);
+                let value = depth
+                    .get(raw.x.round() as i64, raw.y.round() as i64)
+                    .unwrap_or(0);
                 let z = f64::from(value) / calibration.depth_map_factor;
                 if value > 0 && z.is_finite() && z > 0.0 {
                     depths[i] = z;
@@ -123,7 +132,8 @@ impl Frame {
 
     /// The camera centre in world coordinates, when the pose is known.
     pub fn camera_centre(&self) -> Option<Point3<f64>> {
-        self.camera_from_world.map(|t| t.inverse() * Point3::origin())
+        self.camera_from_world
+            .map(|t| t.inverse() * Point3::origin())
     }
 
     /// Back-projects keypoint `i` with its depth to world coordinates (needs depth and pose).
@@ -133,18 +143,26 @@ impl Frame {
             return None;
         }
         let kp = &self.keypoints_undistorted[i];
-        let p_c = self.calibration.camera.back_project_undistorted(&Point2::new(kp.x, kp.y), z);
+        let p_c = self
+            .calibration
+            .camera
+            .back_project_undistorted(&Point2::new(kp.x, kp.y), z);
         Some(self.camera_from_world?.inverse() * p_c)
     }
 
     /// Keypoints within a window around an undistorted pixel, restricted to octaves `levels`.
     pub fn features_in_area(&self, x: f64, y: f64, r: f64, levels: (usize, usize)) -> Vec<usize> {
-        self.grid.features_in_area(&self.keypoints_undistorted, x, y, r, levels)
+        self.grid
+            .features_in_area(&self.keypoints_undistorted, x, y, r, levels)
     }
 
     /// Number of matched map points not flagged as outliers.
     pub fn inlier_count(&self) -> usize {
-        self.map_points.iter().zip(&self.outliers).filter(|(m, &o)| m.is_some() && !o).count()
+        self.map_points
+            .iter()
+            .zip(&self.outliers)
+            .filter(|(m, &o)| m.is_some() && !o)
+            .count()
     }
 
     /// Drops matches flagged as outliers and clears their flags.

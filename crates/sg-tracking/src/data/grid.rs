@@ -61,9 +61,13 @@ impl FeatureGrid {
             return out;
         }
         let c0 = ((x - r - self.min_x) * self.inv_cell_w).floor().max(0.0);
-        let c1 = ((x + r - self.min_x) * self.inv_cell_w).floor().min(GRID_COLS as f64 - 1.0);
+        let c1 = ((x + r - self.min_x) * self.inv_cell_w)
+            .floor()
+            .min(GRID_COLS as f64 - 1.0);
         let r0 = ((y - r - self.min_y) * self.inv_cell_h).floor().max(0.0);
-        let r1 = ((y + r - self.min_y) * self.inv_cell_h).floor().min(GRID_ROWS as f64 - 1.0);
+        let r1 = ((y + r - self.min_y) * self.inv_cell_h)
+            .floor()
+            .min(GRID_ROWS as f64 - 1.0);
         if c1 < c0 || r1 < r0 {
             return out;
         }
@@ -100,7 +104,11 @@ mod tests {
             })
             .collect();
         let grid = FeatureGrid::new(&kps, (0.0, 640.0, 0.0, 480.0));
-        for &(x, y, r, lv) in &[(100.0, 100.0, 30.0, (0, 7)), (600.0, 20.0, 50.0, (2, 3)), (-10.0, 5.0, 15.0, (0, 7))] {
+        for &(x, y, r, lv) in &[
+            (100.0, 100.0, 30.0, (0, 7)),
+            (600.0, 20.0, 50.0, (2, 3)),
+            (-10.0, 5.0, 15.0, (0, 7)),
+        ] {
             let mut got = grid.features_in_area(&kps, x, y, r, lv);
             got.sort_unstable();
             let want: Vec<usize> = (0..kps.len())

@@ -102,14 +102,16 @@ impl KeyFrame {
         Some(self.world_from_camera() * p_c)
     }
 
-    /// Number of map points with at least `min_observations` observations (ORB-SLAM2's
-    /// `TrackedMapPoints`), looked up in `map`.
+    /// Number of map points with an observation weight of at least `min_observations`
+    /// (ORB-SLAM2's `TrackedMapPoints`; see [`MapPoint::observation_weight`](super::MapPoint::observation_weight)),
+    /// looked up in `map`.
     pub fn tracked_map_points(&self, map: &super::Map, min_observations: usize) -> usize {
         self.map_points
             .iter()
             .flatten()
             .filter(|id| {
-                map.map_point(**id).is_some_and(|p| p.observation_count() >= min_observations)
+                map.map_point(**id)
+                    .is_some_and(|p| p.observation_weight() >= min_observations)
             })
             .count()
     }

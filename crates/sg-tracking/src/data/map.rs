@@ -150,6 +150,7 @@ impl Map {
             max_distance: 0.0,
             observations: BTreeMap::new(),
             reference_keyframe: keyframe,
+            observation_weight: 0,
             visible: 1,
             found: 1,
         };
@@ -157,8 +158,10 @@ impl Map {
         if let Some(kf) = self.keyframes.get_mut(&keyframe) {
             kf.map_points[index] = Some(id);
         }
+        let weight = observation_weight(kf_depth_at(&self.keyframes, keyframe, index));
         if let Some(p) = self.map_points.get_mut(&id) {
             p.observations.insert(keyframe, index);
+            p.observation_weight = weight;
         }
         self.update_normal_and_depth(id);
         Some(id)
@@ -167,7 +170,12 @@ impl Map {
     /// Records that keypoint `index` of `keyframe` observes `point`, then refreshes the point's
     /// descriptor, normal and range. False (and nothing changes) when either does not exist or
     /// the keyframe already observes the point through another keypoint.
-    pub fn add_observation(&mut self, point: MapPointId, keyframe: KeyFrameId, index: usize) -> bool {
+    pub fn add_observation(
+        &mut self,
+        point: MapPointId,
+        keyframe: KeyFrameId,
+        index: usize,
+    ) -> bool {
         let Some(kf) = self.keyframes.get_mut(&keyframe) else {
             return false;
         };
@@ -180,7 +188,9 @@ impl Map {
         if p.observations.get(&keyframe).is_some_and(|&i| i != index) {
             return false;
         }
-        p.observations.insert(keyframe, index);
+        if p.observations.insert(keyframe, index).is_none() {
+            p.observation_weight += observation_weight(kf.right_u[index] >= 0.0);
+        }
         kf.map_points[index] = Some(point);
         self.compute_distinctive_descriptor(point);
         self.update_normal_and_depth(point);
@@ -213,7 +223,10 @@ impl Map {
             .map(|(k, w)| (*k, *w))
             .collect();
         if connections.is_empty() {
-            if let Some((k, w)) = counts.iter().max_by_key(|(k, w)| (**w, std::cmp::Reverse(**k))) {
+            if let Some((k, w)) = counts
+                .iter()
+                .max_by_key(|(k, w)| (**w, std::cmp::Reverse(**k)))
+            {
                 connections.insert(*k, *w);
             }
         }
@@ -278,7 +291,9 @@ impl Map {
             if selected.len() >= max_keyframes {
                 break;
             }
-            let Some(kf) = self.keyframes.get(&k) else { continue };
+            let Some(kf) = self.keyframes.get(&k) else {
+                continue;
+            };
             let neighbours = kf
                 .best_covisibles(10)
                 .chain(kf.children.iter().copied())
@@ -298,7 +313,9 @@ impl Map {
     /// Sets a map point's descriptor to the observation descriptor with the least median
     /// Hamming distance to the others (ORB-SLAM2's distinctive descriptor).
     pub fn compute_distinctive_descriptor(&mut self, point: MapPointId) {
-        let Some(p) = self.map_points.get(&point) else { return };
+        let Some(p) = self.map_points.get(&point) else {
+            return;
+        };
         let descriptors: Vec<Descriptor> = p
             .observations
             .iter()
@@ -329,7 +346,9 @@ impl Map {
     /// Recomputes a map point's mean viewing direction and its scale-invariance distance range
     /// from its reference keyframe: `max = |P - O_ref| · s^octave`, `min = max / s^(L-1)`.
     pub fn update_normal_and_depth(&mut self, point: MapPointId) {
-        let Some(p) = self.map_points.get(&point) else { return };
+        let Some(p) = self.map_points.get(&point) else {
+            return;
+        };
         let mut normal = Vector3::zeros();
         let mut n = 0usize;
         for kf in p.observations.keys() {
@@ -347,8 +366,12 @@ impl Map {
             .get(&p.reference_keyframe)
             .map(|&i| (p.reference_keyframe, i))
             .or_else(|| p.observations.iter().next().map(|(k, i)| (*k, *i)));
-        let Some((ref_kf, ref_index)) = reference else { return };
-        let Some(k) = self.keyframes.get(&ref_kf) else { return };
+        let Some((ref_kf, ref_index)) = reference else {
+            return;
+        };
+        let Some(k) = self.keyframes.get(&ref_kf) else {
+            return;
+        };
         let pyramid = &k.calibration.pyramid;
         let distance = (p.position - k.camera_centre()).norm();
         let octave = k.keypoints.get(ref_index).map_or(0, |kp| kp.octave);
@@ -378,6 +401,21 @@ impl Map {
             }
         }
     }
+}
+
+fn observation_weight(has_depth: bool) -> usize {
+    if has_depth {
+        2
+    } else {
+        1
+    }
+}
+
+fn kf_depth_at(keyframes: &BTreeMap<KeyFrameId, KeyFrame>, keyframe: KeyFrameId, index: usize) -> bool {
+    keyframes
+        .get(&keyframe)
+        .and_then(|k| k.right_u.get(index))
+        .is_some_and(|&ur| ur >= 0.0)
 }
 
 fn sorted_connections(connections: &BTreeMap<KeyFrameId, usize>) -> Vec<(KeyFrameId, usize)> {

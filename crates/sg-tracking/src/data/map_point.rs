@@ -27,6 +27,8 @@ pub struct MapPoint {
     pub observations: BTreeMap<KeyFrameId, usize>,
     /// The keyframe that created the point.
     pub reference_keyframe: KeyFrameId,
+    /// See [`observation_weight`](Self::observation_weight); maintained by the [`Map`](super::Map).
+    pub(crate) observation_weight: usize,
     /// Frames in whose view the point was predicted (ORB-SLAM2's `nVisible`).
     pub visible: u32,
     /// Frames in which it was matched as an inlier (`nFound`).
@@ -46,5 +48,11 @@ impl MapPoint {
     /// Number of keyframes observing the point.
     pub fn observation_count(&self) -> usize {
         self.observations.len()
+    }
+
+    /// ORB-SLAM2's observation count: an observation by a keypoint with depth (a virtual
+    /// stereo pair) counts twice, one without depth once.
+    pub fn observation_weight(&self) -> usize {
+        self.observation_weight
     }
 }

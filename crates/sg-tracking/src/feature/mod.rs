@@ -64,7 +64,12 @@ impl ScalePyramid {
         let scale_factors: Vec<f64> = (0..levels).map(|i| scale_factor.powi(i as i32)).collect();
         let level_sigma2: Vec<f64> = scale_factors.iter().map(|s| s * s).collect();
         let inv_level_sigma2 = level_sigma2.iter().map(|s| 1.0 / s).collect();
-        Self { scale_factor, scale_factors, level_sigma2, inv_level_sigma2 }
+        Self {
+            scale_factor,
+            scale_factors,
+            level_sigma2,
+            inv_level_sigma2,
+        }
     }
 
     /// Number of levels.
@@ -178,10 +183,20 @@ mod tests {
 
     #[test]
     fn retain_flagged_keeps_alignment() {
-        let kp = |x| KeyPoint { x, y: 0.0, angle: 0.0, octave: 0, response: 0.0 };
+        let kp = |x| KeyPoint {
+            x,
+            y: 0.0,
+            angle: 0.0,
+            octave: 0,
+            response: 0.0,
+        };
         let mut f = Features {
             keypoints: vec![kp(0.0), kp(1.0), kp(2.0)],
-            descriptors: vec![Descriptor([0; 32]), Descriptor([1; 32]), Descriptor([2; 32])],
+            descriptors: vec![
+                Descriptor([0; 32]),
+                Descriptor([1; 32]),
+                Descriptor([2; 32]),
+            ],
         };
         f.retain_flagged(&[true, false, true]);
         assert_eq!(f.len(), 2);

@@ -5,18 +5,19 @@
 //! 2. The feature budget is split over the levels geometrically, level `i` getting
 //!    `N (1 - 1/s) / (1 - (1/s)^L) · (1/s)^i` features (the last level takes the remainder).
 //! 3. FAST-9 (`cv::FAST`, non-maximum suppression) on a grid of 30 px cells: each cell keeps the
-//!    corners with score ≥ the initial threshold (20) and only when it has none, those with score
-//!    ≥ the minimum threshold (7). FAST runs once per level at the minimum threshold and cells
-//!    are filled from its scores: with non-maximum suppression this gives exactly the corners a
-//!    per-cell run at the higher threshold would give (a corner scoring ≥ 20 can only be
-//!    suppressed by a neighbour scoring higher still), without hundreds of tiny calls.
+//!    corners found with the initial threshold (20) and only when it has none, FAST runs again
+//!    on that cell (grown by FAST's 3 px margin) with the minimum threshold (7). The
+//!    initial-threshold pass runs once over the whole level, which gives the corners per-cell
+//!    runs would give up to non-maximum suppression across cell borders, without hundreds of
+//!    tiny calls.
 //! 4. A quadtree distributes the corners over the level: nodes split into four until there are
 //!    as many nodes as the level's budget (nodes with one corner stop splitting, empty ones are
 //!    dropped; when a full round of splits would overshoot, the most populated nodes split
 //!    first), then each node keeps its strongest corner.
 //! 5. Orientation from the intensity centroid of a circular patch of radius 15.5 (Rosin; ORB).
-//! 6. 256-bit steered BRIEF on the level image smoothed by a 7x7 Gaussian (σ = 2): each test
-//!    pair of [`super::pattern`] is rotated by the keypoint angle.
+//! 6. 256-bit steered BRIEF on the level image smoothed by a 7x7 Gaussian (σ = 2): the test
+//!    pairs of `pattern` are rotated by the keypoint angle, quantised to 5° steps with a
+//!    precomputed table (the ORB paper's lookup table uses 12°).
 //!
 //! Keypoints are returned in level-0 pixel coordinates (pixel centres mapped between levels).
 
@@ -74,7 +75,10 @@ impl OrbSettings {
             return bad("levels", format!("must be in 1..=32, got {}", self.levels));
         }
         if !(self.scale_factor > 1.0 && self.scale_factor <= 4.0) {
-            return bad("scale_factor", format!("must be in (1, 4], got {}", self.scale_factor));
+            return bad(
+                "scale_factor",
+                format!("must be in (1, 4], got {}", self.scale_factor),
+            );
         }
         if self.min_fast_threshold == 0 || self.min_fast_threshold > self.initial_fast_threshold {
             return bad(
@@ -119,7 +123,8 @@ pub struct OrbExtractor {
     settings: OrbSettings,
     pyramid: ScalePyramid,
     features_per_level: Vec<usize>,
-    pattern: Vec<TestPair>,
+    /// The BRIEF pattern rotated to each of [`ANGLE_BINS`] orientations.
+    rotated_pattern: Vec<Vec<((i8, i8), (i8, i8))>>,
     /// `u_max[v]`: half-width of the circular orientation patch at row offset `v`.
     u_max: Vec<i32>,
     /// Reused level images (index 0 = input copy).
@@ -129,7 +134,9 @@ pub struct OrbExtractor {
 
 impl std::fmt::Debug for OrbExtractor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("OrbExtractor").field("settings", &self.settings).finish_non_exhaustive()
+        f.debug_struct("OrbExtractor")
+            .field("settings", &self.settings)
+            .finish_non_exhaustive()
     }
 }
 
@@ -146,7 +153,7 @@ impl OrbExtractor {
             settings,
             pyramid: ScalePyramid::new(settings.levels, settings.scale_factor),
             features_per_level: settings.features_per_level(),
-            pattern: brief_pattern(),
+            rotated_pattern: rotate_pattern(&brief_pattern()),
             u_max,
             levels: Vec::new(),
             blurred: Mat::default(),
@@ -197,39 +204,81 @@ impl OrbExtractor {
         if width <= 6 || height <= 6 {
             return Ok(Vec::new());
         }
-        let roi = Mat::roi(level_image, Rect::new(min_border, min_border, width, height))?;
+        let roi = Mat::roi(
+            level_image,
+            Rect::new(min_border, min_border, width, height),
+        )?;
         let mut keypoints: Vector<core::KeyPoint> = Vector::new();
         opencv::features2d::fast(
             &roi,
             &mut keypoints,
-            i32::from(self.settings.min_fast_threshold),
+            i32::from(self.settings.initial_fast_threshold),
             true,
         )?;
         let n_cols = (width / CELL_SIZE).max(1);
         let n_rows = (height / CELL_SIZE).max(1);
         let cell_w = f64::from(width) / f64::from(n_cols);
         let cell_h = f64::from(height) / f64::from(n_rows);
-        let initial = f32::from(self.settings.initial_fast_threshold);
-        let mut cell_of = Vec::with_capacity(keypoints.len());
-        let mut strong_in_cell = vec![false; (n_cols * n_rows) as usize];
+        let cell_of = |x: f32, y: f32| -> usize {
+            let cx = ((f64::from(x) / cell_w) as i32).clamp(0, n_cols - 1);
+            let cy = ((f64::from(y) / cell_h) as i32).clamp(0, n_rows - 1);
+            (cy * n_cols + cx) as usize
+        };
+        let mut occupied = vec![false; (n_cols * n_rows) as usize];
+        // ROI coordinates of every corner.
+        let mut found: Vec<Corner> = Vec::with_capacity(keypoints.len() + 64);
         for kp in keypoints.iter() {
             let pt = kp.pt();
-            let cx = ((f64::from(pt.x) / cell_w) as i32).clamp(0, n_cols - 1);
-            let cy = ((f64::from(pt.y) / cell_h) as i32).clamp(0, n_rows - 1);
-            let cell = (cy * n_cols + cx) as usize;
-            if kp.response() >= initial {
-                strong_in_cell[cell] = true;
+            occupied[cell_of(pt.x, pt.y)] = true;
+            found.push(Corner {
+                x: pt.x,
+                y: pt.y,
+                response: kp.response(),
+            });
+        }
+        // Cells without a corner at the initial threshold: FAST again at the minimum threshold
+        // on the cell grown by FAST's 3 px margin (clamped to the ROI); keep corners of the cell.
+        for cy in 0..n_rows {
+            for cx in 0..n_cols {
+                let cell = (cy * n_cols + cx) as usize;
+                if occupied[cell] {
+                    continue;
+                }
+                let x0 = ((f64::from(cx) * cell_w) as i32 - 3).max(0);
+                let y0 = ((f64::from(cy) * cell_h) as i32 - 3).max(0);
+                let x1 = ((f64::from(cx + 1) * cell_w).ceil() as i32 + 3).min(width);
+                let y1 = ((f64::from(cy + 1) * cell_h).ceil() as i32 + 3).min(height);
+                if x1 - x0 < 7 || y1 - y0 < 7 {
+                    continue;
+                }
+                let cell_roi = Mat::roi(&roi, Rect::new(x0, y0, x1 - x0, y1 - y0))?;
+                let mut weak: Vector<core::KeyPoint> = Vector::new();
+                opencv::features2d::fast(
+                    &cell_roi,
+                    &mut weak,
+                    i32::from(self.settings.min_fast_threshold),
+                    true,
+                )?;
+                for kp in weak.iter() {
+                    let pt = kp.pt();
+                    let (x, y) = (pt.x + x0 as f32, pt.y + y0 as f32);
+                    if cell_of(x, y) == cell {
+                        found.push(Corner {
+                            x,
+                            y,
+                            response: kp.response(),
+                        });
+                    }
+                }
             }
-            cell_of.push(cell);
         }
         let offset = min_border as f32;
-        let corners = keypoints
-            .iter()
-            .zip(cell_of)
-            .filter(|(kp, cell)| !strong_in_cell[*cell] || kp.response() >= initial)
-            .map(|(kp, _)| {
-                let pt = kp.pt();
-                Corner { x: pt.x + offset, y: pt.y + offset, response: kp.response() }
+        let corners = found
+            .into_iter()
+            .map(|c| Corner {
+                x: c.x + offset,
+                y: c.y + offset,
+                response: c.response,
             })
             // FAST keeps a 3 px margin inside the ROI, so corners are >= EDGE_THRESHOLD inside.
             .filter(|c| {
@@ -249,14 +298,17 @@ impl OrbExtractor {
         let centre = y as usize * step + x as usize;
         for v in -HALF_PATCH..=HALF_PATCH {
             let half = self.u_max[v.unsigned_abs() as usize];
-            let row = (centre as isize + v as isize * step as isize) as usize;
-            let mut row_sum: i64 = 0;
-            for u in -half..=half {
-                let value = i64::from(data[(row as isize + u as isize) as usize]);
-                m10 += i64::from(u) * value;
+            let row_centre = (centre as isize + v as isize * step as isize) as usize;
+            let row = &data[row_centre - half as usize..=row_centre + half as usize];
+            let mut row_sum: i32 = 0;
+            let mut row_moment: i32 = 0;
+            for (k, &value) in row.iter().enumerate() {
+                let value = i32::from(value);
+                row_moment += (k as i32 - half) * value;
                 row_sum += value;
             }
-            m01 += i64::from(v) * row_sum;
+            m10 += i64::from(row_moment);
+            m01 += i64::from(v) * i64::from(row_sum);
         }
         let angle = (m01 as f64).atan2(m10 as f64).to_degrees();
         if angle < 0.0 {
@@ -266,23 +318,43 @@ impl OrbExtractor {
         }
     }
 
-    /// Steered BRIEF on the blurred level image.
+    /// Steered BRIEF on the blurred level image, with the pattern rotated to the nearest of
+    /// [`ANGLE_BINS`] precomputed orientations (the ORB paper's lookup table, here 5° steps).
     fn describe(&self, data: &[u8], step: usize, x: i32, y: i32, angle_deg: f64) -> Descriptor {
-        let (sin, cos) = angle_deg.to_radians().sin_cos();
+        let bin = ((angle_deg * ANGLE_BINS as f64 / 360.0).round() as usize) % ANGLE_BINS;
+        let offsets = &self.rotated_pattern[bin];
         let centre = (y as isize) * step as isize + x as isize;
-        let at = |(px, py): (f64, f64)| -> u8 {
-            let rx = (px * cos - py * sin).round() as isize;
-            let ry = (px * sin + py * cos).round() as isize;
-            data[(centre + ry * step as isize + rx) as usize]
+        let step = step as isize;
+        let at = |(dx, dy): (i8, i8)| -> u8 {
+            data[(centre + isize::from(dy) * step + isize::from(dx)) as usize]
         };
         let mut bytes = [0u8; 32];
-        for (i, pair) in self.pattern.iter().enumerate() {
-            if at(pair.a) < at(pair.b) {
-                bytes[i / 8] |= 1 << (i % 8);
+        for (byte, pairs) in bytes.iter_mut().zip(offsets.chunks_exact(8)) {
+            let mut b = 0u8;
+            for (bit, &(pa, pb)) in pairs.iter().enumerate() {
+                b |= u8::from(at(pa) < at(pb)) << bit;
             }
+            *byte = b;
         }
         Descriptor(bytes)
     }
+}
+
+/// Number of precomputed pattern orientations (5° apart).
+pub const ANGLE_BINS: usize = 72;
+
+/// The pattern rotated by `360° · k / ANGLE_BINS` for each `k`, rounded half away from zero.
+fn rotate_pattern(pattern: &[TestPair]) -> Vec<Vec<((i8, i8), (i8, i8))>> {
+    let round = |v: f64| -> i8 { v.round() as i8 };
+    (0..ANGLE_BINS)
+        .map(|k| {
+            let (sin, cos) = (k as f64 * 360.0 / ANGLE_BINS as f64).to_radians().sin_cos();
+            let rotate = |(px, py): (f64, f64)| {
+                (round(px * cos - py * sin), round(px * sin + py * cos))
+            };
+            pattern.iter().map(|t| (rotate(t.a), rotate(t.b))).collect()
+        })
+        .collect()
 }
 
 /// A quadtree node over a rectangle, holding corner indices.
@@ -303,17 +375,44 @@ impl Node {
         let xm = 0.5 * (self.x0 + self.x1);
         let ym = 0.5 * (self.y0 + self.y1);
         let mut children = [
-            Node { x0: self.x0, x1: xm, y0: self.y0, y1: ym, members: Vec::new() },
-            Node { x0: xm, x1: self.x1, y0: self.y0, y1: ym, members: Vec::new() },
-            Node { x0: self.x0, x1: xm, y0: ym, y1: self.y1, members: Vec::new() },
-            Node { x0: xm, x1: self.x1, y0: ym, y1: self.y1, members: Vec::new() },
+            Node {
+                x0: self.x0,
+                x1: xm,
+                y0: self.y0,
+                y1: ym,
+                members: Vec::new(),
+            },
+            Node {
+                x0: xm,
+                x1: self.x1,
+                y0: self.y0,
+                y1: ym,
+                members: Vec::new(),
+            },
+            Node {
+                x0: self.x0,
+                x1: xm,
+                y0: ym,
+                y1: self.y1,
+                members: Vec::new(),
+            },
+            Node {
+                x0: xm,
+                x1: self.x1,
+                y0: ym,
+                y1: self.y1,
+                members: Vec::new(),
+            },
         ];
         for &i in &self.members {
             let c = &corners[i];
             let k = usize::from(c.x >= xm) + 2 * usize::from(c.y >= ym);
             children[k].members.push(i);
         }
-        children.into_iter().filter(|n| !n.members.is_empty()).collect()
+        children
+            .into_iter()
+            .filter(|n| !n.members.is_empty())
+            .collect()
     }
 }
 
@@ -334,7 +433,11 @@ fn distribute_quadtree(
     let mut nodes: Vec<Node> = (0..initial)
         .map(|k| Node {
             x0: x0 + step * k as f32,
-            x1: if k + 1 == initial { x1 } else { x0 + step * (k + 1) as f32 },
+            x1: if k + 1 == initial {
+                x1
+            } else {
+                x0 + step * (k + 1) as f32
+            },
             y0,
             y1,
             members: Vec::new(),
@@ -385,12 +488,20 @@ fn distribute_quadtree(
         .iter()
         .filter_map(|n| {
             n.members.iter().copied().max_by(|&a, &b| {
-                corners[a].response.total_cmp(&corners[b].response).then(b.cmp(&a))
+                corners[a]
+                    .response
+                    .total_cmp(&corners[b].response)
+                    .then(b.cmp(&a))
             })
         })
         .collect();
     if kept.len() > target {
-        kept.sort_by(|&a, &b| corners[b].response.total_cmp(&corners[a].response).then(a.cmp(&b)));
+        kept.sort_by(|&a, &b| {
+            corners[b]
+                .response
+                .total_cmp(&corners[a].response)
+                .then(a.cmp(&b))
+        });
         kept.truncate(target);
     }
     kept.sort_unstable();
@@ -469,9 +580,24 @@ mod tests {
 
     #[test]
     fn settings_are_validated() {
-        assert!(OrbSettings { features: 0, ..Default::default() }.validate().is_err());
-        assert!(OrbSettings { scale_factor: 1.0, ..Default::default() }.validate().is_err());
-        assert!(OrbSettings { min_fast_threshold: 30, ..Default::default() }.validate().is_err());
+        assert!(OrbSettings {
+            features: 0,
+            ..Default::default()
+        }
+        .validate()
+        .is_err());
+        assert!(OrbSettings {
+            scale_factor: 1.0,
+            ..Default::default()
+        }
+        .validate()
+        .is_err());
+        assert!(OrbSettings {
+            min_fast_threshold: 30,
+            ..Default::default()
+        }
+        .validate()
+        .is_err());
         assert!(OrbSettings::default().validate().is_ok());
     }
 
@@ -488,7 +614,11 @@ mod tests {
             });
         }
         for i in 0..10 {
-            corners.push(Corner { x: 300.0 + 20.0 * i as f32, y: 400.0, response: 10.0 });
+            corners.push(Corner {
+                x: 300.0 + 20.0 * i as f32,
+                y: 400.0,
+                response: 10.0,
+            });
         }
         let kept = distribute_quadtree(&corners, (0.0, 640.0, 0.0, 480.0), 50);
         assert!(kept.len() <= 50 && kept.len() >= 40, "{}", kept.len());
@@ -496,7 +626,10 @@ mod tests {
         // Picking the 50 strongest would keep none of them (all weaker than the cluster).
         assert!(sparse >= 5, "isolated corners kept: {sparse}");
         // Fewer corners than the budget: all kept.
-        assert_eq!(distribute_quadtree(&corners[400..], (0.0, 640.0, 0.0, 480.0), 50).len(), 10);
+        assert_eq!(
+            distribute_quadtree(&corners[400..], (0.0, 640.0, 0.0, 480.0), 50).len(),
+            10
+        );
     }
 
     fn textured_image(width: u32, height: u32, shift: f64) -> GrayImage {
@@ -524,7 +657,10 @@ mod tests {
         assert_eq!(f.keypoints.len(), f.descriptors.len());
         for kp in &f.keypoints {
             let s = 1.2f64.powi(kp.octave as i32);
-            assert!(kp.x >= 19.0 * s - 1.0 && kp.x < 640.0 - 19.0 * s + 1.0, "{kp:?}");
+            assert!(
+                kp.x >= 19.0 * s - 1.0 && kp.x < 640.0 - 19.0 * s + 1.0,
+                "{kp:?}"
+            );
             assert!((0.0..360.0).contains(&kp.angle));
         }
         assert!(f.keypoints.iter().any(|k| k.octave > 3));

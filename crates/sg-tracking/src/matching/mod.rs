@@ -8,8 +8,8 @@
 pub mod projection;
 
 pub use projection::{
-    project_in_frustum, search_by_projection, search_last_frame, FrustumProjection,
-    MapPointView, ProjectionSearch,
+    project_in_frustum, search_by_projection, search_last_frame, FrustumProjection, MapPointView,
+    ProjectionSearch,
 };
 
 /// Strict descriptor threshold (bits) for matches without a tight geometric prior.
@@ -27,7 +27,9 @@ pub struct RotationHistogram {
 
 impl Default for RotationHistogram {
     fn default() -> Self {
-        Self { bins: vec![Vec::new(); HISTO_LENGTH] }
+        Self {
+            bins: vec![Vec::new(); HISTO_LENGTH],
+        }
     }
 }
 
@@ -49,7 +51,10 @@ impl RotationHistogram {
         for &b in &order[1..3] {
             keep[b] = (self.bins[b].len() as f64) >= 0.1 * max as f64 && !self.bins[b].is_empty();
         }
-        (0..HISTO_LENGTH).filter(|&b| !keep[b]).flat_map(|b| self.bins[b].iter().copied()).collect()
+        (0..HISTO_LENGTH)
+            .filter(|&b| !keep[b])
+            .flat_map(|b| self.bins[b].iter().copied())
+            .collect()
     }
 }
 

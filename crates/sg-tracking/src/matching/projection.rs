@@ -82,8 +82,16 @@ pub fn project_in_frustum(
     if view_cos < min_view_cos {
         return None;
     }
-    let level = calibration.pyramid.predict_level(distance, point.max_distance);
-    Some(FrustumProjection { u, v, right_u: u - calibration.bf * inv_z, level, view_cos })
+    let level = calibration
+        .pyramid
+        .predict_level(distance, point.max_distance);
+    Some(FrustumProjection {
+        u,
+        v,
+        right_u: u - calibration.bf * inv_z,
+        level,
+        view_cos,
+    })
 }
 
 /// Parameters of [`search_by_projection`].
@@ -166,11 +174,18 @@ pub fn search_by_projection(
         if best.2 == second.1 && (best.0 as f64) > search.ratio * second.0 as f64 {
             continue;
         }
-        frame.map_points[best.1] = Some(MatchedPoint { id: point.id, position: point.position });
+        frame.map_points[best.1] = Some(MatchedPoint {
+            id: point.id,
+            position: point.position,
+        });
         frame.outliers[best.1] = false;
         if let (true, Some(angles)) = (search.check_orientation, reference_angles) {
             if let Some(&angle) = angles.get(k) {
-                histogram.add(matched.len(), angle, frame.keypoints_undistorted[best.1].angle);
+                histogram.add(
+                    matched.len(),
+                    angle,
+                    frame.keypoints_undistorted[best.1].angle,
+                );
             }
         }
         matched.push(best.1);

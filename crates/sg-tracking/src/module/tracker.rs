@@ -29,7 +29,9 @@ use std::time::{Duration, Instant};
 use nalgebra::Isometry3;
 use sg_geometry::RgbdCameraSettings;
 
-use crate::data::{Frame, KeyFrame, KeyFrameId, Map, MapPointId, MatchedPoint, RgbdCalibration, SharedMap};
+use crate::data::{
+    Frame, KeyFrame, KeyFrameId, Map, MapPointId, MatchedPoint, RgbdCalibration, SharedMap,
+};
 use crate::error::{Result, TrackingError};
 use crate::feature::{FeatureExtractor, Features, OrbExtractor, OrbSettings};
 use crate::image::{DepthImage, GrayImage};
@@ -37,7 +39,7 @@ use crate::matching::{
     project_in_frustum, search_by_projection, search_last_frame, MapPointView, ProjectionSearch,
     TH_LOW,
 };
-use crate::optimize::{optimize_pose, PoseObservation, PoseOptimizerSettings, StereoIntrinsics};
+use crate::optimize::{optimize_pose, renormalized, PoseObservation, PoseOptimizerSettings, StereoIntrinsics};
 
 /// Tracking state of a frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -217,7 +219,10 @@ impl Tracker {
         camera: &RgbdCameraSettings,
         extractor: Box<dyn FeatureExtractor>,
     ) -> Result<Self> {
-        let calibration = Arc::new(RgbdCalibration::new(camera, extractor.scale_pyramid().clone())?);
+        let calibration = Arc::new(RgbdCalibration::new(
+            camera,
+            extractor.scale_pyramid().clone(),
+        )?);
         Ok(Self {
             settings,
             calibration,
@@ -275,7 +280,12 @@ impl Tracker {
     }
 
     /// Tracks one RGB-D frame: extraction, then [`track_features`](Self::track_features).
-    pub fn track_rgbd(&mut self, grey: &GrayImage, depth: &DepthImage, timestamp: f64) -> Result<FrameReport> {
+    pub fn track_rgbd(
+        &mut self,
+        grey: &GrayImage,
+        depth: &DepthImage,
+        timestamp: f64,
+    ) -> Result<FrameReport> {
         let start = Instant::now();
         let features = self.extract(grey)?;
         let orb = start.elapsed();
@@ -309,7 +319,13 @@ impl Tracker {
         }
         let id = self.next_frame_id;
         self.next_frame_id += 1;
-        let mut frame = Frame::new(id, timestamp, features, Some(depth), self.calibration.clone());
+        let mut frame = Frame::new(
+            id,
+            timestamp,
+            features,
+            Some(depth),
+            self.calibration.clone(),
+        );
         let mut times = StageTimes::default();
         let mut report = FrameReport {
             frame_id: id,
@@ -339,10 +355,18 @@ impl Tracker {
                     ok = self.track_motion_model(&mut frame, &mut times);
                 }
                 if !ok {
-                    ok = self.track_reference_keyframe(&mut frame, self.settings.reference_window, &mut times);
+                    ok = self.track_reference_keyframe(
+                        &mut frame,
+                        self.settings.reference_window,
+                        &mut times,
+                    );
                 }
             } else {
-                ok = self.track_reference_keyframe(&mut frame, 2.0 * self.settings.reference_window, &mut times);
+                ok = self.track_reference_keyframe(
+                    &mut frame,
+                    2.0 * self.settings.reference_window,
+                    &mut times,
+                );
             }
             times.matching = t0.elapsed().saturating_sub(times.pose);
             if ok {
@@ -385,7 +409,7 @@ impl Tracker {
                     .as_ref()
                     .and_then(|l| l.camera_from_world)
                     .filter(|_| report.state != TrackingState::Lost || report.new_segment)
-                    .map(|tlw| tcw * tlw.inverse());
+                    .map(|tlw| renormalized(&(tcw * tlw.inverse())));
                 if report.new_segment {
                     self.velocity = None;
                 }
@@ -397,7 +421,7 @@ impl Tracker {
                         self.records.push(FrameRecord {
                             timestamp,
                             reference,
-                            camera_from_reference: tcw * kf.world_from_camera(),
+                            camera_from_reference: renormalized(&(tcw * kf.world_from_camera())),
                         });
                     }
                 }
@@ -441,12 +465,20 @@ impl Tracker {
 
     fn intrinsics(&self) -> StereoIntrinsics {
         let c = &self.calibration.camera;
-        StereoIntrinsics { fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, bf: self.calibration.bf }
+        StereoIntrinsics {
+            fx: c.fx,
+            fy: c.fy,
+            cx: c.cx,
+            cy: c.cy,
+            bf: self.calibration.bf,
+        }
     }
 
     /// Optimises the frame pose from its matches; flags outliers; returns the inlier count.
     fn optimise_frame(&self, frame: &mut Frame) -> usize {
-        let Some(initial) = frame.camera_from_world else { return 0 };
+        let Some(initial) = frame.camera_from_world else {
+            return 0;
+        };
         let inv_sigma2 = &self.calibration.pyramid.inv_level_sigma2;
         let mut indices = Vec::new();
         let mut observations = Vec::new();
@@ -463,7 +495,12 @@ impl Tracker {
             });
             indices.push(i);
         }
-        let result = optimize_pose(&initial, &observations, &self.intrinsics(), &self.settings.pose);
+        let result = optimize_pose(
+            &initial,
+            &observations,
+            &self.intrinsics(),
+            &self.settings.pose,
+        );
         frame.camera_from_world = Some(result.camera_from_world);
         for (k, &i) in indices.iter().enumerate() {
             frame.outliers[i] = !result.inliers[k];
@@ -475,8 +512,10 @@ impl Tracker {
         let (Some(last), Some(velocity)) = (self.last_frame.as_ref(), self.velocity) else {
             return false;
         };
-        let Some(tlw) = last.camera_from_world else { return false };
-        frame.camera_from_world = Some(velocity * tlw);
+        let Some(tlw) = last.camera_from_world else {
+            return false;
+        };
+        frame.camera_from_world = Some(renormalized(&(velocity * tlw)));
         let mut matches = search_last_frame(frame, last, self.settings.motion_window, true);
         if matches < self.settings.min_motion_matches {
             frame.map_points.iter_mut().for_each(|m| *m = None);
@@ -493,9 +532,18 @@ impl Tracker {
         inliers >= self.settings.min_pose_inliers
     }
 
-    fn track_reference_keyframe(&mut self, frame: &mut Frame, window: f64, times: &mut StageTimes) -> bool {
-        let Some(reference) = self.reference_keyframe else { return false };
-        let Some(pose) = self.last_good_pose else { return false };
+    fn track_reference_keyframe(
+        &mut self,
+        frame: &mut Frame,
+        window: f64,
+        times: &mut StageTimes,
+    ) -> bool {
+        let Some(reference) = self.reference_keyframe else {
+            return false;
+        };
+        let Some(pose) = self.last_good_pose else {
+            return false;
+        };
         frame.map_points.iter_mut().for_each(|m| *m = None);
         frame.camera_from_world = Some(pose);
         let centre = pose.inverse() * nalgebra::Point3::origin();
@@ -503,11 +551,17 @@ impl Tracker {
         let mut angles = Vec::new();
         {
             let map = self.map.read();
-            let Some(kf) = map.keyframe(reference) else { return false };
+            let Some(kf) = map.keyframe(reference) else {
+                return false;
+            };
             for (i, id) in kf.map_points.iter().enumerate() {
-                let Some(p) = id.and_then(|id| map.map_point(id)) else { continue };
+                let Some(p) = id.and_then(|id| map.map_point(id)) else {
+                    continue;
+                };
                 let view = MapPointView::from(p);
-                if let Some(proj) = project_in_frustum(&view, &pose, &centre, &self.calibration, 0.5) {
+                if let Some(proj) =
+                    project_in_frustum(&view, &pose, &centre, &self.calibration, 0.5)
+                {
                     candidates.push((view, proj));
                     angles.push(kf.keypoints[i].angle);
                 }
@@ -533,7 +587,9 @@ impl Tracker {
     }
 
     fn track_local_map(&mut self, frame: &mut Frame) -> bool {
-        let Some(pose) = frame.camera_from_world else { return false };
+        let Some(pose) = frame.camera_from_world else {
+            return false;
+        };
         let centre = pose.inverse() * nalgebra::Point3::origin();
         let matched: Vec<MapPointId> = frame.map_points.iter().flatten().map(|m| m.id).collect();
         let matched_set: BTreeSet<MapPointId> = matched.iter().copied().collect();
@@ -548,14 +604,20 @@ impl Tracker {
             }
             let mut seen: BTreeSet<MapPointId> = BTreeSet::new();
             for kf_id in &local_keyframes {
-                let Some(kf) = map.keyframe(*kf_id) else { continue };
+                let Some(kf) = map.keyframe(*kf_id) else {
+                    continue;
+                };
                 for id in kf.map_points.iter().flatten() {
                     if matched_set.contains(id) || !seen.insert(*id) {
                         continue;
                     }
-                    let Some(p) = map.map_point(*id) else { continue };
+                    let Some(p) = map.map_point(*id) else {
+                        continue;
+                    };
                     let view = MapPointView::from(p);
-                    if let Some(proj) = project_in_frustum(&view, &pose, &centre, &self.calibration, 0.5) {
+                    if let Some(proj) =
+                        project_in_frustum(&view, &pose, &centre, &self.calibration, 0.5)
+                    {
                         candidates.push((view, proj));
                         visible.push(*id);
                     }
@@ -567,7 +629,10 @@ impl Tracker {
         } else {
             self.settings.local_map_window
         };
-        let search = ProjectionSearch { threshold, ..ProjectionSearch::default() };
+        let search = ProjectionSearch {
+            threshold,
+            ..ProjectionSearch::default()
+        };
         search_by_projection(frame, &candidates, None, &search);
         let inliers = self.optimise_frame(frame);
         let found: Vec<MapPointId> = frame
@@ -579,7 +644,10 @@ impl Tracker {
             .collect();
         self.map.write().add_statistics(&visible, &found);
         frame.discard_outliers();
-        let needed = if self.last_reinit_frame.is_some_and(|f| frame.id < f + self.settings.max_frames_between_keyframes) {
+        let needed = if self
+            .last_reinit_frame
+            .is_some_and(|f| frame.id < f + self.settings.max_frames_between_keyframes)
+        {
             self.settings.min_local_inliers_after_reinit
         } else {
             self.settings.min_local_inliers
@@ -612,18 +680,26 @@ impl Tracker {
                 }
             }
         }
-        let need_close = tracked_close < s.close_tracked_max && untracked_close > s.close_untracked_min;
-        let ratio = if keyframes < 2 { 0.4 } else { s.reference_ratio };
+        let need_close =
+            tracked_close < s.close_tracked_max && untracked_close > s.close_untracked_min;
+        let ratio = if keyframes < 2 {
+            0.4
+        } else {
+            s.reference_ratio
+        };
         let c1a = since >= s.max_frames_between_keyframes;
         let c1b = since >= s.min_frames_between_keyframes && s.mapping_idle;
         let c1c = (inliers as f64) < 0.25 * reference_matches as f64 || need_close;
-        let c2 = ((inliers as f64) < ratio * reference_matches as f64 || need_close) && inliers > 15;
+        let c2 =
+            ((inliers as f64) < ratio * reference_matches as f64 || need_close) && inliers > 15;
         (c1a || c1b || c1c) && c2
     }
 
     /// Makes a keyframe of `frame`, links its matches and creates map points from depth.
     fn insert_keyframe(&mut self, frame: &mut Frame) {
-        let Some(pose) = frame.camera_from_world else { return };
+        let Some(pose) = frame.camera_from_world else {
+            return;
+        };
         let mut map = self.map.write();
         let keyframe = KeyFrame::from_frame(map.next_keyframe_id(), frame, pose);
         let kf_id = map.insert_keyframe(keyframe);
@@ -637,7 +713,9 @@ impl Tracker {
         by_depth.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let mut points = 0;
         for (z, i) in by_depth {
-            let has_point = map.keyframe(kf_id).is_some_and(|k| k.map_points[i].is_some());
+            let has_point = map
+                .keyframe(kf_id)
+                .is_some_and(|k| k.map_points[i].is_some());
             if !has_point {
                 if let Some(position) = frame.unproject_to_world(i) {
                     if let Some(id) = map.create_map_point(position, kf_id, i) {
@@ -665,13 +743,20 @@ impl Tracker {
             .iter()
             .filter_map(|r| {
                 let kf = map.keyframe(r.reference)?;
-                Some((r.timestamp, (r.camera_from_reference * kf.camera_from_world).inverse()))
+                Some((
+                    r.timestamp,
+                    (r.camera_from_reference * kf.camera_from_world).inverse(),
+                ))
             })
             .collect()
     }
 
     /// `(timestamp, T_wc)` of every keyframe.
     pub fn keyframe_trajectory(&self) -> Vec<(f64, Isometry3<f64>)> {
-        self.map.read().keyframes().map(|k| (k.timestamp, k.world_from_camera())).collect()
+        self.map
+            .read()
+            .keyframes()
+            .map(|k| (k.timestamp, k.world_from_camera()))
+            .collect()
     }
 }

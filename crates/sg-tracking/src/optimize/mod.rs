@@ -2,4 +2,6 @@
 
 pub mod pose;
 
-pub use pose::{optimize_pose, PoseObservation, PoseOptimizerSettings, PoseResult, StereoIntrinsics};
+pub use pose::{
+    optimize_pose, renormalized, PoseObservation, PoseOptimizerSettings, PoseResult, StereoIntrinsics,
+};

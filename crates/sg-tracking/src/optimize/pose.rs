@@ -65,7 +65,13 @@ pub struct PoseOptimizerSettings {
 
 impl Default for PoseOptimizerSettings {
     fn default() -> Self {
-        Self { rounds: 4, iterations: 10, robust_rounds: 3, chi2_stereo: 7.815, chi2_mono: 5.991 }
+        Self {
+            rounds: 4,
+            iterations: 10,
+            robust_rounds: 3,
+            chi2_stereo: 7.815,
+            chi2_mono: 5.991,
+        }
     }
 }
 
@@ -108,17 +114,26 @@ fn residual(
     d_proj[(2, 0)] = d_proj[(0, 0)];
     d_proj[(2, 2)] = d_proj[(0, 2)] + k.bf * inv_z2;
     let mut d_p = Matrix3x6::zeros();
-    d_p.fixed_view_mut::<3, 3>(0, 0).copy_from(&nalgebra::Matrix3::identity());
-    d_p.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-skew(&p.coords)));
+    d_p.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&nalgebra::Matrix3::identity());
+    d_p.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(-skew(&p.coords)));
     let jacobian = d_proj * d_p;
     let (e, stereo) = match obs.right_u {
-        Some(ur) => (Vector3::new(u - obs.u, v - obs.v, (u - k.bf * inv_z) - ur), true),
+        Some(ur) => (
+            Vector3::new(u - obs.u, v - obs.v, (u - k.bf * inv_z) - ur),
+            true,
+        ),
         None => (Vector3::new(u - obs.u, v - obs.v, 0.0), false),
     };
     Some((e, jacobian, stereo))
 }
 
-fn chi2_of(pose: &Isometry3<f64>, obs: &PoseObservation, k: &StereoIntrinsics) -> Option<(f64, bool)> {
+fn chi2_of(
+    pose: &Isometry3<f64>,
+    obs: &PoseObservation,
+    k: &StereoIntrinsics,
+) -> Option<(f64, bool)> {
     residual(pose, obs, k).map(|(e, _, stereo)| (e.norm_squared() * obs.inv_sigma2, stereo))
 }
 
@@ -130,8 +145,11 @@ fn linearise(
     settings: &PoseOptimizerSettings,
     robust: bool,
 ) -> Linearised {
-    let mut out =
-        Linearised { cost: 0.0, hessian: Matrix6::zeros(), gradient: Vector6::zeros() };
+    let mut out = Linearised {
+        cost: 0.0,
+        hessian: Matrix6::zeros(),
+        gradient: Vector6::zeros(),
+    };
     for (obs, _) in observations.iter().zip(active).filter(|(_, &a)| a) {
         let Some((e, mut j, stereo)) = residual(pose, obs, k) else {
             continue;
@@ -140,7 +158,11 @@ fn linearise(
             j.row_mut(2).fill(0.0);
         }
         let chi2 = e.norm_squared() * obs.inv_sigma2;
-        let delta2 = if stereo { settings.chi2_stereo } else { settings.chi2_mono };
+        let delta2 = if stereo {
+            settings.chi2_stereo
+        } else {
+            settings.chi2_mono
+        };
         let (rho, weight) = if robust && chi2 > delta2 {
             let s = chi2.sqrt();
             let delta = delta2.sqrt();
@@ -168,7 +190,11 @@ fn cost_only(
     for (obs, _) in observations.iter().zip(active).filter(|(_, &a)| a) {
         match chi2_of(pose, obs, k) {
             Some((chi2, stereo)) => {
-                let delta2 = if stereo { settings.chi2_stereo } else { settings.chi2_mono };
+                let delta2 = if stereo {
+                    settings.chi2_stereo
+                } else {
+                    settings.chi2_mono
+                };
                 cost += if robust && chi2 > delta2 {
                     2.0 * delta2.sqrt() * chi2.sqrt() - delta2
                 } else {
@@ -181,6 +207,16 @@ fn cost_only(
     cost
 }
 
+/// `pose` with its rotation quaternion renormalised. Composing poses accumulates rounding in
+/// the quaternion norm, and products like the constant-velocity prediction `(T_c T_l⁻¹) T_c`
+/// amplify it geometrically, so composed poses that are kept are renormalised.
+pub fn renormalized(pose: &Isometry3<f64>) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        pose.translation,
+        nalgebra::UnitQuaternion::new_normalize(*pose.rotation.quaternion()),
+    )
+}
+
 /// Optimises `T_cw` from 2D-3D correspondences (module docs give the model). With fewer than
 /// 3 usable observations the initial pose is returned with no inliers.
 pub fn optimize_pose(
@@ -190,7 +226,7 @@ pub fn optimize_pose(
     settings: &PoseOptimizerSettings,
 ) -> PoseResult {
     let n = observations.len();
-    let mut pose = *initial;
+    let mut pose = renormalized(initial);
     let mut active: Vec<bool> = observations
         .iter()
         .map(|o| {
@@ -204,7 +240,11 @@ pub fn optimize_pose(
         .collect();
     let valid = active.clone();
     if active.iter().filter(|&&a| a).count() < 3 {
-        return PoseResult { camera_from_world: pose, inliers: vec![false; n], inlier_count: 0 };
+        return PoseResult {
+            camera_from_world: pose,
+            inliers: vec![false; n],
+            inlier_count: 0,
+        };
     }
     for round in 0..settings.rounds {
         let robust = round < settings.robust_rounds;
@@ -221,8 +261,15 @@ pub fn optimize_pose(
                     lambda *= 10.0;
                     continue;
                 };
-                let candidate = exp_se3(&step) * pose;
-                let cost = cost_only(&candidate, observations, &active, intrinsics, settings, robust);
+                let candidate = renormalized(&(exp_se3(&step) * pose));
+                let cost = cost_only(
+                    &candidate,
+                    observations,
+                    &active,
+                    intrinsics,
+                    settings,
+                    robust,
+                );
                 if cost <= lin.cost {
                     pose = candidate;
                     lambda = (lambda * 0.1).max(1e-9);
@@ -242,7 +289,11 @@ pub fn optimize_pose(
             }
             active[i] = match chi2_of(&pose, &observations[i], intrinsics) {
                 Some((chi2, stereo)) => {
-                    chi2 <= if stereo { settings.chi2_stereo } else { settings.chi2_mono }
+                    chi2 <= if stereo {
+                        settings.chi2_stereo
+                    } else {
+                        settings.chi2_mono
+                    }
                 }
                 None => false,
             };
@@ -252,7 +303,11 @@ pub fn optimize_pose(
         }
     }
     let inlier_count = active.iter().filter(|&&a| a).count();
-    PoseResult { camera_from_world: pose, inliers: active, inlier_count }
+    PoseResult {
+        camera_from_world: pose,
+        inliers: active,
+        inlier_count,
+    }
 }
 
 #[cfg(test)]
@@ -262,8 +317,13 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    const K: StereoIntrinsics =
-        StereoIntrinsics { fx: 517.3, fy: 516.5, cx: 318.6, cy: 255.3, bf: 40.0 };
+    const K: StereoIntrinsics = StereoIntrinsics {
+        fx: 517.3,
+        fy: 516.5,
+        cx: 318.6,
+        cy: 255.3,
+        bf: 40.0,
+    };
 
     fn scene(seed: u64, n: usize) -> Vec<Point3<f64>> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
