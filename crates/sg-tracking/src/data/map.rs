@@ -30,6 +30,9 @@ pub struct Map {
     next_map_point: u64,
     /// First keyframe of each map segment (a new segment starts after re-initialisation).
     origins: Vec<KeyFrameId>,
+    /// Points created recently, with the keyframe that created them (checked by
+    /// [`cull_recent_points`](Map::cull_recent_points)).
+    recent_points: Vec<(MapPointId, KeyFrameId)>,
 }
 
 impl Map {
@@ -155,6 +158,7 @@ impl Map {
             found: 1,
         };
         self.map_points.insert(id, point);
+        self.recent_points.push((id, keyframe));
         if let Some(kf) = self.keyframes.get_mut(&keyframe) {
             kf.map_points[index] = Some(id);
         }
@@ -386,6 +390,45 @@ impl Map {
             p.max_distance = max_distance;
             p.min_distance = min_distance;
         }
+    }
+
+    /// Removes a map point and its observations from every keyframe. False when absent.
+    pub fn erase_map_point(&mut self, point: MapPointId) -> bool {
+        let Some(p) = self.map_points.remove(&point) else {
+            return false;
+        };
+        for (kf, index) in p.observations {
+            if let Some(k) = self.keyframes.get_mut(&kf) {
+                if k.map_points.get(index).copied().flatten() == Some(point) {
+                    k.map_points[index] = None;
+                }
+            }
+        }
+        true
+    }
+
+    /// ORB-SLAM2's culling of recently created map points, run when keyframe `current` is
+    /// added: a recent point is erased when it was found in fewer than 25% of the frames that
+    /// should have seen it, or when two or more keyframes have passed since its creation and its
+    /// [observation weight](MapPoint::observation_weight) is still at most `min_weight` (3 for
+    /// RGB-D); after three keyframes a point is no longer recent. Keyframe ids count keyframes,
+    /// so "keyframes passed" is the id difference. Returns the number of erased points.
+    pub fn cull_recent_points(&mut self, current: KeyFrameId, min_weight: usize) -> usize {
+        let recent = std::mem::take(&mut self.recent_points);
+        let mut erased = 0;
+        for (id, created) in recent {
+            let Some(p) = self.map_points.get(&id) else {
+                continue;
+            };
+            let age = current.0.saturating_sub(created.0);
+            if p.found_ratio() < 0.25 || (age >= 2 && p.observation_weight() <= min_weight) {
+                self.erase_map_point(id);
+                erased += 1;
+            } else if age < 3 {
+                self.recent_points.push((id, created));
+            }
+        }
+        erased
     }
 
     /// Adds visibility/found statistics to map points (tracking reports them per frame).

@@ -8,7 +8,7 @@
 pub mod projection;
 
 pub use projection::{
-    project_in_frustum, search_by_projection, search_last_frame, FrustumProjection, MapPointView,
+    project_in_frustum, search_by_projection, FrustumPoint, search_last_frame, FrustumProjection, MapPointView,
     ProjectionSearch,
 };
 

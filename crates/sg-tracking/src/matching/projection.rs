@@ -37,6 +37,40 @@ impl From<&MapPoint> for MapPointView {
     }
 }
 
+/// What the frustum test needs of a point: implemented by [`MapPoint`] and [`MapPointView`].
+pub trait FrustumPoint {
+    /// World position.
+    fn position(&self) -> Point3<f64>;
+    /// Mean viewing direction (unit).
+    fn normal(&self) -> Vector3<f64>;
+    /// Scale-invariance range `(min, max)`.
+    fn distance_range(&self) -> (f64, f64);
+}
+
+impl FrustumPoint for MapPoint {
+    fn position(&self) -> Point3<f64> {
+        self.position
+    }
+    fn normal(&self) -> Vector3<f64> {
+        self.normal
+    }
+    fn distance_range(&self) -> (f64, f64) {
+        (self.min_distance, self.max_distance)
+    }
+}
+
+impl FrustumPoint for MapPointView {
+    fn position(&self) -> Point3<f64> {
+        self.position
+    }
+    fn normal(&self) -> Vector3<f64> {
+        self.normal
+    }
+    fn distance_range(&self) -> (f64, f64) {
+        (self.min_distance, self.max_distance)
+    }
+}
+
 /// Where a map point falls in a frame (ORB-SLAM2's `isInFrustum` result).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrustumProjection {
@@ -56,13 +90,14 @@ pub struct FrustumProjection {
 /// bounds, inside its scale-invariance range (with ORB-SLAM2's 0.8 / 1.2 slack) and seen at
 /// less than the angle whose cosine is `min_view_cos` from its mean viewing direction.
 pub fn project_in_frustum(
-    point: &MapPointView,
+    point: &impl FrustumPoint,
     camera_from_world: &Isometry3<f64>,
     camera_centre: &Point3<f64>,
     calibration: &RgbdCalibration,
     min_view_cos: f64,
 ) -> Option<FrustumProjection> {
-    let p = camera_from_world * point.position;
+    let position = point.position();
+    let p = camera_from_world * position;
     if p.z <= 0.0 {
         return None;
     }
@@ -73,18 +108,19 @@ pub fn project_in_frustum(
     if !calibration.in_bounds(u, v) {
         return None;
     }
-    let ray = point.position - camera_centre;
+    let ray = position - camera_centre;
     let distance = ray.norm();
-    if distance < 0.8 * point.min_distance || distance > 1.2 * point.max_distance {
+    let (min_distance, max_distance) = point.distance_range();
+    if distance < 0.8 * min_distance || distance > 1.2 * max_distance {
         return None;
     }
-    let view_cos = ray.dot(&point.normal) / distance;
+    let view_cos = ray.dot(&point.normal()) / distance;
     if view_cos < min_view_cos {
         return None;
     }
     let level = calibration
         .pyramid
-        .predict_level(distance, point.max_distance);
+        .predict_level(distance, max_distance);
     Some(FrustumProjection {
         u,
         v,

@@ -22,7 +22,6 @@
 //! The map is shared ([`SharedMap`]); the tracker copies what it needs under short read locks
 //! and writes under short write locks, so a local-mapping thread can share it.
 
-use std::collections::BTreeSet;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -94,6 +93,9 @@ pub struct TrackerSettings {
     pub reference_ratio: f64,
     /// Minimum number of map points created from depth per keyframe (100).
     pub min_new_points: usize,
+    /// Cull recently created map points that are rarely re-observed at each keyframe
+    /// insertion (ORB-SLAM2's local-mapping rule, run here while there is no mapping thread).
+    pub cull_recent_points: bool,
     /// Consecutive lost frames after which a new map segment is started (5).
     pub reinit_after_lost: u64,
     /// Pose optimiser.
@@ -121,6 +123,7 @@ impl Default for TrackerSettings {
             close_untracked_min: 70,
             reference_ratio: 0.75,
             min_new_points: 100,
+            cull_recent_points: true,
             reinit_after_lost: 5,
             pose: PoseOptimizerSettings::default(),
         }
@@ -592,7 +595,8 @@ impl Tracker {
         };
         let centre = pose.inverse() * nalgebra::Point3::origin();
         let matched: Vec<MapPointId> = frame.map_points.iter().flatten().map(|m| m.id).collect();
-        let matched_set: BTreeSet<MapPointId> = matched.iter().copied().collect();
+        let mut matched_sorted = matched.clone();
+        matched_sorted.sort_unstable();
         let mut candidates = Vec::new();
         let mut visible: Vec<MapPointId> = matched.clone();
         {
@@ -602,25 +606,23 @@ impl Tracker {
             if let Some(r) = reference {
                 self.reference_keyframe = Some(r);
             }
-            let mut seen: BTreeSet<MapPointId> = BTreeSet::new();
-            for kf_id in &local_keyframes {
-                let Some(kf) = map.keyframe(*kf_id) else {
+            let mut local_points: Vec<MapPointId> = local_keyframes
+                .iter()
+                .filter_map(|k| map.keyframe(*k))
+                .flat_map(|kf| kf.map_points.iter().flatten().copied())
+                .collect();
+            local_points.sort_unstable();
+            local_points.dedup();
+            for id in local_points {
+                if matched_sorted.binary_search(&id).is_ok() {
+                    continue;
+                }
+                let Some(p) = map.map_point(id) else {
                     continue;
                 };
-                for id in kf.map_points.iter().flatten() {
-                    if matched_set.contains(id) || !seen.insert(*id) {
-                        continue;
-                    }
-                    let Some(p) = map.map_point(*id) else {
-                        continue;
-                    };
-                    let view = MapPointView::from(p);
-                    if let Some(proj) =
-                        project_in_frustum(&view, &pose, &centre, &self.calibration, 0.5)
-                    {
-                        candidates.push((view, proj));
-                        visible.push(*id);
-                    }
+                if let Some(proj) = project_in_frustum(p, &pose, &centre, &self.calibration, 0.5) {
+                    candidates.push((MapPointView::from(p), proj));
+                    visible.push(id);
                 }
             }
         }
@@ -731,6 +733,9 @@ impl Tracker {
         }
         // Covisibility edges and the spanning-tree parent (best covisible keyframe).
         map.update_connections(kf_id);
+        if self.settings.cull_recent_points {
+            map.cull_recent_points(kf_id, 3);
+        }
         drop(map);
         self.reference_keyframe = Some(kf_id);
         self.last_keyframe_frame = frame.id;
