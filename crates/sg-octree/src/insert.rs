@@ -150,6 +150,13 @@ impl DenseBox {
     }
 }
 
+/// The rare path of scan marking, kept out of line so that the DDA loop stays small.
+#[cold]
+#[inline(never)]
+fn mark_overflow_free(overflow: &mut KeyMap, key: OcTreeKey) {
+    overflow.entry(pack(key)).or_insert(false);
+}
+
 #[inline]
 fn key_of(conv: &KeyConverter, p: [f32; 3]) -> Option<OcTreeKey> {
     conv.coord_to_key(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
@@ -192,7 +199,7 @@ fn ray_end(origin: [f32; 3], point: [f32; 3], max_range: f64) -> ([f32; 3], bool
 /// The 3D-DDA of liboctomap's `computeRayKeys` from key `key_origin` (containing `origin`) to
 /// `key_end` (containing `end`): calls `visit` for each voxel on the way, origin voxel included,
 /// end voxel excluded.
-#[inline]
+#[inline(always)]
 pub(crate) fn trace_ray(
     conv: &KeyConverter,
     origin: [f32; 3],
@@ -339,11 +346,14 @@ impl OcTree {
                 occupied,
                 overflow,
             } = &mut scratch;
-            let mut mark_free = |k: OcTreeKey| match dense.and_then(|b| b.index(k)) {
+            // Without a dense box every key goes to the hash set (an empty box holds nothing).
+            let bitmap_box = dense.unwrap_or(DenseBox {
+                min: [0; 3],
+                dims: [0; 3],
+            });
+            let mut mark_free = |k: OcTreeKey| match bitmap_box.index(k) {
                 Some(i) => free[i >> 6] |= 1u64 << (i & 63),
-                None => {
-                    overflow.entry(pack(k)).or_insert(false);
-                }
+                None => mark_overflow_free(overflow, k),
             };
             let mut hits: Vec<OcTreeKey> = Vec::new();
             for p in points {
