@@ -219,7 +219,7 @@ pub(crate) fn trace_ray(
     let mut step = [0i32; 3];
     let mut t_max = [f64::MAX; 3];
     let mut t_delta = [f64::MAX; 3];
-    let mut current = key_origin;
+    let current = key_origin;
     for i in 0..3 {
         step[i] = if dir[i] > 0.0 {
             1
@@ -236,34 +236,39 @@ pub(crate) fn trace_ray(
         }
     }
     let length = f64::from(length);
+    // The walk in scalars (not arrays indexed by the axis), so that it stays in registers.
+    let [mut k0, mut k1, mut k2] = current.0;
+    let [e0, e1, e2] = key_end.0;
+    let [s0, s1, s2] = step.map(|s| s as u16);
+    let [mut t0, mut t1, mut t2] = t_max;
+    let [d0, d1, d2] = t_delta;
     loop {
-        let dim = if t_max[0] < t_max[1] {
-            if t_max[0] < t_max[2] {
-                0
+        // Advance along the axis of the smallest t_max (ties as liboctomap breaks them).
+        if t0 < t1 {
+            if t0 < t2 {
+                k0 = k0.wrapping_add(s0);
+                t0 += d0;
             } else {
-                2
+                k2 = k2.wrapping_add(s2);
+                t2 += d2;
             }
-        } else if t_max[1] < t_max[2] {
-            1
+        } else if t1 < t2 {
+            k1 = k1.wrapping_add(s1);
+            t1 += d1;
         } else {
-            2
-        };
-        current.0[dim] = current.0[dim].wrapping_add(step[dim] as u16);
-        t_max[dim] += t_delta[dim];
-        if current == key_end {
+            k2 = k2.wrapping_add(s2);
+            t2 += d2;
+        }
+        if k0 == e0 && k1 == e1 && k2 == e2 {
             break;
         }
-        // std::min(std::min(a, b), c)
-        let ab = if t_max[1] < t_max[0] {
-            t_max[1]
-        } else {
-            t_max[0]
-        };
-        let dist = if t_max[2] < ab { t_max[2] } else { ab };
+        // std::min(std::min(t0, t1), t2): the ray length travelled to the current voxel's exit.
+        let t01 = if t1 < t0 { t1 } else { t0 };
+        let dist = if t2 < t01 { t2 } else { t01 };
         if dist > length {
             break;
         }
-        visit(current);
+        visit(OcTreeKey([k0, k1, k2]));
     }
 }
 

@@ -302,3 +302,28 @@ fn files_we_reject_liboctomap_rejects_too() {
         );
     }
 }
+
+/// Both backends behind the `OccupancyMap` trait give the same navigation grid.
+#[cfg(feature = "liboctomap")]
+#[test]
+fn both_backends_project_the_same_grid() {
+    use sg_octree::{liboctomap::LibOctomap, GridProjection, OccupancyGrid2D, OccupancyMap};
+    let scans = fr1_xyz_scans(4, 120, 4);
+    let mut native = LibOctomap::new(0.05).expect("liboctomap");
+    let mut rust = OcTree::new(0.05).expect("tree");
+    for s in &scans {
+        OccupancyMap::insert_scan(&mut native, &s.points, s.origin, None);
+        OccupancyMap::insert_scan(&mut rust, &s.points, s.origin, None);
+    }
+    assert_eq!(native.bounds(), rust.bounds());
+    // TUM's motion-capture world is z-up; the desk top is about 0.7 m above the floor.
+    let projection = GridProjection {
+        min_height: 0.3,
+        max_height: 1.5,
+        ..Default::default()
+    };
+    let (a, _) = OccupancyGrid2D::from_map(&native, &projection).expect("grid");
+    let (b, _) = OccupancyGrid2D::from_map(&rust, &projection).expect("grid");
+    assert!(a.count(sg_octree::grid::OCCUPIED) > 100);
+    assert_eq!(a, b);
+}
