@@ -21,6 +21,7 @@ packages=(
   libopencv-dev
   libpcl-dev
   liboctomap-dev octomap-tools
+  python3-opencv
 )
 
 missing=()
