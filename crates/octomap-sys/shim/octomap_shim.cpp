@@ -9,6 +9,8 @@
 #include <octomap/OcTree.h>
 #include <octomap/octomap.h>
 
+#include <malloc.h>
+
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
@@ -270,6 +272,14 @@ uint8_t* om_tree_write_buffer(const OmTree* h, size_t* len) {
 }
 
 void om_buffer_free(uint8_t* buffer) { std::free(buffer); }
+
+// Bytes currently allocated from glibc's malloc by the whole process: arena chunks in use plus
+// mmap'ed large blocks (mallinfo2 uordblks + hblkhd), to measure what a tree really costs
+// including allocator overhead.
+size_t om_heap_in_use(void) {
+  struct mallinfo2 m = mallinfo2();
+  return m.uordblks + m.hblkhd;
+}
 
 // Reads a .bt from memory into a new plain OcTree (null on failure).
 OmTree* om_tree_read_binary_buffer(const uint8_t* data, size_t len) {

@@ -99,6 +99,7 @@ pub mod ffi {
         pub fn om_tree_write_binary_buffer(tree: *mut OmTree, len: *mut usize) -> *mut u8;
         pub fn om_tree_write_buffer(tree: *const OmTree, len: *mut usize) -> *mut u8;
         pub fn om_buffer_free(buffer: *mut u8);
+        pub fn om_heap_in_use() -> usize;
         pub fn om_tree_read_binary_buffer(data: *const u8, len: usize) -> *mut OmTree;
         pub fn om_tree_read_buffer(data: *const u8, len: usize) -> *mut OmTree;
         pub fn om_tree_write_binary_file(tree: *mut OmTree, path: *const c_char) -> c_int;
@@ -160,6 +161,14 @@ pub struct LogOddsParams {
     pub clamp_max: f32,
     /// Occupancy threshold in log-odds.
     pub threshold: f32,
+}
+
+/// Bytes the process currently holds from glibc's `malloc` (`mallinfo2()`: arena chunks in use
+/// plus mmap'ed blocks). The difference around building a tree is its real heap cost,
+/// allocator overhead included.
+pub fn heap_in_use() -> usize {
+    // SAFETY: mallinfo2 only reads allocator statistics.
+    unsafe { ffi::om_heap_in_use() }
 }
 
 /// An owned liboctomap `octomap::OcTree` (or `ColorOcTree`).

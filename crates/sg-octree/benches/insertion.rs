@@ -53,19 +53,30 @@ fn report_memory(
     scans: &[Scan],
     flat_scans: &[(Vec<[f32; 3]>, [f32; 3])],
 ) {
+    // Real heap cost (glibc malloc statistics) of each finished tree, allocator overhead
+    // included; Rust's global allocator here is the system malloc too.
+    let before = octomap_sys::heap_in_use();
     let ours = insert_ours(resolution, scans);
+    let ours_heap = octomap_sys::heap_in_use().saturating_sub(before);
+    let before = octomap_sys::heap_in_use();
     let theirs = insert_theirs(resolution, flat_scans);
+    let theirs_heap = octomap_sys::heap_in_use().saturating_sub(before);
     let (lo, lt) = (ours.num_leaves(), theirs.num_leaves());
     eprintln!(
-        "[memory] {name}: sg-octree {} nodes, {lo} leaves, {} B ({:.1} B/leaf); liboctomap {} nodes, {lt} leaves, \
-         memoryUsage() {} B ({:.1} B/leaf, sizeof(node) {} B, allocator overhead not counted)",
+        "[memory] {name}: sg-octree {} nodes, {lo} leaves, memory_usage() {} B ({:.1} B/leaf), heap {} B \
+         ({:.1} B/leaf); liboctomap {} nodes, {lt} leaves, memoryUsage() {} B ({:.1} B/leaf, sizeof(node) {} B, \
+         no allocator overhead), heap {} B ({:.1} B/leaf)",
         ours.num_nodes(),
         ours.memory_usage(),
         ours.memory_usage() as f64 / lo as f64,
+        ours_heap,
+        ours_heap as f64 / lo as f64,
         theirs.size(),
         theirs.memory_usage(),
         theirs.memory_usage() as f64 / lt as f64,
         theirs.memory_usage_node(),
+        theirs_heap,
+        theirs_heap as f64 / lt as f64,
     );
 }
 
@@ -110,6 +121,23 @@ fn bench_inputs(c: &mut Criterion, name: &str, resolution: f64, scans: Vec<Scan>
 }
 
 fn insertion(c: &mut Criterion) {
+    // Memory of a larger, less pruned tree (synthetic room, 5 scans, ~250k leaves).
+    let origins = [
+        Point3::new(0.0, 0.0, 1.2),
+        Point3::new(-1.0, 0.5, 1.0),
+        Point3::new(1.5, -1.0, 1.6),
+    ];
+    let room: Vec<Scan> = origins
+        .iter()
+        .enumerate()
+        .map(|(i, o)| common::synthetic_room_scan(*o, 30_000, 1000 + i as u64))
+        .collect();
+    let room_flat: Vec<(Vec<[f32; 3]>, [f32; 3])> = room
+        .iter()
+        .map(|s| (flat(&s.points), [s.origin.x, s.origin.y, s.origin.z]))
+        .collect();
+    report_memory("room-3scans-30000pts-0.05m", 0.05, &room, &room_flat);
+
     bench_inputs(c, "wall-3m-76800pts-0.05m", 0.05, vec![wall_scan_3m()]);
     // fr1_xyz at full resolution with pixel stride 2: 76,800 pixels per frame (minus holes).
     bench_inputs(
