@@ -62,6 +62,18 @@ impl PixelBox {
     }
 }
 
+impl From<sg_geometry::BoundingBox> for PixelBox {
+    fn from(b: sg_geometry::BoundingBox) -> Self {
+        Self::new(b.x_min, b.y_min, b.x_max, b.y_max)
+    }
+}
+
+impl From<&sg_geometry::BoundingBox> for PixelBox {
+    fn from(b: &sg_geometry::BoundingBox) -> Self {
+        Self::from(*b)
+    }
+}
+
 /// A borrowed 16-bit depth image, row-major, `0` = no measurement.
 #[derive(Debug, Clone, Copy)]
 pub struct DepthImage<'a> {
@@ -328,63 +340,71 @@ impl DepthProjector {
         let boxes = &options.exclusion_boxes;
         let colored = rgb.is_some();
 
-        struct Row {
+        struct Rows {
             points: Vec<[f32; 3]>,
             colors: Vec<[u8; 3]>,
             pixels: Vec<[u32; 2]>,
         }
-        let per_row: Vec<Row> = rows
-            .par_iter()
-            .with_min_len(8)
-            .map(|&v| {
-                let mut row = Row {
-                    points: Vec::new(),
-                    colors: Vec::new(),
-                    pixels: Vec::new(),
+        let cols = (first_col..col_hi).step_by(stride).len();
+        let per_row: Vec<Rows> = rows
+            .par_chunks(32)
+            .map(|chunk| {
+                let capacity = chunk.len() * cols;
+                let mut out = Rows {
+                    points: Vec::with_capacity(capacity),
+                    colors: Vec::with_capacity(if colored { capacity } else { 0 }),
+                    pixels: Vec::with_capacity(if with_pixels { capacity } else { 0 }),
                 };
-                // Exclusion boxes that intersect this row, as column intervals.
-                let vf = v as f64;
-                let row_boxes: Vec<(f64, f64)> = boxes
-                    .iter()
-                    .filter(|b| vf >= b.y_min && vf < b.y_max)
-                    .map(|b| (b.x_min, b.x_max))
-                    .collect();
-                let depth_row = &depth.data[v * w..(v + 1) * w];
-                let ray_row = &self.rays[v * w..(v + 1) * w];
-                for u in (first_col..col_hi).step_by(stride) {
-                    let raw = depth_row[u];
-                    if raw == 0 {
-                        continue;
-                    }
-                    let z = f32::from(raw) * inv_factor;
-                    if !(z >= self.min_depth && z <= self.max_depth) {
-                        continue;
-                    }
-                    let uf = u as f64;
-                    if row_boxes.iter().any(|&(lo, hi)| uf >= lo && uf < hi) {
-                        continue;
-                    }
-                    let [rx, ry] = ray_row[u];
-                    let mut p = [rx * z, ry * z, z];
-                    if let Some(m) = &transform {
-                        let (x, y, zz) = (f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
-                        p = [
-                            (m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)] * zz + m[(0, 3)]) as f32,
-                            (m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)] * zz + m[(1, 3)]) as f32,
-                            (m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)] * zz + m[(2, 3)]) as f32,
-                        ];
-                    }
-                    row.points.push(p);
-                    if let Some(rgb) = &rgb {
-                        let o = 3 * (v * w + u);
-                        row.colors
-                            .push([rgb.data[o], rgb.data[o + 1], rgb.data[o + 2]]);
-                    }
-                    if with_pixels {
-                        row.pixels.push([u as u32, v as u32]);
+                let mut row_boxes: Vec<(f64, f64)> = Vec::new();
+                for &v in chunk {
+                    // Exclusion boxes that intersect this row, as column intervals.
+                    let vf = v as f64;
+                    row_boxes.clear();
+                    row_boxes.extend(
+                        boxes
+                            .iter()
+                            .filter(|b| vf >= b.y_min && vf < b.y_max)
+                            .map(|b| (b.x_min, b.x_max)),
+                    );
+                    let depth_row = &depth.data[v * w..(v + 1) * w];
+                    let ray_row = &self.rays[v * w..(v + 1) * w];
+                    for u in (first_col..col_hi).step_by(stride) {
+                        let raw = depth_row[u];
+                        if raw == 0 {
+                            continue;
+                        }
+                        let z = f32::from(raw) * inv_factor;
+                        if !(z >= self.min_depth && z <= self.max_depth) {
+                            continue;
+                        }
+                        if !row_boxes.is_empty() {
+                            let uf = u as f64;
+                            if row_boxes.iter().any(|&(lo, hi)| uf >= lo && uf < hi) {
+                                continue;
+                            }
+                        }
+                        let [rx, ry] = ray_row[u];
+                        let mut p = [rx * z, ry * z, z];
+                        if let Some(m) = &transform {
+                            let (x, y, zz) = (f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                            p = [
+                                (m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)] * zz + m[(0, 3)]) as f32,
+                                (m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)] * zz + m[(1, 3)]) as f32,
+                                (m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)] * zz + m[(2, 3)]) as f32,
+                            ];
+                        }
+                        out.points.push(p);
+                        if let Some(rgb) = &rgb {
+                            let o = 3 * (v * w + u);
+                            out.colors
+                                .push([rgb.data[o], rgb.data[o + 1], rgb.data[o + 2]]);
+                        }
+                        if with_pixels {
+                            out.pixels.push([u as u32, v as u32]);
+                        }
                     }
                 }
-                row
+                out
             })
             .collect();
         let total: usize = per_row.iter().map(|r| r.points.len()).sum();
@@ -456,6 +476,44 @@ mod tests {
             assert!((q.x - f64::from(px[0])).abs() < 1e-4 && (q.y - f64::from(px[1])).abs() < 1e-4);
         }
         assert!(cloud.points().iter().all(|p| p != &[0.0, 0.0, 0.0]));
+    }
+
+    #[test]
+    fn undistortion_follows_the_camera_model() {
+        let cam = PinholeCamera::tum_freiburg1();
+        let depth = vec![10000u16; 640 * 480]; // 2 m everywhere
+        let img = DepthImage {
+            data: &depth,
+            width: 640,
+            height: 480,
+        };
+        let raw = DepthProjector::new(cam, 5000.0).expect("valid");
+        let undistorted = raw.clone().with_distortion(Distortion::Undistort);
+        let options = FrameOptions::new();
+        let (a, pixels) = raw.project_with_pixels(img, None, &options).expect("ok");
+        let b = undistorted.project(img, None, &options).expect("ok");
+        let mut moved = 0;
+        for ((p, q), px) in a.points().iter().zip(b.points()).zip(&pixels).step_by(997) {
+            let pixel = nalgebra::Point2::new(f64::from(px[0]), f64::from(px[1]));
+            let ideal = cam.back_project_undistorted(&pixel, 2.0);
+            let exact = cam.back_project(&pixel, 2.0);
+            for k in 0..3 {
+                assert!((f64::from(p[k]) - ideal[k]).abs() < 1e-5);
+                assert!((f64::from(q[k]) - exact[k]).abs() < 1e-5);
+            }
+            moved += usize::from((ideal - exact).norm() > 1e-3);
+        }
+        assert!(moved > 0, "fr1 distortion moves off-centre rays");
+    }
+
+    #[test]
+    fn detection_boxes_convert() {
+        let b = sg_geometry::BoundingBox::new(1.0, 2.0, 3.0, 4.0);
+        assert_eq!(PixelBox::from(&b), PixelBox::new(1.0, 2.0, 3.0, 4.0));
+        assert_eq!(
+            PixelBox::new(0.0, 0.0, 10.0, 20.0).central(0.6),
+            PixelBox::new(2.0, 4.0, 8.0, 16.0)
+        );
     }
 
     #[test]

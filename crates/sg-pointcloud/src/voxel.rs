@@ -1,5 +1,7 @@
 //! Voxel-grid downsampling with the semantics of `pcl::VoxelGrid`.
 
+use rayon::prelude::*;
+
 use crate::cloud::PointCloud;
 use crate::error::{PointCloudError, Result};
 
@@ -109,20 +111,27 @@ impl VoxelGrid {
         let mul = [1i32, div[0], div[0].wrapping_mul(div[1])];
         let min_bf = min_b.map(|m| m as f32);
 
-        let mut keys: Vec<u32> = Vec::with_capacity(points.len());
-        let mut ids: Vec<u32> = Vec::with_capacity(points.len());
-        for (i, p) in points.iter().enumerate() {
-            if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
-                continue;
-            }
+        let key_of = |p: &[f32; 3]| -> u32 {
             let ijk = [0, 1, 2].map(|k| ((p[k] * inv[k]).floor() - min_bf[k]) as i32);
-            let idx = ijk[0]
+            ijk[0]
                 .wrapping_mul(mul[0])
                 .wrapping_add(ijk[1].wrapping_mul(mul[1]))
-                .wrapping_add(ijk[2].wrapping_mul(mul[2]));
-            keys.push(idx as u32);
-            ids.push(i as u32);
-        }
+                .wrapping_add(ijk[2].wrapping_mul(mul[2])) as u32
+        };
+        let finite = |p: &[f32; 3]| p[0].is_finite() && p[1].is_finite() && p[2].is_finite();
+        let (mut keys, mut ids): (Vec<u32>, Vec<u32>) = if cloud.first_non_finite().is_none() {
+            (
+                points.par_iter().with_min_len(4096).map(key_of).collect(),
+                (0..points.len() as u32).collect(),
+            )
+        } else {
+            points
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| finite(p))
+                .map(|(i, p)| (key_of(p), i as u32))
+                .unzip()
+        };
         radix_sort_pairs(&mut keys, &mut ids);
 
         let colors = cloud.colors();
@@ -167,13 +176,11 @@ impl VoxelGrid {
     }
 }
 
-/// Stable LSD radix sort of `(key, value)` pairs by key, 11-bit digits, skipping constant
-/// digits.
+/// Stable LSD radix sort of `(key, value)` pairs by key: at most two passes of up to 16-bit
+/// digits sized to the largest key, both histograms counted in one sweep.
 fn radix_sort_pairs(keys: &mut Vec<u32>, values: &mut Vec<u32>) {
-    const BITS: u32 = 11;
-    const BUCKETS: usize = 1 << BITS;
     let n = keys.len();
-    if n < 64 {
+    if n < 256 {
         let mut pairs: Vec<(u32, u32)> = keys.iter().copied().zip(values.iter().copied()).collect();
         pairs.sort_by_key(|p| p.0);
         for (i, (k, v)) in pairs.into_iter().enumerate() {
@@ -182,34 +189,46 @@ fn radix_sort_pairs(keys: &mut Vec<u32>, values: &mut Vec<u32>) {
         }
         return;
     }
+    let max_key = keys.iter().copied().max().unwrap_or(0);
+    let bits = 32 - max_key.leading_zeros();
+    if bits == 0 {
+        return;
+    }
+    let digit = bits.div_ceil(2).max(1);
+    let passes = if bits <= 16 { 1 } else { 2 };
+    let digit = if passes == 1 { bits } else { digit };
+    let buckets = 1usize << digit;
+    let mask = (buckets - 1) as u32;
+    let mut counts = vec![0u32; buckets * passes];
+    for &k in keys.iter() {
+        counts[(k & mask) as usize] += 1;
+        if passes == 2 {
+            counts[buckets + ((k >> digit) & mask) as usize] += 1;
+        }
+    }
     let mut keys_tmp = vec![0u32; n];
     let mut values_tmp = vec![0u32; n];
-    let mut shift = 0;
-    while shift < 32 {
-        let mut counts = vec![0usize; BUCKETS];
-        for &k in keys.iter() {
-            counts[((k >> shift) as usize) & (BUCKETS - 1)] += 1;
-        }
-        if counts.contains(&n) {
-            shift += BITS;
+    for pass in 0..passes {
+        let shift = digit * pass as u32;
+        let hist = &mut counts[pass * buckets..(pass + 1) * buckets];
+        if hist.contains(&(n as u32)) {
             continue;
         }
-        let mut offset = 0;
-        for c in counts.iter_mut() {
+        let mut offset = 0u32;
+        for c in hist.iter_mut() {
             let count = *c;
             *c = offset;
             offset += count;
         }
         for i in 0..n {
-            let b = ((keys[i] >> shift) as usize) & (BUCKETS - 1);
-            let dst = counts[b];
-            counts[b] += 1;
+            let b = ((keys[i] >> shift) & mask) as usize;
+            let dst = hist[b] as usize;
+            hist[b] += 1;
             keys_tmp[dst] = keys[i];
             values_tmp[dst] = values[i];
         }
         std::mem::swap(keys, &mut keys_tmp);
         std::mem::swap(values, &mut values_tmp);
-        shift += BITS;
     }
 }
 
@@ -287,7 +306,11 @@ mod tests {
             state = state
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
-            keys.push((state >> 40) as u32 % 700);
+            keys.push(if keys.len() % 2 == 0 {
+                (state >> 40) as u32 % 700
+            } else {
+                (state >> 32) as u32
+            });
         }
         let mut values: Vec<u32> = (0..keys.len() as u32).collect();
         let mut expected: Vec<(u32, u32)> =
