@@ -428,6 +428,37 @@ impl OcTree {
         stats
     }
 
+    /// Like liboctomap's `insertPointCloud(..., discretize = true)`: end points falling into
+    /// the same voxel are merged first, each voxel's ray then ends at the voxel centre. Fewer
+    /// rays for dense clouds, at the price of end-point precision. (Points outside the tree
+    /// are skipped; liboctomap would wrap their keys around.)
+    pub fn insert_scan_discretized(
+        &mut self,
+        points: &[Point3<f32>],
+        sensor_origin: Point3<f32>,
+        max_range: Option<f64>,
+    ) -> ScanStats {
+        let mut seen: std::collections::HashSet<u64, BuildHasherDefault<KeyHasher>> =
+            Default::default();
+        let mut centers = Vec::new();
+        let mut outside = 0;
+        for p in points {
+            match key_of(&self.conv, [p.x, p.y, p.z]) {
+                Some(k) => {
+                    if seen.insert(pack(k)) {
+                        let c = [0, 1, 2].map(|i| self.conv.key_to_coord_1d(k.0[i]) as f32);
+                        centers.push(Point3::new(c[0], c[1], c[2]));
+                    }
+                }
+                None => outside += 1,
+            }
+        }
+        let mut stats = self.insert_scan(&centers, sensor_origin, max_range);
+        stats.points = points.len();
+        stats.skipped += outside;
+        stats
+    }
+
     /// [`OcTree::insert_scan`] for `f64` points (rounded to `f32` first, as liboctomap does).
     pub fn insert_scan_f64(
         &mut self,

@@ -79,6 +79,21 @@ fn synthetic_scans_match_at_other_resolutions_and_with_max_range() {
 }
 
 #[test]
+fn discretized_insertion_matches_liboctomap() {
+    let scans = fr1_xyz_scans(3, 100, 2);
+    let mut ours = OcTree::new(0.05).expect("tree");
+    let mut theirs = octomap_sys::OcTree::new(0.05).expect("liboctomap tree");
+    for s in &scans {
+        let stats = ours.insert_scan_discretized(&s.points, s.origin, None);
+        // Far fewer rays than points: many pixels share an end voxel at 0.05 m.
+        assert!(stats.rays * 2 < s.points.len(), "{stats:?}");
+        let o = [s.origin.x, s.origin.y, s.origin.z];
+        assert!(theirs.insert_point_cloud(&flat(&s.points), o, -1.0, false, true));
+    }
+    assert_agree(&ours, &theirs, "fr1_xyz, discretized insertion");
+}
+
+#[test]
 fn points_on_cell_borders_get_liboctomaps_keys() {
     // End points at exact multiples of the resolution, where floor(c / res) and
     // floor(c * (1 / res)) differ.
