@@ -587,14 +587,19 @@ fn parse_pgm(bytes: &[u8], name: &str) -> Result<(usize, usize, Vec<u8>)> {
     if maxval != 255 {
         return Err(fmt(format!("PGM maxval {maxval} unsupported (need 255)")));
     }
-    let n = w * h;
-    if bytes.len() < pos + n {
+    let Some(n) = w.checked_mul(h) else {
+        return Err(fmt(format!("PGM size {w} x {h} is too large")));
+    };
+    if bytes.len().saturating_sub(pos) < n {
         return Err(fmt(format!(
             "truncated PGM: {} pixel bytes for {w} x {h}",
             bytes.len().saturating_sub(pos)
         )));
     }
-    Ok((w, h, bytes[pos..pos + n].to_vec()))
+    let pixels = bytes
+        .get(pos..pos + n)
+        .ok_or_else(|| fmt("truncated PGM: no pixel data".into()))?;
+    Ok((w, h, pixels.to_vec()))
 }
 
 /// SplitMix64, for the seeded plane sampling.
@@ -837,8 +842,7 @@ mod tests {
         let (mut grid, _) =
             OccupancyGrid2D::from_map(&tree, &GridProjection::default()).expect("grid");
         grid.set(0, 0, UNKNOWN);
-        let dir = std::env::temp_dir().join(format!("sg-octree-grid-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("dir");
+        let dir = sg_testdata::scratch_dir("sg-octree-grid");
         let yaml = grid.write_map_server(dir.join("map")).expect("write");
         let text = std::fs::read_to_string(&yaml).expect("yaml");
         assert!(text.starts_with(
@@ -861,6 +865,5 @@ mod tests {
         std::fs::write(dir.join("map.pgm"), &pgm[..pgm.len() - 5]).expect("truncate");
         let e = OccupancyGrid2D::read_map_server(&yaml).expect_err("truncated");
         assert!(e.to_string().contains("truncated PGM"), "{e}");
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -44,7 +44,9 @@ pub struct ScanStats {
     pub rays: usize,
     /// Points beyond the max range (their rays were cut and their end not marked occupied).
     pub truncated: usize,
-    /// Points skipped because they (or the origin) are outside the tree or not finite.
+    /// Points whose ray was not traced: the point or the sensor origin is outside the tree or
+    /// not finite. (As in liboctomap, an end point inside the tree is still marked occupied
+    /// when only the origin is outside.)
     pub skipped: usize,
     /// Distinct voxels updated as free.
     pub free_cells: usize,
