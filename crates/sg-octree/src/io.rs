@@ -554,6 +554,42 @@ mod tests {
     }
 
     #[test]
+    fn corrupted_files_never_panic() {
+        let tree = sample_tree();
+        let p = OccupancyParams::default();
+        for bytes in [tree.to_bt_bytes(), tree.to_ot_bytes()] {
+            let is_bt = bytes.starts_with(BINARY_FILE_HEADER.as_bytes());
+            let parse = |b: &[u8]| {
+                if is_bt {
+                    OcTree::from_bt_bytes(b, "fuzz", p).map(|_| ())
+                } else {
+                    OcTree::from_ot_bytes(b, "fuzz", p).map(|_| ())
+                }
+            };
+            // Every truncation is an error, never a panic.
+            for cut in (0..bytes.len()).step_by(7) {
+                assert!(
+                    parse(&bytes[..cut]).is_err(),
+                    "truncated at {cut} was accepted"
+                );
+            }
+            // Seeded byte flips anywhere: any result but a panic.
+            let mut state = 0x1234_5678_9abc_def0u64;
+            for _ in 0..300 {
+                let mut b = bytes.clone();
+                for _ in 0..4 {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    let i = (state % b.len() as u64) as usize;
+                    b[i] ^= (state >> 32) as u8 | 1;
+                }
+                let _ = parse(&b);
+            }
+        }
+    }
+
+    #[test]
     fn bad_files_give_clear_errors() {
         let bytes = sample_tree().to_bt_bytes();
         let msg = |r: Result<OcTree>| r.err().map(|e| e.to_string()).unwrap_or_default();
