@@ -162,7 +162,7 @@ impl Annotations {
     pub fn parse(text: &str, source: &Path) -> Result<Self> {
         let file: AnnotationsFile = serde_json::from_str(text).map_err(|e| DatasetError::Json {
             path: source.to_path_buf(),
-            source: e,
+            error: e,
         })?;
         let schema = |location: &str, message: String| DatasetError::Schema {
             path: source.to_path_buf(),

@@ -9,12 +9,12 @@ use thiserror::Error;
 #[non_exhaustive]
 pub enum DatasetError {
     /// A file or directory could not be read, written or created.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Io {
         /// The file or directory.
         path: PathBuf,
-        /// The operating-system error.
-        source: std::io::Error,
+        /// The operating-system error (its message is part of this error's message).
+        error: std::io::Error,
     },
     /// A text line could not be parsed.
     #[error("{}:{line}: {message}", path.display())]
@@ -97,12 +97,12 @@ pub enum DatasetError {
         len: usize,
     },
     /// A JSON file is malformed (the serde_json message carries line and column).
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Json {
         /// The file.
         path: PathBuf,
-        /// The parser error.
-        source: serde_json::Error,
+        /// The parser error (with line and column; part of this error's message).
+        error: serde_json::Error,
     },
     /// A JSON file parses but breaks the schema (bad value, wrong format tag or version).
     #[error("{}: {location}: {message}", path.display())]
@@ -131,7 +131,7 @@ impl DatasetError {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Self::Io {
             path: path.into(),
-            source,
+            error: source,
         }
     }
 

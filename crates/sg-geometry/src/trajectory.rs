@@ -9,10 +9,9 @@
 //!
 //! 1. **Association** ([`associate`], evo's `associate_trajectories`): the shorter trajectory
 //!    (the estimate when both have the same length) is walked in order; each of its stamps is
-//!    matched to the stamp of the other trajectory with the smallest `|t_other - t|` (the first
-//!    such index on ties, as `numpy.argmin`), kept when that difference is `<= max_difference`
-//!    (default 0.01 s). A pose of the longer trajectory may in principle be matched twice, as
-//!    in evo.
+//!    matched to the nearest stamp of the other trajectory (ties to the earlier one), kept when
+//!    the difference is `<= max_difference` (default 0.01 s). A pose of the longer trajectory
+//!    may in principle be matched twice, as in evo.
 //! 2. **Alignment** ([`umeyama`], evo's `umeyama_alignment`, Umeyama 1991): the rotation `R`,
 //!    translation `t` and (Sim(3) only) scale `c` minimising
 //!    `sum_i |p_ref_i - (c R p_est_i + t)|^2`; the estimate's poses become
@@ -27,6 +26,7 @@
 use std::str::FromStr;
 
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
 
 use crate::error::{GeometryError, Result};
 
@@ -304,8 +304,39 @@ fn nearest_index(stamps: &[f64], sorted: bool, t: f64) -> Option<(usize, f64)> {
     Some((best, d))
 }
 
+/// evo's match of one stamp `t` against non-decreasing `stamps` (its binary-search path):
+/// skip `t` outside `[stamps[0] - max, stamps[last] + max]`; `k` = first index with
+/// `stamps[k] > t` (clamped to the last); `ub = stamps[k] - t`, `lb = t - stamps[k - 1]`
+/// (infinite for `k = 0`); take `k` if `ub <= max && ub < lb`, else `k - 1` if
+/// `lb <= max && lb <= ub`.
+fn evo_match_sorted(stamps: &[f64], t: f64, max_difference: f64) -> Option<usize> {
+    let (&first, &last) = (stamps.first()?, stamps.last()?);
+    if t < first - max_difference || t > last + max_difference {
+        return None;
+    }
+    let k = stamps.partition_point(|&s| s <= t).min(stamps.len() - 1);
+    let upper = stamps[k] - t;
+    let lower = if k > 0 {
+        t - stamps[k - 1]
+    } else {
+        f64::INFINITY
+    };
+    if upper <= max_difference && upper < lower {
+        Some(k)
+    } else if lower <= max_difference && lower <= upper {
+        Some(k - 1)
+    } else {
+        None
+    }
+}
+
 /// Associates an estimate with a reference by timestamp exactly as evo's
-/// `associate_trajectories(reference, estimate, max_difference)` does (see the module docs).
+/// `associate_trajectories(reference, estimate, max_diff=max_difference)` does (evo 1.38,
+/// `evo_ape` / `evo_rpe`): the shorter trajectory (the estimate when both have the same
+/// length) is walked in order and each stamp is matched in the other one, by evo's binary
+/// search when those stamps are sorted ([`evo_match_sorted`] rule: nearest stamp, ties to the
+/// earlier one, kept within `max_difference` inclusive) and otherwise by `numpy.argmin` of
+/// `|stamps - t|` (first index on ties), kept when `<= max_difference`.
 /// Returns `(reference_index, estimate_index)` pairs in the order of the shorter trajectory.
 pub fn associate(
     reference: &Trajectory,
@@ -323,10 +354,15 @@ pub fn associate(
     let long_sorted = long.windows(2).all(|w| w[0] <= w[1]);
     let mut pairs = Vec::with_capacity(short.len());
     for (i, &t) in short.iter().enumerate() {
-        if let Some((j, d)) = nearest_index(long, long_sorted, t) {
-            if d <= max_difference {
-                pairs.push(if estimate_longer { (i, j) } else { (j, i) });
-            }
+        let matched = if long_sorted {
+            evo_match_sorted(long, t, max_difference)
+        } else {
+            nearest_index(long, false, t)
+                .filter(|&(_, d)| d <= max_difference)
+                .map(|(j, _)| j)
+        };
+        if let Some(j) = matched {
+            pairs.push(if estimate_longer { (i, j) } else { (j, i) });
         }
     }
     pairs
@@ -409,7 +445,7 @@ pub fn rpe_pairs(
 }
 
 /// The seven statistics evo reports, computed as numpy does.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ErrorStatistics {
     /// `sqrt(mean(e^2))`.
     pub rmse: f64,
@@ -530,6 +566,65 @@ pub struct Evaluation {
     pub rpe_translation: ErrorStatistics,
     /// RPE rotation-angle statistics (degrees).
     pub rpe_rotation_deg: ErrorStatistics,
+}
+
+/// The headline numbers of an [`Evaluation`]: what `sg-slam eval --json` writes,
+/// `{"pairs": N, "ape_translation": {...}, "rpe_translation": {...}, "rpe_rotation_deg": {...}}`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EvaluationSummary {
+    /// Associated pose pairs.
+    pub pairs: usize,
+    /// APE translation statistics (metres).
+    pub ape_translation: ErrorStatistics,
+    /// RPE translation statistics (metres).
+    pub rpe_translation: ErrorStatistics,
+    /// RPE rotation-angle statistics (degrees).
+    pub rpe_rotation_deg: ErrorStatistics,
+}
+
+impl Evaluation {
+    /// The headline numbers.
+    pub fn summary(&self) -> EvaluationSummary {
+        EvaluationSummary {
+            pairs: self.pairs.len(),
+            ape_translation: self.ape_translation,
+            rpe_translation: self.rpe_translation,
+            rpe_rotation_deg: self.rpe_rotation_deg,
+        }
+    }
+
+    /// A readable table of the three metrics and their seven statistics, e.g.
+    ///
+    /// ```text
+    /// pairs: 757   alignment: se3 (scale 1)   RPE pairs: 756
+    /// metric                 rmse       mean     median        std        min        max        sse
+    /// APE trans (m)      0.016314   0.013869 ...
+    /// ```
+    pub fn table(&self) -> String {
+        let mut out = format!(
+            "pairs: {}   alignment scale: {:.6}   RPE pairs: {}\n{:<18}",
+            self.pairs.len(),
+            self.alignment.scale,
+            self.rpe_pairs.len(),
+            "metric"
+        );
+        for (name, _) in self.ape_translation.named() {
+            out.push_str(&format!(" {name:>11}"));
+        }
+        out.push('\n');
+        for (label, statistics) in [
+            ("APE trans (m)", &self.ape_translation),
+            ("RPE trans (m)", &self.rpe_translation),
+            ("RPE rot (deg)", &self.rpe_rotation_deg),
+        ] {
+            out.push_str(&format!("{label:<18}"));
+            for (_, value) in statistics.named() {
+                out.push_str(&format!(" {value:>11.6}"));
+            }
+            out.push('\n');
+        }
+        out
+    }
 }
 
 /// Rotation angle of a unit quaternion in radians, in `[0, pi]`, accurate for small angles.
@@ -751,9 +846,15 @@ mod tests {
             0.01,
         );
         assert_eq!(pairs, vec![(0, 0), (1, 2)]);
-        // Exact duplicates: first index.
+        // Exact duplicates, as evo 1.38 resolves them (checked with evo's
+        // matching_time_indices): sorted stamps go through its binary search, which lands on
+        // the second of three; unsorted ones through numpy.argmin, which takes the first.
         assert_eq!(
             associate(&stamps(&[1.0, 1.0, 1.0]), &stamps(&[1.0]), 0.0),
+            vec![(1, 0)]
+        );
+        assert_eq!(
+            associate(&stamps(&[1.0, 2.0, 1.0]), &stamps(&[1.0]), 0.0),
             vec![(0, 0)]
         );
     }
