@@ -461,6 +461,25 @@ impl OcTree {
         stats
     }
 
+    /// Integrates a scan given in the sensor frame: each point is mapped by `world_from_sensor`
+    /// (in `f64`, then rounded to `f32`) and the sensor origin is the pose's translation.
+    /// (liboctomap's `insertPointCloud(scan, origin, frame_origin)` transforms in `float`, so
+    /// border cells may differ from it; [`OcTree::insert_scan`] on pre-transformed points is
+    /// the bit-identical path.)
+    pub fn insert_scan_from_pose(
+        &mut self,
+        points_in_sensor: &[Point3<f32>],
+        world_from_sensor: &nalgebra::Isometry3<f64>,
+        max_range: Option<f64>,
+    ) -> ScanStats {
+        let world: Vec<Point3<f32>> = points_in_sensor
+            .iter()
+            .map(|p| (world_from_sensor * p.cast::<f64>()).cast::<f32>())
+            .collect();
+        let origin = Point3::from(world_from_sensor.translation.vector).cast::<f32>();
+        self.insert_scan(&world, origin, max_range)
+    }
+
     /// [`OcTree::insert_scan`] for `f64` points (rounded to `f32` first, as liboctomap does).
     pub fn insert_scan_f64(
         &mut self,
@@ -743,6 +762,32 @@ mod tests {
         assert_eq!(stats.free_cells, 10);
         assert!(tree.search(Point3::new(1.55, 0.05, 0.05)).is_none());
         assert!(tree.search(Point3::new(0.95, 0.05, 0.05)).is_some());
+    }
+
+    #[test]
+    fn scans_in_the_sensor_frame_are_moved_by_the_pose() {
+        use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+        let pose = Isometry3::from_parts(
+            Translation3::new(0.52, -0.31, 1.07),
+            UnitQuaternion::from_euler_angles(0.1, -0.4, 0.7),
+        );
+        let local = [Point3::new(0.1f32, -0.2, 2.0), Point3::new(-0.5, 0.3, 1.5)];
+        let mut a = OcTree::new(0.05).expect("tree");
+        a.insert_scan_from_pose(&local, &pose, None);
+        let world: Vec<Point3<f32>> = local
+            .iter()
+            .map(|p| (pose * p.cast::<f64>()).cast::<f32>())
+            .collect();
+        let mut b = OcTree::new(0.05).expect("tree");
+        b.insert_scan(&world, Point3::new(0.52, -0.31, 1.07), None);
+        assert_eq!(
+            a.leaves().collect::<Vec<_>>(),
+            b.leaves().collect::<Vec<_>>()
+        );
+        assert_eq!(
+            a.occupancy((pose * Point3::new(0.1, -0.2, 2.0)).cast()),
+            crate::Occupancy::Occupied
+        );
     }
 
     #[test]
