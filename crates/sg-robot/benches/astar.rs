@@ -1,0 +1,78 @@
+//! A* on a 400 x 400 grid (20 m x 20 m at 5 cm) with seeded clutter, corner to corner, and the
+//! full plan to an object (flood fill + multi-target A* + smoothing) on the same grid.
+#![allow(missing_docs)] // criterion_group! generates undocumented items
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use nalgebra::Vector2;
+use parry2d_f64::shape::Cuboid;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sg_robot::grid::{InflatedGrid, InflationConfig, OccupancyGrid, FREE, OCCUPIED};
+use sg_robot::kinematics::Pose2;
+use sg_robot::nav::{astar_cells, plan_to_object, GoalQuery, NavGoalObject, PlannerConfig};
+
+fn cluttered_grid(seed: u64) -> OccupancyGrid {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut grid = OccupancyGrid::filled(0.05, [0.0, 0.0], 400, 400, FREE).expect("grid");
+    for _ in 0..60 {
+        let (x, y) = (rng.random_range(1.0..19.0), rng.random_range(1.0..19.0));
+        let (w, h) = (rng.random_range(0.2..2.0), rng.random_range(0.2..2.0));
+        grid.fill_box(x, y, x + w, y + h, OCCUPIED);
+    }
+    // Long walls with gaps force detours.
+    for k in 1..4 {
+        let x = 5.0 * k as f64;
+        let gap = rng.random_range(2.0..18.0);
+        grid.fill_box(x, 0.0, x + 0.1, gap - 0.6, OCCUPIED);
+        grid.fill_box(x, gap + 0.6, x + 0.1, 20.0, OCCUPIED);
+    }
+    grid.fill_box(0.0, 0.0, 1.0, 1.0, FREE);
+    grid.fill_box(19.0, 19.0, 20.0, 20.0, FREE);
+    grid
+}
+
+fn bench(c: &mut Criterion) {
+    let grid = cluttered_grid(1);
+    let footprint = Cuboid::new(Vector2::new(0.2, 0.15));
+    let inflated = InflatedGrid::new(&grid, &footprint, InflationConfig::default());
+    let start = inflated.world_to_cell(0.6, 0.6);
+    let goal = inflated.world_to_cell(19.4, 19.4);
+    let (path, cost) = astar_cells(&inflated, start, goal).expect("path exists");
+    eprintln!(
+        "400x400 A*: {} cells, cost {:.2} m",
+        path.len(),
+        cost as f64 / 1000.0 * 0.05
+    );
+    c.bench_function("astar_400x400_corner_to_corner", |b| {
+        b.iter(|| astar_cells(black_box(&inflated), start, goal))
+    });
+    let empty = OccupancyGrid::filled(0.05, [0.0, 0.0], 400, 400, FREE).expect("grid");
+    let empty_inflated = InflatedGrid::new(&empty, &footprint, InflationConfig::default());
+    c.bench_function("astar_400x400_empty_corner_to_corner", |b| {
+        b.iter(|| astar_cells(black_box(&empty_inflated), (10, 10), (389, 389)))
+    });
+    let objects = vec![NavGoalObject {
+        id: 1,
+        class: "chair".into(),
+        centre_xy: [18.0, 18.0],
+        size_xy: [0.5, 0.5],
+    }];
+    let query = GoalQuery::parse("chair");
+    c.bench_function("plan_to_object_400x400", |b| {
+        b.iter(|| {
+            plan_to_object(
+                black_box(&inflated),
+                Pose2::new(0.6, 0.6, 0.0),
+                &objects,
+                &query,
+                &PlannerConfig::default(),
+            )
+        })
+    });
+    c.bench_function("inflate_400x400", |b| {
+        b.iter(|| InflatedGrid::new(black_box(&grid), &footprint, InflationConfig::default()))
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,17 @@
+#![doc = include_str!("../README.md")]
+
+pub mod base;
+pub mod grid;
+pub mod kinematics;
+pub mod mapio;
+pub mod nav;
+pub mod plot;
+pub mod protocol;
+pub mod serial;
+pub mod sim;
+
+pub use base::{Base, BaseStatus, ErrorKind, Odometry};
+pub use grid::{InflatedGrid, InflationConfig, OccupancyGrid};
+pub use kinematics::{MecanumGeometry, Pose2, Twist, WheelSpeeds};
+pub use nav::{GoalQuery, NavGoalObject, NavPlan, PlanError};
+pub use sim::{SimConfig, SimulatedBase};
