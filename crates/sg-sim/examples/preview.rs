@@ -24,9 +24,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let render = start.elapsed();
         let frame = sim.frame(index);
         let total = start.elapsed();
-        frame.rgb.save(out.join(format!("{}_{index:04}.png", preset.name())))?;
-        frame.dynamic_mask.save(out.join(format!("{}_{index:04}_mask.png", preset.name())))?;
-        let covered = frame.dynamic_mask.pixels().filter(|p| p[0] > 0).count() as f64 / (640.0 * 480.0);
+        frame
+            .rgb
+            .save(out.join(format!("{}_{index:04}.png", preset.name())))?;
+        frame
+            .dynamic_mask
+            .save(out.join(format!("{}_{index:04}_mask.png", preset.name())))?;
+        let covered =
+            frame.dynamic_mask.pixels().filter(|p| p[0] > 0).count() as f64 / (640.0 * 480.0);
         println!(
             "frame {index}: render {:.1} ms, with annotations {:.1} ms, people cover {:.0}%, {} detections, empty {}",
             render.as_secs_f64() * 1e3,
@@ -36,7 +41,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             raw.empty.iter().filter(|e| **e).count()
         );
         for d in &frame.detections {
-            println!("   {} #{:?} [{:.1} {:.1} {:.1} {:.1}] vis {:.2}", d.class, d.instance_id, d.x, d.y, d.w, d.h, d.visible_fraction.unwrap_or(0.0));
+            println!(
+                "   {} #{:?} [{:.1} {:.1} {:.1} {:.1}] vis {:.2}",
+                d.class,
+                d.instance_id,
+                d.x,
+                d.y,
+                d.w,
+                d.h,
+                d.visible_fraction.unwrap_or(0.0)
+            );
         }
     }
     Ok(())

@@ -44,7 +44,13 @@ pub struct AugmentOptions {
 
 impl Default for AugmentOptions {
     fn default() -> Self {
-        Self { actors: 2, seed: 0, frames: None, settings: None, floor_height: 0.0 }
+        Self {
+            actors: 2,
+            seed: 0,
+            frames: None,
+            settings: None,
+            floor_height: 0.0,
+        }
     }
 }
 
@@ -74,9 +80,14 @@ pub fn interpolate(samples: &[(f64, Isometry3<f64>)], t: f64) -> Option<Isometry
 /// Composites moving people into the real sequence at `source` and writes the result to `out`.
 pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<SequenceSummary> {
     if options.actors == 0 {
-        return Err(SimError::InvalidParameter("at least one actor is needed".into()));
+        return Err(SimError::InvalidParameter(
+            "at least one actor is needed".into(),
+        ));
     }
-    let bad = |reason: String| SimError::AugmentSource { path: source.to_path_buf(), reason };
+    let bad = |reason: String| SimError::AugmentSource {
+        path: source.to_path_buf(),
+        reason,
+    };
     if !source.is_dir() {
         return Err(bad("not a directory".into()));
     }
@@ -85,11 +96,14 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
         .or_else(|| settings_for_sequence_name(&source.to_string_lossy()))
         .unwrap_or_else(RgbdCameraSettings::tum_freiburg1);
     let sequence = TumSequence::open_with(source, TumOptions::from_settings(&settings))?;
-    let groundtruth: Trajectory = sequence
-        .groundtruth()
-        .cloned()
-        .ok_or_else(|| bad("it has no groundtruth.txt (the camera poses are needed to place people)".into()))?;
-    let mut samples: Vec<(f64, Isometry3<f64>)> = groundtruth.poses.iter().map(|p| (p.timestamp, p.pose)).collect();
+    let groundtruth: Trajectory = sequence.groundtruth().cloned().ok_or_else(|| {
+        bad("it has no groundtruth.txt (the camera poses are needed to place people)".into())
+    })?;
+    let mut samples: Vec<(f64, Isometry3<f64>)> = groundtruth
+        .poses
+        .iter()
+        .map(|p| (p.timestamp, p.pose))
+        .collect();
     samples.sort_by(|a, b| a.0.total_cmp(&b.0));
     let pairs = sequence.frame_pairs();
     let count = options.frames.unwrap_or(pairs.len()).min(pairs.len());
@@ -122,7 +136,12 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
             pauses: vec![rng.random_range(0.3..1.5), rng.random_range(0.3..1.5)],
             start_offset: rng.random_range(0.0..4.0),
         };
-        people.push(Person::new(FIRST_PERSON_ID + k as u32, behaviour, rng.random(), &mut library)?);
+        people.push(Person::new(
+            FIRST_PERSON_ID + k as u32,
+            behaviour,
+            rng.random(),
+            &mut library,
+        )?);
     }
     let camera = settings.camera;
     let renderer = Renderer::new(camera);
@@ -131,7 +150,9 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
     let mut written = 0;
     for index in 0..count {
         let pair = &pairs[index];
-        let Some(mocap_from_camera) = interpolate(&samples, pair.rgb.timestamp) else { continue };
+        let Some(mocap_from_camera) = interpolate(&samples, pair.rgb.timestamp) else {
+            continue;
+        };
         let frame = sequence.load_frame(index)?;
         let t = pair.rgb.timestamp - t0;
         let mut primitives = Vec::new();
@@ -161,11 +182,23 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
             }
             let real = depth.as_raw()[i];
             let person_raw = (f64::from(rendered.depth[i]) * factor).round();
-            let person_raw = if person_raw >= 1.0 && person_raw <= f64::from(u16::MAX) { person_raw as u16 } else { 0 };
+            let person_raw = if person_raw >= 1.0 && person_raw <= f64::from(u16::MAX) {
+                person_raw as u16
+            } else {
+                0
+            };
             let real_metres = f64::from(real) / factor;
             if real == 0 || f64::from(rendered.depth[i]) < real_metres {
                 let (x, y) = ((i % w as usize) as u32, (i / w as usize) as u32);
-                rgb.put_pixel(x, y, image::Rgb([rendered.rgb[3 * i], rendered.rgb[3 * i + 1], rendered.rgb[3 * i + 2]]));
+                rgb.put_pixel(
+                    x,
+                    y,
+                    image::Rgb([
+                        rendered.rgb[3 * i],
+                        rendered.rgb[3 * i + 1],
+                        rendered.rgb[3 * i + 2],
+                    ]),
+                );
                 depth.put_pixel(x, y, Luma([person_raw]));
                 mask.put_pixel(x, y, Luma([255]));
             } else {
@@ -181,8 +214,11 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
                 continue;
             }
             let parts: Vec<_> = primitives.iter().filter(|p| p.label == label).collect();
-            let Some(b) = silhouette_box(&parts, &camera, &camera_from_mocap) else { continue };
-            let (total, visible) = visibility(&parts, label, &rendered, &camera, &mocap_from_camera, &b);
+            let Some(b) = silhouette_box(&parts, &camera, &camera_from_mocap) else {
+                continue;
+            };
+            let (total, visible) =
+                visibility(&parts, label, &rendered, &camera, &mocap_from_camera, &b);
             detections.push(AnnotatedBox {
                 class: "person".into(),
                 score: 1.0,
@@ -191,7 +227,11 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
                 w: b[2] - b[0],
                 h: b[3] - b[1],
                 instance_id: Some(person.instance_id),
-                visible_fraction: Some(if total > 0 { (visible as f64 / total as f64).min(1.0) } else { 0.0 }),
+                visible_fraction: Some(if total > 0 {
+                    (visible as f64 / total as f64).min(1.0)
+                } else {
+                    0.0
+                }),
             });
         }
         output.write_frame(pair.rgb.timestamp, &rgb, &depth, &mask, detections)?;

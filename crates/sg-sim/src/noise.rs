@@ -48,7 +48,8 @@ impl DepthNoise {
 
     /// Applies the noise to a depth image (metres, 0 = invalid) of frame `frame_index`.
     pub fn apply(&self, depth: &mut [f32], width: usize, height: usize, frame_index: u64) {
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ frame_index.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(self.seed ^ frame_index.wrapping_mul(0x9e37_79b9_7f4a_7c15));
         let clean = depth.to_vec();
         let unit = Normal::new(0.0, 1.0).ok();
         for y in 0..height {
@@ -82,7 +83,11 @@ impl DepthNoise {
                 // Quantise in disparity.
                 let disparity = self.baseline_focal / noisy.max(1e-3);
                 let quantised = (disparity / self.disparity_step).round() * self.disparity_step;
-                depth[i] = if quantised > 0.0 { (self.baseline_focal / quantised) as f32 } else { 0.0 };
+                depth[i] = if quantised > 0.0 {
+                    (self.baseline_focal / quantised) as f32
+                } else {
+                    0.0
+                };
             }
         }
     }
@@ -98,7 +103,11 @@ mod tests {
         let spread = |z: f32| {
             let mut d = vec![z; 64 * 64];
             noise.apply(&mut d, 64, 64, 0);
-            let valid: Vec<f64> = d.iter().filter(|v| **v > 0.0).map(|v| f64::from(*v)).collect();
+            let valid: Vec<f64> = d
+                .iter()
+                .filter(|v| **v > 0.0)
+                .map(|v| f64::from(*v))
+                .collect();
             let mean = valid.iter().sum::<f64>() / valid.len() as f64;
             (valid.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / valid.len() as f64).sqrt()
         };
@@ -112,9 +121,14 @@ mod tests {
 
     #[test]
     fn holes_appear_at_discontinuities_only() {
-        let noise = DepthNoise { edge_hole_probability: 1.0, ..DepthNoise::kinect(1) };
+        let noise = DepthNoise {
+            edge_hole_probability: 1.0,
+            ..DepthNoise::kinect(1)
+        };
         let (w, h) = (20, 10);
-        let mut d: Vec<f32> = (0..w * h).map(|i| if i % w < 10 { 1.0 } else { 3.0 }).collect();
+        let mut d: Vec<f32> = (0..w * h)
+            .map(|i| if i % w < 10 { 1.0 } else { 3.0 })
+            .collect();
         noise.apply(&mut d, w, h, 0);
         for y in 0..h {
             for x in 0..w {

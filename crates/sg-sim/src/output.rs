@@ -45,7 +45,10 @@ pub struct SequenceOutput {
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> SimError + '_ {
-    move |source| SimError::Io { path: path.to_path_buf(), source }
+    move |source| SimError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 impl SequenceOutput {
@@ -53,12 +56,20 @@ impl SequenceOutput {
     /// `camera.yaml` for `camera`.
     pub fn create(root: &Path, camera: &PinholeCamera, width: u32, height: u32) -> Result<Self> {
         if root.exists() && !root.is_dir() {
-            return Err(SimError::OutputDir { path: root.to_path_buf(), reason: "exists and is not a directory".into() });
+            return Err(SimError::OutputDir {
+                path: root.to_path_buf(),
+                reason: "exists and is not a directory".into(),
+            });
         }
-        std::fs::create_dir_all(root)
-            .map_err(|e| SimError::OutputDir { path: root.to_path_buf(), reason: e.to_string() })?;
+        std::fs::create_dir_all(root).map_err(|e| SimError::OutputDir {
+            path: root.to_path_buf(),
+            reason: e.to_string(),
+        })?;
         let probe = root.join(".sg-sim-write-test");
-        File::create(&probe).map_err(|e| SimError::OutputDir { path: root.to_path_buf(), reason: e.to_string() })?;
+        File::create(&probe).map_err(|e| SimError::OutputDir {
+            path: root.to_path_buf(),
+            reason: e.to_string(),
+        })?;
         let _ = std::fs::remove_file(&probe);
         let writer = TumSequenceWriter::create(root)?;
         let masks_dir = root.join("masks");
@@ -70,7 +81,12 @@ impl SequenceOutput {
             .map_err(io(&masks_path))?;
         let camera_path = root.join(CAMERA_FILE_NAME);
         std::fs::write(&camera_path, orb_slam_settings(camera)).map_err(io(&camera_path))?;
-        Ok(Self { writer, root: root.to_path_buf(), masks, annotations: Annotations::new(width, height) })
+        Ok(Self {
+            writer,
+            root: root.to_path_buf(),
+            masks,
+            annotations: Annotations::new(width, height),
+        })
     }
 
     /// Writes one frame's images, mask and annotations.
@@ -85,7 +101,10 @@ impl SequenceOutput {
         self.writer.write_frame(timestamp, rgb, timestamp, depth)?;
         let relative = format!("masks/{timestamp:.6}.png");
         let path = self.root.join(&relative);
-        mask.save(&path).map_err(|source| SimError::Image { path: path.clone(), source })?;
+        mask.save(&path).map_err(|source| SimError::Image {
+            path: path.clone(),
+            source,
+        })?;
         let list = self.root.join(MASKS_FILE_NAME);
         writeln!(self.masks, "{timestamp:.6} {relative}").map_err(io(&list))?;
         self.masks.flush().map_err(io(&list))?;
@@ -96,8 +115,17 @@ impl SequenceOutput {
     /// Writes `objects.json`.
     pub fn write_objects(&self, objects: &[WorldObject], sequence: &str) -> Result<()> {
         let path = self.root.join(OBJECTS_FILE_NAME);
-        let file = ObjectsFile { format: "sg-sim-objects", version: 1, sequence, frame: OBJECTS_FRAME, objects };
-        let text = serde_json::to_string_pretty(&file).map_err(|source| SimError::Json { path: path.clone(), source })?;
+        let file = ObjectsFile {
+            format: "sg-sim-objects",
+            version: 1,
+            sequence,
+            frame: OBJECTS_FRAME,
+            objects,
+        };
+        let text = serde_json::to_string_pretty(&file).map_err(|source| SimError::Json {
+            path: path.clone(),
+            source,
+        })?;
         std::fs::write(&path, text + "\n").map_err(io(&path))
     }
 

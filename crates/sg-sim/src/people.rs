@@ -20,15 +20,34 @@ use crate::texture::{Pattern, TextureBuilder};
 /// One step of a walking script.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Phase {
-    Turn { at: [f64; 2], from_yaw: f64, to_yaw: f64, duration: f64 },
-    Walk { from: [f64; 2], to: [f64; 2], yaw: f64, length: f64, duration: f64, cruise: f64, accel: f64 },
-    Pause { at: [f64; 2], yaw: f64, duration: f64 },
+    Turn {
+        at: [f64; 2],
+        from_yaw: f64,
+        to_yaw: f64,
+        duration: f64,
+    },
+    Walk {
+        from: [f64; 2],
+        to: [f64; 2],
+        yaw: f64,
+        length: f64,
+        duration: f64,
+        cruise: f64,
+        accel: f64,
+    },
+    Pause {
+        at: [f64; 2],
+        yaw: f64,
+        duration: f64,
+    },
 }
 
 impl Phase {
     fn duration(&self) -> f64 {
         match *self {
-            Phase::Turn { duration, .. } | Phase::Walk { duration, .. } | Phase::Pause { duration, .. } => duration,
+            Phase::Turn { duration, .. }
+            | Phase::Walk { duration, .. }
+            | Phase::Pause { duration, .. } => duration,
         }
     }
 }
@@ -101,25 +120,70 @@ const TURN_RATE: f64 = 2.0;
 
 impl Person {
     /// A person with clothes and proportions drawn from `seed`; textures go into `library`.
-    pub fn new(instance_id: u32, behaviour: Behaviour, seed: u64, library: &mut MaterialLibrary) -> Result<Self> {
+    pub fn new(
+        instance_id: u32,
+        behaviour: Behaviour,
+        seed: u64,
+        library: &mut MaterialLibrary,
+    ) -> Result<Self> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e09_1e00 ^ u64::from(instance_id) << 20);
-        let mut texture = |pattern: Pattern, base: [f32; 3], mapping: Mapping, rng: &mut ChaCha8Rng| -> Result<u16> {
+        let mut texture = |pattern: Pattern,
+                           base: [f32; 3],
+                           mapping: Mapping,
+                           rng: &mut ChaCha8Rng|
+         -> Result<u16> {
             let t = TextureBuilder::new(256, rng.random()).build(pattern, base)?;
             let t = library.add_texture(t);
-            Ok(library.add_material(Material { texture: t, mapping, tint: [1.0; 3] }))
+            Ok(library.add_material(Material {
+                texture: t,
+                mapping,
+                tint: [1.0; 3],
+            }))
         };
-        let shirt_palette = [[0.8, 0.2, 0.15], [0.15, 0.35, 0.75], [0.9, 0.8, 0.3], [0.2, 0.6, 0.3], [0.85, 0.85, 0.85], [0.5, 0.2, 0.6]];
+        let shirt_palette = [
+            [0.8, 0.2, 0.15],
+            [0.15, 0.35, 0.75],
+            [0.9, 0.8, 0.3],
+            [0.2, 0.6, 0.3],
+            [0.85, 0.85, 0.85],
+            [0.5, 0.2, 0.6],
+        ];
         let shirt_colour = shirt_palette[rng.random_range(0..shirt_palette.len())];
-        let trouser_palette = [[0.15, 0.18, 0.3], [0.3, 0.25, 0.2], [0.1, 0.1, 0.1], [0.4, 0.4, 0.45]];
+        let trouser_palette = [
+            [0.15, 0.18, 0.3],
+            [0.3, 0.25, 0.2],
+            [0.1, 0.1, 0.1],
+            [0.4, 0.4, 0.45],
+        ];
         let trouser_colour = trouser_palette[rng.random_range(0..trouser_palette.len())];
         let skin_palette = [[0.92, 0.75, 0.62], [0.75, 0.55, 0.4], [0.5, 0.35, 0.25]];
         let skin_colour = skin_palette[rng.random_range(0..skin_palette.len())];
         let materials = BodyMaterials {
-            shirt: texture(Pattern::Clothing, shirt_colour, Mapping::Tiled { metres: 0.45 }, &mut rng)?,
-            trousers: texture(Pattern::Fabric, trouser_colour, Mapping::Tiled { metres: 0.35 }, &mut rng)?,
-            skin: texture(Pattern::Plaster, skin_colour, Mapping::Tiled { metres: 0.3 }, &mut rng)?,
+            shirt: texture(
+                Pattern::Clothing,
+                shirt_colour,
+                Mapping::Tiled { metres: 0.45 },
+                &mut rng,
+            )?,
+            trousers: texture(
+                Pattern::Fabric,
+                trouser_colour,
+                Mapping::Tiled { metres: 0.35 },
+                &mut rng,
+            )?,
+            skin: texture(
+                Pattern::Plaster,
+                skin_colour,
+                Mapping::Tiled { metres: 0.3 },
+                &mut rng,
+            )?,
             head: texture(Pattern::Head, skin_colour, Mapping::Stretched, &mut rng)?,
-            shoes: texture(Pattern::Metal, [0.15, 0.12, 0.1], Mapping::Tiled { metres: 0.2 }, &mut rng)?,
+            shoes: texture(
+                Pattern::Metal,
+                [0.15, 0.12, 0.1],
+                Mapping::Tiled { metres: 0.2 },
+                &mut rng,
+            )?,
         };
         let height = rng.random_range(1.62..1.9);
         let gesture = [
@@ -140,7 +204,13 @@ impl Person {
             materials,
             gesture,
         };
-        if let Behaviour::Walk { waypoints, speed, pauses, .. } = &behaviour {
+        if let Behaviour::Walk {
+            waypoints,
+            speed,
+            pauses,
+            ..
+        } = &behaviour
+        {
             person.plan_walk(waypoints, *speed, pauses);
         }
         Ok(person)
@@ -155,7 +225,11 @@ impl Person {
         let n = waypoints.len();
         if n < 2 || speed <= 0.0 {
             if let Some(&at) = waypoints.first() {
-                self.phases.push(Phase::Pause { at, yaw: 0.0, duration: 1.0 });
+                self.phases.push(Phase::Pause {
+                    at,
+                    yaw: 0.0,
+                    duration: 1.0,
+                });
                 self.phase_gait_start.push(0.0);
                 self.loop_duration = 1.0;
             }
@@ -172,7 +246,12 @@ impl Person {
             let delta = wrap_angle(target - yaw);
             if delta.abs() > 1e-3 {
                 let duration = delta.abs() / TURN_RATE + 0.3;
-                self.phases.push(Phase::Turn { at: from, from_yaw: yaw, to_yaw: yaw + delta, duration });
+                self.phases.push(Phase::Turn {
+                    at: from,
+                    from_yaw: yaw,
+                    to_yaw: yaw + delta,
+                    duration,
+                });
                 self.phase_gait_start.push(gait);
                 gait += delta.abs() * 0.35 / STRIDE * TAU;
             }
@@ -181,12 +260,24 @@ impl Person {
             // Trapezoidal speed profile (triangular when too short to reach cruise speed).
             let cruise = speed.min((length * accel).sqrt());
             let duration = length / cruise + cruise / accel;
-            self.phases.push(Phase::Walk { from, to, yaw, length, duration, cruise, accel });
+            self.phases.push(Phase::Walk {
+                from,
+                to,
+                yaw,
+                length,
+                duration,
+                cruise,
+                accel,
+            });
             self.phase_gait_start.push(gait);
             gait += length / STRIDE * TAU;
             let pause = pauses.get((i + 1) % n).copied().unwrap_or(0.0);
             if pause > 0.0 {
-                self.phases.push(Phase::Pause { at: to, yaw, duration: pause });
+                self.phases.push(Phase::Pause {
+                    at: to,
+                    yaw,
+                    duration: pause,
+                });
                 self.phase_gait_start.push(gait);
             }
         }
@@ -200,21 +291,44 @@ impl Person {
             Behaviour::Sit { seat, yaw, .. } => (0.0, Some((*seat, *yaw))),
         };
         if let Some((position, yaw)) = seat {
-            return WalkState { position, yaw, gait_phase: 0.0, amplitude: 0.0 };
+            return WalkState {
+                position,
+                yaw,
+                gait_phase: 0.0,
+                amplitude: 0.0,
+            };
         }
         if self.loop_duration <= 0.0 {
-            return WalkState { position: [0.0, 0.0], yaw: 0.0, gait_phase: 0.0, amplitude: 0.0 };
+            return WalkState {
+                position: [0.0, 0.0],
+                yaw: 0.0,
+                gait_phase: 0.0,
+                amplitude: 0.0,
+            };
         }
         let cycles = ((t + offset) / self.loop_duration).floor();
         let mut local = (t + offset) - cycles * self.loop_duration;
-        let gait_per_loop = self.phase_gait_start.first().map_or(0.0, |_| self.total_gait());
+        let gait_per_loop = self
+            .phase_gait_start
+            .first()
+            .map_or(0.0, |_| self.total_gait());
         let gait_base = cycles * gait_per_loop;
         for (phase, &gait_start) in self.phases.iter().zip(&self.phase_gait_start) {
             let d = phase.duration();
             if local <= d {
                 return match *phase {
-                    Phase::Pause { at, yaw, .. } => WalkState { position: at, yaw, gait_phase: gait_base + gait_start, amplitude: 0.0 },
-                    Phase::Turn { at, from_yaw, to_yaw, duration } => {
+                    Phase::Pause { at, yaw, .. } => WalkState {
+                        position: at,
+                        yaw,
+                        gait_phase: gait_base + gait_start,
+                        amplitude: 0.0,
+                    },
+                    Phase::Turn {
+                        at,
+                        from_yaw,
+                        to_yaw,
+                        duration,
+                    } => {
                         let s = smoothstep(local / duration);
                         let turned = (to_yaw - from_yaw).abs() * s;
                         WalkState {
@@ -224,7 +338,15 @@ impl Person {
                             amplitude: 0.35 * (PI * local / duration).sin(),
                         }
                     }
-                    Phase::Walk { from, to, yaw, length, duration, cruise, accel } => {
+                    Phase::Walk {
+                        from,
+                        to,
+                        yaw,
+                        length,
+                        duration,
+                        cruise,
+                        accel,
+                    } => {
                         let t_acc = cruise / accel;
                         let (s, v) = if local < t_acc {
                             (0.5 * accel * local * local, accel * local)
@@ -232,11 +354,21 @@ impl Person {
                             let r = duration - local;
                             (length - 0.5 * accel * r * r, accel * r)
                         } else {
-                            (0.5 * accel * t_acc * t_acc + cruise * (local - t_acc), cruise)
+                            (
+                                0.5 * accel * t_acc * t_acc + cruise * (local - t_acc),
+                                cruise,
+                            )
                         };
-                        let f = if length > 0.0 { (s / length).clamp(0.0, 1.0) } else { 1.0 };
+                        let f = if length > 0.0 {
+                            (s / length).clamp(0.0, 1.0)
+                        } else {
+                            1.0
+                        };
                         WalkState {
-                            position: [from[0] + (to[0] - from[0]) * f, from[1] + (to[1] - from[1]) * f],
+                            position: [
+                                from[0] + (to[0] - from[0]) * f,
+                                from[1] + (to[1] - from[1]) * f,
+                            ],
                             yaw,
                             gait_phase: gait_base + gait_start + s / STRIDE * TAU,
                             amplitude: (v / 1.1).clamp(0.0, 1.0),
@@ -247,14 +379,19 @@ impl Person {
             local -= d;
         }
         let last = self.walk_state_end();
-        WalkState { gait_phase: gait_base + last.gait_phase, ..last }
+        WalkState {
+            gait_phase: gait_base + last.gait_phase,
+            ..last
+        }
     }
 
     fn total_gait(&self) -> f64 {
         let mut gait = 0.0;
         for phase in &self.phases {
             match *phase {
-                Phase::Turn { from_yaw, to_yaw, .. } => gait += (to_yaw - from_yaw).abs() * 0.35 / STRIDE * TAU,
+                Phase::Turn {
+                    from_yaw, to_yaw, ..
+                } => gait += (to_yaw - from_yaw).abs() * 0.35 / STRIDE * TAU,
                 Phase::Walk { length, .. } => gait += length / STRIDE * TAU,
                 Phase::Pause { .. } => {}
             }
@@ -264,10 +401,30 @@ impl Person {
 
     fn walk_state_end(&self) -> WalkState {
         match self.phases.last() {
-            Some(Phase::Pause { at, yaw, .. }) => WalkState { position: *at, yaw: *yaw, gait_phase: self.total_gait(), amplitude: 0.0 },
-            Some(Phase::Walk { to, yaw, .. }) => WalkState { position: *to, yaw: *yaw, gait_phase: self.total_gait(), amplitude: 0.0 },
-            Some(Phase::Turn { at, to_yaw, .. }) => WalkState { position: *at, yaw: *to_yaw, gait_phase: self.total_gait(), amplitude: 0.0 },
-            None => WalkState { position: [0.0, 0.0], yaw: 0.0, gait_phase: 0.0, amplitude: 0.0 },
+            Some(Phase::Pause { at, yaw, .. }) => WalkState {
+                position: *at,
+                yaw: *yaw,
+                gait_phase: self.total_gait(),
+                amplitude: 0.0,
+            },
+            Some(Phase::Walk { to, yaw, .. }) => WalkState {
+                position: *to,
+                yaw: *yaw,
+                gait_phase: self.total_gait(),
+                amplitude: 0.0,
+            },
+            Some(Phase::Turn { at, to_yaw, .. }) => WalkState {
+                position: *at,
+                yaw: *to_yaw,
+                gait_phase: self.total_gait(),
+                amplitude: 0.0,
+            },
+            None => WalkState {
+                position: [0.0, 0.0],
+                yaw: 0.0,
+                gait_phase: 0.0,
+                amplitude: 0.0,
+            },
         }
     }
 
@@ -282,9 +439,22 @@ impl Person {
         let (phi, amp) = (state.gait_phase, state.amplitude);
 
         // Joint angles (pitch, positive = limb swings forward).
-        let (hip_l, hip_r, knee_l, knee_r, shoulder_l, shoulder_r, elbow_l, elbow_r, lean, twist, head_yaw, hip_height);
-        let thigh = 0.45 * s;
-        let shin = 0.43 * s;
+        let (
+            hip_l,
+            hip_r,
+            knee_l,
+            knee_r,
+            shoulder_l,
+            shoulder_r,
+            elbow_l,
+            elbow_r,
+            lean,
+            twist,
+            head_yaw,
+            hip_height,
+        );
+        let thigh = 0.42 * s;
+        let shin = 0.40 * s;
         if let Behaviour::Sit { seat_height, .. } = self.behaviour {
             hip_l = 1.45 + 0.05 * (0.7 * t + g[2]).sin();
             hip_r = 1.40;
@@ -309,7 +479,11 @@ impl Person {
             elbow_r = 0.2 + amp * 0.25 * (0.5 + 0.5 * phi.sin());
             lean = 0.04 * amp;
             twist = 0.08 * amp * phi.sin();
-            head_yaw = if amp < 0.05 { 0.3 * (0.4 * t + g[2]).sin() } else { 0.0 };
+            head_yaw = if amp < 0.05 {
+                0.3 * (0.4 * t + g[2]).sin()
+            } else {
+                0.0
+            };
             // Stance-leg height: the straighter leg carries the pelvis.
             let leg = |hip: f64, knee: f64| thigh * hip.cos() + shin * (hip - knee).cos();
             hip_height = leg(hip_l, knee_l).max(leg(hip_r, knee_r)) + 0.075 * s;
@@ -320,30 +494,56 @@ impl Person {
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), state.yaw),
         );
         let pelvis_top = Point3::new(0.0, 0.0, hip_height + 0.09 * s);
-        let person_from_upper = Isometry3::from_parts(Translation3::from(pelvis_top.coords), UnitQuaternion::identity())
-            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), twist)
+        let person_from_upper = Isometry3::from_parts(
+            Translation3::from(pelvis_top.coords),
+            UnitQuaternion::identity(),
+        ) * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), twist)
             * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), lean)
-            * Isometry3::from_parts(Translation3::from(-pelvis_top.coords), UnitQuaternion::identity());
+            * Isometry3::from_parts(
+                Translation3::from(-pelvis_top.coords),
+                UnitQuaternion::identity(),
+            );
         let to_scene = |p: &Isometry3<f64>| scene_from_person * p;
         let mut out = Vec::with_capacity(16);
         let mut push = |shape: Shape, pose: Isometry3<f64>, material: u16| {
             out.push(Primitive::new(shape, &to_scene(&pose), material, label));
         };
-        let cuboid = |x: f64, y: f64, z: f64| Shape::Cuboid { half: V3::new(x as f32, y as f32, z as f32) * 0.5 };
-        let limb = |radius: f64, length: f64| Shape::Cylinder { radius: radius as f32, half_height: (length / 2.0) as f32 };
+        let cuboid = |x: f64, y: f64, z: f64| Shape::Cuboid {
+            half: V3::new(x as f32, y as f32, z as f32) * 0.5,
+        };
+        let limb = |radius: f64, length: f64| Shape::Cylinder {
+            radius: radius as f32,
+            half_height: (length / 2.0) as f32,
+        };
         // Direction of a limb pitched by `angle` (0 = straight down), in the person frame.
         let dir = |angle: f64| Vector3::new(angle.sin(), 0.0, -angle.cos());
 
         // Pelvis.
-        push(cuboid(0.2 * s, 0.34 * s, 0.18 * s), Isometry3::translation(0.0, 0.0, hip_height), m.trousers);
+        push(
+            cuboid(0.2 * s, 0.34 * s, 0.18 * s),
+            Isometry3::translation(0.0, 0.0, hip_height),
+            m.trousers,
+        );
         // Legs.
         for (side, hip, knee) in [(1.0, hip_l, knee_l), (-1.0, hip_r, knee_r)] {
             let hip_joint = Point3::new(0.0, side * 0.095 * s, hip_height);
             let knee_joint = hip_joint + dir(hip) * thigh;
             let ankle = knee_joint + dir(hip - knee) * shin;
-            push(limb(0.075 * s, thigh), segment_pose(&hip_joint, &knee_joint), m.trousers);
-            push(limb(0.055 * s, shin), segment_pose(&knee_joint, &ankle), m.trousers);
-            let foot_pitch = if sitting { 0.0 } else { (hip - knee).min(0.3) * 0.5 };
+            push(
+                limb(0.075 * s, thigh),
+                segment_pose(&hip_joint, &knee_joint),
+                m.trousers,
+            );
+            push(
+                limb(0.055 * s, shin),
+                segment_pose(&knee_joint, &ankle),
+                m.trousers,
+            );
+            let foot_pitch = if sitting {
+                0.0
+            } else {
+                (hip - knee).min(0.3) * 0.5
+            };
             let foot = Isometry3::from_parts(
                 Translation3::from(ankle.coords + Vector3::new(0.06 * s, 0.0, -0.03 * s)),
                 UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -foot_pitch),
@@ -353,30 +553,64 @@ impl Person {
         // Upper body.
         let up = |pose: Isometry3<f64>| person_from_upper * pose;
         let torso_bottom = hip_height + 0.09 * s;
-        let torso_height = 0.52 * s;
+        let torso_height = 0.50 * s;
         push(
             cuboid(0.22 * s, 0.38 * s, torso_height),
-            up(Isometry3::translation(0.0, 0.0, torso_bottom + torso_height / 2.0)),
+            up(Isometry3::translation(
+                0.0,
+                0.0,
+                torso_bottom + torso_height / 2.0,
+            )),
             m.shirt,
         );
         let neck_bottom = Point3::new(0.0, 0.0, torso_bottom + torso_height - 0.01 * s);
-        let neck_top = neck_bottom + Vector3::new(0.0, 0.0, 0.09 * s);
-        push(limb(0.05 * s, 0.1 * s), up(segment_pose(&neck_bottom, &neck_top)), m.skin);
+        let neck_top = neck_bottom + Vector3::new(0.0, 0.0, 0.08 * s);
+        push(
+            limb(0.05 * s, 0.1 * s),
+            up(segment_pose(&neck_bottom, &neck_top)),
+            m.skin,
+        );
         let head = Isometry3::from_parts(
-            Translation3::from(neck_top.coords + Vector3::new(0.0, 0.0, 0.1 * s)),
+            Translation3::from(neck_top.coords + Vector3::new(0.0, 0.0, 0.085 * s)),
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), head_yaw),
         );
-        push(Shape::Sphere { radius: (0.115 * s) as f32 }, up(head), m.head);
+        push(
+            Shape::Sphere {
+                radius: (0.11 * s) as f32,
+            },
+            up(head),
+            m.head,
+        );
         let upper_arm = 0.3 * s;
         let forearm = 0.27 * s;
         for (side, shoulder, elbow) in [(1.0, shoulder_l, elbow_l), (-1.0, shoulder_r, elbow_r)] {
-            let shoulder_joint = Point3::new(0.0, side * 0.245 * s, torso_bottom + torso_height - 0.06 * s);
-            let elbow_joint = shoulder_joint + dir(shoulder) * upper_arm + Vector3::new(0.0, side * 0.02 * s, 0.0);
+            let shoulder_joint = Point3::new(
+                0.0,
+                side * 0.245 * s,
+                torso_bottom + torso_height - 0.06 * s,
+            );
+            let elbow_joint = shoulder_joint
+                + dir(shoulder) * upper_arm
+                + Vector3::new(0.0, side * 0.02 * s, 0.0);
             let wrist = elbow_joint + dir(shoulder + elbow) * forearm;
-            push(limb(0.048 * s, upper_arm), up(segment_pose(&shoulder_joint, &elbow_joint)), m.shirt);
-            push(limb(0.04 * s, forearm), up(segment_pose(&elbow_joint, &wrist)), m.skin);
+            push(
+                limb(0.048 * s, upper_arm),
+                up(segment_pose(&shoulder_joint, &elbow_joint)),
+                m.shirt,
+            );
+            push(
+                limb(0.04 * s, forearm),
+                up(segment_pose(&elbow_joint, &wrist)),
+                m.skin,
+            );
             let hand = wrist + dir(shoulder + elbow) * (0.05 * s);
-            push(Shape::Sphere { radius: (0.047 * s) as f32 }, up(Isometry3::translation(hand.x, hand.y, hand.z)), m.skin);
+            push(
+                Shape::Sphere {
+                    radius: (0.047 * s) as f32,
+                },
+                up(Isometry3::translation(hand.x, hand.y, hand.z)),
+                m.skin,
+            );
         }
         out
     }
@@ -429,7 +663,9 @@ mod tests {
         let mut stopped = 0;
         for k in 1..3000 {
             let s = p.walk_state(k as f64 / 100.0);
-            let step = ((s.position[0] - last.position[0]).powi(2) + (s.position[1] - last.position[1]).powi(2)).sqrt();
+            let step = ((s.position[0] - last.position[0]).powi(2)
+                + (s.position[1] - last.position[1]).powi(2))
+            .sqrt();
             max_step = max_step.max(step);
             if step < 1e-9 {
                 stopped += 1;
@@ -455,7 +691,11 @@ mod tests {
                 }
             }
             assert!(lo > -0.08 && lo < 0.08, "feet at {lo}");
-            assert!((hi as f64 - p.height).abs() < 0.12, "top {hi} vs height {}", p.height);
+            assert!(
+                (hi as f64 - p.height).abs() < 0.12,
+                "top {hi} vs height {}",
+                p.height
+            );
         }
     }
 }

@@ -80,11 +80,21 @@ impl Preset {
 
     /// True when people walk (false: they sit, or there are none).
     pub fn has_walkers(self) -> bool {
-        matches!(self, Preset::WalkingXyz | Preset::WalkingStatic | Preset::WalkingRpy | Preset::WalkingHalfsphere)
+        matches!(
+            self,
+            Preset::WalkingXyz
+                | Preset::WalkingStatic
+                | Preset::WalkingRpy
+                | Preset::WalkingHalfsphere
+        )
     }
 
     fn known() -> String {
-        Preset::ALL.iter().map(|p| p.name()).collect::<Vec<_>>().join(", ")
+        Preset::ALL
+            .iter()
+            .map(|p| p.name())
+            .collect::<Vec<_>>()
+            .join(", ")
     }
 }
 
@@ -99,11 +109,17 @@ impl FromStr for Preset {
 
     /// Parses a preset name; `fr3_` / `fr3/` prefixes are accepted.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let name = s.trim().trim_start_matches("fr3_").trim_start_matches("fr3/");
+        let name = s
+            .trim()
+            .trim_start_matches("fr3_")
+            .trim_start_matches("fr3/");
         Preset::ALL
             .into_iter()
             .find(|p| p.name() == name)
-            .ok_or_else(|| SimError::UnknownPreset { name: s.to_string(), known: Preset::known() })
+            .ok_or_else(|| SimError::UnknownPreset {
+                name: s.to_string(),
+                known: Preset::known(),
+            })
     }
 }
 
@@ -116,8 +132,17 @@ mod tests {
         for p in Preset::ALL {
             assert_eq!(p.name().parse::<Preset>().expect("known"), p);
         }
-        assert_eq!("fr3_walking_rpy".parse::<Preset>().expect("prefixed"), Preset::WalkingRpy);
-        let err = "running_xyz".parse::<Preset>().expect_err("unknown").to_string();
-        assert!(err.contains("running_xyz") && err.contains("walking_halfsphere"), "{err}");
+        assert_eq!(
+            "fr3_walking_rpy".parse::<Preset>().expect("prefixed"),
+            Preset::WalkingRpy
+        );
+        let err = "running_xyz"
+            .parse::<Preset>()
+            .expect_err("unknown")
+            .to_string();
+        assert!(
+            err.contains("running_xyz") && err.contains("walking_halfsphere"),
+            "{err}"
+        );
     }
 }

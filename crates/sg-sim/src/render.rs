@@ -102,12 +102,23 @@ impl Renderer {
         for v in 0..height {
             for u in 0..width {
                 let p = camera.undistort_pixel(&Point2::new(u as f64, v as f64));
-                rays.push([((p.x - camera.cx) / camera.fx) as f32, ((p.y - camera.cy) / camera.fy) as f32]);
+                rays.push([
+                    ((p.x - camera.cx) / camera.fx) as f32,
+                    ((p.y - camera.cy) / camera.fy) as f32,
+                ]);
             }
         }
         let tiles_x = width.div_ceil(TILE);
         let tiles_y = height.div_ceil(TILE);
-        let mut tile_bounds = vec![[f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY]; tiles_x * tiles_y];
+        let mut tile_bounds = vec![
+            [
+                f32::INFINITY,
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                f32::NEG_INFINITY
+            ];
+            tiles_x * tiles_y
+        ];
         // Pad by half a pixel so that supersamples stay inside their tile's bounds.
         let pad_x = (0.5 / camera.fx) as f32;
         let pad_y = (0.5 / camera.fy) as f32;
@@ -142,12 +153,23 @@ impl Renderer {
     /// Assigns primitives to the screen tiles their bounding boxes may cover.
     fn bin(&self, primitives: &[Primitive], scene_from_camera: &Isometry3<f64>) -> Vec<Vec<u16>> {
         let camera_from_scene = scene_from_camera.inverse();
-        let r = camera_from_scene.rotation.to_rotation_matrix().matrix().cast::<f32>();
+        let r = camera_from_scene
+            .rotation
+            .to_rotation_matrix()
+            .matrix()
+            .cast::<f32>();
         let t = camera_from_scene.translation.vector.cast::<f32>();
         let mut tiles = vec![Vec::new(); self.tiles_x * self.tiles_y];
         for (index, primitive) in primitives.iter().enumerate() {
-            let Ok(index) = u16::try_from(index) else { break };
-            let mut rect = [f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY];
+            let Ok(index) = u16::try_from(index) else {
+                break;
+            };
+            let mut rect = [
+                f32::INFINITY,
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                f32::NEG_INFINITY,
+            ];
             let mut behind = 0;
             let mut straddles = matches!(primitive.shape, crate::shapes::Shape::Room { .. });
             for corner in primitive.bounding_corners() {
@@ -158,14 +180,22 @@ impl Renderer {
                     continue;
                 }
                 let (x, y) = (c.x / c.z, c.y / c.z);
-                rect = [rect[0].min(x), rect[1].min(y), rect[2].max(x), rect[3].max(y)];
+                rect = [
+                    rect[0].min(x),
+                    rect[1].min(y),
+                    rect[2].max(x),
+                    rect[3].max(y),
+                ];
             }
             if behind == 8 && !matches!(primitive.shape, crate::shapes::Shape::Room { .. }) {
                 continue;
             }
             for (tile, bounds) in tiles.iter_mut().zip(&self.tile_bounds) {
                 let overlaps = straddles
-                    || (rect[0] <= bounds[2] && rect[2] >= bounds[0] && rect[1] <= bounds[3] && rect[3] >= bounds[1]);
+                    || (rect[0] <= bounds[2]
+                        && rect[2] >= bounds[0]
+                        && rect[1] <= bounds[3]
+                        && rect[3] >= bounds[1]);
                 if overlaps {
                     tile.push(index);
                 }
@@ -183,7 +213,11 @@ impl Renderer {
         scene_from_camera: &Isometry3<f64>,
     ) -> RenderedFrame {
         let tiles = self.bin(primitives, scene_from_camera);
-        let rotation = scene_from_camera.rotation.to_rotation_matrix().matrix().cast::<f32>();
+        let rotation = scene_from_camera
+            .rotation
+            .to_rotation_matrix()
+            .matrix()
+            .cast::<f32>();
         let origin: V3 = scene_from_camera.translation.vector.cast::<f32>();
         let (w, h) = (self.width, self.height);
         let mut frame = RenderedFrame {
@@ -196,7 +230,13 @@ impl Renderer {
         };
         let mut hit_index = vec![u16::MAX; w * h];
         let focal = (0.5 * (self.camera.fx + self.camera.fy)) as f32;
-        let shade_ctx = ShadeContext { primitives, library, origin, light: self.light, focal };
+        let shade_ctx = ShadeContext {
+            primitives,
+            library,
+            origin,
+            light: self.light,
+            focal,
+        };
         frame
             .rgb
             .par_chunks_mut(w * 3)
@@ -205,22 +245,26 @@ impl Renderer {
             .zip(frame.empty.par_chunks_mut(w))
             .zip(hit_index.par_chunks_mut(w))
             .enumerate()
-            .for_each(|(v, ((((rgb_row, depth_row), label_row), empty_row), hit_row))| {
-                let tile_row = v / TILE;
-                for u in 0..w {
-                    let candidates = &tiles[tile_row * self.tiles_x + u / TILE];
-                    let ray = self.rays[v * w + u];
-                    let direction = rotation * V3::new(ray[0], ray[1], 1.0);
-                    if let Some((index, t, face)) = nearest(primitives, candidates, &origin, &direction) {
-                        let colour = shade_ctx.shade(index, &direction, t, face);
-                        rgb_row[3 * u..3 * u + 3].copy_from_slice(&to_u8(colour));
-                        depth_row[u] = t;
-                        label_row[u] = primitives[usize::from(index)].label;
-                        empty_row[u] = false;
-                        hit_row[u] = index;
+            .for_each(
+                |(v, ((((rgb_row, depth_row), label_row), empty_row), hit_row))| {
+                    let tile_row = v / TILE;
+                    for u in 0..w {
+                        let candidates = &tiles[tile_row * self.tiles_x + u / TILE];
+                        let ray = self.rays[v * w + u];
+                        let direction = rotation * V3::new(ray[0], ray[1], 1.0);
+                        if let Some((index, t, face)) =
+                            nearest(primitives, candidates, &origin, &direction)
+                        {
+                            let colour = shade_ctx.shade(index, &direction, t, face);
+                            rgb_row[3 * u..3 * u + 3].copy_from_slice(&to_u8(colour));
+                            depth_row[u] = t;
+                            label_row[u] = primitives[usize::from(index)].label;
+                            empty_row[u] = false;
+                            hit_row[u] = index;
+                        }
                     }
-                }
-            });
+                },
+            );
         if self.edge_antialiasing {
             self.antialias_edges(&mut frame, &hit_index, &tiles, &rotation, &shade_ctx);
         }
@@ -246,34 +290,43 @@ impl Renderer {
                 || (v > 0 && hit_index[(v - 1) * w + u] != here)
         };
         let (sx, sy) = ((1.0 / self.camera.fx) as f32, (1.0 / self.camera.fy) as f32);
-        let offsets = [(-0.125f32, -0.375f32), (0.375, -0.125), (0.125, 0.375), (-0.375, 0.125)];
-        frame.rgb.par_chunks_mut(w * 3).enumerate().for_each(|(v, rgb_row)| {
-            for u in 0..w {
-                if !is_edge(u, v) {
-                    continue;
-                }
-                let candidates = &tiles[(v / TILE) * self.tiles_x + u / TILE];
-                let ray = self.rays[v * w + u];
-                let centre = [
-                    f32::from(rgb_row[3 * u]) / 255.0,
-                    f32::from(rgb_row[3 * u + 1]) / 255.0,
-                    f32::from(rgb_row[3 * u + 2]) / 255.0,
-                ];
-                let mut sum = [0.0f32; 3];
-                for (ox, oy) in offsets {
-                    // Local linearisation of the (possibly distorted) ray map around the centre.
-                    let direction = rotation * V3::new(ray[0] + ox * sx, ray[1] + oy * sy, 1.0);
-                    let c = match nearest(ctx.primitives, candidates, &ctx.origin, &direction) {
-                        Some((index, t, face)) => ctx.shade(index, &direction, t, face),
-                        None => centre,
-                    };
-                    for k in 0..3 {
-                        sum[k] += c[k] * 0.25;
+        let offsets = [
+            (-0.125f32, -0.375f32),
+            (0.375, -0.125),
+            (0.125, 0.375),
+            (-0.375, 0.125),
+        ];
+        frame
+            .rgb
+            .par_chunks_mut(w * 3)
+            .enumerate()
+            .for_each(|(v, rgb_row)| {
+                for u in 0..w {
+                    if !is_edge(u, v) {
+                        continue;
                     }
+                    let candidates = &tiles[(v / TILE) * self.tiles_x + u / TILE];
+                    let ray = self.rays[v * w + u];
+                    let centre = [
+                        f32::from(rgb_row[3 * u]) / 255.0,
+                        f32::from(rgb_row[3 * u + 1]) / 255.0,
+                        f32::from(rgb_row[3 * u + 2]) / 255.0,
+                    ];
+                    let mut sum = [0.0f32; 3];
+                    for (ox, oy) in offsets {
+                        // Local linearisation of the (possibly distorted) ray map around the centre.
+                        let direction = rotation * V3::new(ray[0] + ox * sx, ray[1] + oy * sy, 1.0);
+                        let c = match nearest(ctx.primitives, candidates, &ctx.origin, &direction) {
+                            Some((index, t, face)) => ctx.shade(index, &direction, t, face),
+                            None => centre,
+                        };
+                        for k in 0..3 {
+                            sum[k] += c[k] * 0.25;
+                        }
+                    }
+                    rgb_row[3 * u..3 * u + 3].copy_from_slice(&to_u8(sum));
                 }
-                rgb_row[3 * u..3 * u + 3].copy_from_slice(&to_u8(sum));
-            }
-        });
+            });
     }
 }
 
@@ -287,11 +340,17 @@ fn to_u8(c: [f32; 3]) -> [u8; 3] {
 }
 
 #[inline]
-fn nearest(primitives: &[Primitive], candidates: &[u16], origin: &V3, direction: &V3) -> Option<(u16, f32, u8)> {
+fn nearest(
+    primitives: &[Primitive],
+    candidates: &[u16],
+    origin: &V3,
+    direction: &V3,
+) -> Option<(u16, f32, u8)> {
     let mut best_t = f32::INFINITY;
     let mut best = None;
     for &index in candidates {
-        if let Some((t, face)) = primitives[usize::from(index)].intersect(origin, direction, best_t) {
+        if let Some((t, face)) = primitives[usize::from(index)].intersect(origin, direction, best_t)
+        {
             best_t = t;
             best = Some((index, t, face));
         }
@@ -312,7 +371,11 @@ impl ShadeContext<'_> {
     fn shade(&self, index: u16, direction: &V3, t: f32, face: u8) -> [f32; 3] {
         let primitive = &self.primitives[usize::from(index)];
         let surface = primitive.surface(&self.origin, direction, t, face);
-        let Some(material) = self.library.materials.get(usize::from(primitive.materials[usize::from(face)])) else {
+        let Some(material) = self
+            .library
+            .materials
+            .get(usize::from(primitive.materials[usize::from(face)]))
+        else {
             return [1.0, 0.0, 1.0];
         };
         let Some(texture) = self.library.textures.get(material.texture) else {

@@ -80,11 +80,23 @@ impl ObjectParts {
 
     fn cuboid(&mut self, centre: [f64; 3], size: [f64; 3], material: u16) -> &mut Self {
         let half = V3::new(size[0] as f32, size[1] as f32, size[2] as f32) * 0.5;
-        self.parts.push((Shape::Cuboid { half }, Isometry3::translation(centre[0], centre[1], centre[2]), material, None));
+        self.parts.push((
+            Shape::Cuboid { half },
+            Isometry3::translation(centre[0], centre[1], centre[2]),
+            material,
+            None,
+        ));
         self
     }
 
-    fn cuboid_with_face(&mut self, centre: [f64; 3], size: [f64; 3], material: u16, face: u8, face_material: u16) -> &mut Self {
+    fn cuboid_with_face(
+        &mut self,
+        centre: [f64; 3],
+        size: [f64; 3],
+        material: u16,
+        face: u8,
+        face_material: u16,
+    ) -> &mut Self {
         self.cuboid(centre, size, material);
         if let Some(last) = self.parts.last_mut() {
             last.3 = Some((face, face_material));
@@ -94,7 +106,10 @@ impl ObjectParts {
 
     fn cylinder(&mut self, centre: [f64; 3], radius: f64, height: f64, material: u16) -> &mut Self {
         self.parts.push((
-            Shape::Cylinder { radius: radius as f32, half_height: (height / 2.0) as f32 },
+            Shape::Cylinder {
+                radius: radius as f32,
+                half_height: (height / 2.0) as f32,
+            },
             Isometry3::translation(centre[0], centre[1], centre[2]),
             material,
             None,
@@ -103,7 +118,14 @@ impl ObjectParts {
     }
 
     fn sphere(&mut self, centre: [f64; 3], radius: f64, material: u16) -> &mut Self {
-        self.parts.push((Shape::Sphere { radius: radius as f32 }, Isometry3::translation(centre[0], centre[1], centre[2]), material, None));
+        self.parts.push((
+            Shape::Sphere {
+                radius: radius as f32,
+            },
+            Isometry3::translation(centre[0], centre[1], centre[2]),
+            material,
+            None,
+        ));
         self
     }
 
@@ -114,7 +136,10 @@ impl ObjectParts {
         for (shape, pose, _, _) in &self.parts {
             let h = match *shape {
                 Shape::Cuboid { half } | Shape::Room { half } => half.cast::<f64>(),
-                Shape::Cylinder { radius, half_height } => Vector3::new(f64::from(radius), f64::from(radius), f64::from(half_height)),
+                Shape::Cylinder {
+                    radius,
+                    half_height,
+                } => Vector3::new(f64::from(radius), f64::from(radius), f64::from(half_height)),
                 Shape::Sphere { radius } => Vector3::repeat(f64::from(radius)),
             };
             let c = pose.translation.vector;
@@ -128,7 +153,10 @@ impl ObjectParts {
 }
 
 fn yaw_pose(x: f64, y: f64, z: f64, yaw: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw))
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+    )
 }
 
 /// Options of the room builder.
@@ -156,7 +184,12 @@ impl Room {
             u16::try_from(specs.len() - 1).unwrap_or(u16::MAX)
         };
         let tiled = |metres: f32| Mapping::Tiled { metres };
-        let wall_colours = [[0.78, 0.74, 0.62], [0.62, 0.70, 0.76], [0.80, 0.68, 0.58], [0.66, 0.74, 0.62]];
+        let wall_colours = [
+            [0.78, 0.74, 0.62],
+            [0.62, 0.70, 0.76],
+            [0.80, 0.68, 0.58],
+            [0.66, 0.74, 0.62],
+        ];
         let mut walls = [0u16; 4];
         for (wall, colour) in walls.iter_mut().zip(wall_colours) {
             *wall = add(Pattern::Plaster, colour, 512, tiled(1.6));
@@ -174,23 +207,41 @@ impl Room {
         let pot = add(Pattern::Tiles, [0.7, 0.35, 0.2], 256, tiled(0.3));
         let foliage = add(Pattern::Foliage, [0.2, 0.45, 0.15], 256, tiled(0.35));
         let mut books = Vec::new();
-        for base in [[0.6, 0.15, 0.1], [0.1, 0.3, 0.6], [0.15, 0.5, 0.2], [0.7, 0.6, 0.1], [0.4, 0.2, 0.5]] {
+        for base in [
+            [0.6, 0.15, 0.1],
+            [0.1, 0.3, 0.6],
+            [0.15, 0.5, 0.2],
+            [0.7, 0.6, 0.1],
+            [0.4, 0.2, 0.5],
+        ] {
             books.push(add(Pattern::Confetti, base, 256, tiled(0.35)));
         }
         let rug = add(Pattern::Confetti, [0.6, 0.25, 0.2], 512, tiled(1.2));
         let whiteboard = add(Pattern::Poster, [0.95, 0.95, 0.95], 512, Mapping::Stretched);
         let mut procedural_posters = Vec::new();
-        for base in [[0.9, 0.3, 0.2], [0.2, 0.5, 0.9], [0.3, 0.8, 0.4], [0.9, 0.8, 0.2], [0.6, 0.3, 0.8]] {
+        for base in [
+            [0.9, 0.3, 0.2],
+            [0.2, 0.5, 0.9],
+            [0.3, 0.8, 0.4],
+            [0.9, 0.8, 0.2],
+            [0.6, 0.3, 0.8],
+        ] {
             procedural_posters.push(add(Pattern::Poster, base, 512, Mapping::Stretched));
         }
         let textures: Vec<Result<Texture>> = specs
             .par_iter()
-            .map(|&(pattern, base, size, _, seed)| TextureBuilder::new(size, seed).build(pattern, base))
+            .map(|&(pattern, base, size, _, seed)| {
+                TextureBuilder::new(size, seed).build(pattern, base)
+            })
             .collect();
         let mut library = MaterialLibrary::default();
         for (texture, &(_, _, _, mapping, _)) in textures.into_iter().zip(&specs) {
             let texture = library.add_texture(texture?);
-            library.add_material(Material { texture, mapping, tint: [1.0; 3] });
+            library.add_material(Material {
+                texture,
+                mapping,
+                tint: [1.0; 3],
+            });
         }
         let mut posters = Vec::new();
         let mut unreadable = 0usize;
@@ -198,7 +249,11 @@ impl Room {
             match Texture::from_image_file(path) {
                 Ok(texture) => {
                     let texture = library.add_texture(texture);
-                    posters.push(library.add_material(Material { texture, mapping: Mapping::Stretched, tint: [1.0; 3] }));
+                    posters.push(library.add_material(Material {
+                        texture,
+                        mapping: Mapping::Stretched,
+                        tint: [1.0; 3],
+                    }));
                 }
                 Err(_) => unreadable += 1,
             }
@@ -223,14 +278,28 @@ impl Room {
             posters,
             whiteboard,
         };
-        let mut room = Room { library, primitives: Vec::new(), objects: Vec::new(), seats: Vec::new() };
+        let mut room = Room {
+            library,
+            primitives: Vec::new(),
+            objects: Vec::new(),
+            seats: Vec::new(),
+        };
         room.furnish(&palette, &mut rng);
         Ok((room, unreadable))
     }
 
     /// Adds a labelled (or, with `class = None`, unlabelled) object built from `parts`, placed
     /// at `(x, y)` on the floor (or at height `z`) with heading `yaw`.
-    fn place(&mut self, class: Option<&str>, parts: &ObjectParts, x: f64, y: f64, z: f64, yaw: f64, rng: &mut ChaCha8Rng) {
+    fn place(
+        &mut self,
+        class: Option<&str>,
+        parts: &ObjectParts,
+        x: f64,
+        y: f64,
+        z: f64,
+        yaw: f64,
+        rng: &mut ChaCha8Rng,
+    ) {
         let scene_from_object = yaw_pose(x, y, z, yaw);
         let label = match class {
             Some(_) => u16::try_from(self.objects.len() + 1).unwrap_or(u16::MAX),
@@ -238,8 +307,13 @@ impl Room {
         };
         let first = self.primitives.len();
         for (shape, object_from_part, material, face) in &parts.parts {
-            let mut primitive = Primitive::new(*shape, &(scene_from_object * object_from_part), *material, label)
-                .with_uv_offset([rng.random::<f32>() * 3.0, rng.random::<f32>() * 3.0]);
+            let mut primitive = Primitive::new(
+                *shape,
+                &(scene_from_object * object_from_part),
+                *material,
+                label,
+            )
+            .with_uv_offset([rng.random::<f32>() * 3.0, rng.random::<f32>() * 3.0]);
             if let Some((face, face_material)) = face {
                 primitive = primitive.with_face_material(*face, *face_material);
             }
@@ -247,12 +321,17 @@ impl Room {
         }
         if let Some(class) = class {
             let (lo, hi) = parts.bounds();
-            let centre = Vector3::new((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, (lo[2] + hi[2]) / 2.0);
+            let centre = Vector3::new(
+                (lo[0] + hi[0]) / 2.0,
+                (lo[1] + hi[1]) / 2.0,
+                (lo[2] + hi[2]) / 2.0,
+            );
             let size = Vector3::new(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]);
             self.objects.push(StaticObject {
                 class: class.to_string(),
                 instance_id: u32::from(label),
-                scene_from_box: scene_from_object * Isometry3::translation(centre.x, centre.y, centre.z),
+                scene_from_box: scene_from_object
+                    * Isometry3::translation(centre.x, centre.y, centre.z),
                 size,
                 primitives: (first..self.primitives.len()).collect(),
             });
@@ -261,12 +340,19 @@ impl Room {
 
     fn furnish(&mut self, p: &Palette, rng: &mut ChaCha8Rng) {
         // Room shell: faces +x, -x, +y, -y walls, +z ceiling, -z floor.
-        let shell = Primitive::new(Shape::Room { half: V3::new(3.0, 3.0, 1.4) }, &Isometry3::translation(0.0, 0.0, 1.4), p.walls[0], 0)
-            .with_face_material(1, p.walls[1])
-            .with_face_material(2, p.walls[2])
-            .with_face_material(3, p.walls[3])
-            .with_face_material(4, p.ceiling)
-            .with_face_material(5, p.floor);
+        let shell = Primitive::new(
+            Shape::Room {
+                half: V3::new(3.0, 3.0, 1.4),
+            },
+            &Isometry3::translation(0.0, 0.0, 1.4),
+            p.walls[0],
+            0,
+        )
+        .with_face_material(1, p.walls[1])
+        .with_face_material(2, p.walls[2])
+        .with_face_material(3, p.walls[3])
+        .with_face_material(4, p.ceiling)
+        .with_face_material(5, p.floor);
         self.primitives.push(shell);
 
         // Desk (diningtable): the top covers the whole footprint and the legs are flush with its
@@ -274,7 +360,11 @@ impl Room {
         let mut desk = ObjectParts::new();
         desk.cuboid([0.0, 0.0, 0.74], [1.6, 0.8, 0.04], p.wood);
         for (sx, sy) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
-            desk.cuboid([sx * 0.77, sy * 0.37, 0.36], [0.06, 0.06, 0.72], p.dark_wood);
+            desk.cuboid(
+                [sx * 0.77, sy * 0.37, 0.36],
+                [0.06, 0.06, 0.72],
+                p.dark_wood,
+            );
         }
         self.place(Some("diningtable"), &desk, 0.0, 1.6, 0.0, 0.0, rng);
 
@@ -293,7 +383,11 @@ impl Room {
         let mut z = 0.0;
         for (i, &m) in p.books.iter().enumerate().take(4) {
             let h = 0.03 + 0.01 * i as f64;
-            books.cuboid([0.01 * i as f64, 0.0, z + h / 2.0], [0.26 - 0.02 * i as f64, 0.19, h], m);
+            books.cuboid(
+                [0.01 * i as f64, 0.0, z + h / 2.0],
+                [0.26 - 0.02 * i as f64, 0.19, h],
+                m,
+            );
             z += h;
         }
         self.place(None, &books, -0.5, 1.75, 0.76, -0.3, rng);
@@ -318,7 +412,8 @@ impl Room {
         for (x, y, yaw) in [(-0.45, 2.25, 0.0), (0.45, 2.3, 0.1)] {
             self.place(Some("chair"), &chair_parts(p), x, y, 0.0, yaw, rng);
             // The sitter faces -y rotated by yaw: heading angle of -y is -pi/2.
-            self.seats.push(([x, y], 0.475, -std::f64::consts::FRAC_PI_2 + yaw));
+            self.seats
+                .push(([x, y], 0.475, -std::f64::consts::FRAC_PI_2 + yaw));
         }
         self.place(Some("chair"), &chair_parts(p), -1.9, -0.7, 0.0, 2.4, rng);
 
@@ -334,12 +429,25 @@ impl Room {
         let plant = |p: &Palette, scale: f64| {
             let mut plant = ObjectParts::new();
             plant.cylinder([0.0, 0.0, 0.15 * scale], 0.16 * scale, 0.3 * scale, p.pot);
-            plant.cylinder([0.0, 0.0, 0.4 * scale], 0.025 * scale, 0.2 * scale, p.dark_wood);
+            plant.cylinder(
+                [0.0, 0.0, 0.4 * scale],
+                0.025 * scale,
+                0.2 * scale,
+                p.dark_wood,
+            );
             plant.sphere([0.0, 0.0, 0.7 * scale], 0.3 * scale, p.foliage);
             plant
         };
         self.place(Some("pottedplant"), &plant(p, 1.0), 2.4, 2.4, 0.0, 0.0, rng);
-        self.place(Some("pottedplant"), &plant(p, 0.8), -2.55, 2.45, 0.0, 0.0, rng);
+        self.place(
+            Some("pottedplant"),
+            &plant(p, 0.8),
+            -2.55,
+            2.45,
+            0.0,
+            0.0,
+            rng,
+        );
 
         // Bookshelf on the right wall (x = +3) with rows of books (clutter).
         let mut shelf = ObjectParts::new();
@@ -352,7 +460,11 @@ impl Room {
             while yb < 0.5 {
                 let w = 0.04 + 0.03 * ((i * 7) % 5) as f64 / 4.0;
                 let h = 0.25 + 0.12 * ((i * 3) % 4) as f64 / 3.0;
-                shelf.cuboid([0.0, yb + w / 2.0, zb + 0.015 + h / 2.0], [0.25, w, h], p.books[i % p.books.len()]);
+                shelf.cuboid(
+                    [0.0, yb + w / 2.0, zb + 0.015 + h / 2.0],
+                    [0.25, w, h],
+                    p.books[i % p.books.len()],
+                );
                 yb += w + 0.005;
                 i += 1;
             }
@@ -389,7 +501,15 @@ impl Room {
         let mut door = ObjectParts::new();
         door.cuboid([0.0, 0.0, 1.0], [0.9, 0.03, 2.0], p.wood);
         door.cuboid([0.35, -0.03, 1.0], [0.12, 0.04, 0.03], p.metal);
-        self.place(None, &door, 2.99, 2.0, 0.0, std::f64::consts::FRAC_PI_2, rng);
+        self.place(
+            None,
+            &door,
+            2.99,
+            2.0,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+            rng,
+        );
         // A low cabinet against the back wall right of the desk.
         let mut cabinet = ObjectParts::new();
         cabinet.cuboid([0.0, 0.0, 0.4], [0.9, 0.45, 0.8], p.wood);
@@ -400,13 +520,15 @@ impl Room {
 
     /// Poster image files in a directory (`*.jpg`, `*.jpeg`, `*.png`, sorted by name).
     pub fn poster_images_in(dir: &Path) -> Vec<PathBuf> {
-        let Ok(entries) = std::fs::read_dir(dir) else { return Vec::new() };
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return Vec::new();
+        };
         let mut files: Vec<PathBuf> = entries
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| {
-                p.extension()
-                    .and_then(|e| e.to_str())
-                    .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "jpg" | "jpeg" | "png"))
+                p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                    matches!(e.to_ascii_lowercase().as_str(), "jpg" | "jpeg" | "png")
+                })
             })
             .collect();
         files.sort();

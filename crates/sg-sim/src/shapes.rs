@@ -106,7 +106,10 @@ impl Primitive {
     pub fn local_half_extents(&self) -> V3 {
         match self.shape {
             Shape::Cuboid { half } | Shape::Room { half } => half,
-            Shape::Cylinder { radius, half_height } => V3::new(radius, radius, half_height),
+            Shape::Cylinder {
+                radius,
+                half_height,
+            } => V3::new(radius, radius, half_height),
             Shape::Sphere { radius } => V3::new(radius, radius, radius),
         }
     }
@@ -145,7 +148,10 @@ impl Primitive {
                 }
                 (points, edges)
             }
-            Shape::Cylinder { radius, half_height } => {
+            Shape::Cylinder {
+                radius,
+                half_height,
+            } => {
                 let n = 64;
                 let mut points = Vec::with_capacity(2 * n);
                 for z in [-half_height, half_height] {
@@ -220,7 +226,10 @@ impl Primitive {
                 let t = (-b - disc.sqrt()) / a;
                 (t >= NEAR && t < t_max).then_some((t, 0))
             }
-            Shape::Cylinder { radius, half_height } => {
+            Shape::Cylinder {
+                radius,
+                half_height,
+            } => {
                 let mut best: Option<(f32, Face)> = None;
                 let mut t_best = t_max;
                 let a = d.x * d.x + d.y * d.y;
@@ -289,23 +298,56 @@ impl Primitive {
                     ),
                 }
             }
-            Shape::Cylinder { radius, half_height } => match face {
-                4 => (V3::z(), p.x + radius, radius - p.y, 2.0 * radius, 2.0 * radius),
-                5 => (-V3::z(), p.x + radius, p.y + radius, 2.0 * radius, 2.0 * radius),
+            Shape::Cylinder {
+                radius,
+                half_height,
+            } => match face {
+                4 => (
+                    V3::z(),
+                    p.x + radius,
+                    radius - p.y,
+                    2.0 * radius,
+                    2.0 * radius,
+                ),
+                5 => (
+                    -V3::z(),
+                    p.x + radius,
+                    p.y + radius,
+                    2.0 * radius,
+                    2.0 * radius,
+                ),
                 _ => {
                     let n = V3::new(p.x, p.y, 0.0) / radius;
                     let angle = p.y.atan2(p.x) + std::f32::consts::PI;
-                    (n, angle * radius, half_height - p.z, tau * radius, 2.0 * half_height)
+                    (
+                        n,
+                        angle * radius,
+                        half_height - p.z,
+                        tau * radius,
+                        2.0 * half_height,
+                    )
                 }
             },
             Shape::Sphere { radius } => {
                 let n = p / radius;
                 let u = n.y.atan2(n.x) / tau + 0.5;
                 let v = n.z.clamp(-1.0, 1.0).acos() / std::f32::consts::PI;
-                (n, u * tau * radius, v * std::f32::consts::PI * radius, tau * radius, std::f32::consts::PI * radius)
+                (
+                    n,
+                    u * tau * radius,
+                    v * std::f32::consts::PI * radius,
+                    tau * radius,
+                    std::f32::consts::PI * radius,
+                )
             }
         };
-        SurfacePoint { normal: to_scene(normal_local), a, b, width, height }
+        SurfacePoint {
+            normal: to_scene(normal_local),
+            a,
+            b,
+            width,
+            height,
+        }
     }
 }
 
@@ -349,8 +391,8 @@ fn slabs(o: &V3, d: &V3, half: &V3) -> Option<(f32, f32, Face, Face)> {
 pub fn segment_pose(from: &Point3<f64>, to: &Point3<f64>) -> Isometry3<f64> {
     let axis = to - from;
     let centre = from + axis * 0.5;
-    let rotation = nalgebra::UnitQuaternion::rotation_between(&Vector3::z(), &axis)
-        .unwrap_or_else(|| {
+    let rotation =
+        nalgebra::UnitQuaternion::rotation_between(&Vector3::z(), &axis).unwrap_or_else(|| {
             if axis.z < 0.0 {
                 nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
             } else {
@@ -370,27 +412,60 @@ mod tests {
 
     #[test]
     fn cuboid_hit_distance_and_face() {
-        let p = Primitive::new(Shape::Cuboid { half: V3::new(0.5, 1.0, 2.0) }, &at(0.0, 0.0, 5.0), 0, 1);
-        let (t, face) = p.intersect(&V3::zeros(), &V3::new(0.0, 0.0, 1.0), 100.0).expect("hit");
+        let p = Primitive::new(
+            Shape::Cuboid {
+                half: V3::new(0.5, 1.0, 2.0),
+            },
+            &at(0.0, 0.0, 5.0),
+            0,
+            1,
+        );
+        let (t, face) = p
+            .intersect(&V3::zeros(), &V3::new(0.0, 0.0, 1.0), 100.0)
+            .expect("hit");
         assert!((t - 3.0).abs() < 1e-6);
         assert_eq!(face, 5);
-        assert!(p.intersect(&V3::zeros(), &V3::new(1.0, 0.0, 1.0), 100.0).is_none());
+        assert!(p
+            .intersect(&V3::zeros(), &V3::new(1.0, 0.0, 1.0), 100.0)
+            .is_none());
     }
 
     #[test]
     fn room_hits_far_wall_from_inside() {
-        let p = Primitive::new(Shape::Room { half: V3::new(2.0, 2.0, 2.0) }, &at(0.0, 0.0, 0.0), 0, 0);
-        let (t, face) = p.intersect(&V3::zeros(), &V3::new(0.0, 1.0, 0.0), 100.0).expect("hit");
+        let p = Primitive::new(
+            Shape::Room {
+                half: V3::new(2.0, 2.0, 2.0),
+            },
+            &at(0.0, 0.0, 0.0),
+            0,
+            0,
+        );
+        let (t, face) = p
+            .intersect(&V3::zeros(), &V3::new(0.0, 1.0, 0.0), 100.0)
+            .expect("hit");
         assert!((t - 2.0).abs() < 1e-6);
         assert_eq!(face, 2);
         let s = p.surface(&V3::zeros(), &V3::new(0.0, 1.0, 0.0), t, face);
-        assert!((s.normal - V3::new(0.0, -1.0, 0.0)).norm() < 1e-6, "normal faces inward");
+        assert!(
+            (s.normal - V3::new(0.0, -1.0, 0.0)).norm() < 1e-6,
+            "normal faces inward"
+        );
     }
 
     #[test]
     fn cylinder_side_and_cap() {
-        let p = Primitive::new(Shape::Cylinder { radius: 0.5, half_height: 1.0 }, &at(0.0, 3.0, 0.0), 0, 1);
-        let (t, face) = p.intersect(&V3::zeros(), &V3::new(0.0, 1.0, 0.0), 100.0).expect("side");
+        let p = Primitive::new(
+            Shape::Cylinder {
+                radius: 0.5,
+                half_height: 1.0,
+            },
+            &at(0.0, 3.0, 0.0),
+            0,
+            1,
+        );
+        let (t, face) = p
+            .intersect(&V3::zeros(), &V3::new(0.0, 1.0, 0.0), 100.0)
+            .expect("side");
         assert!((t - 2.5).abs() < 1e-6);
         assert_eq!(face, 0);
         let (t, face) = p
@@ -403,7 +478,9 @@ mod tests {
     #[test]
     fn sphere_hit() {
         let p = Primitive::new(Shape::Sphere { radius: 1.0 }, &at(0.0, 0.0, 4.0), 0, 1);
-        let (t, _) = p.intersect(&V3::zeros(), &V3::new(0.0, 0.0, 1.0), 100.0).expect("hit");
+        let (t, _) = p
+            .intersect(&V3::zeros(), &V3::new(0.0, 0.0, 1.0), 100.0)
+            .expect("hit");
         assert!((t - 3.0).abs() < 1e-6);
     }
 

@@ -51,7 +51,14 @@ pub struct SimOptions {
 impl SimOptions {
     /// Defaults for `preset`: full length, seed 0, built-in trajectory and textures, no noise.
     pub fn new(preset: Preset) -> Self {
-        Self { preset, frames: None, seed: 0, groundtruth_dir: None, poster_dir: None, depth_noise: None }
+        Self {
+            preset,
+            frames: None,
+            seed: 0,
+            groundtruth_dir: None,
+            poster_dir: None,
+            depth_noise: None,
+        }
     }
 
     /// Uses the shared data directory (`data/trajectories/groundtruth`, `data/images`) where
@@ -148,14 +155,21 @@ pub struct Simulation {
 }
 
 fn jitter(rng: &mut ChaCha8Rng, p: [f64; 2], amount: f64) -> [f64; 2] {
-    [p[0] + rng.random_range(-amount..amount), p[1] + rng.random_range(-amount..amount)]
+    [
+        p[0] + rng.random_range(-amount..amount),
+        p[1] + rng.random_range(-amount..amount),
+    ]
 }
 
 impl Simulation {
     /// Builds the scene, people and camera path of `options`.
     pub fn new(options: SimOptions) -> Result<Self> {
         let camera = PinholeCamera::tum_freiburg3();
-        let poster_images = options.poster_dir.as_deref().map(Room::poster_images_in).unwrap_or_default();
+        let poster_images = options
+            .poster_dir
+            .as_deref()
+            .map(Room::poster_images_in)
+            .unwrap_or_default();
         let (room, unreadable_posters) = Room::build(options.seed, &RoomOptions { poster_images })?;
         let mut library = room.library.clone();
         let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0x0b0d_1e5);
@@ -163,46 +177,91 @@ impl Simulation {
         let mut people = Vec::new();
         if preset.has_walkers() {
             let scripts = [
-                (vec![[-1.8, 0.5], [0.4, 0.55], [1.8, 0.8], [0.2, 1.05]], vec![0.5, 2.0, 1.0, 1.5]),
-                (vec![[1.6, 1.05], [-0.3, 0.8], [-1.8, 1.2], [-0.6, 0.45]], vec![1.0, 2.5, 1.0, 1.0]),
+                (
+                    vec![[-1.8, 0.5], [0.4, 0.55], [1.8, 0.8], [0.2, 1.05]],
+                    vec![0.5, 2.0, 1.0, 1.5],
+                ),
+                (
+                    vec![[1.6, 1.05], [-0.3, 0.8], [-1.8, 1.2], [-0.6, 0.45]],
+                    vec![1.0, 2.5, 1.0, 1.0],
+                ),
             ];
             for (k, (waypoints, pauses)) in scripts.into_iter().enumerate() {
-                let waypoints = waypoints.into_iter().map(|p| jitter(&mut rng, p, 0.12)).collect();
-                let pauses = pauses.into_iter().map(|p| p * rng.random_range(0.7..1.3)).collect();
+                let waypoints = waypoints
+                    .into_iter()
+                    .map(|p| jitter(&mut rng, p, 0.12))
+                    .collect();
+                let pauses = pauses
+                    .into_iter()
+                    .map(|p| p * rng.random_range(0.7..1.3))
+                    .collect();
                 let behaviour = Behaviour::Walk {
                     waypoints,
                     speed: rng.random_range(0.95..1.3),
                     pauses,
                     start_offset: rng.random_range(0.0..3.0) + 4.0 * k as f64,
                 };
-                people.push(Person::new(FIRST_PERSON_ID + k as u32, behaviour, rng.random(), &mut library)?);
+                people.push(Person::new(
+                    FIRST_PERSON_ID + k as u32,
+                    behaviour,
+                    rng.random(),
+                    &mut library,
+                )?);
             }
         } else if preset == Preset::SittingStatic {
             for (k, &(seat, seat_height, yaw)) in room.seats.iter().enumerate().take(2) {
-                let behaviour = Behaviour::Sit { seat, seat_height, yaw };
-                people.push(Person::new(FIRST_PERSON_ID + k as u32, behaviour, rng.random(), &mut library)?);
+                let behaviour = Behaviour::Sit {
+                    seat,
+                    seat_height,
+                    yaw,
+                };
+                people.push(Person::new(
+                    FIRST_PERSON_ID + k as u32,
+                    behaviour,
+                    rng.random(),
+                    &mut library,
+                )?);
             }
         }
         let (start, target) = match preset {
             Preset::SittingStatic => ([0.0, 0.2], Point3::new(0.0, 2.25, 0.9)),
             _ => ([0.0, -1.0], Point3::new(0.0, 1.6, 0.8)),
         };
-        let gt_file = options.groundtruth_dir.as_ref().map(|d| d.join(preset.groundtruth_file()));
+        let gt_file = options
+            .groundtruth_dir
+            .as_ref()
+            .map(|d| d.join(preset.groundtruth_file()));
         let (path, source, base_timestamp) = match gt_file.filter(|f| f.is_file()) {
             Some(file) => {
                 let gt = sg_dataset::read_tum_trajectory(&file)?;
                 let heading = [target.x - start[0], target.y - start[1]];
-                let base = gt.poses.iter().map(|p| p.timestamp).fold(f64::INFINITY, f64::min);
-                (CameraPath::from_groundtruth(&gt, start, heading, &file)?, TrajectorySource::Replayed(file), base)
+                let base = gt
+                    .poses
+                    .iter()
+                    .map(|p| p.timestamp)
+                    .fold(f64::INFINITY, f64::min);
+                (
+                    CameraPath::from_groundtruth(&gt, start, heading, &file)?,
+                    TrajectorySource::Replayed(file),
+                    base,
+                )
             }
             None => {
                 let start3 = Point3::new(start[0], start[1], 1.4);
                 let path = AnalyticPath::new(preset.motion(), start3, target, options.seed);
-                (CameraPath::Analytic(path), TrajectorySource::Analytic, 1_341_846_313.0)
+                (
+                    CameraPath::Analytic(path),
+                    TrajectorySource::Analytic,
+                    1_341_846_313.0,
+                )
             }
         };
         let frames = match options.frames {
-            Some(0) => return Err(SimError::InvalidParameter("frame count must be at least 1".into())),
+            Some(0) => {
+                return Err(SimError::InvalidParameter(
+                    "frame count must be at least 1".into(),
+                ))
+            }
             Some(n) => n,
             None => (preset.duration() * FPS).round() as usize,
         };
@@ -337,14 +396,17 @@ impl Simulation {
     /// Renders frame `index` (colour, depth, instance ids), without annotations.
     pub fn render_raw(&self, index: usize) -> RenderedFrame {
         let (primitives, _) = self.primitives(index);
-        self.renderer.render(&primitives, &self.library, &self.scene_from_camera(index))
+        self.renderer
+            .render(&primitives, &self.library, &self.scene_from_camera(index))
     }
 
     /// Renders frame `index` with all ground truth.
     pub fn frame(&self, index: usize) -> SimFrame {
         let (primitives, first_person) = self.primitives(index);
         let scene_from_camera = self.scene_from_camera(index);
-        let rendered = self.renderer.render(&primitives, &self.library, &scene_from_camera);
+        let rendered = self
+            .renderer
+            .render(&primitives, &self.library, &scene_from_camera);
         let camera = *self.camera();
         let camera_from_scene = scene_from_camera.inverse();
         let mut pixel_counts = std::collections::HashMap::<u16, usize>::new();
@@ -356,11 +418,20 @@ impl Simulation {
             .room
             .objects
             .iter()
-            .map(|o| (o.class.clone(), o.instance_id, o.primitives.iter().map(|&i| &primitives[i]).collect()))
+            .map(|o| {
+                (
+                    o.class.clone(),
+                    o.instance_id,
+                    o.primitives.iter().map(|&i| &primitives[i]).collect(),
+                )
+            })
             .collect();
         for person in &self.people {
             let label = u16::try_from(person.instance_id).unwrap_or(u16::MAX);
-            let parts = primitives[first_person..].iter().filter(|p| p.label == label).collect();
+            let parts = primitives[first_person..]
+                .iter()
+                .filter(|p| p.label == label)
+                .collect();
             groups.push(("person".to_string(), person.instance_id, parts));
         }
         for (class, instance_id, parts) in groups {
@@ -368,9 +439,16 @@ impl Simulation {
             if pixel_counts.get(&label).copied().unwrap_or(0) < MIN_VISIBLE_PIXELS {
                 continue;
             }
-            let Some(b) = silhouette_box(&parts, &camera, &camera_from_scene) else { continue };
-            let (total, visible) = visibility(&parts, label, &rendered, &camera, &scene_from_camera, &b);
-            let fraction = if total > 0 { (visible as f64 / total as f64).min(1.0) } else { 0.0 };
+            let Some(b) = silhouette_box(&parts, &camera, &camera_from_scene) else {
+                continue;
+            };
+            let (total, visible) =
+                visibility(&parts, label, &rendered, &camera, &scene_from_camera, &b);
+            let fraction = if total > 0 {
+                (visible as f64 / total as f64).min(1.0)
+            } else {
+                0.0
+            };
             detections.push(AnnotatedBox {
                 class,
                 score: 1.0,
@@ -382,20 +460,37 @@ impl Simulation {
                 visible_fraction: Some(fraction),
             });
         }
-        let person_labels: Vec<u16> =
-            self.people.iter().map(|p| u16::try_from(p.instance_id).unwrap_or(u16::MAX)).collect();
+        let person_labels: Vec<u16> = self
+            .people
+            .iter()
+            .map(|p| u16::try_from(p.instance_id).unwrap_or(u16::MAX))
+            .collect();
         self.finish_frame(index, rendered, detections, &person_labels)
     }
 
-    fn finish_frame(&self, index: usize, rendered: RenderedFrame, detections: Vec<AnnotatedBox>, person_labels: &[u16]) -> SimFrame {
+    fn finish_frame(
+        &self,
+        index: usize,
+        rendered: RenderedFrame,
+        detections: Vec<AnnotatedBox>,
+        person_labels: &[u16],
+    ) -> SimFrame {
         let (w, h) = (rendered.width as u32, rendered.height as u32);
         let mut depth_noisy = rendered.depth.clone();
         if let Some(noise) = &self.options.depth_noise {
-            noise.apply(&mut depth_noisy, rendered.width, rendered.height, index as u64);
+            noise.apply(
+                &mut depth_noisy,
+                rendered.width,
+                rendered.height,
+                index as u64,
+            );
         }
         let depth_raw: Vec<u16> = depth_noisy.iter().map(|&z| quantise_depth(z)).collect();
-        let mask: Vec<u8> =
-            rendered.label.iter().map(|l| if person_labels.contains(l) { 255 } else { 0 }).collect();
+        let mask: Vec<u8> = rendered
+            .label
+            .iter()
+            .map(|l| if person_labels.contains(l) { 255 } else { 0 })
+            .collect();
         SimFrame {
             index,
             timestamp: self.timestamp(index),
@@ -415,11 +510,26 @@ impl Simulation {
     }
 
     /// [`write`](Self::write), calling `progress(frames_done)` after each frame.
-    pub fn write_with_progress(&self, out: &Path, progress: &dyn Fn(usize)) -> Result<SequenceSummary> {
-        let mut output = crate::output::SequenceOutput::create(out, self.camera(), self.camera().width, self.camera().height)?;
+    pub fn write_with_progress(
+        &self,
+        out: &Path,
+        progress: &dyn Fn(usize),
+    ) -> Result<SequenceSummary> {
+        let mut output = crate::output::SequenceOutput::create(
+            out,
+            self.camera(),
+            self.camera().width,
+            self.camera().height,
+        )?;
         for index in 0..self.frames {
             let frame = self.frame(index);
-            output.write_frame(frame.timestamp, &frame.rgb, &frame.depth, &frame.dynamic_mask, frame.detections)?;
+            output.write_frame(
+                frame.timestamp,
+                &frame.rgb,
+                &frame.depth,
+                &frame.dynamic_mask,
+                frame.detections,
+            )?;
             progress(index + 1);
         }
         output.write_objects(&self.world_objects(), self.options.preset.name())?;
@@ -447,7 +557,10 @@ pub fn quantise_depth(z: f32) -> u16 {
 /// The ORB-SLAM2 settings text for a camera (`%YAML:1.0`, TUM conventions: bf 40, ThDepth 40,
 /// DepthMapFactor 5000, 30 fps, RGB order, 1000 ORB features).
 pub fn orb_slam_settings(camera: &PinholeCamera) -> String {
-    let s = RgbdCameraSettings { camera: *camera, ..RgbdCameraSettings::tum_freiburg3() };
+    let s = RgbdCameraSettings {
+        camera: *camera,
+        ..RgbdCameraSettings::tum_freiburg3()
+    };
     let d = camera.distortion;
     format!(
         "%YAML:1.0\n\n# Camera of a sequence written by sg-sim.\nCamera.fx: {}\nCamera.fy: {}\nCamera.cx: {}\nCamera.cy: {}\n\n\
@@ -460,7 +573,11 @@ pub fn orb_slam_settings(camera: &PinholeCamera) -> String {
 
 /// Projects the 8 corners of a world-frame box with a camera pose; returns the bounding
 /// rectangle `[x0, y0, x1, y1]` of the projections (all corners must be in front).
-pub fn project_box(object: &WorldObject, world_from_camera: &Isometry3<f64>, camera: &PinholeCamera) -> Option<[f64; 4]> {
+pub fn project_box(
+    object: &WorldObject,
+    world_from_camera: &Isometry3<f64>,
+    camera: &PinholeCamera,
+) -> Option<[f64; 4]> {
     let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
         object.rotation_xyzw[3],
         object.rotation_xyzw[0],
@@ -469,9 +586,20 @@ pub fn project_box(object: &WorldObject, world_from_camera: &Isometry3<f64>, cam
     ));
     let world_from_box = Isometry3::from_parts(Vector3::from(object.centre).into(), q);
     let camera_from_box = world_from_camera.inverse() * world_from_box;
-    let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
     for i in 0..8 {
-        let s = |bit: usize, k: usize| if i & bit == 0 { -0.5 * object.size[k] } else { 0.5 * object.size[k] };
+        let s = |bit: usize, k: usize| {
+            if i & bit == 0 {
+                -0.5 * object.size[k]
+            } else {
+                0.5 * object.size[k]
+            }
+        };
         let p = camera.project(&(camera_from_box * Point3::new(s(1, 0), s(2, 1), s(4, 2))))?;
         b = [b[0].min(p.x), b[1].min(p.y), b[2].max(p.x), b[3].max(p.y)];
     }

@@ -25,9 +25,19 @@ struct MipLevel {
 impl MipLevel {
     fn new(width: usize, height: usize, texels: Vec<[f32; 3]>) -> Self {
         let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
-        let packed = texels.iter().map(|t| [q(t[0]), q(t[1]), q(t[2]), 0]).collect();
-        let mask = (width.is_power_of_two() && height.is_power_of_two()).then_some((width as i32 - 1, height as i32 - 1));
-        Self { width, height, texels, packed, mask }
+        let packed = texels
+            .iter()
+            .map(|t| [q(t[0]), q(t[1]), q(t[2]), 0])
+            .collect();
+        let mask = (width.is_power_of_two() && height.is_power_of_two())
+            .then_some((width as i32 - 1, height as i32 - 1));
+        Self {
+            width,
+            height,
+            texels,
+            packed,
+            mask,
+        }
     }
 
     #[inline]
@@ -100,7 +110,12 @@ pub struct Texture {
 impl Texture {
     /// Builds a texture (and its full mip chain) from base-level RGB texels in `[0, 1]`.
     /// `wrap` selects periodic tiling (procedural textures) or edge clamping (posters).
-    pub fn from_texels(width: usize, height: usize, texels: Vec<[f32; 3]>, wrap: bool) -> Result<Self> {
+    pub fn from_texels(
+        width: usize,
+        height: usize,
+        texels: Vec<[f32; 3]>,
+        wrap: bool,
+    ) -> Result<Self> {
         if width == 0 || height == 0 || texels.len() != width * height {
             return Err(SimError::InvalidParameter(format!(
                 "texture needs width*height texels, got {}x{} and {}",
@@ -124,12 +139,21 @@ impl Texture {
     /// clamped (non-tiling) texture.
     pub fn from_image_file(path: &Path) -> Result<Self> {
         let image = image::open(path)
-            .map_err(|source| SimError::Image { path: path.to_path_buf(), source })?
+            .map_err(|source| SimError::Image {
+                path: path.to_path_buf(),
+                source,
+            })?
             .to_rgb8();
         let (w, h) = (image.width() as usize, image.height() as usize);
         let texels = image
             .pixels()
-            .map(|p| [f32::from(p[0]) / 255.0, f32::from(p[1]) / 255.0, f32::from(p[2]) / 255.0])
+            .map(|p| {
+                [
+                    f32::from(p[0]) / 255.0,
+                    f32::from(p[1]) / 255.0,
+                    f32::from(p[2]) / 255.0,
+                ]
+            })
             .collect();
         Self::from_texels(w, h, texels, false)
     }
@@ -150,7 +174,11 @@ impl Texture {
     #[inline]
     pub fn sample(&self, u: f32, v: f32, footprint: f32) -> [f32; 3] {
         let texels_per_pixel = footprint * self.levels[0].width.max(self.levels[0].height) as f32;
-        let lod = if texels_per_pixel > 1.0 { texels_per_pixel.log2() } else { 0.0 };
+        let lod = if texels_per_pixel > 1.0 {
+            texels_per_pixel.log2()
+        } else {
+            0.0
+        };
         let max_level = (self.levels.len() - 1) as f32;
         let lod = lod.min(max_level);
         let l0 = lod.floor() as usize;
@@ -160,7 +188,11 @@ impl Texture {
             return a;
         }
         let b = self.levels[l0 + 1].bilinear(u, v, self.wrap);
-        [a[0] + (b[0] - a[0]) * frac, a[1] + (b[1] - a[1]) * frac, a[2] + (b[2] - a[2]) * frac]
+        [
+            a[0] + (b[0] - a[0]) * frac,
+            a[1] + (b[1] - a[1]) * frac,
+            a[2] + (b[2] - a[2]) * frac,
+        ]
     }
 }
 
@@ -218,7 +250,10 @@ impl ValueNoise {
         let p = self.period as f32;
         let x = u.rem_euclid(1.0) * p;
         let y = v.rem_euclid(1.0) * p;
-        let (x0, y0) = (x.floor() as usize % self.period, y.floor() as usize % self.period);
+        let (x0, y0) = (
+            x.floor() as usize % self.period,
+            y.floor() as usize % self.period,
+        );
         let (x1, y1) = ((x0 + 1) % self.period, (y0 + 1) % self.period);
         let fx = smooth(x - x.floor());
         let fy = smooth(y - y.floor());
@@ -236,7 +271,11 @@ struct Fbm {
 
 impl Fbm {
     fn new(base_period: usize, octaves: usize, rng: &mut ChaCha8Rng) -> Self {
-        Self { octaves: (0..octaves).map(|i| ValueNoise::new(base_period << i, rng)).collect() }
+        Self {
+            octaves: (0..octaves)
+                .map(|i| ValueNoise::new(base_period << i, rng))
+                .collect(),
+        }
     }
 
     fn at(&self, u: f32, v: f32) -> f32 {
@@ -253,7 +292,11 @@ impl Fbm {
 }
 
 fn mix(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
-    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
+    [
+        a[0] + (b[0] - a[0]) * t,
+        a[1] + (b[1] - a[1]) * t,
+        a[2] + (b[2] - a[2]) * t,
+    ]
 }
 
 fn scale(a: [f32; 3], s: f32) -> [f32; 3] {
@@ -263,13 +306,17 @@ fn scale(a: [f32; 3], s: f32) -> [f32; 3] {
 impl TextureBuilder {
     /// A builder for `size x size` textures seeded by `seed`.
     pub fn new(size: usize, seed: u64) -> Self {
-        Self { size: size.max(8), rng: ChaCha8Rng::seed_from_u64(seed) }
+        Self {
+            size: size.max(8),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
     }
 
     fn random_colour(&mut self, base: [f32; 3], spread: f32) -> [f32; 3] {
         let mut c = base;
         for channel in &mut c {
-            *channel = (*channel + (self.rng.random::<f32>() - 0.5) * 2.0 * spread).clamp(0.02, 0.98);
+            *channel =
+                (*channel + (self.rng.random::<f32>() - 0.5) * 2.0 * spread).clamp(0.02, 0.98);
         }
         c
     }
@@ -299,7 +346,9 @@ impl TextureBuilder {
             }
             Pattern::Planks => {
                 let planks = 6;
-                let colours: Vec<[f32; 3]> = (0..planks).map(|_| self.random_colour(base, 0.12)).collect();
+                let colours: Vec<[f32; 3]> = (0..planks)
+                    .map(|_| self.random_colour(base, 0.12))
+                    .collect();
                 let offsets: Vec<f32> = (0..planks).map(|_| self.rng.random::<f32>()).collect();
                 for (i, t) in texels.iter_mut().enumerate() {
                     let (u, v) = (uv(i), vv(i));
@@ -319,11 +368,15 @@ impl TextureBuilder {
             }
             Pattern::Tiles => {
                 let count = 4;
-                let colours: Vec<[f32; 3]> =
-                    (0..count * count).map(|_| self.random_colour(base, 0.15)).collect();
+                let colours: Vec<[f32; 3]> = (0..count * count)
+                    .map(|_| self.random_colour(base, 0.15))
+                    .collect();
                 for (i, t) in texels.iter_mut().enumerate() {
                     let (u, v) = (uv(i), vv(i));
-                    let (tx, ty) = ((u * count as f32) as usize % count, (v * count as f32) as usize % count);
+                    let (tx, ty) = (
+                        (u * count as f32) as usize % count,
+                        (v * count as f32) as usize % count,
+                    );
                     let (fx, fy) = ((u * count as f32).fract(), (v * count as f32).fract());
                     let speck = fine.at(u, v);
                     let mut c = scale(colours[ty * count + tx], 0.7 + 0.6 * fbm.at(u, v) * speck);
@@ -339,7 +392,8 @@ impl TextureBuilder {
                 for (i, t) in texels.iter_mut().enumerate() {
                     let (u, v) = (uv(i), vv(i));
                     let check = (((u * 8.0) as i32 + (v * 8.0) as i32) % 2) as f32;
-                    let weave = (((u * n as f32 * 0.5) as i32 + (v * n as f32 * 0.5) as i32) % 2) as f32;
+                    let weave =
+                        (((u * n as f32 * 0.5) as i32 + (v * n as f32 * 0.5) as i32) % 2) as f32;
                     let c = mix(base, other, 0.6 * check);
                     *t = scale(c, 0.7 + 0.15 * weave + 0.35 * fbm.at(u, v));
                 }
@@ -356,15 +410,29 @@ impl TextureBuilder {
                     *t = mix([0.05, 0.1, 0.25], [0.15, 0.35, 0.6], fbm.at(uv(i), vv(i)));
                 }
                 for _ in 0..6 {
-                    let (x0, y0) = (self.rng.random::<f32>() * 0.6, self.rng.random::<f32>() * 0.6);
-                    let (w, h) = (0.2 + self.rng.random::<f32>() * 0.35, 0.2 + self.rng.random::<f32>() * 0.35);
+                    let (x0, y0) = (
+                        self.rng.random::<f32>() * 0.6,
+                        self.rng.random::<f32>() * 0.6,
+                    );
+                    let (w, h) = (
+                        0.2 + self.rng.random::<f32>() * 0.35,
+                        0.2 + self.rng.random::<f32>() * 0.35,
+                    );
                     let bg = self.random_colour([0.85; 3], 0.1);
                     self.fill_rect(&mut texels, x0, y0, w, h, bg, false);
                     self.fill_rect(&mut texels, x0, y0, w, 0.04, [0.2, 0.3, 0.7], false);
                     let mut y = y0 + 0.07;
                     while y < y0 + h - 0.03 {
                         let len = w * (0.3 + 0.6 * self.rng.random::<f32>());
-                        self.fill_rect(&mut texels, x0 + 0.02, y, len - 0.02, 0.012, [0.1; 3], false);
+                        self.fill_rect(
+                            &mut texels,
+                            x0 + 0.02,
+                            y,
+                            len - 0.02,
+                            0.012,
+                            [0.1; 3],
+                            false,
+                        );
                         y += 0.03;
                     }
                 }
@@ -376,7 +444,11 @@ impl TextureBuilder {
                 for (i, t) in texels.iter_mut().enumerate() {
                     let (u, v) = (uv(i), vv(i));
                     let s = ((v * stripes as f32 * 2.0) as usize % 2) as f32;
-                    let s2 = if checks { ((u * stripes as f32 * 2.0) as usize % 2) as f32 } else { 0.0 };
+                    let s2 = if checks {
+                        ((u * stripes as f32 * 2.0) as usize % 2) as f32
+                    } else {
+                        0.0
+                    };
                     let c = mix(base, other, (s + s2).min(1.0) * 0.8);
                     *t = scale(c, 0.65 + 0.55 * fbm.at(u, v));
                 }
@@ -393,7 +465,9 @@ impl TextureBuilder {
                     if v < 0.32 || (back && v < 0.62) {
                         c = scale(hair, 0.6 + 0.8 * fine.at(u * 2.0, v));
                     }
-                    let eye = |cu: f32, cv: f32| ((u - cu) * 6.0).powi(2) + ((v - cv) * 8.0).powi(2) < 0.02;
+                    let eye = |cu: f32, cv: f32| {
+                        ((u - cu) * 6.0).powi(2) + ((v - cv) * 8.0).powi(2) < 0.02
+                    };
                     if eye(0.45, 0.45) || eye(0.55, 0.45) {
                         c = [0.05; 3];
                     }
@@ -415,8 +489,14 @@ impl TextureBuilder {
                 }
                 for _ in 0..14 {
                     let c = self.random_colour([0.5; 3], 0.5);
-                    let (x0, y0) = (self.rng.random::<f32>() * 0.8, self.rng.random::<f32>() * 0.8);
-                    let (w, h) = (0.05 + self.rng.random::<f32>() * 0.3, 0.05 + self.rng.random::<f32>() * 0.3);
+                    let (x0, y0) = (
+                        self.rng.random::<f32>() * 0.8,
+                        self.rng.random::<f32>() * 0.8,
+                    );
+                    let (w, h) = (
+                        0.05 + self.rng.random::<f32>() * 0.3,
+                        0.05 + self.rng.random::<f32>() * 0.3,
+                    );
                     let round = self.rng.random::<bool>();
                     self.fill_rect(&mut texels, x0, y0, w, h, c, round);
                 }
@@ -444,7 +524,15 @@ impl TextureBuilder {
 
     /// Draws `count` random discs and rectangles (sizes `min..max` repeats) with colours around
     /// `base` (spread `spread`), wrapping across the texture border.
-    fn decals(&mut self, texels: &mut [[f32; 3]], count: usize, min: f32, max: f32, base: [f32; 3], spread: f32) {
+    fn decals(
+        &mut self,
+        texels: &mut [[f32; 3]],
+        count: usize,
+        min: f32,
+        max: f32,
+        base: [f32; 3],
+        spread: f32,
+    ) {
         for _ in 0..count {
             let colour = self.random_colour(base, spread);
             let x0 = self.rng.random::<f32>();
@@ -458,10 +546,22 @@ impl TextureBuilder {
 
     /// Fills an axis-aligned rectangle (or the ellipse inscribed in it) given in repeats.
     #[allow(clippy::too_many_arguments)]
-    fn fill_rect(&self, texels: &mut [[f32; 3]], x0: f32, y0: f32, w: f32, h: f32, colour: [f32; 3], round: bool) {
+    fn fill_rect(
+        &self,
+        texels: &mut [[f32; 3]],
+        x0: f32,
+        y0: f32,
+        w: f32,
+        h: f32,
+        colour: [f32; 3],
+        round: bool,
+    ) {
         let n = self.size;
         let (px0, py0) = ((x0 * n as f32) as i64, (y0 * n as f32) as i64);
-        let (pw, ph) = (((w * n as f32) as i64).max(1), ((h * n as f32) as i64).max(1));
+        let (pw, ph) = (
+            ((w * n as f32) as i64).max(1),
+            ((h * n as f32) as i64).max(1),
+        );
         for dy in 0..ph {
             for dx in 0..pw {
                 if round {
@@ -485,7 +585,12 @@ mod tests {
 
     #[test]
     fn mip_chain_averages_exactly() {
-        let texels = vec![[0.0, 0.5, 1.0], [1.0, 0.5, 0.0], [0.0, 0.5, 1.0], [1.0, 0.5, 0.0]];
+        let texels = vec![
+            [0.0, 0.5, 1.0],
+            [1.0, 0.5, 0.0],
+            [0.0, 0.5, 1.0],
+            [1.0, 0.5, 0.0],
+        ];
         let t = Texture::from_texels(2, 2, texels, true).expect("valid texture");
         assert_eq!(t.levels.len(), 2);
         assert_eq!(t.levels[1].texels[0], [0.5, 0.5, 0.5]);
@@ -496,9 +601,15 @@ mod tests {
 
     #[test]
     fn same_seed_same_texture() {
-        let a = TextureBuilder::new(64, 7).build(Pattern::Plaster, [0.6, 0.5, 0.4]).expect("build");
-        let b = TextureBuilder::new(64, 7).build(Pattern::Plaster, [0.6, 0.5, 0.4]).expect("build");
-        let c = TextureBuilder::new(64, 8).build(Pattern::Plaster, [0.6, 0.5, 0.4]).expect("build");
+        let a = TextureBuilder::new(64, 7)
+            .build(Pattern::Plaster, [0.6, 0.5, 0.4])
+            .expect("build");
+        let b = TextureBuilder::new(64, 7)
+            .build(Pattern::Plaster, [0.6, 0.5, 0.4])
+            .expect("build");
+        let c = TextureBuilder::new(64, 8)
+            .build(Pattern::Plaster, [0.6, 0.5, 0.4])
+            .expect("build");
         assert_eq!(a.levels[0].texels, b.levels[0].texels);
         assert_ne!(a.levels[0].texels, c.levels[0].texels);
     }

@@ -54,10 +54,20 @@ impl AnalyticPath {
             .map(|i| {
                 let axis = i % 6;
                 let amplitude = if axis < 3 { 0.0012 } else { 0.0015 };
-                (rng.random_range(1.0..5.0), rng.random_range(0.0..2.0 * PI), amplitude * rng.random_range(0.5..1.0), axis)
+                (
+                    rng.random_range(1.0..5.0),
+                    rng.random_range(0.0..2.0 * PI),
+                    amplitude * rng.random_range(0.5..1.0),
+                    axis,
+                )
             })
             .collect();
-        Self { style, start, target, jitter }
+        Self {
+            style,
+            start,
+            target,
+            jitter,
+        }
     }
 
     /// `scene_from_camera` at time `t` (s).
@@ -66,24 +76,50 @@ impl AnalyticPath {
         let up = Vector3::z();
         let right0 = forward0.cross(&up).normalize();
         let up0 = right0.cross(&forward0);
-        let s = |amplitude: f64, period: f64, phase: f64| amplitude * (2.0 * PI * t / period + phase).sin();
+        let s = |amplitude: f64, period: f64, phase: f64| {
+            amplitude * (2.0 * PI * t / period + phase).sin()
+        };
         // Smooth start: motion amplitudes ramp in over the first 2 s.
         let ramp = (t / 2.0).clamp(0.0, 1.0);
         let ramp = ramp * ramp * (3.0 - 2.0 * ramp);
         let (offset, look_offset, roll, extra_pitch, extra_yaw) = match self.style {
             MotionStyle::Xyz => {
-                let d = right0 * s(0.47, 14.0, 0.0) + up0 * s(0.4, 11.0, 0.8) + forward0 * s(0.55, 17.0, 1.9);
+                let d = right0 * s(0.47, 14.0, 0.0)
+                    + up0 * s(0.4, 11.0, 0.8)
+                    + forward0 * s(0.55, 17.0, 1.9);
                 (d, right0 * s(0.25, 9.0, 0.4), s(0.06, 7.0, 0.2), 0.0, 0.0)
             }
             MotionStyle::Static => {
-                let d = right0 * s(0.05, 6.0, 0.0) + up0 * s(0.025, 5.0, 1.0) + forward0 * s(0.025, 7.0, 2.0);
-                (d, Vector3::zeros(), s(0.02, 3.0, 0.3), s(0.03, 4.0, 0.0), s(0.04, 5.0, 1.0))
+                let d = right0 * s(0.05, 6.0, 0.0)
+                    + up0 * s(0.025, 5.0, 1.0)
+                    + forward0 * s(0.025, 7.0, 2.0);
+                (
+                    d,
+                    Vector3::zeros(),
+                    s(0.02, 3.0, 0.3),
+                    s(0.03, 4.0, 0.0),
+                    s(0.04, 5.0, 1.0),
+                )
             }
             MotionStyle::Rpy => {
-                let d = right0 * s(0.35, 15.0, 0.0) + up0 * s(0.22, 12.0, 1.0) + forward0 * s(0.07, 9.0, 2.0);
-                (d, Vector3::zeros(), s(0.35, 6.0, 0.0), s(0.3, 5.0, 1.2), s(0.45, 7.0, 2.1))
+                let d = right0 * s(0.35, 15.0, 0.0)
+                    + up0 * s(0.22, 12.0, 1.0)
+                    + forward0 * s(0.07, 9.0, 2.0);
+                (
+                    d,
+                    Vector3::zeros(),
+                    s(0.35, 6.0, 0.0),
+                    s(0.3, 5.0, 1.2),
+                    s(0.45, 7.0, 2.1),
+                )
             }
-            MotionStyle::Halfsphere => (Vector3::zeros(), Vector3::zeros(), s(0.05, 8.0, 0.0), 0.0, 0.0),
+            MotionStyle::Halfsphere => (
+                Vector3::zeros(),
+                Vector3::zeros(),
+                s(0.05, 8.0, 0.0),
+                0.0,
+                0.0,
+            ),
         };
         let position = match self.style {
             MotionStyle::Halfsphere => {
@@ -93,7 +129,8 @@ impl AnalyticPath {
                 let back = -forward0;
                 let azimuth = ramp * s(0.87, 24.0, 0.0);
                 let elevation = ramp * (0.25 + s(0.25, 13.0, -PI / 2.0)) - 0.0;
-                let horizontal = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), azimuth) * back;
+                let horizontal =
+                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), azimuth) * back;
                 let axis = horizontal.cross(&up);
                 let dir = match nalgebra::Unit::try_new(axis, 1e-9) {
                     Some(axis) => UnitQuaternion::from_axis_angle(&axis, elevation) * horizontal,
@@ -107,9 +144,10 @@ impl AnalyticPath {
         let camera_z = (look_at - position).normalize();
         let camera_x = camera_z.cross(&up).normalize();
         let camera_y = camera_z.cross(&camera_x);
-        let base = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(
-            nalgebra::Matrix3::from_columns(&[camera_x, camera_y, camera_z]),
-        ));
+        let base =
+            UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(
+                nalgebra::Matrix3::from_columns(&[camera_x, camera_y, camera_z]),
+            ));
         let mut rotation_jitter = Vector3::zeros();
         let mut translation_jitter = Vector3::zeros();
         for &(frequency, phase, amplitude, axis) in &self.jitter {
@@ -124,7 +162,10 @@ impl AnalyticPath {
         let local = UnitQuaternion::from_scaled_axis(
             Vector3::new(extra_pitch, extra_yaw, roll) * ramp + rotation_jitter,
         );
-        Isometry3::from_parts(Translation3::from(position.coords + translation_jitter), base * local)
+        Isometry3::from_parts(
+            Translation3::from(position.coords + translation_jitter),
+            base * local,
+        )
     }
 }
 
@@ -134,11 +175,22 @@ impl CameraPath {
     /// (TUM's motion-capture frame is z up) and places the first camera at `start` (x, y; its
     /// height stays the real one) with its horizontal view direction along `heading` (a
     /// direction in the scene's floor plane).
-    pub fn from_groundtruth(groundtruth: &Trajectory, start: [f64; 2], heading: [f64; 2], source: &Path) -> Result<Self> {
-        let mut poses: Vec<(f64, Isometry3<f64>)> =
-            groundtruth.poses.iter().map(|p| (p.timestamp, p.pose)).collect();
+    pub fn from_groundtruth(
+        groundtruth: &Trajectory,
+        start: [f64; 2],
+        heading: [f64; 2],
+        source: &Path,
+    ) -> Result<Self> {
+        let mut poses: Vec<(f64, Isometry3<f64>)> = groundtruth
+            .poses
+            .iter()
+            .map(|p| (p.timestamp, p.pose))
+            .collect();
         if poses.len() < 2 {
-            return Err(SimError::Trajectory { path: source.to_path_buf(), reason: "needs at least two poses".into() });
+            return Err(SimError::Trajectory {
+                path: source.to_path_buf(),
+                reason: "needs at least two poses".into(),
+            });
         }
         poses.sort_by(|a, b| a.0.total_cmp(&b.0));
         let (t0, first) = poses[0];
@@ -151,11 +203,15 @@ impl CameraPath {
             });
         }
         let heading_scene = heading[1].atan2(heading[0]);
-        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), heading_scene - heading_mocap);
+        let yaw =
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), heading_scene - heading_mocap);
         let rotated_first = yaw * first.translation.vector;
         let shift = Vector3::new(start[0] - rotated_first.x, start[1] - rotated_first.y, 0.0);
         let scene_from_mocap = Isometry3::from_parts(Translation3::from(shift), yaw);
-        let samples = poses.into_iter().map(|(t, pose)| (t - t0, scene_from_mocap * pose)).collect();
+        let samples = poses
+            .into_iter()
+            .map(|(t, pose)| (t - t0, scene_from_mocap * pose))
+            .collect();
         Ok(CameraPath::Samples(samples))
     }
 
@@ -209,10 +265,23 @@ mod tests {
 
     #[test]
     fn analytic_paths_are_smooth_and_start_at_start() {
-        for style in [MotionStyle::Xyz, MotionStyle::Static, MotionStyle::Rpy, MotionStyle::Halfsphere] {
-            let path = AnalyticPath::new(style, Point3::new(0.0, -1.0, 1.4), Point3::new(0.0, 1.6, 0.8), 1);
+        for style in [
+            MotionStyle::Xyz,
+            MotionStyle::Static,
+            MotionStyle::Rpy,
+            MotionStyle::Halfsphere,
+        ] {
+            let path = AnalyticPath::new(
+                style,
+                Point3::new(0.0, -1.0, 1.4),
+                Point3::new(0.0, 1.6, 0.8),
+                1,
+            );
             let p0 = path.pose(0.0);
-            assert!((p0.translation.vector - Vector3::new(0.0, -1.0, 1.4)).norm() < 0.01, "{style:?}");
+            assert!(
+                (p0.translation.vector - Vector3::new(0.0, -1.0, 1.4)).norm() < 0.01,
+                "{style:?}"
+            );
             let forward = p0.rotation * Vector3::z();
             assert!(forward.y > 0.9, "{style:?} looks at the target");
             let mut last = p0;
@@ -220,7 +289,10 @@ mod tests {
                 let p = path.pose(k as f64 / 30.0);
                 let step = (p.translation.vector - last.translation.vector).norm();
                 let turn = (p.rotation * last.rotation.inverse()).angle();
-                assert!(step < 0.04 && turn < 0.06, "{style:?} frame {k}: step {step} turn {turn}");
+                assert!(
+                    step < 0.04 && turn < 0.06,
+                    "{style:?} frame {k}: step {step} turn {turn}"
+                );
                 last = p;
             }
         }
@@ -236,7 +308,8 @@ mod tests {
         let b = a * Isometry3::translation(0.1, -0.05, 0.2);
         gt.push(100.0, a);
         gt.push(101.0, b);
-        let path = CameraPath::from_groundtruth(&gt, [0.0, -1.0], [0.0, 1.0], Path::new("gt")).expect("path");
+        let path = CameraPath::from_groundtruth(&gt, [0.0, -1.0], [0.0, 1.0], Path::new("gt"))
+            .expect("path");
         let p0 = path.pose(0.0);
         assert!((p0.translation.vector - Vector3::new(0.0, -1.0, 1.5)).norm() < 1e-9);
         let f = p0.rotation * Vector3::z();
