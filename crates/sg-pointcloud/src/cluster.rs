@@ -99,6 +99,25 @@ impl EuclideanClustering {
         Ok(clusters)
     }
 
+    /// Clusters of the sub-cloud `indices` of `cloud` (PCL's `setIndices`), as indices into
+    /// `cloud`. Fails when an index is out of bounds.
+    pub fn extract_indices(
+        &self,
+        cloud: &PointCloud,
+        indices: &[usize],
+    ) -> Result<Vec<Vec<usize>>> {
+        let sub = cloud.select(indices)?;
+        Ok(self
+            .extract(&sub)?
+            .into_iter()
+            .map(|c| {
+                let mut c: Vec<usize> = c.into_iter().map(|i| indices[i]).collect();
+                c.sort_unstable();
+                c
+            })
+            .collect())
+    }
+
     /// The clusters as clouds (colours kept), largest first.
     pub fn extract_clouds(&self, cloud: &PointCloud) -> Result<Vec<PointCloud>> {
         self.extract(cloud)?
@@ -168,6 +187,11 @@ mod tests {
             .extract(&cloud)
             .expect("finite");
         assert_eq!(mid, vec![vec![5, 6, 7]]); // the 5-chain is too large and dropped whole
+        let subset = EuclideanClustering::new(0.015, 1, 100)
+            .expect("valid")
+            .extract_indices(&cloud, &[8, 7, 6, 1, 0])
+            .expect("in bounds");
+        assert_eq!(subset, vec![vec![6, 7], vec![0, 1], vec![8]]);
         let tight = EuclideanClustering::new(0.005, 1, 100)
             .expect("valid")
             .extract(&cloud)

@@ -89,29 +89,20 @@ impl StatisticalOutlierRemoval {
         }
         let index = NeighborIndex::new(cloud)?;
         let k = self.mean_k;
-        // Starting radius: the ball holding about 1.5 (k + 1) points at the mean density of the
-        // bounding box (the search grows it as needed, so this only affects speed).
-        let bounds = cloud.bounds().map_or([1.0; 3], |b| b.size());
-        let volume = bounds
-            .iter()
-            .map(|&s| f64::from(s).max(1e-3))
-            .product::<f64>();
-        let start_radius = (1.5 * (k + 1) as f64 * volume
-            / (n as f64 * 4.0 / 3.0 * std::f64::consts::PI))
-            .cbrt() as f32;
         let mean_distances: Vec<f32> = cloud
             .points()
             .par_iter()
             .with_min_len(256)
-            .map_init(
-                || (Vec::with_capacity(4 * (k + 1)), start_radius),
-                |(buf, radius), p| {
-                    index.nearest_distances_into(p, k + 1, radius, buf);
-                    // Nearest first; the first is the point itself (distance 0).
-                    let sum: f64 = buf.iter().skip(1).map(|&d2| f64::from(d2).sqrt()).sum();
-                    (sum / k as f64) as f32
-                },
-            )
+            .map(|p| {
+                // Nearest first; the first is the point itself (distance 0).
+                let neighbours = index.nearest(p, k + 1);
+                let sum: f64 = neighbours
+                    .iter()
+                    .skip(1)
+                    .map(|&(d2, _)| f64::from(d2).sqrt())
+                    .sum();
+                (sum / k as f64) as f32
+            })
             .collect();
         let mut sum = 0f64;
         let mut sq_sum = 0f64;

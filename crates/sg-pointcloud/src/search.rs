@@ -2,7 +2,8 @@
 //!
 //! Squared distances are `((dx*dx) + dy*dy) + dz*dz` in `f32`, the same operation order as
 //! FLANN's L2 (and so PCL's `KdTreeFLANN`), which keeps radius and k-NN results bit-identical
-//! to PCL's at their boundaries.
+//! to PCL's at their boundaries. Leaves hold 128 points (measured faster than 32 for the k = 50
+//! searches of outlier removal and the radius searches of clustering).
 
 use std::num::NonZero;
 
@@ -15,7 +16,7 @@ use crate::error::{PointCloudError, Result};
 /// A k-d tree over the points of one cloud; items are point indices.
 pub struct NeighborIndex<'a> {
     points: &'a [[f32; 3]],
-    tree: Option<ImmutableKdTree<f32, u32, 3, 32>>,
+    tree: Option<ImmutableKdTree<f32, u32, 3, 128>>,
 }
 
 impl<'a> NeighborIndex<'a> {
@@ -64,39 +65,6 @@ impl<'a> NeighborIndex<'a> {
         out
     }
 
-    /// The squared distances of the `k` nearest points to `query`, ascending, written to
-    /// `out` (exact: a radius search over the kiddo tree grown until it holds `k` points, then
-    /// a selection). `radius` is a starting guess, adapted in place for the next, nearby, query.
-    /// Requires `1 <= k <= len`.
-    pub(crate) fn nearest_distances_into(
-        &self,
-        query: &[f32; 3],
-        k: usize,
-        radius: &mut f32,
-        out: &mut Vec<f32>,
-    ) {
-        out.clear();
-        let Some(tree) = &self.tree else { return };
-        let k = k.min(self.points.len());
-        loop {
-            let r2 = *radius * *radius;
-            let found = tree.within_unsorted::<SquaredEuclidean>(query, r2);
-            if found.len() >= k || !r2.is_finite() {
-                out.extend(found.iter().map(|n| n.distance));
-                if found.len() > 4 * k {
-                    *radius *= 0.8;
-                }
-                break;
-            }
-            *radius *= 1.5;
-        }
-        if out.len() > k {
-            out.select_nth_unstable_by(k - 1, f32::total_cmp);
-            out.truncate(k);
-        }
-        out.sort_unstable_by(f32::total_cmp);
-    }
-
     pub(crate) fn within_into(&self, query: &[f32; 3], radius_squared: f32, out: &mut Vec<usize>) {
         out.clear();
         let Some(tree) = &self.tree else { return };
@@ -141,11 +109,6 @@ mod tests {
                 .map(|(i, p)| (squared_distance(q, p), i))
                 .collect();
             brute.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let mut radius = 0.01;
-            let mut fast = Vec::new();
-            index.nearest_distances_into(q, 10, &mut radius, &mut fast);
-            let e10: Vec<f32> = brute.iter().take(10).map(|x| x.0).collect();
-            assert_eq!(fast, e10);
             let knn = index.nearest(q, 10);
             let d: Vec<f32> = knn.iter().map(|x| x.0).collect();
             let e: Vec<f32> = brute.iter().take(10).map(|x| x.0).collect();
