@@ -4,6 +4,7 @@ pub mod base;
 pub mod grid;
 pub mod kinematics;
 pub mod mapio;
+pub mod mission;
 pub mod nav;
 pub mod plot;
 pub mod protocol;

@@ -1,0 +1,196 @@
+//! "Go to the chair" from a run directory: read `map.yaml` (+ its PGM) and `objects.json`, plan
+//! to the object, optionally drive the plan on the simulated base, and plot it. This is the
+//! library side of `sg-slam goto`.
+
+use std::path::PathBuf;
+
+use nalgebra::Vector2;
+use parry2d_f64::shape::Cuboid;
+
+use crate::base::Base;
+use crate::grid::{FootprintChecker, InflatedGrid, InflationConfig, ObstacleRule, OccupancyGrid};
+use crate::kinematics::{wrap_angle, Pose2};
+use crate::mapio::{read_map, read_objects, GridPlane, MapError};
+use crate::nav::{
+    follow_path, plan_to_object, DriveConfig, FollowerConfig, GoalQuery, NavPlan, PathFollower,
+    PlanError, PlannerConfig,
+};
+use crate::plot::{plot_plan, PlotError, PlotLayers};
+use crate::sim::{SimConfig, SimError, SimulatedBase};
+
+/// Errors of [`goto`].
+#[derive(Debug, thiserror::Error)]
+pub enum GotoError {
+    /// Reading the maps failed.
+    #[error(transparent)]
+    Map(#[from] MapError),
+    /// Planning failed (including the normal [`PlanError::NoPath`]).
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    /// Writing the plot failed.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    /// The simulated base failed.
+    #[error("simulated base: {0}")]
+    Sim(#[from] SimError),
+    /// An option is invalid.
+    #[error("invalid option: {0}")]
+    Option(String),
+}
+
+/// Simulation settings of [`GotoOptions`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    /// Seed of the slip and noise.
+    pub seed: u64,
+    /// Largest wheel slip fraction.
+    pub slip: f64,
+    /// Wheel speed noise, rad/s.
+    pub noise: f64,
+}
+
+/// What [`goto`] does.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GotoOptions {
+    /// Run directory with `map.yaml` and `objects.json`.
+    pub run_dir: PathBuf,
+    /// Class name or object id.
+    pub object: String,
+    /// Start pose in the grid frame.
+    pub start: Pose2,
+    /// Standoff from the object's circumscribed circle, metres.
+    pub standoff: f64,
+    /// Robot footprint, length (along body x) and width, metres.
+    pub footprint: [f64; 2],
+    /// Which world axes the grid spans.
+    pub plane: GridPlane,
+    /// Drive the plan on the simulated base.
+    pub sim: Option<SimOptions>,
+    /// Plot file (`.png` or `.svg`), if any.
+    pub plot: Option<PathBuf>,
+}
+
+/// Result of driving the plan on the simulated base.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimOutcome {
+    /// The follower reported arrival.
+    pub arrived: bool,
+    /// Simulated time, seconds.
+    pub time: f64,
+    /// Distance from the true final pose to the goal, metres.
+    pub position_error: f64,
+    /// Heading error at the end, radians.
+    pub heading_error: f64,
+    /// Distance between odometry and true pose at the end, metres.
+    pub odometry_drift: f64,
+    /// Trajectory poses whose footprint overlaps an occupied cell.
+    pub colliding_poses: usize,
+    /// The true trajectory.
+    pub trajectory: Vec<Pose2>,
+}
+
+/// What [`goto`] found.
+#[derive(Debug, Clone)]
+pub struct GotoReport {
+    /// The map read.
+    pub grid: OccupancyGrid,
+    /// Number of objects in `objects.json`.
+    pub object_count: usize,
+    /// Inflation radius used, metres.
+    pub inflation_radius: f64,
+    /// The plan.
+    pub plan: NavPlan,
+    /// The simulation result, when asked for.
+    pub sim: Option<SimOutcome>,
+}
+
+/// Reads the run directory, plans, optionally simulates and plots (see the module docs).
+pub fn goto(options: &GotoOptions) -> Result<GotoReport, GotoError> {
+    let [length, width] = options.footprint;
+    if !(length.is_finite() && width.is_finite() && length > 0.0 && width > 0.0) {
+        return Err(GotoError::Option(format!(
+            "footprint {length} x {width} must be positive"
+        )));
+    }
+    if !(options.standoff.is_finite() && options.standoff >= 0.0) {
+        return Err(GotoError::Option(format!(
+            "standoff {} must be non-negative",
+            options.standoff
+        )));
+    }
+    let grid = read_map(&options.run_dir.join("map.yaml"))?;
+    let objects = read_objects(&options.run_dir.join("objects.json"), options.plane)?;
+    let footprint = Cuboid::new(Vector2::new(length / 2.0, width / 2.0));
+    let inflated = InflatedGrid::new(&grid, &footprint, InflationConfig::default());
+    let planner = PlannerConfig {
+        standoff: options.standoff,
+    };
+    let plan = plan_to_object(
+        &inflated,
+        options.start,
+        &objects,
+        &GoalQuery::parse(&options.object),
+        &planner,
+    )?;
+    let sim = match options.sim {
+        None => None,
+        Some(sim) => {
+            let config = SimConfig {
+                start: options.start,
+                ..SimConfig::with_disturbances(sim.slip, sim.noise)
+            };
+            let mut base = SimulatedBase::new(config, sim.seed);
+            let mut follower = PathFollower::new(&plan.path, plan.goal, FollowerConfig::default());
+            let drive = DriveConfig::default();
+            let report = follow_path(
+                &mut base,
+                &mut follower,
+                &drive,
+                |b| Ok(b.true_pose()),
+                |b, dt| b.advance(dt),
+            )?;
+            let end = base.true_pose();
+            let odometry = base.odometry()?;
+            let checker = FootprintChecker::new(
+                &grid,
+                &footprint,
+                ObstacleRule {
+                    unknown_is_obstacle: false,
+                    ..ObstacleRule::default()
+                },
+            );
+            Some(SimOutcome {
+                arrived: report.arrived,
+                time: base.time(),
+                position_error: end.distance(&plan.goal),
+                heading_error: wrap_angle(end.theta - plan.goal.theta),
+                odometry_drift: odometry.pose.distance(&end),
+                colliding_poses: report
+                    .trajectory
+                    .iter()
+                    .filter(|p| checker.collides(p))
+                    .count(),
+                trajectory: report.trajectory,
+            })
+        }
+    };
+    if let Some(path) = &options.plot {
+        plot_plan(
+            path,
+            &grid,
+            PlotLayers {
+                inflated: Some(&inflated),
+                plan: Some(&plan),
+                trajectory: sim.as_ref().map(|s| s.trajectory.as_slice()),
+            },
+            900,
+        )?;
+    }
+    Ok(GotoReport {
+        grid,
+        object_count: objects.len(),
+        inflation_radius: inflated.radius,
+        plan,
+        sim,
+    })
+}

@@ -1,0 +1,132 @@
+//! The run-directory mission (`sg-slam goto`'s library side) on files written in the ROS
+//! map_server format.
+
+use sg_robot::grid::{OccupancyGrid, FREE, OCCUPIED, UNKNOWN};
+use sg_robot::mapio::{read_map, write_map, GridPlane};
+use sg_robot::mission::{goto, GotoError, GotoOptions, SimOptions};
+use sg_robot::nav::PlanError;
+use sg_robot::Pose2;
+
+fn room() -> OccupancyGrid {
+    let mut grid = OccupancyGrid::filled(0.05, [-1.0, -2.0], 120, 100, FREE).expect("grid");
+    grid.fill_box(-1.0, -2.0, 5.0, -1.9, OCCUPIED);
+    grid.fill_box(-1.0, 2.9, 5.0, 3.0, OCCUPIED);
+    grid.fill_box(1.5, -2.0, 1.6, 1.5, OCCUPIED); // a wall with a gap at the top
+    grid.fill_box(3.3, 0.3, 3.7, 0.7, OCCUPIED); // the chair
+    grid.fill_box(4.5, 2.5, 5.0, 3.0, UNKNOWN);
+    grid
+}
+
+const OBJECTS: &str = r#"{"objects": [
+  {"id": 3, "class": "chair", "centre": [3.5, -0.4, 0.5], "size": [0.4, 0.8, 0.4], "observations": 5},
+  {"id": 9, "class": "tv", "centre": {"x": -0.5, "y": -1.0, "z": 2.5}, "size": [0.6, 0.4, 0.1]}
+]}"#;
+
+#[test]
+fn map_files_round_trip_in_map_server_format() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let grid = room();
+    let yaml = write_map(&grid, dir.path(), "map").expect("write");
+    let back = read_map(&yaml).expect("read");
+    assert_eq!(back, grid);
+    // The image's top row is the grid's last row: the unknown corner is top right in the PGM.
+    let pgm = std::fs::read(dir.path().join("map.pgm")).expect("pgm");
+    let header = b"P5\n# sg-robot\n120 100\n255\n".len();
+    assert_eq!(pgm[header + 119], 205);
+    assert_eq!(pgm[header + 50 * 120], 254);
+}
+
+#[test]
+fn goto_drives_to_the_chair_and_plots() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    write_map(&room(), dir.path(), "map").expect("write");
+    std::fs::write(dir.path().join("objects.json"), OBJECTS).expect("objects");
+    let plot = dir.path().join("path.png");
+    let options = GotoOptions {
+        run_dir: dir.path().to_path_buf(),
+        object: "chair".into(),
+        start: Pose2::new(0.0, -1.0, 0.0),
+        standoff: 0.5,
+        footprint: [0.4, 0.3],
+        plane: GridPlane::XZ,
+        sim: Some(SimOptions {
+            seed: 3,
+            slip: 0.02,
+            noise: 0.05,
+        }),
+        plot: Some(plot.clone()),
+    };
+    let report = goto(&options).expect("goto");
+    assert_eq!(report.object_count, 2);
+    assert_eq!(report.plan.object.id, 3);
+    // XZ plane: the chair's grid centre is (x, z) = (3.5, 0.5).
+    assert_eq!(report.plan.object.centre_xy, [3.5, 0.5]);
+    let sim = report.sim.expect("simulated");
+    assert!(sim.arrived);
+    assert!(sim.position_error < 0.1, "{}", sim.position_error);
+    assert_eq!(sim.colliding_poses, 0);
+    // The wall forces the path through the gap above y = 1.5.
+    assert!(report.plan.path.iter().any(|&(_, y)| y > 1.5));
+    let png = std::fs::read(&plot).expect("plot written");
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    // SVG too, and the id query finds the same object.
+    let svg = dir.path().join("path.svg");
+    let by_id = GotoOptions {
+        object: "3".into(),
+        sim: None,
+        plot: Some(svg.clone()),
+        ..options.clone()
+    };
+    assert_eq!(goto(&by_id).expect("by id").plan.goal, report.plan.goal);
+    assert!(std::fs::read_to_string(&svg).expect("svg").contains("<svg"));
+    // Closing the gap leaves no path: a typed answer.
+    let mut closed = room();
+    closed.fill_box(1.5, -2.0, 1.6, 3.0, OCCUPIED);
+    write_map(&closed, dir.path(), "map").expect("write");
+    match goto(&GotoOptions {
+        plot: None,
+        ..options
+    }) {
+        Err(GotoError::Plan(PlanError::NoPath { .. })) => {}
+        other => panic!("expected no path, got {other:?}"),
+    }
+}
+
+#[test]
+fn bad_files_are_errors_naming_the_file() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let yaml = dir.path().join("map.yaml");
+    std::fs::write(
+        &yaml,
+        "image: map.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n",
+    )
+    .expect("yaml");
+    std::fs::write(dir.path().join("map.pgm"), b"P5\n10 10\n255\n\x00\x00").expect("pgm");
+    let error = read_map(&yaml).expect_err("truncated raster").to_string();
+    assert!(
+        error.contains("map.pgm") && error.contains("truncated"),
+        "{error}"
+    );
+    std::fs::write(
+        &yaml,
+        "image: map.pgm\nresolution: 0.05\norigin: [0, 0, 0.5]\n",
+    )
+    .expect("yaml");
+    let error = read_map(&yaml).expect_err("rotated").to_string();
+    assert!(
+        error.contains("map.yaml") && error.contains("yaw"),
+        "{error}"
+    );
+    std::fs::write(
+        dir.path().join("objects.json"),
+        r#"[{"id": 1, "class": "chair"}]"#,
+    )
+    .expect("json");
+    let error = sg_robot::mapio::read_objects(&dir.path().join("objects.json"), GridPlane::XY)
+        .expect_err("no centre")
+        .to_string();
+    assert!(
+        error.contains("objects.json") && error.contains("centre"),
+        "{error}"
+    );
+}
