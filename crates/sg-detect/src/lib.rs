@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+pub mod annotation;
 pub mod classes;
 pub mod darknet_cfg;
 pub mod detection;
@@ -11,6 +12,7 @@ pub mod locate;
 pub mod opencv_dnn;
 pub mod worker;
 
+pub use annotation::AnnotationDetector;
 pub use classes::{
     canonical_name, coco_to_voc, voc_to_coco, ClassInfo, ClassTable, COCO_CLASSES, VOC_CLASSES,
 };
