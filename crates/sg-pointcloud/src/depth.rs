@@ -113,8 +113,8 @@ pub struct DepthProjector {
     camera: PinholeCamera,
     depth_factor: f32,
     stride: u32,
-    min_depth: f32,
-    max_depth: f32,
+    min_depth: f64,
+    max_depth: f64,
     distortion: Distortion,
     /// Per-pixel normalised ray `(x/z, y/z)`, row-major.
     rays: Vec<[f32; 2]>,
@@ -205,8 +205,8 @@ impl DepthProjector {
                 reason: format!("need finite 0 <= min <= max, got [{min_depth}, {max_depth}]"),
             });
         }
-        self.min_depth = min_depth as f32;
-        self.max_depth = max_depth as f32;
+        self.min_depth = min_depth;
+        self.max_depth = max_depth;
         Ok(self)
     }
 
@@ -332,7 +332,11 @@ impl DepthProjector {
         let first_row = row_lo.div_ceil(stride) * stride;
         let first_col = col_lo.div_ceil(stride) * stride;
         let rows: Vec<usize> = (first_row..row_hi).step_by(stride).collect();
-        let inv_factor = 1.0 / self.depth_factor;
+        // The valid range in raw units, exact: `min <= raw / factor <= max`.
+        let factor = f64::from(self.depth_factor);
+        let min_raw = (self.min_depth * factor).ceil().max(1.0);
+        let max_raw = (self.max_depth * factor).floor().min(f64::from(u16::MAX));
+        let (min_raw, max_raw) = (min_raw as u16, max_raw.max(0.0) as u16);
         let transform = options.world_from_camera.map(|t| {
             let m = t.to_homogeneous();
             m.fixed_view::<3, 4>(0, 0).into_owned()
@@ -373,10 +377,10 @@ impl DepthProjector {
                         if raw == 0 {
                             continue;
                         }
-                        let z = f32::from(raw) * inv_factor;
-                        if !(z >= self.min_depth && z <= self.max_depth) {
+                        if raw < min_raw || raw > max_raw {
                             continue;
                         }
+                        let z = f32::from(raw) / self.depth_factor;
                         if !row_boxes.is_empty() {
                             let uf = u as f64;
                             if row_boxes.iter().any(|&(lo, hi)| uf >= lo && uf < hi) {
@@ -476,6 +480,21 @@ mod tests {
             assert!((q.x - f64::from(px[0])).abs() < 1e-4 && (q.y - f64::from(px[1])).abs() < 1e-4);
         }
         assert!(cloud.points().iter().all(|p| p != &[0.0, 0.0, 0.0]));
+        // Both ends of the range are inclusive, exactly (0.5 m = 2500, 5 m = 25000 raw).
+        let mut edges = vec![0u16; 48];
+        edges[0] = 2500;
+        edges[1] = 25000;
+        edges[2] = 2499;
+        edges[3] = 25001;
+        let img = DepthImage {
+            data: &edges,
+            width: 8,
+            height: 6,
+        };
+        let (_, px) = projector
+            .project_with_pixels(img, None, &FrameOptions::new())
+            .expect("ok");
+        assert_eq!(px, vec![[0, 0], [1, 0]]);
     }
 
     #[test]
