@@ -279,3 +279,68 @@ where
         .map_err(error)?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(json: Option<PathBuf>, plot: Option<PathBuf>) -> EvalArgs {
+        let root = sg_testdata::require("data/trajectories");
+        EvalArgs {
+            groundtruth: root.join("groundtruth/fr3_walking_xyz.txt"),
+            estimate: root.join("estimates/fr3_walking_xyz-dynaslam.txt"),
+            align: Alignment::Se3,
+            max_diff: 0.01,
+            delta: 1.0,
+            delta_unit: DeltaUnit::Frames,
+            consecutive: false,
+            json,
+            plot,
+        }
+    }
+
+    #[test]
+    fn json_and_plots_are_written() {
+        let dir = sg_testdata::scratch_dir("eval-cli");
+        let json = dir.join("ate.json");
+        run(args(Some(json.clone()), Some(dir.join("plot.svg")))).unwrap();
+        let value: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        // expected_evo.json: evo's numbers for this pair.
+        assert_eq!(value["pairs"], 757);
+        assert!((value["ape_translation"]["rmse"].as_f64().unwrap() - 0.016313533).abs() < 1e-6);
+        for metric in ["ape_translation", "rpe_translation", "rpe_rotation_deg"] {
+            for stat in ["rmse", "mean", "median", "std", "min", "max", "sse"] {
+                assert!(value[metric][stat].is_f64(), "{metric}.{stat}");
+            }
+        }
+        let svg = std::fs::read_to_string(dir.join("plot.svg")).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("polyline"));
+        run(args(None, Some(dir.join("plot.png")))).unwrap();
+        let png = std::fs::read(dir.join("plot.png")).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+        let err = run(args(None, Some(dir.join("plot.jpg")))).unwrap_err();
+        assert!(err.to_string().contains(".svg or .png"), "{err}");
+    }
+
+    #[test]
+    fn bad_arguments_are_refused() {
+        let mut bad = args(None, None);
+        bad.delta = 1.5;
+        assert!(options_from_args(&bad)
+            .unwrap_err()
+            .to_string()
+            .contains("whole number"));
+        bad.delta_unit = DeltaUnit::Seconds;
+        assert_eq!(
+            options_from_args(&bad).unwrap().rpe_delta,
+            RpeDelta::Seconds(1.5)
+        );
+        let mut missing = args(None, None);
+        missing.estimate = PathBuf::from("/definitely/missing.txt");
+        assert!(run(missing)
+            .unwrap_err()
+            .to_string()
+            .contains("/definitely/missing.txt"));
+    }
+}
