@@ -1,0 +1,384 @@
+//! [`ObjectDatabase`]: the semantic objects of the map, association of new observations,
+//! fusion, confirmation and the `objects.json` file.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::association::{assign, Assignment, CostModel, Gates};
+use crate::error::{Result, SemanticError};
+use crate::extract::ObjectObservation;
+use crate::object::SemanticObject;
+
+/// Settings of an [`ObjectDatabase`].
+#[derive(Debug)]
+pub struct DatabaseConfig {
+    /// The association cost (default: class + centre distance + 0.5 volume difference).
+    pub costs: CostModel,
+    /// The gates (default: same class; bottle 0.2 m, chair 1.0 m, tvmonitor 0.5 m, 0.6 m).
+    pub gates: Gates,
+    /// Keyframes an object must be seen in before it counts as mapped (2).
+    pub confirmation_observations: u32,
+}
+
+impl Default for DatabaseConfig {
+    fn default() -> Self {
+        Self {
+            costs: CostModel::default(),
+            gates: Gates::default(),
+            confirmation_observations: 2,
+        }
+    }
+}
+
+/// What [`ObjectDatabase::integrate`] did with the observations of one keyframe.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct IntegrationReport {
+    /// `(observation index, object id)` of the fused observations.
+    pub fused: Vec<(usize, u64)>,
+    /// `(observation index, new object id)` of the observations that became objects.
+    pub created: Vec<(usize, u64)>,
+    /// Total association cost of the fused pairs.
+    pub total_cost: f64,
+}
+
+/// The semantic objects of a map.
+#[derive(Debug, Default)]
+pub struct ObjectDatabase {
+    objects: Vec<SemanticObject>,
+    next_id: u64,
+    config: DatabaseConfig,
+}
+
+/// The `objects.json` file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct ObjectsFile {
+    format: String,
+    version: u32,
+    confirmation_observations: u32,
+    objects: Vec<ObjectRecord>,
+}
+
+/// One object in `objects.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct ObjectRecord {
+    #[serde(flatten)]
+    object: SemanticObject,
+    /// Derived (observations >= the confirmation threshold); ignored when reading.
+    #[serde(default)]
+    confirmed: bool,
+}
+
+const FORMAT_NAME: &str = "sg-slam semantic objects";
+const FORMAT_VERSION: u32 = 1;
+
+impl ObjectDatabase {
+    /// An empty database.
+    pub fn new(config: DatabaseConfig) -> Self {
+        Self {
+            objects: Vec::new(),
+            next_id: 0,
+            config,
+        }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &DatabaseConfig {
+        &self.config
+    }
+
+    /// All objects, confirmed or not, by increasing id.
+    pub fn objects(&self) -> &[SemanticObject] {
+        &self.objects
+    }
+
+    /// The object with this id.
+    pub fn get(&self, id: u64) -> Option<&SemanticObject> {
+        self.objects.iter().find(|o| o.id == id)
+    }
+
+    /// True when the object has been seen in enough keyframes to count as mapped.
+    pub fn is_confirmed(&self, object: &SemanticObject) -> bool {
+        object.observations >= self.config.confirmation_observations
+    }
+
+    /// The confirmed objects (the semantic map).
+    pub fn confirmed(&self) -> impl Iterator<Item = &SemanticObject> {
+        self.objects.iter().filter(|o| self.is_confirmed(o))
+    }
+
+    /// Number of objects, confirmed or not.
+    pub fn len(&self) -> usize {
+        self.objects.len()
+    }
+
+    /// True without objects.
+    pub fn is_empty(&self) -> bool {
+        self.objects.is_empty()
+    }
+
+    /// The cost matrix of the observations (rows) against the objects (columns, in
+    /// [`objects`](Self::objects) order): `None` outside the gates.
+    pub fn cost_matrix(&self, observations: &[ObjectObservation]) -> Vec<Vec<Option<f64>>> {
+        observations
+            .iter()
+            .map(|o| {
+                self.objects
+                    .iter()
+                    .map(|obj| {
+                        self.config
+                            .gates
+                            .admits(o, obj)
+                            .then(|| self.config.costs.cost(o, obj))
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// Associates the observations of one keyframe (at most one per object, by
+    /// [`assign`]), fuses the matched ones and adds the others as new objects.
+    pub fn integrate(
+        &mut self,
+        keyframe: u64,
+        observations: &[ObjectObservation],
+    ) -> IntegrationReport {
+        let costs = self.cost_matrix(observations);
+        let Assignment {
+            matches,
+            unmatched_rows,
+            total_cost,
+        } = assign(&costs);
+        let mut report = IntegrationReport {
+            total_cost,
+            ..IntegrationReport::default()
+        };
+        for (row, column) in matches {
+            let object = &mut self.objects[column];
+            object.fuse(&observations[row], keyframe);
+            report.fused.push((row, object.id));
+        }
+        for row in unmatched_rows {
+            let id = self.next_id;
+            self.next_id += 1;
+            self.objects.push(SemanticObject::from_observation(
+                id,
+                &observations[row],
+                keyframe,
+            ));
+            report.created.push((row, id));
+        }
+        report
+    }
+
+    /// The database as `objects.json` text (every object, with its `confirmed` flag).
+    pub fn to_json(&self) -> String {
+        let file = ObjectsFile {
+            format: FORMAT_NAME.to_string(),
+            version: FORMAT_VERSION,
+            confirmation_observations: self.config.confirmation_observations,
+            objects: self
+                .objects
+                .iter()
+                .map(|o| ObjectRecord {
+                    object: o.clone(),
+                    confirmed: self.is_confirmed(o),
+                })
+                .collect(),
+        };
+        // Plain data of strings and finite-or-not floats: serialisation cannot fail except for
+        // non-finite floats, which serde_json writes as null (and reading reports them).
+        serde_json::to_string_pretty(&file).unwrap_or_default()
+    }
+
+    /// Writes `objects.json`.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        std::fs::write(path, self.to_json()).map_err(|source| SemanticError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
+    }
+
+    /// Reads a database from `objects.json` text; the confirmation threshold is taken from
+    /// the file, costs and gates from `config`. `source` names the text in errors.
+    pub fn from_json(text: &str, mut config: DatabaseConfig, source: &Path) -> Result<Self> {
+        let format = |reason: String| SemanticError::Format {
+            path: source.to_path_buf(),
+            reason,
+        };
+        let file: ObjectsFile = serde_json::from_str(text).map_err(|e| format(e.to_string()))?;
+        if file.format != FORMAT_NAME {
+            return Err(format(format!(
+                "format is {:?}, expected {FORMAT_NAME:?}",
+                file.format
+            )));
+        }
+        if file.version != FORMAT_VERSION {
+            return Err(format(format!(
+                "version {} is not supported (expected {FORMAT_VERSION})",
+                file.version
+            )));
+        }
+        let mut objects: Vec<SemanticObject> = Vec::with_capacity(file.objects.len());
+        for (k, record) in file.objects.into_iter().enumerate() {
+            let o = record.object;
+            if !(o.centre.iter().chain(&o.size).all(|v| v.is_finite())
+                && o.size.iter().all(|&s| s >= 0.0)
+                && o.confidence.is_finite())
+            {
+                return Err(format(format!(
+                    "object {k} (id {}) has a non-finite value or a negative size",
+                    o.id
+                )));
+            }
+            if objects.iter().any(|p| p.id == o.id) {
+                return Err(format(format!("object {k}: id {} appears twice", o.id)));
+            }
+            objects.push(o);
+        }
+        objects.sort_by_key(|o| o.id);
+        config.confirmation_observations = file.confirmation_observations;
+        let next_id = objects.last().map_or(0, |o| o.id + 1);
+        Ok(Self {
+            objects,
+            next_id,
+            config,
+        })
+    }
+
+    /// Reads `objects.json`.
+    pub fn load(path: &Path, config: DatabaseConfig) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| SemanticError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_json(&text, config, path)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Point3, Vector3};
+
+    use super::*;
+
+    fn obs(class: &str, centre: [f64; 3], size: [f64; 3], score: f32) -> ObjectObservation {
+        ObjectObservation {
+            class: class.into(),
+            score,
+            centre: Point3::from(centre),
+            size: Vector3::from(size),
+            n_points: 100,
+            similarity: 1.0,
+            second_similarity: 0.0,
+            stride: 1,
+        }
+    }
+
+    #[test]
+    fn fusion_is_the_running_mean_and_confirmation_counts_keyframes() {
+        let mut db = ObjectDatabase::new(DatabaseConfig::default());
+        let r = db.integrate(
+            0,
+            &[
+                obs("chair", [1.0, 0.0, 2.0], [0.5, 0.9, 0.5], 0.8),
+                obs("bottle", [0.0, 0.0, 1.0], [0.07, 0.25, 0.07], 1.0),
+            ],
+        );
+        assert_eq!(r.created, vec![(0, 0), (1, 1)]);
+        assert_eq!(db.confirmed().count(), 0);
+        // Second keyframe: the chair moved 0.3 m (inside its 1 m gate), the bottle 0.3 m
+        // (outside its 0.2 m gate: a new bottle), plus a sofa.
+        let r = db.integrate(
+            1,
+            &[
+                obs("bottle", [0.3, 0.0, 1.0], [0.07, 0.25, 0.07], 1.0),
+                obs("chair", [1.3, 0.0, 2.0], [0.6, 0.9, 0.5], 0.6),
+                obs("sofa", [3.0, 0.0, 3.0], [2.0, 0.8, 0.9], 0.9),
+            ],
+        );
+        assert_eq!(r.fused, vec![(1, 0)]);
+        assert_eq!(r.created, vec![(0, 2), (2, 3)]);
+        let chair = db.get(0).expect("chair");
+        assert_eq!(chair.observations, 2);
+        assert!((chair.centre[0] - 1.15).abs() < 1e-12);
+        assert!((chair.size[0] - 0.55).abs() < 1e-12);
+        assert!((chair.confidence - 0.7).abs() < 1e-6);
+        assert_eq!((chair.first_keyframe, chair.last_keyframe), (0, 1));
+        // Third observation weighs 1/3.
+        db.integrate(2, &[obs("chair", [1.45, 0.0, 2.0], [0.55, 0.9, 0.5], 0.7)]);
+        let chair = db.get(0).expect("chair");
+        assert!((chair.centre[0] - (1.0 + 1.3 + 1.45) / 3.0).abs() < 1e-12);
+        assert_eq!(chair.observations, 3);
+        let confirmed: Vec<u64> = db.confirmed().map(|o| o.id).collect();
+        assert_eq!(confirmed, vec![0]);
+        // Two chairs in one keyframe near one mapped chair: one fuses, one is new.
+        let r = db.integrate(
+            3,
+            &[
+                obs("chair", [1.2, 0.0, 2.0], [0.55, 0.9, 0.5], 0.7),
+                obs("chair", [1.5, 0.0, 2.0], [0.55, 0.9, 0.5], 0.7),
+            ],
+        );
+        assert_eq!(r.fused.len(), 1);
+        assert_eq!(r.created.len(), 1);
+    }
+
+    #[test]
+    fn json_round_trip_and_bad_files() {
+        let mut db = ObjectDatabase::new(DatabaseConfig::default());
+        db.integrate(
+            0,
+            &[obs("tvmonitor", [0.1, -0.2, 1.5], [0.5, 0.3, 0.05], 0.9)],
+        );
+        db.integrate(
+            1,
+            &[obs("tvmonitor", [0.1, -0.2, 1.5], [0.5, 0.3, 0.05], 0.9)],
+        );
+        db.integrate(
+            1,
+            &[obs("bottle", [1.0, 0.0, 1.0], [0.07, 0.25, 0.07], 0.5)],
+        );
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("objects.json");
+        db.save(&path).expect("writes");
+        let text = std::fs::read_to_string(&path).expect("reads");
+        let value: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
+        let first = &value["objects"][0];
+        for key in [
+            "id",
+            "class",
+            "centre",
+            "size",
+            "observations",
+            "confidence",
+        ] {
+            assert!(!first[key].is_null(), "{key} missing");
+        }
+        assert_eq!(first["confirmed"], serde_json::Value::Bool(true));
+        assert_eq!(
+            value["objects"][1]["confirmed"],
+            serde_json::Value::Bool(false)
+        );
+        let back = ObjectDatabase::load(&path, DatabaseConfig::default()).expect("loads");
+        assert_eq!(back.objects(), db.objects());
+        // New ids continue after the loaded ones.
+        let mut back = back;
+        let r = back.integrate(5, &[obs("sofa", [3.0; 3], [1.0; 3], 1.0)]);
+        assert_eq!(r.created, vec![(0, 2)]);
+        // Bad files name the problem.
+        let bad =
+            |t: &str| ObjectDatabase::from_json(t, DatabaseConfig::default(), Path::new("x.json"));
+        assert!(matches!(bad("{"), Err(SemanticError::Format { .. })));
+        let wrong_version = text.replace("\"version\": 1", "\"version\": 9");
+        assert!(bad(&wrong_version).is_err());
+        let negative = text.replace("0.07", "-0.07");
+        assert!(bad(&negative).is_err());
+        let dup = text.replace("\"id\": 1", "\"id\": 0");
+        assert!(bad(&dup).is_err());
+        assert!(matches!(
+            ObjectDatabase::load(&dir.path().join("missing.json"), DatabaseConfig::default()),
+            Err(SemanticError::Io { .. })
+        ));
+    }
+}

@@ -1,0 +1,788 @@
+//! Object extraction: one static detection in one keyframe to one 3D observation
+//! (SG-SLAM.md §4, the thesis algorithm with the reference code's bugs fixed).
+//!
+//! For a detection box `B` (clipped to the image):
+//!
+//! 1. take the depth pixels of the central part `C` of `B` (`crop_fraction` = 0.6 of its width
+//!    and height) on a pixel grid of stride `s` (see [`ExtractorConfig::stride`]), skipping
+//!    invalid depth (never placed at the origin), depths outside `[min_depth, max_depth]` and
+//!    pixels inside dynamic boxes, and back-project them into the camera frame;
+//! 2. statistical outlier removal (`k = 50`, `std_mul = 1.0`);
+//! 3. Euclidean clustering (tolerance 0.02 m; the reference's 1000 / 30000 points at stride 1
+//!    become `1000 / s²` and `30000 / s²`, see [`ExtractorConfig::min_cluster_points`]);
+//! 4. each cluster `k` goes back to the image as the bounding box `r3_k` of its sample pixels
+//!    (each sample covers an `s x s` cell centred on it; for the raw-grid back-projection this
+//!    is exactly the pinhole projection of the points), and
+//!
+//!    ```text
+//!    overlap_k   = IoU(C, r3_k)
+//!    deviate_k   = max(|centre(C) - centre(r3_k)|, min_deviate_px)      (pixels)
+//!    similarity_k = overlap_k * n_points_k / deviate_k
+//!    ```
+//!
+//!    The floor `min_deviate_px` (1 px) is the guard against `deviate = 0`: cluster centres are
+//!    quantised to the pixel grid, so a smaller deviation carries no information.
+//! 5. the best and the second-best similarity are tracked (a new best demotes the old best to
+//!    second, the bug of the reference code fixed); the best cluster is kept only when
+//!    `best * ratio > second` (thesis `ratio = 0.1`: the best must be 10x the runner-up). No
+//!    cluster, or a best similarity of 0, rejects the detection (the reference added an empty
+//!    object).
+//! 6. the object's extent: with [`ExtentSource::FullBox`] (default) the chosen cluster is grown
+//!    over the whole box `B` by the same Euclidean connectivity (every sample of `B` connected
+//!    to the cluster by a chain of neighbours closer than the tolerance). The crop only
+//!    *selects* the object, the full box *measures* it: the central 60% alone would give about
+//!    60% of the object's width and height. [`ExtentSource::Crop`] keeps the thesis's literal
+//!    behaviour (centre and size of the crop cluster).
+//! 7. the points go to the world frame with `world_from_camera` and the centre and
+//!    axis-aligned size (length x, width y, height z of the world frame) come from their
+//!    bounding volume ([`parry3d_f64::bounding_volume::Aabb`]).
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use parry3d_f64::bounding_volume::Aabb as ParryAabb;
+use sg_geometry::{BoundingBox, PinholeCamera};
+use sg_pointcloud::{
+    DepthImage, DepthProjector, EuclideanClustering, FrameOptions, NeighborIndex, PixelBox,
+    PointCloud, StatisticalOutlierRemoval,
+};
+
+use crate::error::{Result, SemanticError};
+
+/// Where the object's centre and size are measured (see the [module docs](self), step 6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum ExtentSource {
+    /// The chosen crop cluster grown over the whole detection box (default).
+    #[default]
+    FullBox,
+    /// The chosen cluster of the central crop only (the thesis, literally).
+    Crop,
+}
+
+/// How the pixel stride of one detection is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum Stride {
+    /// The same stride for every box.
+    Fixed(u32),
+    /// Per box: the largest stride `s <= max` such that the crop keeps about `target_samples`
+    /// samples or more, and such that neighbouring samples at the crop's median depth `z` are
+    /// at most half the clustering tolerance apart (`s * z / fx <= tolerance / 2`), so the
+    /// stride never splits a surface into clusters. `s >= 1` always.
+    Adaptive {
+        /// Samples wanted in the crop (bounds the cost per detection).
+        target_samples: usize,
+        /// Largest stride.
+        max: u32,
+    },
+}
+
+/// Parameters of [`ObjectExtractor`]; [`Default`] gives SG-SLAM's values.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ExtractorConfig {
+    /// Fraction of the box's width and height kept around its centre (0.6).
+    pub crop_fraction: f64,
+    /// Pixel stride (default adaptive, about 2500 samples per crop, at most 4).
+    pub stride: Stride,
+    /// Valid depth range in metres (0.5 - 5.0).
+    pub min_depth: f64,
+    /// Valid depth range in metres (0.5 - 5.0).
+    pub max_depth: f64,
+    /// Statistical outlier removal neighbours (50).
+    pub sor_mean_k: usize,
+    /// Statistical outlier removal standard-deviation multiplier (1.0).
+    pub sor_std_mul: f64,
+    /// Euclidean clustering distance tolerance in metres (0.02).
+    pub cluster_tolerance: f32,
+    /// Smallest cluster at stride 1 (reference 1000); scaled by `1 / s²`.
+    pub min_cluster_points: usize,
+    /// Largest cluster at stride 1 (reference 30000); scaled by `1 / s²`.
+    pub max_cluster_points: usize,
+    /// The smallest cluster is further capped at this fraction of the crop's samples after
+    /// outlier removal (0.25): the reference's absolute 1000 points would reject every object
+    /// whose central 60% covers fewer than 1000 pixels (a bottle beyond about 1.5 m).
+    pub min_cluster_fraction: f64,
+    /// Ratio test: the best cluster is kept when `best * ratio > second` (thesis 0.1).
+    pub ratio: f64,
+    /// Floor of the centre deviation in pixels (guards `deviate = 0`; 1 px).
+    pub min_deviate_px: f64,
+    /// Boxes whose clipped width or height is below this (pixels) are rejected (4 px).
+    pub min_box_side_px: f64,
+    /// Where centre and size are measured.
+    pub extent: ExtentSource,
+}
+
+impl Default for ExtractorConfig {
+    fn default() -> Self {
+        Self {
+            crop_fraction: 0.6,
+            stride: Stride::Adaptive {
+                target_samples: 2500,
+                max: 4,
+            },
+            min_depth: 0.5,
+            max_depth: 5.0,
+            sor_mean_k: 50,
+            sor_std_mul: 1.0,
+            cluster_tolerance: 0.02,
+            min_cluster_points: 1000,
+            max_cluster_points: 30000,
+            min_cluster_fraction: 0.25,
+            ratio: 0.1,
+            min_deviate_px: 1.0,
+            min_box_side_px: 4.0,
+            extent: ExtentSource::FullBox,
+        }
+    }
+}
+
+impl ExtractorConfig {
+    /// Checks every value.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name: &'static str, reason: String| {
+            Err(SemanticError::InvalidParameter { name, reason })
+        };
+        if !(self.crop_fraction > 0.0 && self.crop_fraction <= 1.0) {
+            return bad(
+                "crop_fraction",
+                format!("must be in (0, 1], got {}", self.crop_fraction),
+            );
+        }
+        match self.stride {
+            Stride::Fixed(0) => return bad("stride", "must be at least 1".into()),
+            Stride::Adaptive { max: 0, .. } => {
+                return bad("stride", "adaptive maximum must be at least 1".into())
+            }
+            Stride::Adaptive {
+                target_samples: 0, ..
+            } => return bad("stride", "adaptive target must be at least 1 sample".into()),
+            _ => {}
+        }
+        if !(self.min_depth.is_finite()
+            && self.max_depth.is_finite()
+            && self.min_depth >= 0.0
+            && self.min_depth <= self.max_depth)
+        {
+            return bad(
+                "depth_range",
+                format!(
+                    "need finite 0 <= min <= max, got [{}, {}]",
+                    self.min_depth, self.max_depth
+                ),
+            );
+        }
+        if self.sor_mean_k == 0 || !self.sor_std_mul.is_finite() {
+            return bad(
+                "sor",
+                format!(
+                    "need k >= 1 and a finite multiplier, got ({}, {})",
+                    self.sor_mean_k, self.sor_std_mul
+                ),
+            );
+        }
+        if !(self.cluster_tolerance.is_finite() && self.cluster_tolerance > 0.0) {
+            return bad(
+                "cluster_tolerance",
+                format!("must be positive, got {}", self.cluster_tolerance),
+            );
+        }
+        if self.min_cluster_points > self.max_cluster_points {
+            return bad("min_cluster_points", "exceeds max_cluster_points".into());
+        }
+        if !(self.min_cluster_fraction >= 0.0 && self.min_cluster_fraction <= 1.0) {
+            return bad(
+                "min_cluster_fraction",
+                format!("must be in [0, 1], got {}", self.min_cluster_fraction),
+            );
+        }
+        if !(self.ratio.is_finite() && self.ratio > 0.0) {
+            return bad("ratio", format!("must be positive, got {}", self.ratio));
+        }
+        if !(self.min_deviate_px.is_finite() && self.min_deviate_px > 0.0) {
+            return bad(
+                "min_deviate_px",
+                format!("must be positive, got {}", self.min_deviate_px),
+            );
+        }
+        if !(self.min_box_side_px.is_finite() && self.min_box_side_px >= 1.0) {
+            return bad(
+                "min_box_side_px",
+                format!("must be at least 1, got {}", self.min_box_side_px),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// One object measured in one keyframe (the output of [`ObjectExtractor::extract`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectObservation {
+    /// Class name (system vocabulary).
+    pub class: String,
+    /// Detection score.
+    pub score: f32,
+    /// Centre of the object's axis-aligned box, world frame (metres).
+    pub centre: Point3<f64>,
+    /// Edge lengths of the axis-aligned box along world x, y, z (metres).
+    pub size: Vector3<f64>,
+    /// Points of the chosen cluster (after the extent step).
+    pub n_points: usize,
+    /// Similarity of the chosen cluster (step 4).
+    pub similarity: f64,
+    /// Similarity of the runner-up (0 when there was one cluster).
+    pub second_similarity: f64,
+    /// The pixel stride used for this box.
+    pub stride: u32,
+}
+
+impl ObjectObservation {
+    /// Volume of the axis-aligned box (cubic metres).
+    pub fn volume(&self) -> f64 {
+        self.size.x * self.size.y * self.size.z
+    }
+}
+
+/// Why a detection gave no object.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Rejection {
+    /// The box has a non-finite coordinate.
+    NonFiniteBox,
+    /// Nothing of the box is inside the image, or what is left is thinner than
+    /// `min_box_side_px`.
+    DegenerateBox,
+    /// The crop has too few valid depth samples for outlier removal (`<= sor_mean_k`).
+    TooFewPoints {
+        /// Valid samples in the crop.
+        samples: usize,
+    },
+    /// Clustering found no cluster within the size limits.
+    NoCluster,
+    /// The ratio test failed: `best * ratio <= second`.
+    Ambiguous {
+        /// Best similarity.
+        best: f64,
+        /// Second-best similarity.
+        second: f64,
+    },
+}
+
+/// The outcome of one detection.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Extraction {
+    /// An object was measured.
+    Object(ObjectObservation),
+    /// The detection was rejected, and why.
+    Rejected(Rejection),
+}
+
+/// The similarity score of one candidate cluster (step 4 of the [module docs](self)).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClusterScore {
+    /// `IoU(crop, r3)`.
+    pub overlap: f64,
+    /// Centre distance in pixels, floored at `min_deviate_px`.
+    pub deviate: f64,
+    /// Points of the cluster.
+    pub n_points: usize,
+    /// `overlap * n_points / deviate`.
+    pub similarity: f64,
+}
+
+/// Scores a cluster's image box `r3` against the crop `region`.
+pub fn score_cluster(
+    region: &BoundingBox,
+    r3: &BoundingBox,
+    n_points: usize,
+    min_deviate_px: f64,
+) -> ClusterScore {
+    let overlap = region.iou(r3);
+    let deviate = (region.centre() - r3.centre()).norm().max(min_deviate_px);
+    ClusterScore {
+        overlap,
+        deviate,
+        n_points,
+        similarity: overlap * n_points as f64 / deviate,
+    }
+}
+
+/// The best and second-best of a list of similarities: `(index of best, best, second)`, or
+/// `None` for an empty list. A new best demotes the previous best to second (the reference
+/// code forgot to). NaN similarities count as 0.
+pub fn best_and_second(similarities: &[f64]) -> Option<(usize, f64, f64)> {
+    let mut best: Option<(usize, f64)> = None;
+    let mut second = 0.0f64;
+    for (i, &s) in similarities.iter().enumerate() {
+        let s = if s.is_nan() { 0.0 } else { s };
+        match best {
+            None => best = Some((i, s)),
+            Some((_, b)) if s > b => {
+                second = b;
+                best = Some((i, s));
+            }
+            Some(_) => second = second.max(s),
+        }
+    }
+    best.map(|(i, b)| (i, b, second))
+}
+
+/// The ratio test: keep the best when `best > 0` and `best * ratio > second`.
+pub fn passes_ratio_test(best: f64, second: f64, ratio: f64) -> bool {
+    best > 0.0 && best * ratio > second
+}
+
+/// Extracts 3D objects from detection boxes of one camera (build once, reuse per keyframe).
+#[derive(Debug, Clone)]
+pub struct ObjectExtractor {
+    projector: DepthProjector,
+    config: ExtractorConfig,
+    sor: StatisticalOutlierRemoval,
+}
+
+impl ObjectExtractor {
+    /// An extractor for `camera` with depth `depth_factor` (raw units per metre, 5000 for TUM).
+    pub fn new(camera: PinholeCamera, depth_factor: f64, config: ExtractorConfig) -> Result<Self> {
+        config.validate()?;
+        let projector = DepthProjector::new(camera, depth_factor)?
+            .with_depth_range(config.min_depth, config.max_depth)?;
+        let sor = StatisticalOutlierRemoval::new(config.sor_mean_k, config.sor_std_mul)?;
+        Ok(Self {
+            projector,
+            config,
+            sor,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ExtractorConfig {
+        &self.config
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> &PinholeCamera {
+        self.projector.camera()
+    }
+
+    /// Measures the object of one detection box.
+    ///
+    /// `dynamic_boxes` are excluded from the object's pixels (people in front of a chair).
+    ///
+    /// # Errors
+    /// Only for inputs that do not fit the camera (depth image size); everything about the box
+    /// and the depth content is a [`Rejection`].
+    pub fn extract(
+        &self,
+        depth: DepthImage<'_>,
+        world_from_camera: &Isometry3<f64>,
+        class: &str,
+        score: f32,
+        bbox: &BoundingBox,
+        dynamic_boxes: &[BoundingBox],
+    ) -> Result<Extraction> {
+        let camera = self.projector.camera();
+        let cfg = &self.config;
+        if !bbox.is_finite() {
+            return Ok(Extraction::Rejected(Rejection::NonFiniteBox));
+        }
+        let Some(full) = bbox.clipped(camera.width, camera.height) else {
+            return Ok(Extraction::Rejected(Rejection::DegenerateBox));
+        };
+        if full.width() < cfg.min_box_side_px || full.height() < cfg.min_box_side_px {
+            return Ok(Extraction::Rejected(Rejection::DegenerateBox));
+        }
+        let crop = full.scaled_about_centre(cfg.crop_fraction);
+        let stride = self.choose_stride(depth, &crop);
+        let projector = self.projector.clone().with_stride(stride)?;
+        let exclusions: Vec<PixelBox> = dynamic_boxes.iter().map(PixelBox::from).collect();
+        let region = match cfg.extent {
+            ExtentSource::FullBox => full,
+            ExtentSource::Crop => crop,
+        };
+        let options = FrameOptions::new()
+            .exclude(exclusions)
+            .region(PixelBox::from(region));
+        let (box_cloud, box_pixels) = projector.project_with_pixels(depth, None, &options)?;
+        // The crop's samples (the grid is anchored at pixel 0, so they are a subset).
+        let crop_px = PixelBox::from(crop);
+        let crop_indices: Vec<usize> = box_pixels
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| crop_px.contains(f64::from(p[0]), f64::from(p[1])))
+            .map(|(i, _)| i)
+            .collect();
+        if crop_indices.len() <= cfg.sor_mean_k {
+            return Ok(Extraction::Rejected(Rejection::TooFewPoints {
+                samples: crop_indices.len(),
+            }));
+        }
+        let crop_cloud = box_cloud.select(&crop_indices)?;
+        let inliers = self.sor.inlier_indices(&crop_cloud)?;
+        let s2 = (stride * stride) as usize;
+        let fraction_cap = (cfg.min_cluster_fraction * inliers.len() as f64).ceil() as usize;
+        let min_size = cfg.min_cluster_points.div_ceil(s2).min(fraction_cap).max(1);
+        let max_size = cfg.max_cluster_points.div_ceil(s2).max(min_size);
+        let clustering = EuclideanClustering::new(cfg.cluster_tolerance, min_size, max_size)?;
+        let inlier_cloud = crop_cloud.select(&inliers)?;
+        let clusters = clustering.extract(&inlier_cloud)?;
+        if clusters.is_empty() {
+            return Ok(Extraction::Rejected(Rejection::NoCluster));
+        }
+        // Cluster indices back to box-cloud indices.
+        let clusters: Vec<Vec<usize>> = clusters
+            .into_iter()
+            .map(|c| c.into_iter().map(|i| crop_indices[inliers[i]]).collect())
+            .collect();
+        let half = 0.5 * f64::from(stride);
+        let similarities: Vec<f64> = clusters
+            .iter()
+            .map(|c| {
+                let r3 = pixel_bounds(c.iter().map(|&i| box_pixels[i]), half);
+                score_cluster(&crop, &r3, c.len(), cfg.min_deviate_px).similarity
+            })
+            .collect();
+        let Some((best_index, best, second)) = best_and_second(&similarities) else {
+            return Ok(Extraction::Rejected(Rejection::NoCluster));
+        };
+        if !passes_ratio_test(best, second, cfg.ratio) {
+            return Ok(Extraction::Rejected(Rejection::Ambiguous { best, second }));
+        }
+        let chosen = match cfg.extent {
+            ExtentSource::Crop => clusters[best_index].clone(),
+            ExtentSource::FullBox => {
+                grow(&box_cloud, &clusters[best_index], cfg.cluster_tolerance)?
+            }
+        };
+        let world: Vec<Point3<f64>> = chosen
+            .iter()
+            .map(|&i| {
+                let p = box_cloud.point(i);
+                world_from_camera * Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
+            })
+            .collect();
+        let aabb = ParryAabb::from_points(world.iter().copied());
+        Ok(Extraction::Object(ObjectObservation {
+            class: class.to_string(),
+            score,
+            centre: aabb.center(),
+            size: aabb.extents(),
+            n_points: chosen.len(),
+            similarity: best,
+            second_similarity: second,
+            stride,
+        }))
+    }
+
+    /// The stride for a crop (see [`Stride`]).
+    fn choose_stride(&self, depth: DepthImage<'_>, crop: &BoundingBox) -> u32 {
+        match self.config.stride {
+            Stride::Fixed(s) => s,
+            Stride::Adaptive {
+                target_samples,
+                max,
+            } => {
+                let by_count = (crop.area() / target_samples as f64).sqrt().floor();
+                let mut s = (by_count as u32).clamp(1, max);
+                if s > 1 {
+                    if let Some(z) = median_depth(depth, crop, self.projector.depth_factor()) {
+                        let fx = self.projector.camera().fx;
+                        let tol = f64::from(self.config.cluster_tolerance);
+                        let by_spacing = (0.5 * tol * fx / z).floor().max(1.0) as u32;
+                        s = s.min(by_spacing);
+                    }
+                }
+                s.max(1)
+            }
+        }
+    }
+}
+
+/// Median valid depth (metres) of a box on a coarse grid; `None` without valid depth.
+fn median_depth(depth: DepthImage<'_>, region: &BoundingBox, depth_factor: f64) -> Option<f64> {
+    let (w, h) = (depth.width as usize, depth.height as usize);
+    let u0 = region.x_min.max(0.0).ceil() as usize;
+    let v0 = region.y_min.max(0.0).ceil() as usize;
+    let u1 = (region.x_max.min(w as f64).ceil() as usize).min(w);
+    let v1 = (region.y_max.min(h as f64).ceil() as usize).min(h);
+    let step = ((u1.saturating_sub(u0) * v1.saturating_sub(v0)) as f64 / 400.0)
+        .sqrt()
+        .max(1.0) as usize;
+    let mut values: Vec<u16> = Vec::new();
+    for v in (v0..v1).step_by(step) {
+        for u in (u0..u1).step_by(step) {
+            if let Some(&d) = depth.data.get(v * w + u) {
+                if d > 0 {
+                    values.push(d);
+                }
+            }
+        }
+    }
+    if values.is_empty() {
+        return None;
+    }
+    let mid = values.len() / 2;
+    let (_, m, _) = values.select_nth_unstable(mid);
+    Some(f64::from(*m) / depth_factor)
+}
+
+/// The image box of sample pixels, each covering `[u - half, u + half)`.
+fn pixel_bounds(pixels: impl Iterator<Item = [u32; 2]>, half: f64) -> BoundingBox {
+    let (mut u0, mut v0, mut u1, mut v1) = (u32::MAX, u32::MAX, 0u32, 0u32);
+    for [u, v] in pixels {
+        u0 = u0.min(u);
+        v0 = v0.min(v);
+        u1 = u1.max(u);
+        v1 = v1.max(v);
+    }
+    BoundingBox::new(
+        f64::from(u0) - half,
+        f64::from(v0) - half,
+        f64::from(u1) + half,
+        f64::from(v1) + half,
+    )
+}
+
+/// All points of `cloud` connected to `seed` by chains of neighbours closer than `tolerance`
+/// (the Euclidean-cluster relation of [`EuclideanClustering`]), increasing indices.
+pub fn grow(cloud: &PointCloud, seed: &[usize], tolerance: f32) -> Result<Vec<usize>> {
+    let index = NeighborIndex::new(cloud)?;
+    let mut visited = vec![false; cloud.len()];
+    let mut queue: Vec<usize> = Vec::with_capacity(cloud.len());
+    for &i in seed {
+        if i < visited.len() && !visited[i] {
+            visited[i] = true;
+            queue.push(i);
+        }
+    }
+    let points = cloud.points();
+    let mut head = 0;
+    while head < queue.len() {
+        let i = queue[head];
+        head += 1;
+        for j in index.within(&points[i], tolerance) {
+            if !visited[j] {
+                visited[j] = true;
+                queue.push(j);
+            }
+        }
+    }
+    queue.sort_unstable();
+    Ok(queue)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const W: u32 = 160;
+    const H: u32 = 120;
+
+    fn camera() -> PinholeCamera {
+        PinholeCamera::new(150.0, 150.0, 79.5, 59.5, W, H).expect("valid camera")
+    }
+
+    /// A wall at `wall` metres with rectangles `(u0, v0, u1, v1, z)` in front of it.
+    fn depth_image(wall: f64, rects: &[(usize, usize, usize, usize, f64)]) -> Vec<u16> {
+        let mut d = vec![(wall * 5000.0) as u16; (W * H) as usize];
+        for &(u0, v0, u1, v1, z) in rects {
+            for v in v0..v1 {
+                for u in u0..u1 {
+                    d[v * W as usize + u] = (z * 5000.0) as u16;
+                }
+            }
+        }
+        d
+    }
+
+    fn extractor(config: ExtractorConfig) -> ObjectExtractor {
+        ObjectExtractor::new(camera(), 5000.0, config).expect("valid")
+    }
+
+    fn run(
+        ex: &ObjectExtractor,
+        depth: &[u16],
+        bbox: BoundingBox,
+        dynamic: &[BoundingBox],
+    ) -> Extraction {
+        ex.extract(
+            DepthImage {
+                data: depth,
+                width: W,
+                height: H,
+            },
+            &Isometry3::identity(),
+            "tvmonitor",
+            0.9,
+            &bbox,
+            dynamic,
+        )
+        .expect("sizes fit")
+    }
+
+    #[test]
+    fn best_and_second_demotes_the_old_best() {
+        assert_eq!(best_and_second(&[]), None);
+        assert_eq!(best_and_second(&[2.0]), Some((0, 2.0, 0.0)));
+        // The reference forgot to demote: with [3, 5] it kept second = 0.
+        assert_eq!(best_and_second(&[3.0, 5.0]), Some((1, 5.0, 3.0)));
+        assert_eq!(best_and_second(&[5.0, 1.0, 4.0]), Some((0, 5.0, 4.0)));
+        assert_eq!(best_and_second(&[f64::NAN, 1.0]), Some((1, 1.0, 0.0)));
+        assert!(passes_ratio_test(10.0, 0.99, 0.1));
+        assert!(!passes_ratio_test(10.0, 1.0, 0.1));
+        assert!(!passes_ratio_test(0.0, 0.0, 0.1));
+        // deviate = 0 is floored at 1 px.
+        let b = BoundingBox::new(10.0, 10.0, 20.0, 20.0);
+        let s = score_cluster(&b, &b, 50, 1.0);
+        assert_eq!((s.overlap, s.deviate, s.similarity), (1.0, 1.0, 50.0));
+    }
+
+    #[test]
+    fn a_box_in_front_of_a_wall_is_measured_exactly() {
+        // 40 x 40 px face at 1.5 m; the detection box is 10 px larger on every side, so the
+        // full box also sees the wall at 3 m (a separate cluster, far from the face).
+        let depth = depth_image(3.0, &[(60, 40, 100, 80, 1.5)]);
+        let bbox = BoundingBox::new(50.0, 30.0, 110.0, 90.0);
+        let ex = extractor(ExtractorConfig::default());
+        let Extraction::Object(o) = run(&ex, &depth, bbox, &[]) else {
+            panic!("expected an object");
+        };
+        // Pixels u in 60..=99: x = (u - 79.5) * 1.5 / 150, from -0.195 to 0.195 m.
+        let expect = 39.0 * 1.5 / 150.0;
+        assert!((o.size.x - expect).abs() < 1e-4, "{:?}", o.size);
+        assert!((o.size.y - expect).abs() < 1e-4);
+        assert!(o.size.z.abs() < 1e-4);
+        assert!(o.centre.coords.xy().norm() < 1e-4 && (o.centre.z - 1.5).abs() < 1e-4);
+        assert_eq!(o.n_points, 1600);
+        // The crop-only extent sees only the central 36 x 36 px of the box (60% of 60 px,
+        // u in 62..=97, 35 px spacing); outlier removal with std_mul 1 trims the crop's
+        // border samples (their neighbours are farther), so 33 to 35 px remain.
+        let ex = extractor(ExtractorConfig {
+            extent: ExtentSource::Crop,
+            ..ExtractorConfig::default()
+        });
+        let Extraction::Object(c) = run(&ex, &depth, bbox, &[]) else {
+            panic!("expected an object");
+        };
+        let px = c.size.x / 0.01;
+        assert!((32.99..=35.01).contains(&px), "{:?}", c.size);
+        // A pose moves the centre.
+        let t = Isometry3::translation(1.0, 2.0, 3.0);
+        let Extraction::Object(m) = ex
+            .extract(
+                DepthImage {
+                    data: &depth,
+                    width: W,
+                    height: H,
+                },
+                &t,
+                "tvmonitor",
+                0.9,
+                &bbox,
+                &[],
+            )
+            .expect("fits")
+        else {
+            panic!("expected an object");
+        };
+        assert!((m.centre - c.centre - nalgebra::Vector3::new(1.0, 2.0, 3.0)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn two_equal_clusters_fail_the_ratio_test() {
+        // The crop of this box is u in [65, 95), v in [45, 75), centre (80, 60). Two 5 x 30 px
+        // slabs at 1.5 m (pixels 66..=70 and 90..=94, box centres 68 and 92: both 12 px
+        // from the crop centre), nothing else in range.
+        let depth = depth_image(6.0, &[(66, 45, 71, 75, 1.5), (90, 45, 95, 75, 1.5)]);
+        let bbox = BoundingBox::new(55.0, 35.0, 105.0, 85.0);
+        let ex = extractor(ExtractorConfig {
+            extent: ExtentSource::Crop,
+            ..ExtractorConfig::default()
+        });
+        match run(&ex, &depth, bbox, &[]) {
+            Extraction::Rejected(Rejection::Ambiguous { best, second }) => {
+                assert!(second > 0.9 * best, "{best} {second}")
+            }
+            other => panic!("expected the ratio test to fail, got {other:?}"),
+        }
+        // A 20 px slab centred on the crop and a 5 x 5 px speck: the slab wins by far.
+        let depth = depth_image(6.0, &[(70, 45, 90, 75, 1.5), (90, 45, 95, 50, 1.0)]);
+        let ex = extractor(ExtractorConfig {
+            extent: ExtentSource::Crop,
+            min_cluster_fraction: 0.0,
+            ..ExtractorConfig::default()
+        });
+        let Extraction::Object(o) = run(&ex, &depth, bbox, &[]) else {
+            panic!("expected an object");
+        };
+        assert!((o.centre.z - 1.5).abs() < 1e-6);
+        assert!(o.second_similarity * 10.0 < o.similarity);
+    }
+
+    #[test]
+    fn borders_missing_depth_and_dynamic_masks() {
+        let ex = extractor(ExtractorConfig::default());
+        let depth = depth_image(3.0, &[(0, 0, 40, 40, 1.0)]);
+        // Entirely outside, thin after clipping, non-finite.
+        for b in [
+            BoundingBox::new(-50.0, -50.0, -10.0, -10.0),
+            BoundingBox::new(158.0, 10.0, 200.0, 60.0),
+        ] {
+            assert_eq!(
+                run(&ex, &depth, b, &[]),
+                Extraction::Rejected(Rejection::DegenerateBox)
+            );
+        }
+        assert_eq!(
+            run(
+                &ex,
+                &depth,
+                BoundingBox {
+                    x_min: f64::NAN,
+                    y_min: 0.0,
+                    x_max: 10.0,
+                    y_max: 10.0
+                },
+                &[]
+            ),
+            Extraction::Rejected(Rejection::NonFiniteBox)
+        );
+        // A box half outside the top-left corner: clipped to the object's visible part.
+        let Extraction::Object(o) =
+            run(&ex, &depth, BoundingBox::new(-40.0, -40.0, 40.0, 40.0), &[])
+        else {
+            panic!("expected an object");
+        };
+        assert!((o.centre.z - 1.0).abs() < 1e-6);
+        // No valid depth: every pixel 0.
+        let empty = vec![0u16; (W * H) as usize];
+        assert_eq!(
+            run(&ex, &empty, BoundingBox::new(20.0, 20.0, 80.0, 80.0), &[]),
+            Extraction::Rejected(Rejection::TooFewPoints { samples: 0 })
+        );
+        // A dynamic box covering the whole detection leaves nothing.
+        let b = BoundingBox::new(0.0, 0.0, 40.0, 40.0);
+        assert!(matches!(
+            run(&ex, &depth, b, &[BoundingBox::new(0.0, 0.0, 60.0, 60.0)]),
+            Extraction::Rejected(Rejection::TooFewPoints { .. })
+        ));
+        // Wrong depth image size is an error, not a rejection.
+        assert!(ex
+            .extract(
+                DepthImage {
+                    data: &depth[..100],
+                    width: 10,
+                    height: 10
+                },
+                &Isometry3::identity(),
+                "x",
+                1.0,
+                &b,
+                &[]
+            )
+            .is_err());
+        assert!(ObjectExtractor::new(
+            camera(),
+            5000.0,
+            ExtractorConfig {
+                ratio: 0.0,
+                ..ExtractorConfig::default()
+            }
+        )
+        .is_err());
+    }
+}
