@@ -22,6 +22,35 @@
 //!    rotation error the angle of `R_E` (degrees).
 //! 5. **Statistics** ([`ErrorStatistics`]) as numpy computes them: rmse, mean, median (mean of
 //!    the two middle values for an even count), population std, min, max, sse.
+//!
+//! ```
+//! use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+//! use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajectory};
+//!
+//! // A ground-truth spiral, and an estimate that is the same path seen from another world
+//! // frame, 3 ms late, with one 2 cm error.
+//! let world_from_estimate_world = Isometry3::new(Vector3::new(1.0, 2.0, 0.0), Vector3::z() * 0.5);
+//! let mut groundtruth = Trajectory::default();
+//! let mut estimate = Trajectory::default();
+//! for i in 0..100 {
+//!     let t = i as f64 / 30.0;
+//!     let pose = Isometry3::from_parts(
+//!         Translation3::new(t.cos(), t.sin(), 0.1 * t),
+//!         UnitQuaternion::from_euler_angles(0.0, 0.0, t),
+//!     );
+//!     groundtruth.push(t, pose);
+//!     let mut seen = world_from_estimate_world.inverse() * pose;
+//!     if i == 50 {
+//!         seen.translation.vector.x += 0.02;
+//!     }
+//!     estimate.push(t + 0.003, seen);
+//! }
+//! let result = evaluate(&groundtruth, &estimate, &EvaluationOptions::default())?;
+//! assert_eq!(result.pairs.len(), 100);
+//! assert!((result.ape_translation.max - 0.02).abs() < 1e-3);
+//! assert!(result.ape_translation.median < 1e-3);
+//! # Ok::<(), sg_geometry::GeometryError>(())
+//! ```
 
 use std::str::FromStr;
 
