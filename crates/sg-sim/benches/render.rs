@@ -3,6 +3,9 @@
 //! annotations (2D boxes, visibility, mask). Run with `cargo bench -p sg-sim --bench render`;
 //! frames/s = 1 / time per iteration.
 
+// criterion's macros generate undocumented items.
+#![allow(missing_docs)]
+
 use criterion::{criterion_group, criterion_main, Criterion};
 use sg_sim::{Preset, SimOptions, Simulation};
 
@@ -10,7 +13,11 @@ fn render(c: &mut Criterion) {
     let mut group = c.benchmark_group("render_640x480");
     group.sample_size(20);
     for preset in [Preset::WalkingXyz, Preset::SittingStatic, Preset::Static] {
-        let sim = Simulation::new(SimOptions { seed: 1, ..SimOptions::new(preset) }).expect("simulation");
+        let sim = Simulation::new(SimOptions {
+            seed: 1,
+            ..SimOptions::new(preset)
+        })
+        .expect("simulation");
         let mut index = 0;
         group.bench_function(format!("{preset}_render"), |b| {
             b.iter(|| {

@@ -29,7 +29,12 @@ pub fn silhouette_box(
     camera: &PinholeCamera,
     camera_from_scene: &Isometry3<f64>,
 ) -> Option<PixelBox> {
-    let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
     let distorted = camera.is_distorted();
     let (w, h) = (f64::from(camera.width), f64::from(camera.height));
     let image_rect = [-0.5, -0.5, w - 0.5, h - 0.5];
@@ -62,15 +67,19 @@ pub fn silhouette_box(
                 let scale = 1.0 / (std::f64::consts::PI / f64::from(n)).cos();
                 for i in 0..n {
                     let a = f64::from(i) / f64::from(n) * std::f64::consts::TAU;
-                    add(&Point3::from(centre + (u * a.cos() + v * a.sin()) * radius * scale));
+                    add(&Point3::from(
+                        centre + (u * a.cos() + v * a.sin()) * radius * scale,
+                    ));
                 }
                 done = true;
             }
         }
         if !done {
             let (points, edges) = part.hull();
-            let points: Vec<Point3<f64>> =
-                points.iter().map(|p| camera_from_scene * Point3::from(p.cast::<f64>())).collect();
+            let points: Vec<Point3<f64>> = points
+                .iter()
+                .map(|p| camera_from_scene * Point3::from(p.cast::<f64>()))
+                .collect();
             for &(i, j) in &edges {
                 let (mut a, mut c) = (points[i], points[j]);
                 if a.z < CLIP_NEAR && c.z < CLIP_NEAR {
@@ -93,7 +102,12 @@ pub fn silhouette_box(
         // Each part is convex: its silhouette is the convex hull of its projected hull points
         // (exact for a pinhole; to the sampling for a distorted camera), clipped to the image.
         if let Some(pb) = clipped_hull_box(&projected, &image_rect) {
-            b = [b[0].min(pb[0]), b[1].min(pb[1]), b[2].max(pb[2]), b[3].max(pb[3])];
+            b = [
+                b[0].min(pb[0]),
+                b[1].min(pb[1]),
+                b[2].max(pb[2]),
+                b[3].max(pb[3]),
+            ];
         }
     }
     (b[2] > b[0] && b[3] > b[1]).then_some(b)
@@ -113,9 +127,15 @@ fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
     let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
     for pass in 0..2 {
         let start = hull.len();
-        let ordered: Vec<[f64; 2]> = if pass == 0 { p.clone() } else { p.iter().rev().copied().collect() };
+        let ordered: Vec<[f64; 2]> = if pass == 0 {
+            p.clone()
+        } else {
+            p.iter().rev().copied().collect()
+        };
         for q in ordered {
-            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
+            {
                 hull.pop();
             }
             hull.push(q);
@@ -132,9 +152,20 @@ pub fn clipped_hull_box(points: &[[f64; 2]], rect: &PixelBox) -> Option<PixelBox
     if polygon.is_empty() {
         return None;
     }
-    let planes = [(0usize, rect[0], true), (0, rect[2], false), (1, rect[1], true), (1, rect[3], false)];
+    let planes = [
+        (0usize, rect[0], true),
+        (0, rect[2], false),
+        (1, rect[1], true),
+        (1, rect[3], false),
+    ];
     for (axis, bound, keep_greater) in planes {
-        let inside = |p: &[f64; 2]| if keep_greater { p[axis] >= bound } else { p[axis] <= bound };
+        let inside = |p: &[f64; 2]| {
+            if keep_greater {
+                p[axis] >= bound
+            } else {
+                p[axis] <= bound
+            }
+        };
         let mut out = Vec::with_capacity(polygon.len() + 4);
         for i in 0..polygon.len() {
             let current = polygon[i];
@@ -158,9 +189,19 @@ pub fn clipped_hull_box(points: &[[f64; 2]], rect: &PixelBox) -> Option<PixelBox
             return None;
         }
     }
-    let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
     for p in &polygon {
-        b = [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])];
+        b = [
+            b[0].min(p[0]),
+            b[1].min(p[1]),
+            b[2].max(p[0]),
+            b[3].max(p[1]),
+        ];
     }
     Some(b)
 }
@@ -233,8 +274,15 @@ mod tests {
             .collect();
         let b = clipped_hull_box(&points, &[-0.5, -0.5, 639.5, 479.5]).expect("overlap");
         let half_chord = (50.0f64.powi(2) - 40.5f64.powi(2)).sqrt();
-        assert!((b[0] - 630.0).abs() < 0.01 && (b[2] - 639.5).abs() < 1e-9, "{b:?}");
-        assert!((b[1] - (240.0 - half_chord)).abs() < 0.05 && (b[3] - (240.0 + half_chord)).abs() < 0.05, "{b:?}");
+        assert!(
+            (b[0] - 630.0).abs() < 0.01 && (b[2] - 639.5).abs() < 1e-9,
+            "{b:?}"
+        );
+        assert!(
+            (b[1] - (240.0 - half_chord)).abs() < 0.05
+                && (b[3] - (240.0 + half_chord)).abs() < 0.05,
+            "{b:?}"
+        );
         assert!(clipped_hull_box(&points, &[0.0, 0.0, 600.0, 100.0]).is_none());
     }
 }

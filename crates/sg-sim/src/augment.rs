@@ -120,7 +120,7 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
         .ok_or_else(|| bad("the first camera looks straight up or down".into()))?;
     let right = forward.cross(&Vector3::z());
     let c0 = mocap_from_camera0.translation.vector;
-    let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0xa06_3e47);
+    let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0x0a06_3e47);
     let mut library = MaterialLibrary::default();
     let mut people = Vec::new();
     for k in 0..options.actors {
@@ -148,8 +148,7 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
     let mut output = SequenceOutput::create(out, &camera, camera.width, camera.height)?;
     let factor = settings.depth_map_factor;
     let mut written = 0;
-    for index in 0..count {
-        let pair = &pairs[index];
+    for (index, pair) in pairs.iter().enumerate().take(count) {
         let Some(mocap_from_camera) = interpolate(&samples, pair.rgb.timestamp) else {
             continue;
         };

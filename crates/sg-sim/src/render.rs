@@ -230,8 +230,20 @@ impl Renderer {
         };
         let mut hit_index = vec![u16::MAX; w * h];
         let focal = (0.5 * (self.camera.fx + self.camera.fy)) as f32;
+        // Per primitive: the camera centre in its local frame and the map from camera-frame ray
+        // directions to local directions (rotations keep the ray parameter = depth).
+        let prepared: Vec<(V3, nalgebra::Matrix3<f32>)> = primitives
+            .iter()
+            .map(|p| {
+                (
+                    p.local_from_scene * (origin - p.centre),
+                    p.local_from_scene * rotation,
+                )
+            })
+            .collect();
         let shade_ctx = ShadeContext {
             primitives,
+            prepared: &prepared,
             library,
             origin,
             light: self.light,
@@ -251,10 +263,11 @@ impl Renderer {
                     for u in 0..w {
                         let candidates = &tiles[tile_row * self.tiles_x + u / TILE];
                         let ray = self.rays[v * w + u];
-                        let direction = rotation * V3::new(ray[0], ray[1], 1.0);
+                        let ray_camera = V3::new(ray[0], ray[1], 1.0);
                         if let Some((index, t, face)) =
-                            nearest(primitives, candidates, &origin, &direction)
+                            nearest(primitives, &prepared, candidates, &ray_camera)
                         {
+                            let direction = rotation * ray_camera;
                             let colour = shade_ctx.shade(index, &direction, t, face);
                             rgb_row[3 * u..3 * u + 3].copy_from_slice(&to_u8(colour));
                             depth_row[u] = t;
@@ -315,9 +328,12 @@ impl Renderer {
                     let mut sum = [0.0f32; 3];
                     for (ox, oy) in offsets {
                         // Local linearisation of the (possibly distorted) ray map around the centre.
-                        let direction = rotation * V3::new(ray[0] + ox * sx, ray[1] + oy * sy, 1.0);
-                        let c = match nearest(ctx.primitives, candidates, &ctx.origin, &direction) {
-                            Some((index, t, face)) => ctx.shade(index, &direction, t, face),
+                        let ray_camera = V3::new(ray[0] + ox * sx, ray[1] + oy * sy, 1.0);
+                        let c = match nearest(ctx.primitives, ctx.prepared, candidates, &ray_camera)
+                        {
+                            Some((index, t, face)) => {
+                                ctx.shade(index, &(rotation * ray_camera), t, face)
+                            }
                             None => centre,
                         };
                         for k in 0..3 {
@@ -342,15 +358,17 @@ fn to_u8(c: [f32; 3]) -> [u8; 3] {
 #[inline]
 fn nearest(
     primitives: &[Primitive],
+    prepared: &[(V3, nalgebra::Matrix3<f32>)],
     candidates: &[u16],
-    origin: &V3,
-    direction: &V3,
+    ray_camera: &V3,
 ) -> Option<(u16, f32, u8)> {
     let mut best_t = f32::INFINITY;
     let mut best = None;
     for &index in candidates {
-        if let Some((t, face)) = primitives[usize::from(index)].intersect(origin, direction, best_t)
-        {
+        let i = usize::from(index);
+        let (o, m) = &prepared[i];
+        let d = m * ray_camera;
+        if let Some((t, face)) = primitives[i].intersect_local(o, &d, best_t) {
             best_t = t;
             best = Some((index, t, face));
         }
@@ -360,6 +378,7 @@ fn nearest(
 
 struct ShadeContext<'a> {
     primitives: &'a [Primitive],
+    prepared: &'a [(V3, nalgebra::Matrix3<f32>)],
     library: &'a MaterialLibrary,
     origin: V3,
     light: V3,

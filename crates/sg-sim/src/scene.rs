@@ -67,10 +67,14 @@ struct Palette {
     whiteboard: u16,
 }
 
+/// One part of an object: shape, pose in the object frame, material, and an optional
+/// `(face, material)` override.
+type Part = (Shape, Isometry3<f64>, u16, Option<(u8, u16)>);
+
 /// Collects one object's parts in the object frame (origin on the floor under its centre,
 /// z up), then places them with one pose and computes the exact box.
 struct ObjectParts {
-    parts: Vec<(Shape, Isometry3<f64>, u16, Option<(u8, u16)>)>,
+    parts: Vec<Part>,
 }
 
 impl ObjectParts {

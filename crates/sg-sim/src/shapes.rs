@@ -198,6 +198,13 @@ impl Primitive {
     pub fn intersect(&self, origin: &V3, direction: &V3, t_max: f32) -> Option<(f32, Face)> {
         let o = self.local_from_scene * (origin - self.centre);
         let d = self.local_from_scene * direction;
+        self.intersect_local(&o, &d, t_max)
+    }
+
+    /// [`intersect`](Self::intersect) with the ray already in the local frame.
+    #[inline]
+    pub fn intersect_local(&self, o: &V3, d: &V3, t_max: f32) -> Option<(f32, Face)> {
+        let (o, d) = (*o, *d);
         match self.shape {
             Shape::Cuboid { half } => {
                 let (t_near, t_far, face_near, _) = slabs(&o, &d, &half)?;

@@ -172,7 +172,7 @@ impl Simulation {
             .unwrap_or_default();
         let (room, unreadable_posters) = Room::build(options.seed, &RoomOptions { poster_images })?;
         let mut library = room.library.clone();
-        let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0x0b0d_1e5);
+        let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0x00b0_d1e5);
         let preset = options.preset;
         let mut people = Vec::new();
         if preset.has_walkers() {

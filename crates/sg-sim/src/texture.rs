@@ -40,18 +40,6 @@ impl MipLevel {
         }
     }
 
-    #[inline]
-    fn texel(&self, x: i32, y: i32, wrap: bool) -> [f32; 3] {
-        let (w, h) = (self.width as i32, self.height as i32);
-        let (xi, yi) = match (wrap, self.mask) {
-            (true, Some((mx, my))) => (x & mx, y & my),
-            (true, None) => (x.rem_euclid(w), y.rem_euclid(h)),
-            (false, _) => (x.clamp(0, w - 1), y.clamp(0, h - 1)),
-        };
-        let t = self.packed[(yi * w + xi) as usize];
-        [f32::from(t[0]), f32::from(t[1]), f32::from(t[2])]
-    }
-
     /// Bilinear sample at texture coordinates `u, v` in repeats (1.0 = the whole level).
     #[inline]
     fn bilinear(&self, u: f32, v: f32, wrap: bool) -> [f32; 3] {
@@ -64,15 +52,42 @@ impl MipLevel {
         let fx = x - xt as f32;
         let fy = y - yt as f32;
         let (xi, yi) = ((xt - 1_000_000) as i32, (yt - 1_000_000) as i32);
-        let a = self.texel(xi, yi, wrap);
-        let b = self.texel(xi + 1, yi, wrap);
-        let c = self.texel(xi, yi + 1, wrap);
-        let d = self.texel(xi + 1, yi + 1, wrap);
+        let w = self.width as i32;
+        let (x0, x1, y0, y1) = match (wrap, self.mask) {
+            (true, Some((mx, my))) => (xi & mx, (xi + 1) & mx, yi & my, (yi + 1) & my),
+            (true, None) => (
+                xi.rem_euclid(w),
+                (xi + 1).rem_euclid(w),
+                yi.rem_euclid(self.height as i32),
+                (yi + 1).rem_euclid(self.height as i32),
+            ),
+            (false, _) => {
+                let (mw, mh) = (w - 1, self.height as i32 - 1);
+                (
+                    xi.clamp(0, mw),
+                    (xi + 1).clamp(0, mw),
+                    yi.clamp(0, mh),
+                    (yi + 1).clamp(0, mh),
+                )
+            }
+        };
+        let a = self.packed[(y0 * w + x0) as usize];
+        let b = self.packed[(y0 * w + x1) as usize];
+        let c = self.packed[(y1 * w + x0) as usize];
+        let d = self.packed[(y1 * w + x1) as usize];
+        let (wa, wb, wc, wd) = (
+            (1.0 - fx) * (1.0 - fy),
+            fx * (1.0 - fy),
+            (1.0 - fx) * fy,
+            fx * fy,
+        );
         let mut out = [0.0; 3];
         for k in 0..3 {
-            let top = a[k] + (b[k] - a[k]) * fx;
-            let bottom = c[k] + (d[k] - c[k]) * fx;
-            out[k] = (top + (bottom - top) * fy) * (1.0 / 255.0);
+            out[k] = (f32::from(a[k]) * wa
+                + f32::from(b[k]) * wb
+                + f32::from(c[k]) * wc
+                + f32::from(d[k]) * wd)
+                * (1.0 / 255.0);
         }
         out
     }
@@ -175,7 +190,7 @@ impl Texture {
     pub fn sample(&self, u: f32, v: f32, footprint: f32) -> [f32; 3] {
         let texels_per_pixel = footprint * self.levels[0].width.max(self.levels[0].height) as f32;
         let lod = if texels_per_pixel > 1.0 {
-            texels_per_pixel.log2()
+            fast_log2(texels_per_pixel)
         } else {
             0.0
         };
@@ -194,6 +209,16 @@ impl Texture {
             a[2] + (b[2] - a[2]) * frac,
         ]
     }
+}
+
+/// A continuous, monotone approximation of `log2(x)` for `x > 0` (exponent plus linear
+/// mantissa; error < 0.09), enough to pick and blend mip levels smoothly.
+#[inline]
+fn fast_log2(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let exponent = ((bits >> 23) & 0xff) as i32 - 127;
+    let mantissa = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000);
+    exponent as f32 + (mantissa - 1.0)
 }
 
 /// The procedural texture kinds the built-in room uses.

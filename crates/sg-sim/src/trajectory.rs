@@ -48,7 +48,7 @@ pub struct AnalyticPath {
 impl AnalyticPath {
     /// A path of `style` starting at `start` and looking at `target` (scene frame, z up).
     pub fn new(style: MotionStyle, start: Point3<f64>, target: Point3<f64>, seed: u64) -> Self {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7a11_e7);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x007a_11e7);
         // Jitter: sinusoids of 1-5 Hz, per axis (0-2 translation, 3-5 rotation).
         let jitter = (0..18)
             .map(|i| {

@@ -11,7 +11,11 @@ use sg_sim::sim::{project_box, WorldObject, DEPTH_FACTOR};
 use sg_sim::{Preset, SimError, SimOptions, Simulation};
 
 fn options(preset: Preset, frames: usize, seed: u64) -> SimOptions {
-    SimOptions { frames: Some(frames), seed, ..SimOptions::new(preset) }
+    SimOptions {
+        frames: Some(frames),
+        seed,
+        ..SimOptions::new(preset)
+    }
 }
 
 fn read_objects(dir: &Path) -> Vec<WorldObject> {
@@ -24,7 +28,11 @@ fn read_objects(dir: &Path) -> Vec<WorldObject> {
         .map(|o| {
             let v3 = |k: &str| -> [f64; 3] {
                 let a = o[k].as_array().expect("array");
-                [a[0].as_f64().expect("f"), a[1].as_f64().expect("f"), a[2].as_f64().expect("f")]
+                [
+                    a[0].as_f64().expect("f"),
+                    a[1].as_f64().expect("f"),
+                    a[2].as_f64().expect("f"),
+                ]
             };
             let q = o["rotation_xyzw"].as_array().expect("q");
             WorldObject {
@@ -45,7 +53,9 @@ fn read_objects(dir: &Path) -> Vec<WorldObject> {
 fn depth_of_room_planes_is_exact() {
     let sim = Simulation::new(options(Preset::WalkingRpy, 100, 3)).expect("sim");
     let shell = sim.room().primitives[0].clone();
-    let Shape::Room { half } = shell.shape else { panic!("first primitive is the room shell") };
+    let Shape::Room { half } = shell.shape else {
+        panic!("first primitive is the room shell")
+    };
     let camera = *sim.camera();
     let renderer = Renderer::new(camera);
     let library = sim.room().library.clone();
@@ -67,7 +77,9 @@ fn depth_of_room_planes_is_exact() {
                         let t = (bound - origin[axis]) / d[axis];
                         if t > 0.0 && t < z {
                             let p = origin + d * t;
-                            let inside = (0..3).all(|k| k == axis || (p[k] >= lo[k] - 1e-9 && p[k] <= hi[k] + 1e-9));
+                            let inside = (0..3).all(|k| {
+                                k == axis || (p[k] >= lo[k] - 1e-9 && p[k] <= hi[k] + 1e-9)
+                            });
                             if inside {
                                 z = t;
                             }
@@ -80,7 +92,10 @@ fn depth_of_room_planes_is_exact() {
                 worst = worst.max(error);
             }
         }
-        assert!(worst <= 0.5 / DEPTH_FACTOR + 2e-6, "frame {index}: worst depth error {worst} m");
+        assert!(
+            worst <= 0.5 / DEPTH_FACTOR + 2e-6,
+            "frame {index}: worst depth error {worst} m"
+        );
     }
 }
 
@@ -96,7 +111,10 @@ fn boxes_poses_and_files_agree() {
     assert_eq!(sequence.len(), 6);
     let groundtruth = read_tum_trajectory(dir.join("groundtruth.txt")).expect("groundtruth");
     assert_eq!(groundtruth.len(), 6);
-    assert!(groundtruth.poses[0].pose.translation.vector.norm() < 1e-12, "world = first camera");
+    assert!(
+        groundtruth.poses[0].pose.translation.vector.norm() < 1e-12,
+        "world = first camera"
+    );
     let annotations = Annotations::read(dir.join("annotations.json")).expect("annotations");
     let objects = read_objects(&dir);
     assert!(objects.iter().any(|o| o.class == "diningtable"));
@@ -120,10 +138,15 @@ fn boxes_poses_and_files_agree() {
             let id = d.instance_id.expect("instance id");
             let (x0, y0, x1, y1) = (d.x, d.y, d.x + d.w, d.y + d.h);
             if let Some(object) = objects.iter().find(|o| o.instance_id == id) {
-                let Some(p) = project_box(object, &pose.pose, &camera) else { continue };
+                let Some(p) = project_box(object, &pose.pose, &camera) else {
+                    continue;
+                };
                 // The silhouette lies inside the projected 3D box ...
                 assert!(
-                    x0 >= p[0].max(-0.5) - 1.0 && y0 >= p[1].max(-0.5) - 1.0 && x1 <= p[2].min(639.5) + 1.0 && y1 <= p[3].min(479.5) + 1.0,
+                    x0 >= p[0].max(-0.5) - 1.0
+                        && y0 >= p[1].max(-0.5) - 1.0
+                        && x1 <= p[2].min(639.5) + 1.0
+                        && y1 <= p[3].min(479.5) + 1.0,
                     "{} #{id} frame {index}: box {:?} outside projection {:?}",
                     d.class,
                     [x0, y0, x1, y1],
@@ -134,7 +157,12 @@ fn boxes_poses_and_files_agree() {
                 if object.class == "diningtable" && inside {
                     let clipped = p;
                     for (a, b) in [x0, y0, x1, y1].iter().zip(clipped) {
-                        assert!((a - b).abs() <= 1.0, "desk frame {index}: {:?} vs {:?}", [x0, y0, x1, y1], clipped);
+                        assert!(
+                            (a - b).abs() <= 1.0,
+                            "desk frame {index}: {:?} vs {:?}",
+                            [x0, y0, x1, y1],
+                            clipped
+                        );
                     }
                     checked_exact += 1;
                 }
@@ -154,7 +182,11 @@ fn boxes_poses_and_files_agree() {
                 // A pixel centre within ~0.01 px of the silhouette edge may fall either way in
                 // single precision: 1 px plus that margin.
                 for (a, b) in [(x0, u0), (y0, v0), (x1, u1), (y1, v1)] {
-                    assert!((a - b as f64).abs() <= 1.02, "{} #{id} frame {index}: box {a} vs pixels {b}", d.class);
+                    assert!(
+                        (a - b as f64).abs() <= 1.02,
+                        "{} #{id} frame {index}: box {a} vs pixels {b}",
+                        d.class
+                    );
                 }
             }
         }
@@ -179,17 +211,30 @@ fn dynamic_mask_is_exactly_the_nearest_person_pixels() {
         let room = renderer.render(&primitives[..first_person], &library, &pose);
         let people = renderer.render(&primitives[first_person..], &library, &pose);
         let timestamp = sim.timestamp(index);
-        let mask = image::open(dir.join(format!("masks/{timestamp:.6}.png"))).expect("mask").to_luma8();
+        let mask = image::open(dir.join(format!("masks/{timestamp:.6}.png")))
+            .expect("mask")
+            .to_luma8();
         for i in 0..room.depth.len() {
-            let person_nearest = !people.empty[i] && (room.empty[i] || people.depth[i] < room.depth[i]);
+            let person_nearest =
+                !people.empty[i] && (room.empty[i] || people.depth[i] < room.depth[i]);
             let (x, y) = ((i % 640) as u32, (i / 640) as u32);
-            assert_eq!(mask.get_pixel(x, y)[0] == 255, person_nearest, "frame {index} pixel {x},{y}");
+            assert_eq!(
+                mask.get_pixel(x, y)[0] == 255,
+                person_nearest,
+                "frame {index} pixel {x},{y}"
+            );
             person_pixels += usize::from(person_nearest);
         }
     }
-    assert!(person_pixels > 1000, "people are in view ({person_pixels} pixels)");
+    assert!(
+        person_pixels > 1000,
+        "people are in view ({person_pixels} pixels)"
+    );
     let masks_list = std::fs::read_to_string(dir.join("masks.txt")).expect("masks.txt");
-    assert_eq!(masks_list.lines().filter(|l| !l.starts_with('#')).count(), 3);
+    assert_eq!(
+        masks_list.lines().filter(|l| !l.starts_with('#')).count(),
+        3
+    );
 }
 
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
@@ -201,7 +246,11 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
             if path.is_dir() {
                 stack.push(path);
             } else {
-                let name = path.strip_prefix(dir).expect("prefix").to_string_lossy().into_owned();
+                let name = path
+                    .strip_prefix(dir)
+                    .expect("prefix")
+                    .to_string_lossy()
+                    .into_owned();
                 out.push((name, std::fs::read(&path).expect("read")));
             }
         }
@@ -228,15 +277,23 @@ fn identical_seeds_give_identical_bytes() {
         assert!(da == db, "{na} differs between identical runs");
     }
     let c = write("sg-sim-seed-c", 43);
-    let rgb = |f: &[(String, Vec<u8>)]| f.iter().find(|(n, _)| n.starts_with("rgb/")).map(|(_, d)| d.clone());
+    let rgb = |f: &[(String, Vec<u8>)]| {
+        f.iter()
+            .find(|(n, _)| n.starts_with("rgb/"))
+            .map(|(_, d)| d.clone())
+    };
     assert_ne!(rgb(&a), rgb(&c));
 }
 
 /// Bad arguments give clear errors.
 #[test]
 fn bad_arguments_are_clear_errors() {
-    let err = "walking_sideways".parse::<Preset>().expect_err("unknown preset");
-    assert!(err.to_string().contains("walking_sideways") && err.to_string().contains("sitting_static"));
+    let err = "walking_sideways"
+        .parse::<Preset>()
+        .expect_err("unknown preset");
+    assert!(
+        err.to_string().contains("walking_sideways") && err.to_string().contains("sitting_static")
+    );
 
     // An output path below a regular file cannot be created.
     let scratch = sg_testdata::scratch_dir("sg-sim-bad");
@@ -255,11 +312,20 @@ fn bad_arguments_are_clear_errors() {
     let seq = scratch.join("no-gt");
     sim.write(&seq).expect("write");
     std::fs::remove_file(seq.join("groundtruth.txt")).expect("remove");
-    match sg_sim::augment(&seq, &scratch.join("aug"), &sg_sim::AugmentOptions::default()) {
-        Err(SimError::AugmentSource { reason, .. }) => assert!(reason.contains("groundtruth"), "{reason}"),
+    match sg_sim::augment(
+        &seq,
+        &scratch.join("aug"),
+        &sg_sim::AugmentOptions::default(),
+    ) {
+        Err(SimError::AugmentSource { reason, .. }) => {
+            assert!(reason.contains("groundtruth"), "{reason}")
+        }
         other => panic!("expected AugmentSource error, got {other:?}"),
     }
-    assert!(Simulation::new(options(Preset::Static, 0, 0)).is_err(), "zero frames");
+    assert!(
+        Simulation::new(options(Preset::Static, 0, 0)).is_err(),
+        "zero frames"
+    );
 }
 
 /// Objects are placed in the first camera's frame consistently with the scene: the desk
@@ -267,8 +333,17 @@ fn bad_arguments_are_clear_errors() {
 #[test]
 fn objects_are_in_the_first_camera_frame() {
     let sim = Simulation::new(options(Preset::Static, 1, 0)).expect("sim");
-    let desk = sim.world_objects().into_iter().find(|o| o.class == "diningtable").expect("desk");
+    let desk = sim
+        .world_objects()
+        .into_iter()
+        .find(|o| o.class == "diningtable")
+        .expect("desk");
     let scene = sim.scene_from_world() * Point3::from(desk.centre);
     // Geometry is single precision: 1e-6 m.
-    assert!((scene.x - 0.0).abs() < 1e-6 && (scene.y - 1.6).abs() < 1e-6 && (scene.z - 0.38).abs() < 1e-6, "{scene}");
+    assert!(
+        (scene.x - 0.0).abs() < 1e-6
+            && (scene.y - 1.6).abs() < 1e-6
+            && (scene.z - 0.38).abs() < 1e-6,
+        "{scene}"
+    );
 }
