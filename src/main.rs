@@ -1,4 +1,49 @@
-//! The `sg-slam` command-line interface.
-fn main() {
-    println!("sg-slam: work in progress");
+//! The `sg-slam` command-line interface: one subcommand per job (`demo`, `eval`, `run`, ...).
+//! Each subcommand lives in its own module under `src/cli/`.
+
+use clap::{Parser, Subcommand};
+
+mod cli;
+
+/// SG-SLAM: RGB-D visual SLAM for dynamic scenes, with semantic, occupancy and dense maps.
+#[derive(Debug, Parser)]
+#[command(name = "sg-slam", version, about, long_about = None)]
+struct Cli {
+    /// Log level filter (error, warn, info, debug, trace), or a tracing-subscriber directive.
+    #[arg(long, global = true, default_value = "info")]
+    log: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Runs the demo on built-in synthetic data (needs nothing downloaded).
+    Demo(cli::demo::DemoArgs),
+    /// Tracks a TUM-layout RGB-D sequence; writes trajectories and a timing report.
+    Run(cli::run::RunArgs),
+    /// Evaluates an estimated trajectory against ground truth (ATE/RPE as evo computes them).
+    Eval(cli::eval::EvalArgs),
+    /// Runs the object detector on images and prints, saves or draws the detections.
+    Detect(cli::detect::DetectArgs),
+    /// Writes a synthetic dynamic RGB-D sequence, or adds moving people to a real one.
+    Sim(cli::sim::SimArgs),
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_new(&cli.log)
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match cli.command {
+        Command::Demo(args) => cli::demo::run(args),
+        Command::Run(args) => cli::run::run(args),
+        Command::Eval(args) => cli::eval::run(args),
+        Command::Detect(args) => cli::detect::run(args),
+        Command::Sim(args) => cli::sim::run(args),
+    }
 }

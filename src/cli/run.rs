@@ -47,20 +47,27 @@ pub fn settings_from_file(path: &Path) -> anyhow::Result<(RgbdCameraSettings, Or
         .with_context(|| format!("camera settings in {}", path.display()))?;
     let mut orb = OrbSettings::default();
     let count = |key: &str| -> anyhow::Result<Option<f64>> {
-        file.get_f64(key).with_context(|| format!("{}: {key}", path.display()))
+        file.get_f64(key)
+            .with_context(|| format!("{}: {key}", path.display()))
     };
     let as_count = |key: &str, v: f64| -> anyhow::Result<usize> {
         if v >= 1.0 && v.fract() == 0.0 && v <= 1e6 {
             Ok(v as usize)
         } else {
-            bail!("{}: {key} must be a positive integer, got {v}", path.display())
+            bail!(
+                "{}: {key} must be a positive integer, got {v}",
+                path.display()
+            )
         }
     };
     let as_threshold = |key: &str, v: f64| -> anyhow::Result<u8> {
         if (1.0..=255.0).contains(&v) && v.fract() == 0.0 {
             Ok(v as u8)
         } else {
-            bail!("{}: {key} must be an integer in 1..=255, got {v}", path.display())
+            bail!(
+                "{}: {key} must be an integer in 1..=255, got {v}",
+                path.display()
+            )
         }
     };
     if let Some(v) = count("ORBextractor.nFeatures")? {
@@ -106,13 +113,27 @@ fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
 }
 
+/// CPU time used so far by all threads of this process (OpenCV may run worker threads), in
+/// nanoseconds, summed from `/proc/self/task/*/schedstat`; `None` where that is unavailable.
+/// Unlike wall-clock time it does not grow when other processes compete for the cores.
+fn process_cpu_ns() -> Option<u64> {
+    let mut total = 0u64;
+    for entry in std::fs::read_dir("/proc/self/task").ok()? {
+        let path = entry.ok()?.path().join("schedstat");
+        let text = std::fs::read_to_string(path).ok()?;
+        total += text.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(total)
+}
+
 /// Runs the subcommand.
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let sequence_camera_file = args.dataset.join("camera.yaml");
-    let config = args
-        .config
-        .clone()
-        .or_else(|| sequence_camera_file.is_file().then_some(sequence_camera_file));
+    let config = args.config.clone().or_else(|| {
+        sequence_camera_file
+            .is_file()
+            .then_some(sequence_camera_file)
+    });
     let (camera, orb) = match &config {
         Some(path) => settings_from_file(path)?,
         None => {
@@ -140,7 +161,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             args.dataset.display()
         );
     }
-    let total = args.frames.map_or(sequence.len(), |n| n.min(sequence.len()));
+    let total = args
+        .frames
+        .map_or(sequence.len(), |n| n.min(sequence.len()));
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating output folder {}", args.out.display()))?;
 
@@ -159,6 +182,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
 
     let mut reports: Vec<FrameReport> = Vec::with_capacity(total);
     let mut load_ms: Vec<f64> = Vec::with_capacity(total);
+    let mut tracking_cpu_ms: Vec<f64> = Vec::with_capacity(total);
     let mut unreadable = 0usize;
     let mut csv = String::from(
         "index,timestamp,state,keypoints,keypoints_with_depth,inliers,keyframe,new_segment,\
@@ -176,9 +200,13 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             }
         };
         let rgb = &frame.rgb;
-        let grey =
-            GrayImage::from_interleaved_rgb(rgb.width(), rgb.height(), rgb.as_raw(), camera.rgb_order)
-                .with_context(|| format!("frame {index}"))?;
+        let grey = GrayImage::from_interleaved_rgb(
+            rgb.width(),
+            rgb.height(),
+            rgb.as_raw(),
+            camera.rgb_order,
+        )
+        .with_context(|| format!("frame {index}"))?;
         let depth = DepthImage::new(
             frame.depth.width(),
             frame.depth.height(),
@@ -186,9 +214,13 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         )
         .with_context(|| format!("frame {index}"))?;
         let load = t0.elapsed();
+        let cpu_before = process_cpu_ns();
         let report = tracker
             .track_rgbd(&grey, &depth, frame.timestamp)
             .with_context(|| format!("tracking frame {index} (t = {})", frame.timestamp))?;
+        if let (Some(a), Some(b)) = (cpu_before, process_cpu_ns()) {
+            tracking_cpu_ms.push(b.saturating_sub(a) as f64 * 1e-6);
+        }
         let t = report.times;
         let _ = writeln!(
             csv,
@@ -244,8 +276,14 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     std::fs::write(&csv_path, csv).with_context(|| format!("writing {}", csv_path.display()))?;
 
     // Report.
-    let tracked = reports.iter().filter(|r| r.state == TrackingState::Ok).count();
-    let lost = reports.iter().filter(|r| r.state == TrackingState::Lost).count();
+    let tracked = reports
+        .iter()
+        .filter(|r| r.state == TrackingState::Ok)
+        .count();
+    let lost = reports
+        .iter()
+        .filter(|r| r.state == TrackingState::Lost)
+        .count();
     let segments = reports.iter().filter(|r| r.new_segment).count();
     let keyframes = tracker.map().read().keyframe_count();
     let fraction = tracked as f64 / total.max(1) as f64;
@@ -262,11 +300,18 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         ("keyframe", stage(&|r| r.times.keyframe)),
         ("tracking total", stage(&|r| r.times.total)),
     ];
+    let cpu = median_p90(&mut tracking_cpu_ms.clone());
     println!("sequence: {} ({} frames processed)", sequence.name(), total);
     println!("stage timing (ms per frame, wall clock):");
     println!("  {:<16} {:>9} {:>9}", "stage", "median", "p90");
     for (name, (median, p90)) in &stages {
         println!("  {name:<16} {median:>9.2} {p90:>9.2}");
+    }
+    if !tracking_cpu_ms.is_empty() {
+        println!(
+            "  {:<16} {:>9.2} {:>9.2}   (CPU time of all threads; wall clock grows with machine load)",
+            "tracking CPU", cpu.0, cpu.1
+        );
     }
     println!(
         "frames tracked: {tracked} / {total} ({:.2}%), lost {lost}, unreadable {unreadable}, \
@@ -276,7 +321,11 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     );
     let mut ate_rmse = None;
     if let Some(groundtruth) = sequence.groundtruth() {
-        match evaluate(groundtruth, &camera_trajectory, &EvaluationOptions::default()) {
+        match evaluate(
+            groundtruth,
+            &camera_trajectory,
+            &EvaluationOptions::default(),
+        ) {
             Ok(evaluation) => {
                 let ape = evaluation.ape_translation;
                 println!(
@@ -302,6 +351,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         "map_segments": segments,
         "keyframes": keyframes,
         "ate_rmse_m": ate_rmse,
+        "tracking_cpu_ms": {"median": cpu.0, "p90": cpu.1},
         "timing_ms": stages
             .iter()
             .map(|(name, (median, p90))| (name.to_string(), serde_json::json!({"median": median, "p90": p90})))
@@ -310,7 +360,13 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let summary_path = args.out.join("run_summary.json");
     std::fs::write(&summary_path, serde_json::to_string_pretty(&summary)?)
         .with_context(|| format!("writing {}", summary_path.display()))?;
-    println!("wrote {}, {}, {}, {}", camera_path.display(), keyframe_path.display(), csv_path.display(), summary_path.display());
+    println!(
+        "wrote {}, {}, {}, {}",
+        camera_path.display(),
+        keyframe_path.display(),
+        csv_path.display(),
+        summary_path.display()
+    );
     Ok(())
 }
 
@@ -325,5 +381,51 @@ mod tests {
         let mut one = vec![3.0];
         assert_eq!(median_p90(&mut one), (3.0, 3.0));
         assert!(median_p90(&mut []).0.is_nan());
+    }
+
+    fn args(dataset: PathBuf, out: PathBuf) -> RunArgs {
+        RunArgs {
+            dataset,
+            out,
+            config: None,
+            frames: None,
+        }
+    }
+
+    #[test]
+    fn empty_or_missing_sequences_are_clear_errors() {
+        let dir = sg_testdata::scratch_dir("run-empty").join("fr1_empty");
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("rgb.txt"), "# color images\n").unwrap();
+        std::fs::write(dir.join("depth.txt"), "# depth maps\n").unwrap();
+        let err = run(args(dir.clone(), dir.join("out"))).unwrap_err();
+        assert!(format!("{err:#}").contains("fr1_empty"), "{err:#}");
+
+        let missing = dir.join("does_not_exist_fr1");
+        let err = run(args(missing.clone(), dir.join("out2"))).unwrap_err();
+        assert!(format!("{err:#}").contains("does_not_exist_fr1"), "{err:#}");
+
+        // A name that says nothing about the camera, and no camera.yaml: asks for --config.
+        let unnamed = dir.join("unnamed");
+        std::fs::create_dir_all(&unnamed).unwrap();
+        let err = run(args(unnamed, dir.join("out3"))).unwrap_err();
+        assert!(format!("{err:#}").contains("--config"), "{err:#}");
+    }
+
+    #[test]
+    fn settings_file_errors_name_the_file() {
+        let dir = sg_testdata::scratch_dir("run-settings");
+        let path = dir.join("TUM1.yaml");
+        std::fs::write(
+            &path,
+            "%YAML:1.0\nCamera.fx: 517.3\nCamera.fy: 516.5\nCamera.cx: 318.6\nCamera.cy: 255.3\nORBextractor.nFeatures: -5\n",
+        )
+        .unwrap();
+        let err = settings_from_file(&path).unwrap_err();
+        assert!(format!("{err:#}").contains("nFeatures"), "{err:#}");
+        std::fs::write(&path, "%YAML:1.0\nCamera.fx: 517.3\nCamera.fy: 516.5\nCamera.cx: 318.6\nCamera.cy: 255.3\nORBextractor.nFeatures: 1500\n").unwrap();
+        let (camera, orb) = settings_from_file(&path).unwrap();
+        assert_eq!(orb.features, 1500);
+        assert!((camera.camera.fx - 517.3).abs() < 1e-12);
     }
 }

@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# The README's test command: installs the system libraries (idempotent), then builds and runs
+# every test of the workspace. Extra arguments go to `cargo test` (e.g. `-p sg-geometry`).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/install-system-deps.sh
+if ! command -v cargo >/dev/null 2>&1; then
+  echo "error: cargo not found. Install Rust (stable) from https://rustup.rs first." >&2
+  exit 1
+fi
+export SG_SHARED_DIR="${SG_SHARED_DIR:-$(cd .. && pwd)/shared}"
+if [ ! -d "$SG_SHARED_DIR" ]; then
+  echo "warning: shared data folder $SG_SHARED_DIR not found; tests that need it will fail" >&2
+fi
+if [ "$#" -gt 0 ]; then
+  exec cargo test "$@"
+fi
+exec cargo test --workspace --no-fail-fast

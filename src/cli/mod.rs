@@ -1,0 +1,7 @@
+//! Subcommands of the `sg-slam` binary, one module each.
+
+pub mod demo;
+pub mod detect;
+pub mod eval;
+pub mod sim;
+pub mod run;

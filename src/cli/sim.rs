@@ -1,0 +1,110 @@
+//! `sg-slam sim`: writes synthetic dynamic RGB-D sequences with exact ground truth, or
+//! composites moving people into a real TUM sequence.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use sg_sim::{
+    augment, AugmentOptions, DepthNoise, Preset, SimOptions, Simulation, TrajectorySource,
+};
+
+/// Arguments of `sg-slam sim`.
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// Preset: walking_xyz, walking_static, walking_rpy, walking_halfsphere, sitting_static,
+    /// static.
+    #[arg(long, conflicts_with = "augment", required_unless_present = "augment")]
+    pub preset: Option<String>,
+    /// A real TUM sequence directory with groundtruth.txt to composite people into.
+    #[arg(long, value_name = "SEQ_DIR")]
+    pub augment: Option<PathBuf>,
+    /// Output sequence directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of frames (default: the real sequence's length).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Number of people composited into an augmented sequence.
+    #[arg(long, default_value_t = 2)]
+    pub actors: usize,
+    /// Shared data directory (real fr3 ground truths are replayed and its photos used as
+    /// posters when present). Default: $SG_SHARED_DIR, else ../shared.
+    #[arg(long)]
+    pub shared_dir: Option<PathBuf>,
+    /// Ignore shared data: built-in analytic trajectory and procedural posters only.
+    #[arg(long)]
+    pub builtin: bool,
+    /// Add Kinect-like depth noise (seeded by --seed).
+    #[arg(long)]
+    pub depth_noise: bool,
+}
+
+/// Runs `sg-slam sim`.
+pub fn run(args: SimArgs) -> anyhow::Result<()> {
+    if let Some(source) = &args.augment {
+        let options = AugmentOptions {
+            actors: args.actors,
+            seed: args.seed,
+            frames: args.frames,
+            ..AugmentOptions::default()
+        };
+        let summary = augment(source, &args.out, &options).with_context(|| {
+            format!(
+                "augmenting {} into {}",
+                source.display(),
+                args.out.display()
+            )
+        })?;
+        println!(
+            "wrote {} augmented frames with {} people to {}",
+            summary.frames,
+            args.actors,
+            summary.root.display()
+        );
+        return Ok(());
+    }
+    let name = args.preset.as_deref().unwrap_or_default();
+    let preset: Preset = name.parse()?;
+    let mut options = SimOptions::new(preset);
+    options.frames = args.frames;
+    options.seed = args.seed;
+    if args.depth_noise {
+        options.depth_noise = Some(DepthNoise::kinect(args.seed));
+    }
+    if !args.builtin {
+        let shared = args
+            .shared_dir
+            .clone()
+            .or_else(|| std::env::var_os("SG_SHARED_DIR").map(PathBuf::from))
+            .unwrap_or_else(|| PathBuf::from("../shared"));
+        options = options.with_shared_dir(&shared);
+    }
+    let simulation = Simulation::new(options)?;
+    let bar = indicatif::ProgressBar::new(simulation.len() as u64);
+    let summary = simulation
+        .write_with_progress(&args.out, &|done| bar.set_position(done as u64))
+        .with_context(|| format!("writing {} to {}", preset, args.out.display()))?;
+    bar.finish_and_clear();
+    let source = match &summary.trajectory {
+        TrajectorySource::Replayed(path) => format!("replayed {}", path.display()),
+        TrajectorySource::Analytic => "built-in analytic trajectory".to_string(),
+    };
+    println!(
+        "wrote {} frames of {} ({}) to {}",
+        summary.frames,
+        preset,
+        source,
+        summary.root.display()
+    );
+    if summary.unreadable_posters > 0 {
+        println!(
+            "note: {} poster images could not be read and were replaced",
+            summary.unreadable_posters
+        );
+    }
+    Ok(())
+}
