@@ -1,6 +1,7 @@
 //! ORB extraction: this crate's ORB-SLAM2-style extractor next to OpenCV's own `cv::ORB`
 //! (1000 features, 8 levels, scale 1.2, Harris score, FAST threshold 20, the settings of
 //! `../shared/tools/anchor-opencv-frontend.py`) on the same fr1_xyz frames.
+#![allow(missing_docs)] // criterion_group! generates undocumented items
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use opencv::core::{Mat, Vector};

@@ -9,7 +9,8 @@ use sg_tracking::{DepthImage, GrayImage, Tracker, TrackerSettings, TrackingError
 
 fn open() -> TumSequence {
     let dir = sg_testdata::require("data/tum/fr1_xyz");
-    TumSequence::open_with_settings(dir, &RgbdCameraSettings::tum_freiburg1()).expect("fr1_xyz opens")
+    TumSequence::open_with_settings(dir, &RgbdCameraSettings::tum_freiburg1())
+        .expect("fr1_xyz opens")
 }
 
 fn images(sequence: &TumSequence, index: usize) -> (GrayImage, DepthImage, f64) {
@@ -37,8 +38,11 @@ fn tracks_fr1_xyz_within_issue_bounds() {
     let sequence = open();
     // 798 RGB frames; associate.py-style pairing (max 0.02 s) leaves 792 RGB-D pairs.
     assert!(sequence.len() >= 790, "{} pairs", sequence.len());
-    let mut tracker =
-        Tracker::new(TrackerSettings::default(), &RgbdCameraSettings::tum_freiburg1()).unwrap();
+    let mut tracker = Tracker::new(
+        TrackerSettings::default(),
+        &RgbdCameraSettings::tum_freiburg1(),
+    )
+    .unwrap();
     let mut tracked = 0;
     for index in 0..sequence.len() {
         let (grey, depth, t) = images(&sequence, index);
@@ -76,8 +80,11 @@ fn tracks_fr1_xyz_within_issue_bounds() {
 #[test]
 fn black_frames_are_lost_then_tracking_recovers() {
     let sequence = open();
-    let mut tracker =
-        Tracker::new(TrackerSettings::default(), &RgbdCameraSettings::tum_freiburg1()).unwrap();
+    let mut tracker = Tracker::new(
+        TrackerSettings::default(),
+        &RgbdCameraSettings::tum_freiburg1(),
+    )
+    .unwrap();
     let black = GrayImage::new(640, 480, vec![0; 640 * 480]).unwrap();
     let no_depth = DepthImage::new(640, 480, vec![0; 640 * 480]).unwrap();
     let mut states = Vec::new();
@@ -90,11 +97,20 @@ fn black_frames_are_lost_then_tracking_recovers() {
         };
         states.push(report.state);
     }
-    assert!(states[..30].iter().all(|s| *s == TrackingState::Ok), "{states:?}");
-    assert!(states[30..40].iter().all(|s| *s == TrackingState::Lost), "{states:?}");
+    assert!(
+        states[..30].iter().all(|s| *s == TrackingState::Ok),
+        "{states:?}"
+    );
+    assert!(
+        states[30..40].iter().all(|s| *s == TrackingState::Lost),
+        "{states:?}"
+    );
     let recovered = states[40..].iter().position(|s| *s == TrackingState::Ok);
     assert!(recovered.is_some_and(|k| k <= 5), "{states:?}");
-    assert!(states[50..].iter().all(|s| *s == TrackingState::Ok), "{states:?}");
+    assert!(
+        states[50..].iter().all(|s| *s == TrackingState::Ok),
+        "{states:?}"
+    );
     // Only tracked frames enter the trajectory.
     let tracked = states.iter().filter(|s| **s == TrackingState::Ok).count();
     assert_eq!(tracker.camera_trajectory().len(), tracked);
@@ -103,8 +119,11 @@ fn black_frames_are_lost_then_tracking_recovers() {
 /// Only black frames: never initialised, no panic, empty trajectory.
 #[test]
 fn a_sequence_of_black_frames_never_initialises() {
-    let mut tracker =
-        Tracker::new(TrackerSettings::default(), &RgbdCameraSettings::tum_freiburg1()).unwrap();
+    let mut tracker = Tracker::new(
+        TrackerSettings::default(),
+        &RgbdCameraSettings::tum_freiburg1(),
+    )
+    .unwrap();
     let black = GrayImage::new(640, 480, vec![0; 640 * 480]).unwrap();
     let depth = DepthImage::new(640, 480, vec![0; 640 * 480]).unwrap();
     for k in 0..5 {
@@ -143,7 +162,9 @@ fn wrong_settings_give_errors_or_lost_not_panics() {
         let mut tracker = Tracker::new(TrackerSettings::default(), &settings).unwrap();
         for index in 0..40 {
             let (grey, depth, t) = images(&sequence, index);
-            let r = tracker.track_rgbd(&grey, &depth, t).expect("no error on valid images");
+            let r = tracker
+                .track_rgbd(&grey, &depth, t)
+                .expect("no error on valid images");
             if let Some(pose) = r.world_from_camera {
                 assert!(pose.translation.vector.iter().all(|v| v.is_finite()));
             }

@@ -454,7 +454,11 @@ fn observation_weight(has_depth: bool) -> usize {
     }
 }
 
-fn kf_depth_at(keyframes: &BTreeMap<KeyFrameId, KeyFrame>, keyframe: KeyFrameId, index: usize) -> bool {
+fn kf_depth_at(
+    keyframes: &BTreeMap<KeyFrameId, KeyFrame>,
+    keyframe: KeyFrameId,
+    index: usize,
+) -> bool {
     keyframes
         .get(&keyframe)
         .and_then(|k| k.right_u.get(index))

@@ -124,7 +124,7 @@ pub struct OrbExtractor {
     pyramid: ScalePyramid,
     features_per_level: Vec<usize>,
     /// The BRIEF pattern rotated to each of [`ANGLE_BINS`] orientations.
-    rotated_pattern: Vec<Vec<((i8, i8), (i8, i8))>>,
+    rotated_pattern: Vec<Vec<RotatedPair>>,
     /// `u_max[v]`: half-width of the circular orientation patch at row offset `v`.
     u_max: Vec<i32>,
     /// Reused level images (index 0 = input copy).
@@ -340,18 +340,22 @@ impl OrbExtractor {
     }
 }
 
+/// A test pair rotated to one orientation: integer `(dx, dy)` offsets of its two points.
+type RotatedPair = ((i8, i8), (i8, i8));
+
 /// Number of precomputed pattern orientations (5° apart).
 pub const ANGLE_BINS: usize = 72;
 
 /// The pattern rotated by `360° · k / ANGLE_BINS` for each `k`, rounded half away from zero.
-fn rotate_pattern(pattern: &[TestPair]) -> Vec<Vec<((i8, i8), (i8, i8))>> {
+fn rotate_pattern(pattern: &[TestPair]) -> Vec<Vec<RotatedPair>> {
     let round = |v: f64| -> i8 { v.round() as i8 };
     (0..ANGLE_BINS)
         .map(|k| {
-            let (sin, cos) = (k as f64 * 360.0 / ANGLE_BINS as f64).to_radians().sin_cos();
-            let rotate = |(px, py): (f64, f64)| {
-                (round(px * cos - py * sin), round(px * sin + py * cos))
-            };
+            let (sin, cos) = (k as f64 * 360.0 / ANGLE_BINS as f64)
+                .to_radians()
+                .sin_cos();
+            let rotate =
+                |(px, py): (f64, f64)| (round(px * cos - py * sin), round(px * sin + py * cos));
             pattern.iter().map(|t| (rotate(t.a), rotate(t.b))).collect()
         })
         .collect()

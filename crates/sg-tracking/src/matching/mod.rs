@@ -8,8 +8,8 @@
 pub mod projection;
 
 pub use projection::{
-    project_in_frustum, search_by_projection, FrustumPoint, search_last_frame, FrustumProjection, MapPointView,
-    ProjectionSearch,
+    project_in_frustum, search_by_projection, search_last_frame, FrustumPoint, FrustumProjection,
+    MapPointView, ProjectionSearch,
 };
 
 /// Strict descriptor threshold (bits) for matches without a tight geometric prior.

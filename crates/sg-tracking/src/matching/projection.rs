@@ -118,9 +118,7 @@ pub fn project_in_frustum(
     if view_cos < min_view_cos {
         return None;
     }
-    let level = calibration
-        .pyramid
-        .predict_level(distance, max_distance);
+    let level = calibration.pyramid.predict_level(distance, max_distance);
     Some(FrustumProjection {
         u,
         v,

@@ -38,7 +38,9 @@ use crate::matching::{
     project_in_frustum, search_by_projection, search_last_frame, MapPointView, ProjectionSearch,
     TH_LOW,
 };
-use crate::optimize::{optimize_pose, renormalized, PoseObservation, PoseOptimizerSettings, StereoIntrinsics};
+use crate::optimize::{
+    optimize_pose, renormalized, PoseObservation, PoseOptimizerSettings, StereoIntrinsics,
+};
 
 /// Tracking state of a frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

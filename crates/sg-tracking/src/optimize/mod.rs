@@ -3,5 +3,6 @@
 pub mod pose;
 
 pub use pose::{
-    optimize_pose, renormalized, PoseObservation, PoseOptimizerSettings, PoseResult, StereoIntrinsics,
+    optimize_pose, renormalized, PoseObservation, PoseOptimizerSettings, PoseResult,
+    StereoIntrinsics,
 };

@@ -98,7 +98,8 @@ fn residual(
     k: &StereoIntrinsics,
 ) -> Option<(Vector3<f64>, Matrix3x6<f64>, bool)> {
     let p = pose * obs.point;
-    if !(p.z > 1e-9) {
+    // Also rejects NaN depths.
+    if p.z.is_nan() || p.z <= 1e-9 {
         return None;
     }
     let inv_z = 1.0 / p.z;
