@@ -39,7 +39,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         start: Pose2::new(0.0, 0.0, 0.0),
         standoff: 0.5,
         footprint: [0.4, 0.3],
-        plane: GridPlane::XZ,
+        plane: Some(GridPlane::XZ),
         sim: Some(SimOptions {
             seed: 7,
             slip: 0.02,

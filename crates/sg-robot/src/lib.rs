@@ -6,6 +6,7 @@ pub mod kinematics;
 pub mod mapio;
 pub mod mission;
 pub mod nav;
+pub mod octree;
 pub mod plot;
 pub mod protocol;
 pub mod serial;

@@ -188,6 +188,10 @@ pub struct MapMetadata {
     /// `trinary` (default), `scale` or `raw`.
     #[serde(default)]
     pub mode: Option<String>,
+    /// Optional (not map_server's): `[tx, ty, tz, qx, qy, qz, qw]`, the world-to-grid transform
+    /// of the map (grid z is height), so that 3D objects can be placed on the grid.
+    #[serde(default)]
+    pub grid_from_world: Option<Vec<f64>>,
 }
 
 fn default_occupied() -> f64 {
@@ -200,6 +204,13 @@ fn default_free() -> f64 {
 
 /// Reads a map_server map: the YAML file and the image it names.
 pub fn read_map(yaml_path: &Path) -> Result<OccupancyGrid, MapError> {
+    read_map_with_frame(yaml_path).map(|(grid, _)| grid)
+}
+
+/// Reads a map_server map and its optional `grid_from_world` key (see [`MapMetadata`]).
+pub fn read_map_with_frame(
+    yaml_path: &Path,
+) -> Result<(OccupancyGrid, Option<nalgebra::Isometry3<f64>>), MapError> {
     let text = std::fs::read_to_string(yaml_path).map_err(io_error(yaml_path))?;
     let yaml_error = |message: String| MapError::Yaml {
         path: yaml_path.to_path_buf(),
@@ -233,6 +244,24 @@ pub fn read_map(yaml_path: &Path) -> Result<OccupancyGrid, MapError> {
         path: image_path.clone(),
         message,
     })?;
+    let frame = match &meta.grid_from_world {
+        None => None,
+        Some(v) if v.len() == 7 && v.iter().all(|x| x.is_finite()) => {
+            let q = nalgebra::Quaternion::new(v[6], v[3], v[4], v[5]);
+            if q.norm() < 1e-9 {
+                return Err(yaml_error("grid_from_world has a zero quaternion".into()));
+            }
+            Some(nalgebra::Isometry3::from_parts(
+                nalgebra::Translation3::new(v[0], v[1], v[2]),
+                nalgebra::UnitQuaternion::from_quaternion(q),
+            ))
+        }
+        Some(v) => {
+            return Err(yaml_error(format!(
+                "grid_from_world {v:?} must be 7 finite numbers [tx, ty, tz, qx, qy, qz, qw]"
+            )))
+        }
+    };
     let mode = meta.mode.as_deref().unwrap_or("trinary");
     if !matches!(mode, "trinary" | "scale" | "raw") {
         return Err(yaml_error(format!("unknown mode \"{mode}\"")));
@@ -265,7 +294,7 @@ pub fn read_map(yaml_path: &Path) -> Result<OccupancyGrid, MapError> {
             cells[grid_row * image.width + col] = value;
         }
     }
-    OccupancyGrid::new(
+    let grid = OccupancyGrid::new(
         meta.resolution,
         [meta.origin[0], meta.origin[1]],
         image.width,
@@ -275,7 +304,8 @@ pub fn read_map(yaml_path: &Path) -> Result<OccupancyGrid, MapError> {
     .map_err(|source| MapError::Grid {
         path: yaml_path.to_path_buf(),
         source,
-    })
+    })?;
+    Ok((grid, frame))
 }
 
 /// Writes `grid` as `<dir>/<stem>.pgm` and `<dir>/<stem>.yaml` (map_saver conventions).
@@ -304,22 +334,45 @@ pub fn write_map(grid: &OccupancyGrid, dir: &Path, stem: &str) -> Result<PathBuf
     Ok(yaml_path)
 }
 
-/// Which two world axes span the grid plane (the third is height).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// How 3D world points (object centres) map into the grid's 2D frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum GridPlane {
     /// Grid `(x, y)` = world `(x, z)`: the world is a camera frame (y down), as in sg-slam, and
-    /// height is `-y`.
+    /// height is `-y` (the rotation part of sg-octree's `GridProjection::with_up(-y)`).
     #[default]
     XZ,
     /// Grid `(x, y)` = world `(x, y)`: z is up, as in ROS.
     XY,
+    /// A full `grid_from_world` transform (grid z is height): centres are transformed, sizes
+    /// become the axis-aligned extent of the rotated box.
+    Transform(nalgebra::Isometry3<f64>),
 }
 
 impl GridPlane {
-    fn project(self, v: [f64; 3]) -> [f64; 2] {
+    /// The grid-frame `(x, y)` of a world point.
+    pub fn project(self, v: [f64; 3]) -> [f64; 2] {
         match self {
             GridPlane::XZ => [v[0], v[2]],
             GridPlane::XY => [v[0], v[1]],
+            GridPlane::Transform(grid_from_world) => {
+                let p = grid_from_world * nalgebra::Point3::new(v[0], v[1], v[2]);
+                [p.x, p.y]
+            }
+        }
+    }
+
+    /// The grid-frame `(x, y)` extent of an axis-aligned world box of size `size`.
+    pub fn project_size(self, size: [f64; 3]) -> [f64; 2] {
+        match self {
+            GridPlane::XZ => [size[0].abs(), size[2].abs()],
+            GridPlane::XY => [size[0].abs(), size[1].abs()],
+            GridPlane::Transform(grid_from_world) => {
+                let r = grid_from_world.rotation.to_rotation_matrix();
+                let m = r.matrix();
+                let s = nalgebra::Vector3::new(size[0].abs(), size[1].abs(), size[2].abs());
+                let extent = m.abs() * s;
+                [extent.x, extent.y]
+            }
         }
     }
 }
@@ -378,7 +431,7 @@ pub fn parse_objects(text: &str, plane: GridPlane) -> Result<Vec<NavGoalObject>,
         if centre.iter().chain(size.iter()).any(|v| !v.is_finite()) {
             return Err(format!("object {k} (id {id}): non-finite centre or size"));
         }
-        let size_xy = plane.project(size).map(f64::abs);
+        let size_xy = plane.project_size(size);
         objects.push(NavGoalObject {
             id,
             class: class.to_string(),

@@ -10,7 +10,7 @@ use parry2d_f64::shape::Cuboid;
 use crate::base::Base;
 use crate::grid::{FootprintChecker, InflatedGrid, InflationConfig, ObstacleRule, OccupancyGrid};
 use crate::kinematics::{wrap_angle, Pose2};
-use crate::mapio::{read_map, read_objects, GridPlane, MapError};
+use crate::mapio::{read_map_with_frame, read_objects, GridPlane, MapError};
 use crate::nav::{
     follow_path, plan_to_object, DriveConfig, FollowerConfig, GoalQuery, NavPlan, PathFollower,
     PlanError, PlannerConfig,
@@ -62,8 +62,9 @@ pub struct GotoOptions {
     pub standoff: f64,
     /// Robot footprint, length (along body x) and width, metres.
     pub footprint: [f64; 2],
-    /// Which world axes the grid spans.
-    pub plane: GridPlane,
+    /// How object centres map to the grid; `None`: the map's `grid_from_world` key when present,
+    /// else [`GridPlane::XZ`].
+    pub plane: Option<GridPlane>,
     /// Drive the plan on the simulated base.
     pub sim: Option<SimOptions>,
     /// Plot file (`.png` or `.svg`), if any.
@@ -118,8 +119,11 @@ pub fn goto(options: &GotoOptions) -> Result<GotoReport, GotoError> {
             options.standoff
         )));
     }
-    let grid = read_map(&options.run_dir.join("map.yaml"))?;
-    let objects = read_objects(&options.run_dir.join("objects.json"), options.plane)?;
+    let (grid, frame) = read_map_with_frame(&options.run_dir.join("map.yaml"))?;
+    let plane = options
+        .plane
+        .unwrap_or_else(|| frame.map_or(GridPlane::XZ, GridPlane::Transform));
+    let objects = read_objects(&options.run_dir.join("objects.json"), plane)?;
     let footprint = Cuboid::new(Vector2::new(length / 2.0, width / 2.0));
     let inflated = InflatedGrid::new(&grid, &footprint, InflationConfig::default());
     let planner = PlannerConfig {

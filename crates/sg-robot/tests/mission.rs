@@ -48,7 +48,7 @@ fn goto_drives_to_the_chair_and_plots() {
         start: Pose2::new(0.0, -1.0, 0.0),
         standoff: 0.5,
         footprint: [0.4, 0.3],
-        plane: GridPlane::XZ,
+        plane: Some(GridPlane::XZ),
         sim: Some(SimOptions {
             seed: 3,
             slip: 0.02,
@@ -129,4 +129,38 @@ fn bad_files_are_errors_naming_the_file() {
         error.contains("objects.json") && error.contains("centre"),
         "{error}"
     );
+}
+
+#[test]
+fn sg_octree_grids_convert_and_place_objects_with_their_frame() {
+    use nalgebra::{Point2, Point3, Vector3};
+    use sg_octree::{GridProjection, OccupancyGrid2D};
+    let mut octree_grid = OccupancyGrid2D::new(0.1, Point2::new(-2.0, -1.0), 40, 30).expect("grid");
+    assert!(octree_grid.set(5, 7, 100));
+    assert!(octree_grid.set(6, 7, 0));
+    // sg-slam's world is a camera frame (y down): up = -y, floor 1 m below the first camera.
+    let projection =
+        GridProjection::with_up(-Vector3::y(), Point3::new(0.0, 1.0, 0.0)).expect("up");
+    octree_grid.grid_from_world = projection.grid_from_world;
+    let grid = OccupancyGrid::from(&octree_grid);
+    assert_eq!(
+        (grid.width, grid.height, grid.resolution, grid.origin),
+        (40, 30, 0.1, [-2.0, -1.0])
+    );
+    assert_eq!(grid.get(5, 7), Some(100));
+    assert_eq!(grid.get(6, 7), Some(0));
+    assert_eq!(grid.get(0, 0), Some(-1));
+    // A chair 2 m in front of and 0.5 m right of the first camera, 0.6 m above the floor.
+    let chair =
+        sg_robot::octree::goal_object(&octree_grid, 4, "chair", [0.5, 0.4, 2.0], [0.4, 0.8, 0.6]);
+    let p = octree_grid.grid_from_world * Point3::new(0.5, 0.4, 2.0);
+    assert!((chair.centre_xy[0] - p.x).abs() < 1e-12 && (chair.centre_xy[1] - p.y).abs() < 1e-12);
+    // With up = -y the grid plane is spanned by world x and z: the footprint is (x, z) = (0.4, 0.6).
+    assert!(
+        (chair.size_xy[0] - 0.4).abs() < 1e-9 && (chair.size_xy[1] - 0.6).abs() < 1e-9,
+        "{:?}",
+        chair.size_xy
+    );
+    // ... and the world point's height above the floor is 1 - 0.4 = 0.6 m.
+    assert!((p.z - 0.6).abs() < 1e-9);
 }
