@@ -98,6 +98,14 @@ fn board(mut port: TTYPort, done: Arc<AtomicBool>) -> BoardLog {
         tick += 1;
         thread::sleep(Duration::from_millis(u64::from(PERIOD_MS) / 2));
     }
+    // Drain what the host sent before it raised `done`.
+    while port.bytes_to_read().unwrap_or(0) > 0 {
+        let n = port.read(&mut buf).unwrap_or(0);
+        if n == 0 {
+            break;
+        }
+        log.commands.extend(decoder.push(&buf[..n]));
+    }
     log.stats = decoder.stats();
     log
 }
@@ -129,6 +137,9 @@ fn serial_base_talks_to_a_simulated_motor_board_over_a_pty() {
         base.set_twist(twist).expect("command");
         poll_for(&mut base, Duration::from_millis(150));
     }
+    // Make sure the scripted damage (up to tick 11) has been sent.
+    base.wait_for_odometry(14, Duration::from_secs(10))
+        .expect("reports");
     // Garbage and a corrupted frame towards the board: its decoder must reject them.
     base.port_mut()
         .write_all(&[0x42, 0x42, 0x42])
@@ -141,7 +152,15 @@ fn serial_base_talks_to_a_simulated_motor_board_over_a_pty() {
     bad[4] ^= 0x01;
     base.port_mut().write_all(&bad).expect("write");
     base.stop().expect("stop");
-    poll_for(&mut base, Duration::from_millis(100));
+    // Wait until the board reports standing still (it has processed the stop).
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while base.odometry().expect("odometry").twist != Twist::ZERO {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the board never reported the stop"
+        );
+        thread::sleep(Duration::from_millis(2));
+    }
     let status = base.status().expect("status");
     done.store(true, Ordering::SeqCst);
     let log = board_thread.join().expect("board thread");
