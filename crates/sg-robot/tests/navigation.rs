@@ -342,3 +342,49 @@ fn unknown_objects_and_blocked_starts_are_typed_errors() {
         Err(PlanError::StartBlocked { .. })
     ));
 }
+
+/// The follower is generic over `Base`: here it closes the loop on the base's own odometry
+/// (an ideal base, so odometry is the truth) instead of an external localiser.
+#[test]
+fn follower_runs_on_odometry_feedback_through_the_base_trait() {
+    use sg_robot::base::Base;
+    let planner = PlannerConfig::default();
+    let mut driven = 0;
+    for seed in 0..10 {
+        let s = scenario(seed);
+        let Ok(plan) = plan_to_object(
+            &s.inflated,
+            s.start,
+            &s.objects,
+            &GoalQuery::Id(7),
+            &planner,
+        ) else {
+            continue;
+        };
+        let mut base = SimulatedBase::new(
+            SimConfig {
+                start: s.start,
+                ..SimConfig::ideal()
+            },
+            seed,
+        );
+        let mut follower = PathFollower::new(&plan.path, plan.goal, FollowerConfig::default());
+        let report = follow_path(
+            &mut base,
+            &mut follower,
+            &DriveConfig::default(),
+            |b| b.odometry().map(|o| o.pose),
+            |b, dt| b.advance(dt),
+        )
+        .expect("simulated base never fails");
+        assert!(report.arrived, "seed {seed}");
+        assert!(base.true_pose().distance(&plan.goal) <= 0.1, "seed {seed}");
+        assert_eq!(
+            base.status().expect("status").commanded,
+            sg_robot::Twist::ZERO,
+            "stopped"
+        );
+        driven += 1;
+    }
+    assert!(driven >= 5);
+}
