@@ -32,12 +32,19 @@ fn cluttered_grid(seed: u64) -> OccupancyGrid {
 }
 
 fn bench(c: &mut Criterion) {
-    let grid = cluttered_grid(1);
     let footprint = Cuboid::new(Vector2::new(0.2, 0.15));
-    let inflated = InflatedGrid::new(&grid, &footprint, InflationConfig::default());
-    let start = inflated.world_to_cell(0.6, 0.6);
-    let goal = inflated.world_to_cell(19.4, 19.4);
-    let (path, cost) = astar_cells(&inflated, start, goal).expect("path exists");
+    // The first seed whose clutter leaves the far corner reachable (deterministic).
+    let (grid, inflated, start, goal, path, cost) = (1..100)
+        .find_map(|seed| {
+            let grid = cluttered_grid(seed);
+            let inflated = InflatedGrid::new(&grid, &footprint, InflationConfig::default());
+            let start = inflated.world_to_cell(0.6, 0.6);
+            let goal = inflated.world_to_cell(19.4, 19.4);
+            let (path, cost) = astar_cells(&inflated, start, goal)?;
+            eprintln!("clutter seed {seed}");
+            Some((grid, inflated, start, goal, path, cost))
+        })
+        .expect("some seed below 100 has a path");
     eprintln!(
         "400x400 A*: {} cells, cost {:.2} m",
         path.len(),

@@ -201,6 +201,51 @@ fn neighbours(
     })
 }
 
+/// Steps from the cell at row-major `index`: up to 8 neighbours with their costs, in a fixed
+/// array (no allocation) with the number of valid entries.
+fn neighbour_indices(grid: &InflatedGrid, index: u32) -> impl Iterator<Item = (u32, u64)> {
+    let w = grid.width as i64;
+    let (x, y) = (i64::from(index) % w, i64::from(index) / w);
+    let id = |x: i64, y: i64| (y * w + x) as u32;
+    let east = grid.is_free(x + 1, y);
+    let west = grid.is_free(x - 1, y);
+    let north = grid.is_free(x, y + 1);
+    let south = grid.is_free(x, y - 1);
+    let mut out = [(0u32, 0u64); 8];
+    let mut n = 0;
+    let mut push = |ok: bool, cell: u32, cost: u64| {
+        if ok {
+            out[n] = (cell, cost);
+            n += 1;
+        }
+    };
+    push(east, id(x + 1, y), STRAIGHT_COST);
+    push(west, id(x - 1, y), STRAIGHT_COST);
+    push(north, id(x, y + 1), STRAIGHT_COST);
+    push(south, id(x, y - 1), STRAIGHT_COST);
+    push(
+        east && north && grid.is_free(x + 1, y + 1),
+        id(x + 1, y + 1),
+        DIAGONAL_COST,
+    );
+    push(
+        east && south && grid.is_free(x + 1, y - 1),
+        id(x + 1, y - 1),
+        DIAGONAL_COST,
+    );
+    push(
+        west && north && grid.is_free(x - 1, y + 1),
+        id(x - 1, y + 1),
+        DIAGONAL_COST,
+    );
+    push(
+        west && south && grid.is_free(x - 1, y - 1),
+        id(x - 1, y - 1),
+        DIAGONAL_COST,
+    );
+    out.into_iter().take(n)
+}
+
 /// Octile distance between cells in cost units (exact path cost on an empty grid).
 pub fn octile(a: (i64, i64), b: (i64, i64)) -> u64 {
     let dx = (a.0 - b.0).unsigned_abs();
@@ -218,12 +263,17 @@ pub fn astar_cells(
     if !grid.is_free(start.0, start.1) || !grid.is_free(goal.0, goal.1) {
         return None;
     }
-    astar(
-        &start,
-        |&(x, y)| neighbours(grid, x, y),
-        |&cell| octile(cell, goal),
-        |&cell| cell == goal,
-    )
+    let w = grid.width as i64;
+    let to_index = |(x, y): (i64, i64)| (y * w + x) as u32;
+    let to_cell = |i: u32| (i64::from(i) % w, i64::from(i) / w);
+    let target = to_index(goal);
+    let (indices, cost) = astar(
+        &to_index(start),
+        |&i| neighbour_indices(grid, i),
+        |&i| octile(to_cell(i), goal),
+        |&i| i == target,
+    )?;
+    Some((indices.into_iter().map(to_cell).collect(), cost))
 }
 
 /// Cells reachable from `start` through free cells of `grid` (flood fill; steps as in A*).
@@ -336,12 +386,15 @@ pub fn plan_to_object(
             let gap = ((cx - ox).hypot(cy - oy) - ring).abs() - tolerance;
             (gap.max(0.0) / grid.resolution * 999.0) as u64
         };
+        let w = grid.width as i64;
+        let to_cell = |i: u32| (i64::from(i) % w, i64::from(i) / w);
         let found = astar(
-            &start_cell,
-            |&(x, y)| neighbours(grid, x, y),
-            heuristic,
-            |&c| is_target[index(c)],
-        );
+            &(index(start_cell) as u32),
+            |&i| neighbour_indices(grid, i),
+            |&i| heuristic(&to_cell(i)),
+            |&i| is_target[i as usize],
+        )
+        .map(|(cells, cost)| (cells.into_iter().map(to_cell).collect::<Vec<_>>(), cost));
         match found {
             Some((cells, cost)) => {
                 if best.as_ref().is_none_or(|(c, _, _)| cost < *c) {

@@ -388,3 +388,62 @@ fn follower_runs_on_odometry_feedback_through_the_base_trait() {
     }
     assert!(driven >= 5);
 }
+
+/// A* returns optimal costs: compared with an independent Dijkstra (same moves: 8-connected,
+/// 1000/1414, no corner cutting) on the seeded maps.
+#[test]
+fn astar_costs_match_an_independent_dijkstra() {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let mut checked = 0;
+    for seed in 0..10 {
+        let s = scenario(seed);
+        let g = &s.inflated;
+        let start = g.world_to_cell(s.start.x, s.start.y);
+        let (w, h) = (g.width as i64, g.height as i64);
+        let mut dist = vec![u64::MAX; g.width * g.height];
+        let mut heap = BinaryHeap::from([Reverse((0u64, start))]);
+        dist[(start.1 * w + start.0) as usize] = 0;
+        while let Some(Reverse((d, (x, y)))) = heap.pop() {
+            if d > dist[(y * w + x) as usize] {
+                continue;
+            }
+            for dy in -1..=1_i64 {
+                for dx in -1..=1_i64 {
+                    if (dx, dy) == (0, 0) || !g.is_free(x + dx, y + dy) {
+                        continue;
+                    }
+                    let diagonal = dx != 0 && dy != 0;
+                    if diagonal && !(g.is_free(x + dx, y) && g.is_free(x, y + dy)) {
+                        continue;
+                    }
+                    let nd = d + if diagonal { 1414 } else { 1000 };
+                    let k = ((y + dy) * w + x + dx) as usize;
+                    if nd < dist[k] {
+                        dist[k] = nd;
+                        heap.push(Reverse((nd, (x + dx, y + dy))));
+                    }
+                }
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(500 + seed);
+        for _ in 0..20 {
+            let goal = (rng.random_range(0..w), rng.random_range(0..h));
+            let truth = dist[(goal.1 * w + goal.0) as usize];
+            match sg_robot::nav::astar_cells(g, start, goal) {
+                Some((cells, cost)) => {
+                    assert_eq!(cost, truth, "seed {seed} goal {goal:?}");
+                    assert_eq!(cells.first(), Some(&start));
+                    assert_eq!(cells.last(), Some(&goal));
+                    checked += 1;
+                }
+                None => assert_eq!(
+                    truth,
+                    u64::MAX,
+                    "seed {seed} goal {goal:?}: A* found no path"
+                ),
+            }
+        }
+    }
+    assert!(checked > 30, "{checked}");
+}
