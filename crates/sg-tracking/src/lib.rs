@@ -7,6 +7,7 @@ pub mod image;
 pub mod matching;
 pub mod module;
 pub mod optimize;
+pub mod rejection;
 
 pub use data::{
     Frame, KeyFrame, KeyFrameId, Map, MapPoint, MapPointId, RgbdCalibration, SharedMap,
@@ -17,3 +18,4 @@ pub use feature::{
 };
 pub use image::{DepthImage, GrayImage};
 pub use module::tracker::{FrameReport, StageTimes, Tracker, TrackerSettings, TrackingState};
+pub use rejection::{DynamicFeatureRejector, RejectionOutcome, RejectionStats, RejectorSettings};

@@ -1,0 +1,205 @@
+//! The SG-SLAM ablation (thesis Table 3-8) on sg-sim presets: ATE RMSE per mode (`off`, `s`,
+//! `g`, `sg`) with the annotation detector degraded to a realistic one (10% of person boxes
+//! missed, 5 px edge jitter, seeded), dynamic-keypoint precision/recall against the rendered
+//! person masks, and the rejection stage's median time per frame.
+//!
+//! ```text
+//! CARGO_TARGET_DIR=... cargo run --release -p sg-tracking --example ablation -- \
+//!     [--frames 300] [--seed 3] [--presets walking_xyz,walking_static,...]
+//! ```
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use sg_dataset::Annotations;
+use sg_detect::{AnnotationDetector, ClassTable, Detector, WorkerConfig};
+use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajectory};
+use sg_geometry::{RejectionMode, RgbdCameraSettings};
+use sg_sim::{Preset, SimOptions, Simulation};
+use sg_tracking::rejection::{
+    run_sequence_with_rejection, DegradeSettings, DegradedDetector, FrameSource, RejectionResult,
+    RunOutput, RunSettings, SourceFrame,
+};
+use sg_tracking::DepthImage;
+
+/// A rendered sg-sim sequence held in memory (rendered once, replayed per mode).
+struct SimSource {
+    frames: Vec<SourceFrame>,
+    annotations: Annotations,
+    groundtruth: Trajectory,
+    camera: RgbdCameraSettings,
+}
+
+impl SimSource {
+    fn render(preset: Preset, frames: usize, seed: u64) -> Self {
+        let options = SimOptions {
+            frames: Some(frames),
+            seed,
+            ..SimOptions::new(preset)
+        }
+        .with_shared_dir(&sg_testdata::shared_dir());
+        let sim = Simulation::new(options).expect("simulation builds");
+        let camera = *sim.camera();
+        let mut annotations = Annotations::new(camera.width, camera.height);
+        let mut out = Vec::with_capacity(sim.len());
+        for index in 0..sim.len() {
+            let frame = sim.frame(index);
+            annotations
+                .insert(frame.timestamp, frame.detections.clone())
+                .expect("annotations insert");
+            let depth = DepthImage::new(
+                frame.depth.width(),
+                frame.depth.height(),
+                frame.depth.into_raw(),
+            )
+            .expect("depth");
+            out.push(SourceFrame {
+                timestamp: frame.timestamp,
+                rgb: Arc::new(frame.rgb),
+                depth,
+                dynamic_mask: Some(frame.dynamic_mask),
+            });
+        }
+        let settings = RgbdCameraSettings {
+            camera,
+            ..RgbdCameraSettings::tum_freiburg3()
+        };
+        Self {
+            frames: out,
+            annotations,
+            groundtruth: sim.groundtruth(),
+            camera: settings,
+        }
+    }
+
+    fn detector(&self, seed: u64) -> Box<dyn Detector> {
+        let exact =
+            AnnotationDetector::new(self.annotations.clone(), ClassTable::voc()).expect("detector");
+        Box::new(DegradedDetector::new(
+            exact,
+            DegradeSettings {
+                seed,
+                ..DegradeSettings::default()
+            },
+        ))
+    }
+
+    fn ate(&self, output: &RunOutput) -> f64 {
+        let estimate = Trajectory::new(
+            output
+                .trajectory
+                .iter()
+                .map(|(t, p)| StampedPose::new(*t, *p))
+                .collect(),
+        );
+        evaluate(&self.groundtruth, &estimate, &EvaluationOptions::default())
+            .expect("evaluation")
+            .ape_translation
+            .rmse
+    }
+}
+
+impl FrameSource for SimSource {
+    fn len(&self) -> usize {
+        self.frames.len()
+    }
+    fn frame(&mut self, index: usize) -> RejectionResult<SourceFrame> {
+        Ok(self.frames[index].clone())
+    }
+}
+
+fn median(mut v: Vec<Duration>) -> Duration {
+    if v.is_empty() {
+        return Duration::ZERO;
+    }
+    v.sort();
+    v[v.len() / 2]
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let value = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1).cloned())
+    };
+    let frames: usize = value("--frames")
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(300);
+    let seed: u64 = value("--seed").and_then(|v| v.parse().ok()).unwrap_or(3);
+    let presets: Vec<Preset> = match value("--presets") {
+        Some(list) => list
+            .split(',')
+            .filter_map(|n| Preset::ALL.iter().copied().find(|p| p.name() == n))
+            .collect(),
+        None => Preset::ALL.to_vec(),
+    };
+    let modes = [
+        RejectionMode::Off,
+        RejectionMode::Semantic,
+        RejectionMode::Geometric,
+        RejectionMode::Fused,
+    ];
+    println!("frames {frames}, sim seed {seed}, detector: annotations degraded (miss 10% persons, jitter 5 px, seed {seed})");
+    let mut table = Vec::new();
+    for preset in presets {
+        let render_start = std::time::Instant::now();
+        let mut source = SimSource::render(preset, frames, seed);
+        eprintln!(
+            "{}: rendered {} frames in {:.1?}",
+            preset.name(),
+            source.len(),
+            render_start.elapsed()
+        );
+        let mut settings = RunSettings::new(source.camera.clone());
+        settings.worker = WorkerConfig {
+            timeout: Duration::from_secs(10),
+            ..WorkerConfig::default()
+        };
+        let mut row = Vec::new();
+        for mode in modes {
+            let detector = source.detector(seed);
+            let output =
+                match run_sequence_with_rejection(&mut source, &settings, Some(detector), mode) {
+                    Ok(o) => o,
+                    Err(e) => {
+                        println!("{} {mode}: error {e}", preset.name());
+                        continue;
+                    }
+                };
+            let ate = source.ate(&output);
+            let mask = output.stats.mask.unwrap_or_default();
+            let flow = median(
+                output
+                    .frames
+                    .iter()
+                    .map(|f| f.rejection.flow_time)
+                    .collect(),
+            );
+            let classify = median(
+                output
+                    .frames
+                    .iter()
+                    .map(|f| f.rejection.classify_time)
+                    .collect(),
+            );
+            println!(
+                "{:<19} {:<3} ATE {:.4} m  tracked {}/{}  kept {}/{}  precision {:.3} recall {:.3}  fallbacks fit {} survivors {}  det-fail {}  median: rejection {:.2} ms (flow {:.2}, classify {:.2}), frame {:.2} ms",
+                preset.name(), mode.to_string(), ate, output.stats.tracked, output.stats.frames,
+                output.stats.keypoints_after, output.stats.keypoints_before,
+                mask.precision(), mask.recall(), output.stats.fit_fallbacks, output.stats.survivor_fallbacks,
+                output.stats.detector_failures,
+                output.stats.median_rejection_time.as_secs_f64() * 1e3,
+                flow.as_secs_f64() * 1e3, classify.as_secs_f64() * 1e3,
+                output.stats.median_frame_time.as_secs_f64() * 1e3
+            );
+            row.push((mode, ate));
+        }
+        table.push((preset, row));
+    }
+    println!("\nATE RMSE (m), sg-sim, {frames} frames\n| preset | off | s | g | sg |\n|---|---|---|---|---|");
+    for (preset, row) in table {
+        let cells: Vec<String> = row.iter().map(|(_, a)| format!("{a:.4}")).collect();
+        println!("| {} | {} |", preset.name(), cells.join(" | "));
+    }
+}

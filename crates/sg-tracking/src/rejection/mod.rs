@@ -1,0 +1,586 @@
+//! SG-SLAM dynamic-feature rejection (SG-SLAM.md §2) between ORB extraction and matching.
+//!
+//! [`DynamicFeatureRejector`] owns the previous grey image and the previous frame's dynamic
+//! boxes. For each frame:
+//!
+//! 1. pyramidal Lucas-Kanade (OpenCV `calcOpticalFlowPyrLK`) from the current keypoints into the
+//!    previous grey image: window 21x21, `maxLevel` 2 (three pyramid levels: the full image and
+//!    two halvings, the "3 levels" of the spec), 30 iterations, epsilon 0.01; the LK status is
+//!    used (failed tracks are invalid pairs);
+//! 2. border check: the tracked point must lie at least [`RejectorSettings::border`] pixels
+//!    inside the image (so the appearance patch fits);
+//! 3. appearance check: the mean absolute difference of the mean-removed
+//!    `(2r+1)x(2r+1)` patches around the keypoint (current image) and around the tracked point
+//!    (previous image, bilinear) must not exceed [`RejectorSettings::max_patch_mad`] grey levels;
+//! 4. [`sg_geometry::classify_dynamic_features`] on undistorted coordinates, with the regions
+//!    of the frame's detections weighted by sg-detect's [`ClassTable`] and the previous frame's
+//!    dynamic boxes excluded from the fit.
+//!
+//! The output are keep flags for [`Features::retain_flagged`](crate::Features::retain_flagged)
+//! and [`RejectionStats`]. [`draw_rejection`] draws static (green) and rejected (red)
+//! keypoints, unknown ones (yellow) and the boxes (blue: dynamic, grey: others).
+//!
+//! In [`RejectionMode::Off`] nothing is computed and every keypoint is kept (plain ORB-SLAM2).
+//! The first frame (no previous image) keeps every keypoint and counts a fallback.
+//!
+//! [`runner::run_sequence_with_rejection`] loops a sequence through extraction, rejection and
+//! [`Tracker::track_features`](crate::Tracker::track_features) with a
+//! [`DetectionWorker`](sg_detect::DetectionWorker).
+
+pub mod degrade;
+pub mod runner;
+
+use std::time::{Duration, Instant};
+
+use nalgebra::Point2;
+use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
+use sg_detect::{ClassTable, Detection};
+use sg_geometry::{
+    classify_dynamic_features, BoundingBox, ClassifierSettings, ClassifierStats, FeatureLabel,
+    FlowPair, PinholeCamera, RejectionMode, WeightedRegion,
+};
+use thiserror::Error;
+
+use crate::{GrayImage, KeyPoint, TrackingError};
+
+pub use degrade::{DegradeSettings, DegradedDetector};
+pub use runner::{
+    run_sequence_with_rejection, FrameSource, MaskScore, RunOutput, RunSettings, SequenceStats,
+    SourceFrame,
+};
+
+/// Errors of the rejection stage and its runner.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum RejectionError {
+    /// An OpenCV call failed.
+    #[error("OpenCV: {0}")]
+    OpenCv(#[from] opencv::Error),
+    /// Tracking failed.
+    #[error(transparent)]
+    Tracking(#[from] TrackingError),
+    /// The detector could not be started.
+    #[error("detector: {0}")]
+    Detect(#[from] sg_detect::DetectError),
+    /// A frame of the sequence could not be loaded.
+    #[error("frame {index}: {reason}")]
+    Source {
+        /// Frame index.
+        index: usize,
+        /// What went wrong.
+        reason: String,
+    },
+    /// A setting is out of range.
+    #[error("invalid rejection setting {name}: {reason}")]
+    InvalidParameter {
+        /// Setting name.
+        name: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// Short alias for results of this module.
+pub type RejectionResult<T> = std::result::Result<T, RejectionError>;
+
+/// Settings of [`DynamicFeatureRejector`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RejectorSettings {
+    /// The classifier (mode, `eps_std`, fallbacks, RANSAC).
+    pub classifier: ClassifierSettings,
+    /// LK window side (21).
+    pub lk_window: i32,
+    /// LK `maxLevel` (2 = three pyramid levels).
+    pub lk_max_level: i32,
+    /// LK iterations (30).
+    pub lk_iterations: i32,
+    /// LK epsilon (0.01).
+    pub lk_epsilon: f64,
+    /// Minimum distance of a tracked point to the image border, pixels (>= patch radius + 1).
+    pub border: f64,
+    /// Half side `r` of the appearance patch (3: 7x7).
+    pub patch_radius: i32,
+    /// Largest mean absolute difference of the mean-removed patches, grey levels (25).
+    pub max_patch_mad: f64,
+    /// Detections below this score are not dynamic regions (0.2, SG-SLAM.md §3).
+    pub min_region_score: f32,
+}
+
+impl Default for RejectorSettings {
+    fn default() -> Self {
+        Self {
+            classifier: ClassifierSettings::default(),
+            lk_window: 21,
+            lk_max_level: 2,
+            lk_iterations: 30,
+            lk_epsilon: 0.01,
+            border: 5.0,
+            patch_radius: 3,
+            max_patch_mad: 25.0,
+            min_region_score: 0.2,
+        }
+    }
+}
+
+/// Per-frame statistics of the rejection stage.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RejectionStats {
+    /// Keypoints before rejection.
+    pub keypoints_before: usize,
+    /// Keypoints kept.
+    pub keypoints_after: usize,
+    /// Tracks the LK status marked as failed.
+    pub lk_failed: usize,
+    /// Tracks dropped by the border check.
+    pub border_rejected: usize,
+    /// Tracks dropped by the appearance check.
+    pub appearance_rejected: usize,
+    /// Dynamic regions of the frame (after the score threshold).
+    pub regions: usize,
+    /// Inliers of the fundamental matrix (0 when none was fitted).
+    pub fundamental_inliers: usize,
+    /// Keypoints rejected.
+    pub dynamic: usize,
+    /// No previous image: everything kept.
+    pub no_previous_frame: bool,
+    /// `F` could not be fitted: semantic-only fallback for the frame.
+    pub fit_fallback: bool,
+    /// Too few survivors: everything kept for the frame.
+    pub survivor_fallback: bool,
+    /// The classifier's own counters (default when the classifier did not run).
+    pub classifier: ClassifierStats,
+    /// Time of the stage (flow, checks, classification).
+    pub time: Duration,
+    /// Of which: LK flow and the border/appearance checks.
+    pub flow_time: Duration,
+    /// Of which: the classifier (F by RANSAC, labels).
+    pub classify_time: Duration,
+}
+
+impl RejectionStats {
+    /// True when a fallback kept more than the full rule would have.
+    pub fn any_fallback(&self) -> bool {
+        self.no_previous_frame || self.fit_fallback || self.survivor_fallback
+    }
+}
+
+/// The result of one frame.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RejectionOutcome {
+    /// One flag per input keypoint: true = keep (pass to `Features::retain_flagged`).
+    pub keep: Vec<bool>,
+    /// The classifier's labels (all `Static` when it did not run).
+    pub labels: Vec<FeatureLabel>,
+    /// The frame's dynamic regions in raw pixels (for drawing).
+    pub regions: Vec<WeightedRegion>,
+    /// Statistics.
+    pub stats: RejectionStats,
+}
+
+/// The SG-SLAM rejection stage with its state (see the [module docs](self)).
+#[derive(Debug)]
+pub struct DynamicFeatureRejector {
+    settings: RejectorSettings,
+    camera: PinholeCamera,
+    previous_grey: Option<GrayImage>,
+    previous_dynamic_boxes: Vec<BoundingBox>,
+}
+
+impl DynamicFeatureRejector {
+    /// A rejector for images of `camera`; errors on out-of-range settings.
+    pub fn new(settings: RejectorSettings, camera: PinholeCamera) -> RejectionResult<Self> {
+        let check = |ok: bool, name: &'static str, reason: &str| {
+            if ok {
+                Ok(())
+            } else {
+                Err(RejectionError::InvalidParameter {
+                    name,
+                    reason: reason.to_string(),
+                })
+            }
+        };
+        check(
+            settings.lk_window >= 3 && settings.lk_window % 2 == 1,
+            "lk_window",
+            "must be odd and >= 3",
+        )?;
+        check(settings.lk_max_level >= 0, "lk_max_level", "must be >= 0")?;
+        check(settings.lk_iterations >= 1, "lk_iterations", "must be >= 1")?;
+        check(
+            settings.lk_epsilon.is_finite() && settings.lk_epsilon > 0.0,
+            "lk_epsilon",
+            "must be finite and > 0",
+        )?;
+        check(settings.patch_radius >= 0, "patch_radius", "must be >= 0")?;
+        check(
+            settings.border.is_finite() && settings.border > f64::from(settings.patch_radius),
+            "border",
+            "must be finite and larger than patch_radius",
+        )?;
+        check(
+            settings.max_patch_mad.is_finite() && settings.max_patch_mad >= 0.0,
+            "max_patch_mad",
+            "must be finite and >= 0",
+        )?;
+        Ok(Self {
+            settings,
+            camera,
+            previous_grey: None,
+            previous_dynamic_boxes: Vec::new(),
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &RejectorSettings {
+        &self.settings
+    }
+
+    /// The rejection mode.
+    pub fn mode(&self) -> RejectionMode {
+        self.settings.classifier.mode
+    }
+
+    /// Forgets the previous frame (e.g. after a sequence cut).
+    pub fn reset(&mut self) {
+        self.previous_grey = None;
+        self.previous_dynamic_boxes.clear();
+    }
+
+    /// Rejects the dynamic keypoints of `grey` (raw pixel keypoints) given the frame's own
+    /// detections and the detector's class table; then remembers `grey` and the frame's
+    /// dynamic boxes for the next frame. Never panics; errors only when OpenCV fails.
+    pub fn reject(
+        &mut self,
+        grey: &GrayImage,
+        keypoints: &[KeyPoint],
+        detections: &[Detection],
+        classes: &ClassTable,
+    ) -> RejectionResult<RejectionOutcome> {
+        let start = Instant::now();
+        let n = keypoints.len();
+        let mode = self.settings.classifier.mode;
+        let (regions, dynamic_boxes) = self.regions(detections, classes, mode);
+        let mut stats = RejectionStats {
+            keypoints_before: n,
+            regions: regions.len(),
+            ..Default::default()
+        };
+        let same_size = self
+            .previous_grey
+            .as_ref()
+            .is_some_and(|p| p.width() == grey.width() && p.height() == grey.height());
+        let mut outcome = if mode == RejectionMode::Off || n == 0 {
+            RejectionOutcome {
+                keep: vec![true; n],
+                labels: vec![FeatureLabel::Static; n],
+                regions: Vec::new(),
+                stats: RejectionStats::default(),
+            }
+        } else if !same_size {
+            stats.no_previous_frame = true;
+            RejectionOutcome {
+                keep: vec![true; n],
+                labels: vec![FeatureLabel::Static; n],
+                regions: Vec::new(),
+                stats: RejectionStats::default(),
+            }
+        } else {
+            let flow_start = Instant::now();
+            let previous = self.previous_grey.as_ref().map(|p| p as &GrayImage);
+            let pairs = match previous {
+                Some(previous) => self.flow_pairs(grey, previous, keypoints, &mut stats)?,
+                None => Vec::new(),
+            };
+            let undistorted_regions: Vec<WeightedRegion> = regions
+                .iter()
+                .map(|r| WeightedRegion {
+                    bbox: undistort_box(&self.camera, &r.bbox),
+                    weight: r.weight,
+                })
+                .collect();
+            let undistorted_previous: Vec<BoundingBox> = self
+                .previous_dynamic_boxes
+                .iter()
+                .map(|b| undistort_box(&self.camera, b))
+                .collect();
+            stats.flow_time = flow_start.elapsed();
+            let classify_start = Instant::now();
+            let classification = classify_dynamic_features(
+                &pairs,
+                &undistorted_regions,
+                &undistorted_previous,
+                &self.settings.classifier,
+            );
+            stats.classify_time = classify_start.elapsed();
+            stats.fundamental_inliers = if classification.fundamental.is_some() {
+                classification.stats.fit_inliers
+            } else {
+                0
+            };
+            stats.fit_fallback = matches!(mode, RejectionMode::Geometric | RejectionMode::Fused)
+                && classification.stats.fit_failure.is_some();
+            stats.survivor_fallback = classification.stats.kept_all_too_few_survivors;
+            stats.classifier = classification.stats.clone();
+            RejectionOutcome {
+                keep: classification
+                    .labels
+                    .iter()
+                    .map(|l| *l != FeatureLabel::Dynamic)
+                    .collect(),
+                labels: classification.labels,
+                regions: Vec::new(),
+                stats: RejectionStats::default(),
+            }
+        };
+        outcome.regions = regions;
+        stats.keypoints_before = n;
+        stats.keypoints_after = outcome.keep.iter().filter(|&&k| k).count();
+        stats.dynamic = n - stats.keypoints_after;
+        if mode != RejectionMode::Off {
+            self.previous_grey = Some(grey.clone());
+        }
+        self.previous_dynamic_boxes = dynamic_boxes;
+        stats.time = start.elapsed();
+        outcome.stats = stats;
+        Ok(outcome)
+    }
+
+    /// Weighted regions (classes that are dynamic or have a weight above 1; only dynamic ones
+    /// in the semantic mode) and the dynamic boxes to exclude in the next frame, raw pixels.
+    fn regions(
+        &self,
+        detections: &[Detection],
+        classes: &ClassTable,
+        mode: RejectionMode,
+    ) -> (Vec<WeightedRegion>, Vec<BoundingBox>) {
+        let mut regions = Vec::new();
+        let mut dynamic_boxes = Vec::new();
+        for d in detections {
+            if !d.bbox.is_finite() || d.score < self.settings.min_region_score {
+                continue;
+            }
+            let bbox = BoundingBox::from_xywh(d.bbox.x, d.bbox.y, d.bbox.width, d.bbox.height);
+            let dynamic = classes.is_dynamic(d.class_id);
+            let weight = classes.dynamic_weight(d.class_id);
+            if dynamic {
+                dynamic_boxes.push(bbox);
+            }
+            let is_region = match mode {
+                RejectionMode::Semantic => dynamic,
+                _ => dynamic || weight > 1.0,
+            };
+            if is_region && weight.is_finite() && weight > 0.0 {
+                regions.push(WeightedRegion { bbox, weight });
+            }
+        }
+        (regions, dynamic_boxes)
+    }
+
+    /// LK from the current keypoints into the previous image, with status, border and
+    /// appearance checks; pairs in undistorted pixels.
+    fn flow_pairs(
+        &self,
+        grey: &GrayImage,
+        previous: &GrayImage,
+        keypoints: &[KeyPoint],
+        stats: &mut RejectionStats,
+    ) -> RejectionResult<Vec<FlowPair>> {
+        let rows = grey.height() as i32;
+        let cols = grey.width() as i32;
+        let current_mat = Mat::new_rows_cols_with_data(rows, cols, grey.data())?;
+        let previous_mat = Mat::new_rows_cols_with_data(rows, cols, previous.data())?;
+        let current_points: Vector<Point2f> = keypoints
+            .iter()
+            .map(|k| Point2f::new(k.x as f32, k.y as f32))
+            .collect();
+        let mut tracked: Vector<Point2f> = Vector::new();
+        let mut status: Vector<u8> = Vector::new();
+        let mut errors: Vector<f32> = Vector::new();
+        let criteria = TermCriteria::new(
+            TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+            self.settings.lk_iterations,
+            self.settings.lk_epsilon,
+        )?;
+        opencv::video::calc_optical_flow_pyr_lk(
+            &current_mat,
+            &previous_mat,
+            &current_points,
+            &mut tracked,
+            &mut status,
+            &mut errors,
+            Size::new(self.settings.lk_window, self.settings.lk_window),
+            self.settings.lk_max_level,
+            criteria,
+            0,
+            1e-4,
+        )?;
+        let width = f64::from(grey.width());
+        let height = f64::from(grey.height());
+        let border = self.settings.border;
+        let mut pairs = Vec::with_capacity(keypoints.len());
+        for (i, k) in keypoints.iter().enumerate() {
+            let current = Point2::new(k.x, k.y);
+            let (prev, ok) = match (tracked.get(i), status.get(i)) {
+                (Ok(p), Ok(s)) => (Point2::new(f64::from(p.x), f64::from(p.y)), s != 0),
+                _ => (Point2::new(f64::NAN, f64::NAN), false),
+            };
+            let mut valid = ok && prev.x.is_finite() && prev.y.is_finite();
+            if !valid {
+                stats.lk_failed += 1;
+            } else if prev.x < border
+                || prev.y < border
+                || prev.x > width - 1.0 - border
+                || prev.y > height - 1.0 - border
+                || current.x < border
+                || current.y < border
+                || current.x > width - 1.0 - border
+                || current.y > height - 1.0 - border
+            {
+                valid = false;
+                stats.border_rejected += 1;
+            } else if patch_mad(grey, &current, previous, &prev, self.settings.patch_radius)
+                .is_none_or(|mad| mad > self.settings.max_patch_mad)
+            {
+                valid = false;
+                stats.appearance_rejected += 1;
+            }
+            pairs.push(FlowPair {
+                current: self.camera.undistort_pixel(&current),
+                previous: if valid {
+                    self.camera.undistort_pixel(&prev)
+                } else {
+                    prev
+                },
+                valid,
+            });
+        }
+        Ok(pairs)
+    }
+}
+
+/// Bilinear grey value at `(x, y)`, `None` outside the image.
+fn bilinear(image: &GrayImage, x: f64, y: f64) -> Option<f64> {
+    let w = image.width() as usize;
+    let h = image.height() as usize;
+    if !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f64 && y <= (h - 1) as f64) {
+        return None;
+    }
+    let x0 = (x.floor() as usize).min(w.saturating_sub(2));
+    let y0 = (y.floor() as usize).min(h.saturating_sub(2));
+    let fx = x - x0 as f64;
+    let fy = y - y0 as f64;
+    let d = image.data();
+    let at = |xx: usize, yy: usize| f64::from(*d.get(yy * w + xx).unwrap_or(&0));
+    let x1 = (x0 + 1).min(w - 1);
+    let y1 = (y0 + 1).min(h - 1);
+    Some(
+        (1.0 - fy) * ((1.0 - fx) * at(x0, y0) + fx * at(x1, y0))
+            + fy * ((1.0 - fx) * at(x0, y1) + fx * at(x1, y1)),
+    )
+}
+
+/// Mean absolute difference of the mean-removed patches of radius `r` around `a` in `image_a`
+/// and `b` in `image_b` (bilinear); `None` when a patch leaves an image.
+fn patch_mad(
+    image_a: &GrayImage,
+    a: &Point2<f64>,
+    image_b: &GrayImage,
+    b: &Point2<f64>,
+    r: i32,
+) -> Option<f64> {
+    let side = (2 * r + 1) as usize;
+    let mut pa = Vec::with_capacity(side * side);
+    let mut pb = Vec::with_capacity(side * side);
+    for dy in -r..=r {
+        for dx in -r..=r {
+            pa.push(bilinear(image_a, a.x + f64::from(dx), a.y + f64::from(dy))?);
+            pb.push(bilinear(image_b, b.x + f64::from(dx), b.y + f64::from(dy))?);
+        }
+    }
+    let count = pa.len() as f64;
+    let mean_a = pa.iter().sum::<f64>() / count;
+    let mean_b = pb.iter().sum::<f64>() / count;
+    Some(
+        pa.iter()
+            .zip(&pb)
+            .map(|(x, y)| ((x - mean_a) - (y - mean_b)).abs())
+            .sum::<f64>()
+            / count,
+    )
+}
+
+/// The bounding rectangle of the undistorted corners and edge midpoints of a raw-pixel box.
+fn undistort_box(camera: &PinholeCamera, bbox: &BoundingBox) -> BoundingBox {
+    if camera.distortion == Default::default() {
+        return *bbox;
+    }
+    let xs = [bbox.x_min, 0.5 * (bbox.x_min + bbox.x_max), bbox.x_max];
+    let ys = [bbox.y_min, 0.5 * (bbox.y_min + bbox.y_max), bbox.y_max];
+    let mut out = BoundingBox::new(f64::INFINITY, f64::INFINITY, -f64::INFINITY, -f64::INFINITY);
+    for x in xs {
+        for y in ys {
+            if x == xs[1] && y == ys[1] {
+                continue;
+            }
+            let p = camera.undistort_pixel(&Point2::new(x, y));
+            out.x_min = out.x_min.min(p.x);
+            out.y_min = out.y_min.min(p.y);
+            out.x_max = out.x_max.max(p.x);
+            out.y_max = out.y_max.max(p.y);
+        }
+    }
+    if out.is_finite() {
+        out
+    } else {
+        *bbox
+    }
+}
+
+/// Draws a debug image: keypoints static (green), rejected (red), unknown (yellow) as small
+/// crosses, and the frame's regions (blue outline). `keypoints` and `outcome` must come from
+/// the same [`DynamicFeatureRejector::reject`] call (extra entries are ignored).
+pub fn draw_rejection(
+    rgb: &image::RgbImage,
+    keypoints: &[KeyPoint],
+    outcome: &RejectionOutcome,
+) -> image::RgbImage {
+    let mut out = rgb.clone();
+    let (w, h) = out.dimensions();
+    let put = |out: &mut image::RgbImage, x: i64, y: i64, c: [u8; 3]| {
+        if x >= 0 && y >= 0 && (x as u32) < w && (y as u32) < h {
+            out.put_pixel(x as u32, y as u32, image::Rgb(c));
+        }
+    };
+    for region in &outcome.regions {
+        let b = &region.bbox;
+        if !b.is_finite() {
+            continue;
+        }
+        let (x0, y0) = (b.x_min.round() as i64, b.y_min.round() as i64);
+        let (x1, y1) = (b.x_max.round() as i64, b.y_max.round() as i64);
+        for x in x0.max(-1)..=x1.min(i64::from(w)) {
+            put(&mut out, x, y0, [0, 80, 255]);
+            put(&mut out, x, y1, [0, 80, 255]);
+        }
+        for y in y0.max(-1)..=y1.min(i64::from(h)) {
+            put(&mut out, x0, y, [0, 80, 255]);
+            put(&mut out, x1, y, [0, 80, 255]);
+        }
+    }
+    for (k, label) in keypoints.iter().zip(&outcome.labels) {
+        if !(k.x.is_finite() && k.y.is_finite()) {
+            continue;
+        }
+        let colour = match label {
+            FeatureLabel::Static => [0, 220, 0],
+            FeatureLabel::Dynamic => [255, 0, 0],
+            FeatureLabel::Unknown => [255, 220, 0],
+        };
+        let (x, y) = (k.x.round() as i64, k.y.round() as i64);
+        for d in -2..=2 {
+            put(&mut out, x + d, y, colour);
+            put(&mut out, x, y + d, colour);
+        }
+    }
+    out
+}

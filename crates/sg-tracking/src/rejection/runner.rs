@@ -1,0 +1,302 @@
+//! [`run_sequence_with_rejection`]: a whole sequence through extraction, dynamic-feature
+//! rejection and tracking, with the detector on a [`DetectionWorker`] thread.
+//!
+//! Per frame `k`: the colour image is submitted to the worker (tagged with `k`), ORB features
+//! are extracted meanwhile, then the worker's result **for frame `k`** is collected
+//! ([`DetectionWorker::detections_for`] never returns another frame's boxes; a late, failed or
+//! dropped result gives no boxes and is counted), the rejector labels the keypoints, rejected
+//! ones are removed with [`Features::retain_flagged`](crate::Features::retain_flagged), and
+//! [`Tracker::track_features`] tracks the rest.
+//!
+//! Wiring into `sg-slam run` (for the lead): `--mode off|s|g|sg` parses with
+//! `RejectionMode::from_str`; `--detector annotations` is
+//! `Some(Box::new(AnnotationDetector::open(&seq.join("annotations.json"))?))`, `model` an
+//! `OpenCvDetector`, `none` is `None`; the sequence is a [`sg_dataset::TumSequence`] (it
+//! implements [`FrameSource`]); print [`SequenceStats`] in the run summary.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use nalgebra::Isometry3;
+use sg_detect::{ClassTable, DetectionStatus, DetectionWorker, Detector, WorkerConfig};
+use sg_geometry::{RejectionMode, RgbdCameraSettings};
+
+use super::{
+    DynamicFeatureRejector, RejectionError, RejectionResult, RejectionStats, RejectorSettings,
+};
+use crate::{DepthImage, FrameReport, GrayImage, Tracker, TrackerSettings, TrackingState};
+
+/// One RGB-D frame of a [`FrameSource`].
+#[derive(Debug, Clone)]
+pub struct SourceFrame {
+    /// Timestamp (s).
+    pub timestamp: f64,
+    /// Colour image (shared with the detection thread).
+    pub rgb: Arc<image::RgbImage>,
+    /// Depth image, raw units.
+    pub depth: DepthImage,
+    /// Ground-truth dynamic mask (255 = dynamic), for scoring only; `None` when unknown.
+    pub dynamic_mask: Option<image::GrayImage>,
+}
+
+/// A sequence of RGB-D frames.
+pub trait FrameSource {
+    /// Number of frames.
+    fn len(&self) -> usize;
+    /// True when there are no frames.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Loads frame `index`.
+    fn frame(&mut self, index: usize) -> RejectionResult<SourceFrame>;
+}
+
+impl FrameSource for sg_dataset::TumSequence {
+    fn len(&self) -> usize {
+        sg_dataset::TumSequence::len(self)
+    }
+
+    fn frame(&mut self, index: usize) -> RejectionResult<SourceFrame> {
+        let frame = self.load_frame(index).map_err(|e| RejectionError::Source {
+            index,
+            reason: e.to_string(),
+        })?;
+        let depth = DepthImage::new(
+            frame.depth.raw.width(),
+            frame.depth.raw.height(),
+            frame.depth.raw.into_raw(),
+        )?;
+        Ok(SourceFrame {
+            timestamp: frame.timestamp,
+            rgb: Arc::new(frame.rgb),
+            depth,
+            dynamic_mask: None,
+        })
+    }
+}
+
+/// Settings of a run.
+#[derive(Debug, Clone)]
+pub struct RunSettings {
+    /// Tracker settings.
+    pub tracker: TrackerSettings,
+    /// Camera.
+    pub camera: RgbdCameraSettings,
+    /// Rejector settings (its mode is replaced by the `mode` argument).
+    pub rejector: RejectorSettings,
+    /// Detection worker settings.
+    pub worker: WorkerConfig,
+}
+
+impl RunSettings {
+    /// Defaults for a camera.
+    pub fn new(camera: RgbdCameraSettings) -> Self {
+        Self {
+            tracker: TrackerSettings::default(),
+            camera,
+            rejector: RejectorSettings::default(),
+            worker: WorkerConfig::default(),
+        }
+    }
+}
+
+/// Dynamic-keypoint precision and recall against ground-truth masks.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MaskScore {
+    /// Rejected keypoints on the mask.
+    pub true_positives: usize,
+    /// Rejected keypoints off the mask.
+    pub false_positives: usize,
+    /// Kept keypoints on the mask.
+    pub false_negatives: usize,
+}
+
+impl MaskScore {
+    /// `tp / (tp + fp)`, 1 when nothing was rejected.
+    pub fn precision(&self) -> f64 {
+        let d = self.true_positives + self.false_positives;
+        if d == 0 {
+            1.0
+        } else {
+            self.true_positives as f64 / d as f64
+        }
+    }
+
+    /// `tp / (tp + fn)`, 1 when no keypoint was on a mask.
+    pub fn recall(&self) -> f64 {
+        let d = self.true_positives + self.false_negatives;
+        if d == 0 {
+            1.0
+        } else {
+            self.true_positives as f64 / d as f64
+        }
+    }
+}
+
+/// Statistics of a whole run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SequenceStats {
+    /// Frames processed.
+    pub frames: usize,
+    /// Frames tracked (`Ok`).
+    pub tracked: usize,
+    /// Sum of keypoints before rejection.
+    pub keypoints_before: usize,
+    /// Sum of keypoints after rejection.
+    pub keypoints_after: usize,
+    /// Sum of rejected keypoints.
+    pub dynamic: usize,
+    /// Frames without a previous image (everything kept).
+    pub no_previous_frame: usize,
+    /// Frames with the semantic-only fallback (`F` not fitted).
+    pub fit_fallbacks: usize,
+    /// Frames where everything was kept for too few survivors.
+    pub survivor_fallbacks: usize,
+    /// Frames whose detections were not `Ok` (failed, timed out, dropped...).
+    pub detector_failures: usize,
+    /// Median time of the rejection stage per frame.
+    pub median_rejection_time: Duration,
+    /// Median time of extraction + rejection + tracking per frame.
+    pub median_frame_time: Duration,
+    /// Dynamic-keypoint score against the masks (frames with a previous image and a mask).
+    pub mask: Option<MaskScore>,
+}
+
+/// Per-frame record of a run.
+#[derive(Debug, Clone)]
+pub struct FrameRecord {
+    /// The tracker's report.
+    pub report: FrameReport,
+    /// The rejection statistics.
+    pub rejection: RejectionStats,
+    /// How the frame's detections came about.
+    pub detection_status: DetectionStatus,
+    /// Number of detections used.
+    pub detections: usize,
+}
+
+/// Output of [`run_sequence_with_rejection`].
+#[derive(Debug, Clone)]
+pub struct RunOutput {
+    /// Camera trajectory `(timestamp, world_from_camera)` of the tracked frames.
+    pub trajectory: Vec<(f64, Isometry3<f64>)>,
+    /// One record per frame.
+    pub frames: Vec<FrameRecord>,
+    /// Totals.
+    pub stats: SequenceStats,
+}
+
+fn median(mut values: Vec<Duration>) -> Duration {
+    if values.is_empty() {
+        return Duration::ZERO;
+    }
+    values.sort();
+    values[values.len() / 2]
+}
+
+/// Runs `source` through extraction, rejection in `mode` and tracking (see the
+/// [module docs](self)). `detector = None` runs without detections (then `s` rejects nothing
+/// and `sg` degrades to `g`). Errors on bad settings, a frame that cannot be loaded or a
+/// frame whose size does not match the camera; a failing detector is not an error (its frames
+/// count in [`SequenceStats::detector_failures`]).
+pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
+    source: &mut S,
+    settings: &RunSettings,
+    detector: Option<Box<dyn Detector>>,
+    mode: RejectionMode,
+) -> RejectionResult<RunOutput> {
+    let mut tracker = Tracker::new(settings.tracker.clone(), &settings.camera)?;
+    let mut rejector_settings = settings.rejector;
+    rejector_settings.classifier.mode = mode;
+    let mut rejector =
+        DynamicFeatureRejector::new(rejector_settings, tracker.calibration().camera.clone())?;
+    let (classes, mut worker) = match detector {
+        Some(d) => {
+            let classes = d.classes().clone();
+            (
+                classes,
+                Some(DetectionWorker::spawn(d, settings.worker.clone())?),
+            )
+        }
+        None => (ClassTable::voc(), None),
+    };
+    let mut frames = Vec::with_capacity(source.len());
+    let mut stats = SequenceStats::default();
+    let mut rejection_times = Vec::new();
+    let mut frame_times = Vec::new();
+    let mut score = MaskScore::default();
+    let mut scored = false;
+    for index in 0..source.len() {
+        let frame = source.frame(index)?;
+        let frame_id = index as u64;
+        if let Some(w) = worker.as_mut() {
+            w.submit(frame_id, frame.timestamp, Arc::clone(&frame.rgb));
+        }
+        let start = Instant::now();
+        let (width, height) = frame.rgb.dimensions();
+        let grey = GrayImage::from_interleaved_rgb(width, height, frame.rgb.as_raw(), true)?;
+        let mut features = tracker.extract(&grey)?;
+        let found = match worker.as_mut() {
+            Some(w) => w.detections_for(frame_id),
+            None => sg_detect::FrameDetections {
+                frame_id,
+                detections: Vec::new(),
+                status: DetectionStatus::NotSubmitted,
+                detector_time: Duration::ZERO,
+            },
+        };
+        if worker.is_some() && !found.is_ok() {
+            stats.detector_failures += 1;
+        }
+        let outcome = rejector.reject(&grey, &features.keypoints, &found.detections, &classes)?;
+        if let (Some(mask), false) = (&frame.dynamic_mask, outcome.stats.no_previous_frame) {
+            if mode != RejectionMode::Off || index > 0 {
+                scored = true;
+                for (k, keep) in features.keypoints.iter().zip(&outcome.keep) {
+                    let (x, y) = (k.x.round(), k.y.round());
+                    let on_mask = x >= 0.0
+                        && y >= 0.0
+                        && mask
+                            .get_pixel_checked(x as u32, y as u32)
+                            .is_some_and(|p| p.0[0] > 127);
+                    match (on_mask, *keep) {
+                        (true, false) => score.true_positives += 1,
+                        (false, false) => score.false_positives += 1,
+                        (true, true) => score.false_negatives += 1,
+                        (false, true) => {}
+                    }
+                }
+            }
+        }
+        features.retain_flagged(&outcome.keep);
+        let report = tracker.track_features(features, &frame.depth, frame.timestamp)?;
+        frame_times.push(start.elapsed());
+        rejection_times.push(outcome.stats.time);
+        let r = &outcome.stats;
+        stats.frames += 1;
+        stats.tracked += usize::from(report.state == TrackingState::Ok);
+        stats.keypoints_before += r.keypoints_before;
+        stats.keypoints_after += r.keypoints_after;
+        stats.dynamic += r.dynamic;
+        stats.no_previous_frame += usize::from(r.no_previous_frame);
+        stats.fit_fallbacks += usize::from(r.fit_fallback);
+        stats.survivor_fallbacks += usize::from(r.survivor_fallback);
+        frames.push(FrameRecord {
+            report,
+            rejection: outcome.stats,
+            detection_status: found.status,
+            detections: found.detections.len(),
+        });
+    }
+    if let Some(w) = worker {
+        w.shutdown();
+    }
+    stats.median_rejection_time = median(rejection_times);
+    stats.median_frame_time = median(frame_times);
+    stats.mask = scored.then_some(score);
+    Ok(RunOutput {
+        trajectory: tracker.camera_trajectory(),
+        frames,
+        stats,
+    })
+}

@@ -1,0 +1,166 @@
+//! Dynamic-feature rejection on a short sg-sim walking sequence with exact ground truth
+//! (camera poses and per-pixel dynamic masks), the annotation detector degraded to a realistic
+//! one (10% of person boxes missed, 5 px edge jitter, seeded).
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use sg_dataset::Annotations;
+use sg_detect::{AnnotationDetector, ClassTable, Detector, WorkerConfig};
+use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajectory};
+use sg_geometry::{RejectionMode, RgbdCameraSettings};
+use sg_sim::{Preset, SimOptions, Simulation};
+use sg_tracking::rejection::{
+    run_sequence_with_rejection, DegradeSettings, DegradedDetector, FrameSource, RejectionResult,
+    RunOutput, RunSettings, SourceFrame,
+};
+use sg_tracking::DepthImage;
+
+/// A rendered sg-sim sequence held in memory (rendered once, replayed per mode).
+struct SimSource {
+    frames: Vec<SourceFrame>,
+    annotations: Annotations,
+    groundtruth: Trajectory,
+    camera: RgbdCameraSettings,
+}
+
+impl SimSource {
+    fn render(preset: Preset, frames: usize, seed: u64) -> Self {
+        let options = SimOptions {
+            frames: Some(frames),
+            seed,
+            ..SimOptions::new(preset)
+        }
+        .with_shared_dir(&sg_testdata::shared_dir());
+        let sim = Simulation::new(options).expect("simulation builds");
+        let camera = *sim.camera();
+        let mut annotations = Annotations::new(camera.width, camera.height);
+        let mut out = Vec::with_capacity(sim.len());
+        for index in 0..sim.len() {
+            let frame = sim.frame(index);
+            annotations
+                .insert(frame.timestamp, frame.detections.clone())
+                .expect("annotations insert");
+            let depth = DepthImage::new(
+                frame.depth.width(),
+                frame.depth.height(),
+                frame.depth.into_raw(),
+            )
+            .expect("depth");
+            out.push(SourceFrame {
+                timestamp: frame.timestamp,
+                rgb: Arc::new(frame.rgb),
+                depth,
+                dynamic_mask: Some(frame.dynamic_mask),
+            });
+        }
+        let settings = RgbdCameraSettings {
+            camera,
+            ..RgbdCameraSettings::tum_freiburg3()
+        };
+        Self {
+            frames: out,
+            annotations,
+            groundtruth: sim.groundtruth(),
+            camera: settings,
+        }
+    }
+
+    fn detector(&self, seed: u64) -> Box<dyn Detector> {
+        let exact =
+            AnnotationDetector::new(self.annotations.clone(), ClassTable::voc()).expect("detector");
+        Box::new(DegradedDetector::new(
+            exact,
+            DegradeSettings {
+                seed,
+                ..DegradeSettings::default()
+            },
+        ))
+    }
+
+    fn ate(&self, output: &RunOutput) -> f64 {
+        let estimate = Trajectory::new(
+            output
+                .trajectory
+                .iter()
+                .map(|(t, p)| StampedPose::new(*t, *p))
+                .collect(),
+        );
+        evaluate(&self.groundtruth, &estimate, &EvaluationOptions::default())
+            .expect("evaluation")
+            .ape_translation
+            .rmse
+    }
+}
+
+impl FrameSource for SimSource {
+    fn len(&self) -> usize {
+        self.frames.len()
+    }
+    fn frame(&mut self, index: usize) -> RejectionResult<SourceFrame> {
+        Ok(self.frames[index].clone())
+    }
+}
+
+fn settings(source: &SimSource) -> RunSettings {
+    let mut settings = RunSettings::new(source.camera.clone());
+    // Generous deadline: the test machine is shared; frame k still only gets frame k's boxes.
+    settings.worker = WorkerConfig {
+        timeout: Duration::from_secs(10),
+        ..WorkerConfig::default()
+    };
+    settings
+}
+
+/// walking_xyz, 150 frames: `sg` brings ATE far below `off`, and the rejected keypoints match
+/// the ground-truth person masks (precision and recall >= 0.9).
+#[test]
+fn sg_beats_off_on_walking_xyz() {
+    let mut source = SimSource::render(Preset::WalkingXyz, 150, 3);
+    let run_settings = settings(&source);
+    let detector = source_detector(&source);
+    let off = run_sequence_with_rejection(
+        &mut source,
+        &run_settings,
+        Some(detector),
+        RejectionMode::Off,
+    )
+    .expect("off runs");
+    let detector = source_detector(&source);
+    let sg = run_sequence_with_rejection(
+        &mut source,
+        &run_settings,
+        Some(detector),
+        RejectionMode::Fused,
+    )
+    .expect("sg runs");
+    let ate_off = source.ate(&off);
+    let ate_sg = source.ate(&sg);
+    let mask = sg.stats.mask.expect("masks scored");
+    println!(
+        "walking_xyz 150 frames: ATE off {ate_off:.4} m, sg {ate_sg:.4} m; tracked off {}/{} sg {}/{}; \
+         precision {:.3} recall {:.3} ({:?}); median rejection {:?}, frame off {:?} sg {:?}; {:?}",
+        off.stats.tracked,
+        off.stats.frames,
+        sg.stats.tracked,
+        sg.stats.frames,
+        mask.precision(),
+        mask.recall(),
+        mask,
+        sg.stats.median_rejection_time,
+        off.stats.median_frame_time,
+        sg.stats.median_frame_time,
+        sg.stats
+    );
+    assert!(sg.stats.tracked >= 140, "sg tracked {}", sg.stats.tracked);
+    assert!(
+        ate_sg <= 0.2 * ate_off,
+        "sg ATE {ate_sg} not much lower than off {ate_off}"
+    );
+    assert!(mask.precision() >= 0.9, "precision {}", mask.precision());
+    assert!(mask.recall() >= 0.9, "recall {}", mask.recall());
+}
+
+fn source_detector(source: &SimSource) -> Box<dyn Detector> {
+    source.detector(11)
+}
