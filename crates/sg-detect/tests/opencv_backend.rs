@@ -294,3 +294,33 @@ fn bad_images_give_clear_errors_and_grey_is_converted() {
         "{found:#?}"
     );
 }
+
+#[test]
+fn the_opencv_detector_runs_in_the_worker_thread_with_identical_results() {
+    use std::sync::Arc;
+    let mut direct = OpenCvDetector::load(&default_model(), &DnnConfig::default()).unwrap();
+    let threaded = OpenCvDetector::load(&default_model(), &DnnConfig::default()).unwrap();
+    let config = sg_detect::WorkerConfig {
+        queue_capacity: 4,
+        timeout: std::time::Duration::from_secs(20),
+        ..sg_detect::WorkerConfig::default()
+    };
+    let mut worker = sg_detect::DetectionWorker::spawn(threaded, config).unwrap();
+    let names = ["v2_000139.jpg", "v2_000181.jpg", "yf_person.jpg"];
+    let images: Vec<Arc<sg_detect::RgbImage>> = names
+        .iter()
+        .map(|n| Arc::new(load_rgb_image(&images_dir().join(n)).unwrap()))
+        .collect();
+    for (k, image) in images.iter().enumerate() {
+        assert!(worker.submit(k as u64, 0.0, image.clone()));
+    }
+    for (k, image) in images.iter().enumerate() {
+        let result = worker.detections_for(k as u64);
+        assert!(result.is_ok(), "{:?}", result.status);
+        let expected = direct
+            .detect(&DetectionInput::new(k as u64, 0.0, image))
+            .unwrap();
+        assert_eq!(result.detections, expected, "{}", names[k]);
+    }
+    assert_eq!(worker.shutdown().completed, 3);
+}
