@@ -4,6 +4,8 @@
 //!
 //! `cargo bench -p sg-semantic --bench keyframe`
 
+#![allow(missing_docs)] // criterion_group! generates undocumented items
+
 use criterion::{criterion_group, criterion_main, Criterion};
 use sg_detect::{BoundingBox, ClassTable, Detection};
 use sg_pointcloud::DepthImage;

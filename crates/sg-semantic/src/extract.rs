@@ -64,8 +64,8 @@ pub enum Stride {
     Fixed(u32),
     /// Per box: the largest stride `s <= max` such that the crop keeps about `target_samples`
     /// samples or more, and such that neighbouring samples at the crop's median depth `z` are
-    /// at most half the clustering tolerance apart (`s * z / fx <= tolerance / 2`), so the
-    /// stride never splits a surface into clusters. `s >= 1` always.
+    /// at most 3/4 of the clustering tolerance apart (`s * z / fx <= 0.75 tolerance`), so the
+    /// stride does not split a surface facing the camera into clusters. `s >= 1` always.
     Adaptive {
         /// Samples wanted in the crop (bounds the cost per detection).
         target_samples: usize,
@@ -482,7 +482,7 @@ impl ObjectExtractor {
                     if let Some(z) = median_depth(depth, crop, self.projector.depth_factor()) {
                         let fx = self.projector.camera().fx;
                         let tol = f64::from(self.config.cluster_tolerance);
-                        let by_spacing = (0.5 * tol * fx / z).floor().max(1.0) as u32;
+                        let by_spacing = (0.75 * tol * fx / z).floor().max(1.0) as u32;
                         s = s.min(by_spacing);
                     }
                 }
