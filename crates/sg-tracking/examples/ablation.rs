@@ -151,7 +151,7 @@ fn main() {
             source.len(),
             render_start.elapsed()
         );
-        let mut settings = RunSettings::new(source.camera.clone());
+        let mut settings = RunSettings::new(source.camera);
         settings.worker = WorkerConfig {
             timeout: Duration::from_secs(10),
             ..WorkerConfig::default()
@@ -175,6 +175,19 @@ fn main() {
                     .iter()
                     .map(|f| f.rejection.flow_time)
                     .collect(),
+            );
+            let lk = median(output.frames.iter().map(|f| f.rejection.lk_time).collect());
+            let sum = |f: fn(&sg_tracking::RejectionStats) -> usize| -> usize {
+                output.frames.iter().map(|r| f(&r.rejection)).sum()
+            };
+            eprintln!(
+                "    lk failed {} border {} appearance {} unknown-on-mask {} of FN {}; median LK call {:.2} ms",
+                sum(|r| r.lk_failed),
+                sum(|r| r.border_rejected),
+                sum(|r| r.appearance_rejected),
+                mask.false_negatives_unknown,
+                mask.false_negatives,
+                lk.as_secs_f64() * 1e3
             );
             let classify = median(
                 output

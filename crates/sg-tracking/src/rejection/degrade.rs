@@ -70,7 +70,7 @@ impl<D: Detector> Detector for DegradedDetector<D> {
         let jitter = self.settings.jitter.abs();
         let mut out = Vec::with_capacity(detections.len());
         for mut d in detections {
-            if !self.settings.classes.iter().any(|c| *c == d.label) {
+            if !self.settings.classes.contains(&d.label) {
                 out.push(d);
                 continue;
             }

@@ -153,6 +153,8 @@ pub struct RejectionStats {
     pub time: Duration,
     /// Of which: LK flow and the border/appearance checks.
     pub flow_time: Duration,
+    /// Of which: the OpenCV LK call alone.
+    pub lk_time: Duration,
     /// Of which: the classifier (F by RANSAC, labels).
     pub classify_time: Duration,
 }
@@ -401,6 +403,7 @@ impl DynamicFeatureRejector {
             self.settings.lk_iterations,
             self.settings.lk_epsilon,
         )?;
+        let lk_start = Instant::now();
         opencv::video::calc_optical_flow_pyr_lk(
             &current_mat,
             &previous_mat,
@@ -414,6 +417,7 @@ impl DynamicFeatureRejector {
             0,
             1e-4,
         )?;
+        stats.lk_time = lk_start.elapsed();
         let width = f64::from(grey.width());
         let height = f64::from(grey.height());
         let border = self.settings.border;

@@ -109,6 +109,8 @@ pub struct MaskScore {
     pub false_positives: usize,
     /// Kept keypoints on the mask.
     pub false_negatives: usize,
+    /// Of the false negatives: those labelled unknown (flow failed outside every region).
+    pub false_negatives_unknown: usize,
 }
 
 impl MaskScore {
@@ -209,7 +211,7 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
     let mut rejector_settings = settings.rejector;
     rejector_settings.classifier.mode = mode;
     let mut rejector =
-        DynamicFeatureRejector::new(rejector_settings, tracker.calibration().camera.clone())?;
+        DynamicFeatureRejector::new(rejector_settings, tracker.calibration().camera)?;
     let (classes, mut worker) = match detector {
         Some(d) => {
             let classes = d.classes().clone();
@@ -252,7 +254,12 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
         if let (Some(mask), false) = (&frame.dynamic_mask, outcome.stats.no_previous_frame) {
             if mode != RejectionMode::Off || index > 0 {
                 scored = true;
-                for (k, keep) in features.keypoints.iter().zip(&outcome.keep) {
+                for ((k, keep), label) in features
+                    .keypoints
+                    .iter()
+                    .zip(&outcome.keep)
+                    .zip(&outcome.labels)
+                {
                     let (x, y) = (k.x.round(), k.y.round());
                     let on_mask = x >= 0.0
                         && y >= 0.0
@@ -262,7 +269,12 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
                     match (on_mask, *keep) {
                         (true, false) => score.true_positives += 1,
                         (false, false) => score.false_positives += 1,
-                        (true, true) => score.false_negatives += 1,
+                        (true, true) => {
+                            score.false_negatives += 1;
+                            if *label == sg_geometry::FeatureLabel::Unknown {
+                                score.false_negatives_unknown += 1;
+                            }
+                        }
                         (false, true) => {}
                     }
                 }
