@@ -22,7 +22,7 @@ fn textured(width: u32, height: u32, shift: u32) -> GrayImage {
             })
         })
         .collect();
-    GrayImage::new(width, height, data).unwrap()
+    GrayImage::new(width, height, data).expect("valid size")
 }
 
 fn keypoints(n: usize, width: u32, height: u32) -> Vec<KeyPoint> {
@@ -164,7 +164,7 @@ impl FrameSource for Moving {
         Ok(SourceFrame {
             timestamp: index as f64 / 30.0,
             rgb: Arc::new(rgb),
-            depth: DepthImage::new(640, 480, vec![5000; 640 * 480]).unwrap(),
+            depth: DepthImage::new(640, 480, vec![5000; 640 * 480]).expect("valid size"),
             dynamic_mask: None,
         })
     }
