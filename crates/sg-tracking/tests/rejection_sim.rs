@@ -181,9 +181,9 @@ fn sg_beats_off_on_walking_xyz() {
 }
 
 /// The keypoint check: rejected keypoints vs the rendered person masks, precision and
-/// recall >= 0.9. NOT MET YET (measured 0.52 / 0.43 on this run): see the `rejection` module docs.
+/// recall >= 0.9. NOT MET YET (measured 0.52 / 0.41 on this run): see the `rejection` module docs.
 #[test]
-#[ignore = "not met yet: measured precision 0.52, recall 0.43 (sg, walking_xyz 150 frames)"]
+#[ignore = "not met yet: measured precision 0.52, recall 0.41 (sg, walking_xyz 150 frames, detector seed 11)"]
 fn sg_keypoints_match_person_masks() {
     let runs = run_walking_xyz();
     let mask = runs.sg.stats.mask.expect("masks scored");

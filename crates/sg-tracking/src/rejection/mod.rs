@@ -26,6 +26,17 @@
 //! [`runner::run_sequence_with_rejection`] loops a sequence through extraction, rejection and
 //! [`Tracker::track_features`](crate::Tracker::track_features) with a
 //! [`DetectionWorker`](sg_detect::DetectionWorker).
+//!
+//! # Status (measured 2026-12-12 on the shared 2-core machine, load average 14-17)
+//!
+//! sg-sim walking_xyz, 150 frames, seed 3, degraded annotation detector (`tests/rejection_sim.rs`,
+//! `examples/ablation.rs`): ATE RMSE off 0.0726 m, s 0.0031 m, g 0.0045 m, sg 0.0032 m; every
+//! frame tracked. Dynamic-keypoint precision / recall against the person masks (sg): 0.52 /
+//! 0.43 (s: 0.43 / 0.95, g: 0.57 / 0.16): the 0.9 / 0.9 is **not met**. Most person
+//! keypoints get an epipolar distance below the (weighted) threshold, and many static points
+//! inside the amodal person boxes fail the `d · 5 < 1 px` test. Median stage time about 40 ms
+//! per frame, of which the OpenCV LK call is about 35 ms (1000 keypoints, 21x21, 3 levels)
+//! under that load; the classifier is about 0.2 ms.
 
 pub mod degrade;
 pub mod runner;
