@@ -1,170 +1,114 @@
-//! `sg-slam demo`: runs the most complete pipeline that exists on built-in synthetic data.
-//!
-//! Today that is SG-SLAM's dynamic-feature rejection (sg-geometry's classifier) on a seeded
-//! synthetic frame pair: a static room seen by a moving camera and a walking "person" inside a
-//! detection box. It prints, for each ablation mode (off, S, G, S+G), how many moving and static
-//! keypoints are kept, against the exact truth of the scene.
+//! `sg-slam demo`: the whole system on built-in synthetic data. Renders an sg-sim `walking_xyz`
+//! sequence (people walking, exact ground truth, annotation boxes), runs [`sg_slam::system`]
+//! with the annotation detector, prints ATE against ground truth, objects found against the
+//! simulator's objects, timing, and where every output is.
 
+use std::path::PathBuf;
+
+use anyhow::Context;
 use clap::Args;
-use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector3};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use sg_geometry::synthetic::standard_normal;
-use sg_geometry::{
-    classify_dynamic_features, BoundingBox, ClassifierSettings, FeatureLabel, FlowPair,
-    PinholeCamera, RejectionMode, WeightedRegion,
-};
+use sg_detect::AnnotationDetector;
+use sg_sim::{Preset, SimOptions, Simulation};
+use sg_slam::system::{self, OUTPUT_FILES};
 
 /// Arguments of `sg-slam demo`.
 #[derive(Debug, Args)]
 pub struct DemoArgs {
-    /// Seed of every random choice of the demo.
+    /// Output folder: the sequence goes to `<out>/sequence`, the run to `<out>/run`.
+    #[arg(long, default_value = "sg-slam-demo")]
+    pub out: PathBuf,
+    /// Frames of the synthetic walking_xyz sequence.
+    #[arg(long, default_value_t = 300)]
+    pub frames: usize,
+    /// Seed of the simulation.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
-    /// Optical-flow noise (pixels, standard deviation per coordinate).
-    #[arg(long, default_value_t = 0.05)]
-    pub flow_noise: f64,
-}
-
-struct DemoScene {
-    pairs: Vec<FlowPair>,
-    moving: Vec<bool>,
-    person: BoundingBox,
-}
-
-fn demo_scene(seed: u64, noise: f64) -> DemoScene {
-    let camera = PinholeCamera::tum_freiburg3();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let prev_from_cur = Isometry3::from_parts(
-        Translation3::new(0.02, -0.01, 0.015),
-        UnitQuaternion::from_euler_angles(0.004, -0.012, 0.003),
-    );
-    let person_step = Vector3::new(0.015, 0.02, -0.03);
-    let (mut pairs, mut moving) = (Vec::new(), Vec::new());
-    while pairs.len() < 1000 {
-        let is_person = pairs.len() >= 750;
-        let p_cur = if is_person {
-            Point3::new(
-                rng.random_range(-0.25..0.25),
-                rng.random_range(-0.7..0.7),
-                rng.random_range(1.8..2.2),
-            )
-        } else {
-            let pixel = Point2::new(rng.random_range(0.0..640.0), rng.random_range(0.0..480.0));
-            camera.back_project_undistorted(&pixel, rng.random_range(2.5..6.0))
-        };
-        let p_prev_world = if is_person {
-            p_cur - person_step
-        } else {
-            p_cur
-        };
-        let (Some(c), Some(p)) = (
-            camera.project_undistorted(&p_cur),
-            camera.project_undistorted(&(prev_from_cur * p_prev_world)),
-        ) else {
-            continue;
-        };
-        if !(camera.contains(&c) && camera.contains(&p)) {
-            continue;
-        }
-        let mut jitter = || noise * standard_normal(&mut rng);
-        pairs.push(FlowPair {
-            current: Point2::new(c.x + jitter(), c.y + jitter()),
-            previous: Point2::new(p.x + jitter(), p.y + jitter()),
-            valid: true,
-        });
-        moving.push(is_person);
-    }
-    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    for (pair, _) in pairs.iter().zip(&moving).filter(|(_, &m)| m) {
-        x0 = x0.min(pair.current.x);
-        y0 = y0.min(pair.current.y);
-        x1 = x1.max(pair.current.x);
-        y1 = y1.max(pair.current.y);
-    }
-    DemoScene {
-        pairs,
-        moving,
-        person: BoundingBox::new(x0 - 15.0, y0 - 15.0, x1 + 15.0, y1 + 15.0),
-    }
+    /// Shared data directory (real fr3 trajectory replayed when present). Default:
+    /// $SG_SHARED_DIR, else ../shared.
+    #[arg(long)]
+    pub shared_dir: Option<PathBuf>,
 }
 
 /// Runs the demo.
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        args.flow_noise.is_finite() && args.flow_noise >= 0.0,
-        "--flow-noise must be >= 0"
-    );
-    let scene = demo_scene(args.seed, args.flow_noise);
-    let regions = [WeightedRegion {
-        bbox: scene.person,
-        weight: 5.0,
-    }];
-    let n_moving = scene.moving.iter().filter(|&&m| m).count();
-    let n_static = scene.pairs.len() - n_moving;
-    let static_in_box = scene
-        .pairs
-        .iter()
-        .zip(&scene.moving)
-        .filter(|(p, &m)| !m && scene.person.contains(&p.current))
-        .count();
-    println!(
-        "sg-slam demo: SG-SLAM dynamic-feature rejection on a synthetic frame pair (seed {})",
-        args.seed
-    );
-    println!(
-        "  {} keypoints: {} on a walking person, {} static ({} of them inside the person box), flow noise {} px",
-        scene.pairs.len(),
-        n_moving,
-        n_static,
-        static_in_box,
-        args.flow_noise
-    );
-    println!();
-    println!("  mode  moving rejected  static kept  static kept in box  F inliers  time");
-    for mode in [
-        RejectionMode::Off,
-        RejectionMode::Semantic,
-        RejectionMode::Geometric,
-        RejectionMode::Fused,
-    ] {
-        let settings = ClassifierSettings {
-            mode,
-            ransac: sg_geometry::FundamentalRansac {
-                seed: args.seed,
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        let start = std::time::Instant::now();
-        let out = classify_dynamic_features(&scene.pairs, &regions, &[scene.person], &settings);
-        let elapsed = start.elapsed();
-        let (mut moving_rejected, mut static_kept, mut static_kept_box) = (0, 0, 0);
-        for (i, pair) in scene.pairs.iter().enumerate() {
-            let kept = out.labels[i] != FeatureLabel::Dynamic;
-            if scene.moving[i] {
-                moving_rejected += usize::from(!kept);
-            } else {
-                static_kept += usize::from(kept);
-                static_kept_box += usize::from(kept && scene.person.contains(&pair.current));
-            }
-        }
-        println!(
-            "  {:<4}  {:>6.1}%          {:>6.1}%       {:>6.1}%              {:>5}      {:.2} ms",
-            mode.to_string(),
-            100.0 * moving_rejected as f64 / n_moving as f64,
-            100.0 * static_kept as f64 / n_static as f64,
-            100.0 * static_kept_box as f64 / static_in_box.max(1) as f64,
-            out.stats.fit_inliers,
-            elapsed.as_secs_f64() * 1e3
-        );
+    let sequence_dir = args.out.join("sequence");
+    let run_dir = args.out.join("run");
+    let shared = args
+        .shared_dir
+        .clone()
+        .or_else(|| std::env::var_os("SG_SHARED_DIR").map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from("../shared"));
+    let options = SimOptions {
+        frames: Some(args.frames),
+        seed: args.seed,
+        ..SimOptions::new(Preset::WalkingXyz)
     }
-    println!();
+    .with_shared_dir(&shared);
+    let started = std::time::Instant::now();
+    let simulation = Simulation::new(options)?;
     println!(
-        "  S rejects the static scene inside the person box; S+G keeps it (weight-5 threshold)"
+        "rendering {} frames of walking_xyz to {}",
+        simulation.len(),
+        sequence_dir.display()
+    );
+    let bar = indicatif::ProgressBar::new(simulation.len() as u64);
+    simulation
+        .write_with_progress(&sequence_dir, &|done| bar.set_position(done as u64))
+        .with_context(|| format!("writing {}", sequence_dir.display()))?;
+    bar.finish_and_clear();
+    let render_s = started.elapsed().as_secs_f64();
+
+    let detector = AnnotationDetector::open(&sequence_dir.join("annotations.json"))?;
+    println!("running SG-SLAM (tracking, detection, mapping threads)");
+    let bar = indicatif::ProgressBar::new(args.frames as u64);
+    let summary = system::run_sequence(
+        &sequence_dir,
+        &run_dir,
+        None,
+        Box::new(detector),
+        None,
+        &|done, _| bar.set_position(done as u64),
+    )?;
+    bar.finish_and_clear();
+
+    println!(
+        "frames tracked: {} / {}, keyframes {}",
+        summary.tracked, summary.frames, summary.keyframes
+    );
+    match summary.ate_rmse {
+        Some(ate) => println!("ATE RMSE against ground truth: {ate:.4} m"),
+        None => println!("ATE: not computed"),
+    }
+    let database = sg_semantic::ObjectDatabase::load(
+        &run_dir.join("objects.json"),
+        sg_semantic::DatabaseConfig::default(),
+    )?;
+    let confirmed: Vec<_> = database.confirmed().cloned().collect();
+    let gt_text = std::fs::read_to_string(sequence_dir.join("objects.json"))?;
+    let gt = system::groundtruth_object_list(&serde_json::from_str(&gt_text)?);
+    let m = system::match_objects(&confirmed, &gt, 0.5);
+    println!(
+        "objects: {} mapped, {} of {} ground-truth objects found (same class, centre within 0.5 m, \
+         mean centre error {:.3} m), {} false",
+        m.mapped, m.found, m.groundtruth, m.mean_centre_error, m.false_objects
     );
     println!(
-        "  while rejecting the person. Full SLAM demo: tracking + maps on an sg-sim sequence."
+        "timing: render {:.1} s, SLAM {:.1} s wall ({:.1} fps), tracking median {:.1} ms/frame, \
+         mapping mean {:.1} ms/keyframe; {} keypoints rejected as dynamic",
+        render_s,
+        summary.wall_s,
+        summary.frames as f64 / summary.wall_s.max(1e-9),
+        summary.tracking_median_ms,
+        summary.mapping_mean_ms,
+        summary.features_rejected
+    );
+    println!("outputs in {}:", run_dir.display());
+    for name in OUTPUT_FILES {
+        println!("  {}", run_dir.join(name).display());
+    }
+    println!(
+        "open {} in a browser for the plots",
+        run_dir.join("report.html").display()
     );
     Ok(())
 }
