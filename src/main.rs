@@ -28,6 +28,8 @@ enum Command {
     Detect(cli::detect::DetectArgs),
     /// Writes a synthetic dynamic RGB-D sequence, or adds moving people to a real one.
     Sim(cli::sim::SimArgs),
+    /// Plans a path to a semantic object ("chair" or an id) on a run's maps; `--sim` drives it.
+    Goto(cli::goto::GotoArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -45,5 +47,6 @@ fn main() -> anyhow::Result<()> {
         Command::Eval(args) => cli::eval::run(args),
         Command::Detect(args) => cli::detect::run(args),
         Command::Sim(args) => cli::sim::run(args),
+        Command::Goto(args) => cli::goto::run(args),
     }
 }

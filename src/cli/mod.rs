@@ -3,5 +3,6 @@
 pub mod demo;
 pub mod detect;
 pub mod eval;
+pub mod goto;
 pub mod sim;
 pub mod run;
