@@ -32,12 +32,20 @@ fn mean_keypoints(options: SimOptions) -> (f64, usize) {
             .rgb
             .as_raw()
             .chunks_exact(3)
-            .map(|p| ((4899 * u32::from(p[0]) + 9617 * u32::from(p[1]) + 1868 * u32::from(p[2]) + 8192) >> 14) as u8)
+            .map(|p| {
+                ((4899 * u32::from(p[0]) + 9617 * u32::from(p[1]) + 1868 * u32::from(p[2]) + 8192)
+                    >> 14) as u8
+            })
             .collect();
-        let mat = Mat::new_rows_cols_with_data(frame.rgb.height() as i32, frame.rgb.width() as i32, &grey)
-            .expect("mat");
+        let mat = Mat::new_rows_cols_with_data(
+            frame.rgb.height() as i32,
+            frame.rgb.width() as i32,
+            &grey,
+        )
+        .expect("mat");
         let mut keypoints = Vector::new();
-        orb.detect(&mat, &mut keypoints, &opencv::core::no_array()).expect("detect");
+        orb.detect(&mat, &mut keypoints, &opencv::core::no_array())
+            .expect("detect");
         total += keypoints.len();
         fewest = fewest.min(keypoints.len());
     }
@@ -46,16 +54,26 @@ fn mean_keypoints(options: SimOptions) -> (f64, usize) {
 
 #[test]
 fn every_preset_is_rich_in_orb_features() {
-    let shared = sg_testdata::find("data/trajectories/groundtruth").and_then(|_| sg_testdata::find(""));
+    let shared =
+        sg_testdata::find("data/trajectories/groundtruth").and_then(|_| sg_testdata::find(""));
     for preset in Preset::ALL {
-        let options = SimOptions { seed: 1, ..SimOptions::new(preset) };
+        let options = SimOptions {
+            seed: 1,
+            ..SimOptions::new(preset)
+        };
         let (mean, fewest) = mean_keypoints(options.clone());
         println!("{preset} (analytic path): mean {mean:.0} keypoints, fewest {fewest}");
-        assert!(mean >= 500.0, "{preset}: only {mean:.0} ORB keypoints per frame on average");
+        assert!(
+            mean >= 500.0,
+            "{preset}: only {mean:.0} ORB keypoints per frame on average"
+        );
         if let Some(shared) = &shared {
             let (mean, fewest) = mean_keypoints(options.with_shared_dir(shared));
             println!("{preset} (replayed TUM path): mean {mean:.0} keypoints, fewest {fewest}");
-            assert!(mean >= 500.0, "{preset} replayed: only {mean:.0} ORB keypoints per frame on average");
+            assert!(
+                mean >= 500.0,
+                "{preset} replayed: only {mean:.0} ORB keypoints per frame on average"
+            );
         }
     }
 }

@@ -4,5 +4,5 @@ pub mod demo;
 pub mod detect;
 pub mod eval;
 pub mod goto;
-pub mod sim;
 pub mod run;
+pub mod sim;

@@ -11,8 +11,18 @@ use sg_sim::{Preset, SimOptions, Simulation};
 /// User + system CPU seconds of this process (Linux `/proc/self/stat`, clock ticks of 1/100 s).
 fn cpu_seconds() -> f64 {
     let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let fields: Vec<&str> = stat.rsplit(')').next().unwrap_or("").split_whitespace().collect();
-    let ticks = |i: usize| fields.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    let fields: Vec<&str> = stat
+        .rsplit(')')
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .collect();
+    let ticks = |i: usize| {
+        fields
+            .get(i)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
     (ticks(11) + ticks(12)) / 100.0
 }
 
@@ -20,7 +30,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let preset: Preset = args.get(1).map_or("walking_xyz", String::as_str).parse()?;
     let frames: usize = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(60);
-    let mut sim = Simulation::new(SimOptions { seed: 1, ..SimOptions::new(preset) })?;
+    let mut sim = Simulation::new(SimOptions {
+        seed: 1,
+        ..SimOptions::new(preset)
+    })?;
     if args.iter().any(|a| a == "--no-edge-aa") {
         sim.renderer_mut().edge_antialiasing = false;
     }
