@@ -13,9 +13,11 @@ pub fn shared_dir() -> PathBuf {
     }
 }
 
-/// The workspace root (two levels above this crate's manifest).
+/// The workspace root (two levels above this crate's manifest), canonicalised so paths built
+/// from it carry no `..` components.
 pub fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("..")
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("..");
+    root.canonicalize().unwrap_or(root)
 }
 
 /// `relative` inside the shared-data folder (the file may not exist).
