@@ -4,6 +4,7 @@ pub mod data;
 pub mod error;
 pub mod feature;
 pub mod image;
+pub mod mapping;
 pub mod matching;
 pub mod module;
 pub mod optimize;
@@ -17,5 +18,8 @@ pub use feature::{
     Descriptor, FeatureExtractor, Features, KeyPoint, OrbExtractor, OrbSettings, ScalePyramid,
 };
 pub use image::{DepthImage, GrayImage};
+pub use mapping::{
+    KeyFrameMappingReport, LocalMapper, LocalMapping, LocalMappingMode, LocalMappingSettings,
+};
 pub use module::tracker::{FrameReport, StageTimes, Tracker, TrackerSettings, TrackingState};
 pub use rejection::{DynamicFeatureRejector, RejectionOutcome, RejectionStats, RejectorSettings};

@@ -9,7 +9,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use parking_lot::RwLock;
 
 use super::{KeyFrame, KeyFrameId, MapPoint, MapPointId};
@@ -33,6 +33,11 @@ pub struct Map {
     /// Points created recently, with the keyframe that created them (checked by
     /// [`cull_recent_points`](Map::cull_recent_points)).
     recent_points: Vec<(MapPointId, KeyFrameId)>,
+    /// Erased keyframes: their spanning-tree parent at erasure and their pose relative to it
+    /// (`T_c,parent`), so frame poses stored against them still resolve.
+    erased_keyframes: BTreeMap<KeyFrameId, (KeyFrameId, Isometry3<f64>)>,
+    /// Map points fused into another one: erased id -> surviving id.
+    replaced_points: BTreeMap<MapPointId, MapPointId>,
 }
 
 impl Map {
@@ -443,6 +448,231 @@ impl Map {
                 p.found += 1;
             }
         }
+    }
+}
+
+impl Map {
+    /// Removes the observation of `point` by `keyframe` (the keyframe's slot is cleared). A
+    /// point left with an [observation weight](MapPoint::observation_weight) of at most 2 (one
+    /// keyframe with depth, or two without) is erased, as ORB-SLAM2 does. Returns true when
+    /// the point was erased.
+    pub fn erase_observation(&mut self, point: MapPointId, keyframe: KeyFrameId) -> bool {
+        let Some(p) = self.map_points.get_mut(&point) else {
+            return false;
+        };
+        let Some(index) = p.observations.remove(&keyframe) else {
+            return false;
+        };
+        let kf_depth = kf_depth_at(&self.keyframes, keyframe, index);
+        p.observation_weight = p
+            .observation_weight
+            .saturating_sub(observation_weight(kf_depth));
+        if p.reference_keyframe == keyframe {
+            if let Some(first) = p.observations.keys().next() {
+                p.reference_keyframe = *first;
+            }
+        }
+        let weight = p.observation_weight;
+        if let Some(k) = self.keyframes.get_mut(&keyframe) {
+            if k.map_points.get(index).copied().flatten() == Some(point) {
+                k.map_points[index] = None;
+            }
+        }
+        if weight <= 2 {
+            self.erase_map_point(point);
+            true
+        } else {
+            self.compute_distinctive_descriptor(point);
+            self.update_normal_and_depth(point);
+            false
+        }
+    }
+
+    /// Fuses `old` into `new` (duplicates of one landmark): every keyframe observing `old`
+    /// observes `new` instead (unless it already observes `new`, then its slot is cleared),
+    /// the visibility counters are added, `old` is erased and the replacement recorded
+    /// ([`resolve_map_point`](Self::resolve_map_point)). False when either is missing or they
+    /// are the same.
+    pub fn replace_map_point(&mut self, old: MapPointId, new: MapPointId) -> bool {
+        if old == new || !self.map_points.contains_key(&new) {
+            return false;
+        }
+        let Some(old_point) = self.map_points.remove(&old) else {
+            return false;
+        };
+        for (kf, index) in &old_point.observations {
+            let already = self
+                .map_points
+                .get(&new)
+                .is_some_and(|p| p.observations.contains_key(kf));
+            if already {
+                if let Some(k) = self.keyframes.get_mut(kf) {
+                    if k.map_points.get(*index).copied().flatten() == Some(old) {
+                        k.map_points[*index] = None;
+                    }
+                }
+            } else {
+                if let Some(k) = self.keyframes.get_mut(kf) {
+                    if let Some(slot) = k.map_points.get_mut(*index) {
+                        *slot = None;
+                    }
+                }
+                self.link_observation(new, *kf, *index);
+            }
+        }
+        if let Some(p) = self.map_points.get_mut(&new) {
+            p.visible += old_point.visible;
+            p.found += old_point.found;
+        }
+        self.replaced_points.insert(old, new);
+        self.compute_distinctive_descriptor(new);
+        self.update_normal_and_depth(new);
+        true
+    }
+
+    /// Adds an observation without refreshing the point's descriptor and normal.
+    fn link_observation(&mut self, point: MapPointId, keyframe: KeyFrameId, index: usize) {
+        let Some(kf) = self.keyframes.get_mut(&keyframe) else {
+            return;
+        };
+        if index >= kf.map_points.len() {
+            return;
+        }
+        let Some(p) = self.map_points.get_mut(&point) else {
+            return;
+        };
+        if p.observations.insert(keyframe, index).is_none() {
+            p.observation_weight += observation_weight(kf.right_u[index] >= 0.0);
+        }
+        kf.map_points[index] = Some(point);
+    }
+
+    /// The live point standing for `id`: `id` itself, or the point it was fused into
+    /// (following chains). `None` when it was erased without replacement.
+    pub fn resolve_map_point(&self, id: MapPointId) -> Option<MapPointId> {
+        let mut current = id;
+        for _ in 0..64 {
+            if self.map_points.contains_key(&current) {
+                return Some(current);
+            }
+            current = *self.replaced_points.get(&current)?;
+        }
+        None
+    }
+
+    /// Erases a keyframe (never a segment origin): its observations are removed (points left
+    /// with too little support are erased, see [`erase_observation`](Self::erase_observation)),
+    /// its covisibility edges are dropped, its children are re-attached in the spanning tree
+    /// (each to the candidate — the erased keyframe's parent or an already re-attached
+    /// sibling — it shares most points with, else to the parent), and its pose relative to its
+    /// parent is kept so [`camera_from_world_resolved`](Self::camera_from_world_resolved)
+    /// still answers for it. Returns false when absent, an origin, or without parent.
+    pub fn erase_keyframe(&mut self, id: KeyFrameId) -> bool {
+        if self.origins.contains(&id) {
+            return false;
+        }
+        let Some(kf) = self.keyframes.get(&id) else {
+            return false;
+        };
+        let Some(parent) = kf.parent else {
+            return false;
+        };
+        let Some(parent_pose) = self.keyframes.get(&parent).map(|p| p.world_from_camera()) else {
+            return false;
+        };
+        let camera_from_parent = kf.camera_from_world * parent_pose;
+        let connections: Vec<KeyFrameId> = kf.connections.keys().copied().collect();
+        let points: Vec<MapPointId> = kf.map_points.iter().flatten().copied().collect();
+        let mut children: BTreeSet<KeyFrameId> = kf.children.clone();
+        for other in connections {
+            if let Some(o) = self.keyframes.get_mut(&other) {
+                if o.connections.remove(&id).is_some() {
+                    o.ordered_connections = sorted_connections(&o.connections);
+                }
+            }
+        }
+        for point in points {
+            self.erase_observation(point, id);
+        }
+        // Spanning-tree repair.
+        let mut candidates: BTreeSet<KeyFrameId> = BTreeSet::from([parent]);
+        while !children.is_empty() {
+            let mut best: Option<(usize, KeyFrameId, KeyFrameId)> = None;
+            for child in &children {
+                let Some(c) = self.keyframes.get(child) else {
+                    continue;
+                };
+                for (other, weight) in &c.ordered_connections {
+                    if candidates.contains(other) && best.is_none_or(|(w, _, _)| *weight > w) {
+                        best = Some((*weight, *child, *other));
+                    }
+                }
+            }
+            let Some((_, child, new_parent)) = best else {
+                break;
+            };
+            self.set_parent(child, new_parent);
+            candidates.insert(child);
+            children.remove(&child);
+        }
+        for child in children {
+            self.set_parent(child, parent);
+        }
+        if let Some(p) = self.keyframes.get_mut(&parent) {
+            p.children.remove(&id);
+        }
+        self.keyframes.remove(&id);
+        self.erased_keyframes
+            .insert(id, (parent, camera_from_parent));
+        true
+    }
+
+    fn set_parent(&mut self, child: KeyFrameId, parent: KeyFrameId) {
+        if let Some(c) = self.keyframes.get_mut(&child) {
+            c.parent = Some(parent);
+        }
+        if let Some(p) = self.keyframes.get_mut(&parent) {
+            p.children.insert(child);
+        }
+    }
+
+    /// `T_cw` of a keyframe, also for an erased one (through the spanning-tree parent it had
+    /// when erased, following chains of erased parents). `None` for an unknown id.
+    pub fn camera_from_world_resolved(&self, id: KeyFrameId) -> Option<Isometry3<f64>> {
+        let mut relative = Isometry3::identity();
+        let mut current = id;
+        for _ in 0..100_000 {
+            if let Some(kf) = self.keyframes.get(&current) {
+                return Some(relative * kf.camera_from_world);
+            }
+            let (parent, camera_from_parent) = self.erased_keyframes.get(&current)?;
+            relative *= camera_from_parent;
+            current = *parent;
+        }
+        None
+    }
+
+    /// The live keyframe standing for `id`: itself, or the nearest live spanning-tree ancestor
+    /// it had when erased.
+    pub fn resolve_keyframe(&self, id: KeyFrameId) -> Option<KeyFrameId> {
+        let mut current = id;
+        for _ in 0..100_000 {
+            if self.keyframes.contains_key(&current) {
+                return Some(current);
+            }
+            current = self.erased_keyframes.get(&current)?.0;
+        }
+        None
+    }
+
+    /// Number of keyframes erased so far.
+    pub fn erased_keyframe_count(&self) -> usize {
+        self.erased_keyframes.len()
+    }
+
+    /// True when `id` starts a map segment.
+    pub fn is_origin(&self, id: KeyFrameId) -> bool {
+        self.origins.contains(&id)
     }
 }
 

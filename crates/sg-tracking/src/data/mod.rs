@@ -16,7 +16,7 @@ pub use map::{Map, SharedMap};
 pub use map_point::MapPoint;
 
 /// Identifier of a keyframe, unique within a [`Map`], increasing in creation order.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
 pub struct KeyFrameId(pub u64);
 
 /// Identifier of a map point, unique within a [`Map`], increasing in creation order.

@@ -34,6 +34,9 @@ use crate::data::{
 use crate::error::{Result, TrackingError};
 use crate::feature::{FeatureExtractor, Features, OrbExtractor, OrbSettings};
 use crate::image::{DepthImage, GrayImage};
+use crate::mapping::{
+    KeyFrameMappingReport, LocalMapper, LocalMapping, LocalMappingMode, LocalMappingSettings,
+};
 use crate::matching::{
     project_in_frustum, search_by_projection, search_last_frame, MapPointView, ProjectionSearch,
     TH_LOW,
@@ -83,8 +86,9 @@ pub struct TrackerSettings {
     pub max_frames_between_keyframes: u64,
     /// Frames that must pass before a keyframe may be inserted (0).
     pub min_frames_between_keyframes: u64,
-    /// Insert keyframes whenever the tracked-points criterion holds, as ORB-SLAM2 does when
-    /// local mapping is idle (true while there is no local-mapping thread).
+    /// With [`LocalMappingMode::Off`] only: treat local mapping as idle, i.e. insert keyframes
+    /// whenever the tracked-points criterion holds (true). With a mapping thread the thread's
+    /// own state is used; in synchronous mode mapping is always idle when a frame arrives.
     pub mapping_idle: bool,
     /// Close-point criterion: a keyframe is needed when fewer than this many close points are
     /// tracked ... (100)
@@ -95,9 +99,16 @@ pub struct TrackerSettings {
     pub reference_ratio: f64,
     /// Minimum number of map points created from depth per keyframe (100).
     pub min_new_points: usize,
-    /// Cull recently created map points that are rarely re-observed at each keyframe
-    /// insertion (ORB-SLAM2's local-mapping rule, run here while there is no mapping thread).
+    /// With [`LocalMappingMode::Off`] only: cull recently created map points that are rarely
+    /// re-observed at each keyframe insertion (local mapping does it otherwise).
     pub cull_recent_points: bool,
+    /// Where local mapping runs (default: its own thread).
+    pub local_mapping: LocalMappingMode,
+    /// Local-mapping parameters.
+    pub mapping: LocalMappingSettings,
+    /// With a mapping thread: a keyframe is only inserted while the mapper is busy if fewer
+    /// than this many keyframes wait in its queue (ORB-SLAM2: 3).
+    pub max_queued_keyframes: usize,
     /// Consecutive lost frames after which a new map segment is started (5).
     pub reinit_after_lost: u64,
     /// Pose optimiser.
@@ -126,6 +137,9 @@ impl Default for TrackerSettings {
             reference_ratio: 0.75,
             min_new_points: 100,
             cull_recent_points: true,
+            local_mapping: LocalMappingMode::Thread,
+            mapping: LocalMappingSettings::default(),
+            max_queued_keyframes: 3,
             reinit_after_lost: 5,
             pose: PoseOptimizerSettings::default(),
         }
@@ -183,8 +197,16 @@ struct FrameRecord {
     camera_from_reference: Isometry3<f64>,
 }
 
+/// The local-mapping backend of a tracker.
+enum MappingBackend {
+    Off,
+    Synchronous(LocalMapping, Vec<KeyFrameMappingReport>),
+    Thread(LocalMapper),
+}
+
 /// The RGB-D tracker (see the module docs).
 pub struct Tracker {
+    mapping: MappingBackend,
     settings: TrackerSettings,
     calibration: Arc<RgbdCalibration>,
     extractor: Box<dyn FeatureExtractor>,
@@ -228,11 +250,33 @@ impl Tracker {
             camera,
             extractor.scale_pyramid().clone(),
         )?);
+        let map = Map::new().into_shared();
+        let mapping = match settings.local_mapping {
+            LocalMappingMode::Off => MappingBackend::Off,
+            LocalMappingMode::Synchronous => MappingBackend::Synchronous(
+                LocalMapping::new(map.clone(), settings.mapping),
+                Vec::new(),
+            ),
+            LocalMappingMode::Thread => {
+                match LocalMapper::spawn(map.clone(), settings.mapping) {
+                    Ok(mapper) => MappingBackend::Thread(mapper),
+                    Err(e) => {
+                        // Documented fallback: same mapping, run inline.
+                        tracing::warn!("cannot start the local-mapping thread ({e}); mapping runs synchronously");
+                        MappingBackend::Synchronous(
+                            LocalMapping::new(map.clone(), settings.mapping),
+                            Vec::new(),
+                        )
+                    }
+                }
+            }
+        };
         Ok(Self {
+            mapping,
             settings,
             calibration,
             extractor,
-            map: Map::new().into_shared(),
+            map,
             state: TrackingState::NotInitialized,
             next_frame_id: 0,
             last_frame: None,
@@ -249,6 +293,60 @@ impl Tracker {
     /// The shared map.
     pub fn map(&self) -> SharedMap {
         self.map.clone()
+    }
+
+    /// Where local mapping actually runs ([`LocalMappingMode::Synchronous`] when the thread
+    /// was asked for but could not be started).
+    pub fn mapping_mode(&self) -> LocalMappingMode {
+        match self.mapping {
+            MappingBackend::Off => LocalMappingMode::Off,
+            MappingBackend::Synchronous(..) => LocalMappingMode::Synchronous,
+            MappingBackend::Thread(_) => LocalMappingMode::Thread,
+        }
+    }
+
+    /// Blocks until the mapping thread has processed every submitted keyframe (immediate in
+    /// the other modes). [`camera_trajectory`](Self::camera_trajectory) calls it.
+    pub fn wait_for_mapping(&self) {
+        if let MappingBackend::Thread(mapper) = &self.mapping {
+            mapper.wait_idle();
+        }
+    }
+
+    /// What local mapping did with each keyframe so far, in processing order.
+    pub fn mapping_reports(&self) -> Vec<KeyFrameMappingReport> {
+        match &self.mapping {
+            MappingBackend::Off => Vec::new(),
+            MappingBackend::Synchronous(_, reports) => reports.clone(),
+            MappingBackend::Thread(mapper) => mapper.reports(),
+        }
+    }
+
+    /// True when local mapping can take a keyframe now, and whether a keyframe may be inserted
+    /// at all (with a busy thread: only while its queue is short; the BA is interrupted).
+    fn mapping_accepts(&self) -> (bool, bool) {
+        match &self.mapping {
+            MappingBackend::Off => (self.settings.mapping_idle, true),
+            MappingBackend::Synchronous(..) => (true, true),
+            MappingBackend::Thread(mapper) => {
+                let idle = mapper.is_idle();
+                (
+                    idle,
+                    idle || mapper.queued() < self.settings.max_queued_keyframes,
+                )
+            }
+        }
+    }
+
+    /// Hands a keyframe just inserted in the map to local mapping.
+    fn hand_to_mapping(&mut self, id: KeyFrameId) {
+        match &mut self.mapping {
+            MappingBackend::Off => {}
+            MappingBackend::Synchronous(mapping, reports) => {
+                reports.push(mapping.process_keyframe(id, &|| false, None));
+            }
+            MappingBackend::Thread(mapper) => mapper.submit(id),
+        }
     }
 
     /// The calibration frames are built with.
@@ -422,11 +520,13 @@ impl Tracker {
                 report.world_from_camera = Some(tcw.inverse());
                 if let Some(reference) = self.reference_keyframe {
                     let map = self.map.read();
-                    if let Some(kf) = map.keyframe(reference) {
+                    if let Some(reference_from_world) = map.camera_from_world_resolved(reference) {
                         self.records.push(FrameRecord {
                             timestamp,
                             reference,
-                            camera_from_reference: renormalized(&(tcw * kf.world_from_camera())),
+                            camera_from_reference: renormalized(
+                                &(tcw * reference_from_world.inverse()),
+                            ),
                         });
                     }
                 }
@@ -461,6 +561,7 @@ impl Tracker {
             }
         }
         drop(map);
+        self.hand_to_mapping(kf_id);
         self.reference_keyframe = Some(kf_id);
         self.last_keyframe_frame = frame.id;
         self.state = TrackingState::Ok;
@@ -556,7 +657,10 @@ impl Tracker {
         let mut angles = Vec::new();
         {
             let map = self.map.read();
-            let Some(kf) = map.keyframe(reference) else {
+            let Some(kf) = map
+                .resolve_keyframe(reference)
+                .and_then(|r| map.keyframe(r))
+            else {
                 return false;
             };
             for (i, id) in kf.map_points.iter().enumerate() {
@@ -596,6 +700,26 @@ impl Tracker {
             return false;
         };
         let centre = pose.inverse() * nalgebra::Point3::origin();
+        {
+            // Points fused or erased by local mapping since they were matched.
+            let map = self.map.read();
+            for m in frame.map_points.iter_mut() {
+                if let Some(matched) = m {
+                    match map
+                        .resolve_map_point(matched.id)
+                        .and_then(|id| map.map_point(id))
+                    {
+                        Some(p) => {
+                            *matched = MatchedPoint {
+                                id: p.id,
+                                position: p.position,
+                            }
+                        }
+                        None => *m = None,
+                    }
+                }
+            }
+        }
         let matched: Vec<MapPointId> = frame.map_points.iter().flatten().map(|m| m.id).collect();
         let mut matched_sorted = matched.clone();
         matched_sorted.sort_unstable();
@@ -667,6 +791,7 @@ impl Tracker {
         let min_observations = if keyframes <= 2 { 2 } else { 3 };
         let reference_matches = self
             .reference_keyframe
+            .and_then(|r| map.resolve_keyframe(r))
             .and_then(|r| map.keyframe(r))
             .map_or(0, |kf| kf.tracked_map_points(&map, min_observations));
         drop(map);
@@ -691,12 +816,19 @@ impl Tracker {
         } else {
             s.reference_ratio
         };
+        let (idle, may_insert) = self.mapping_accepts();
         let c1a = since >= s.max_frames_between_keyframes;
-        let c1b = since >= s.min_frames_between_keyframes && s.mapping_idle;
+        let c1b = since >= s.min_frames_between_keyframes && idle;
         let c1c = (inliers as f64) < 0.25 * reference_matches as f64 || need_close;
         let c2 =
             ((inliers as f64) < ratio * reference_matches as f64 || need_close) && inliers > 15;
-        (c1a || c1b || c1c) && c2
+        if !((c1a || c1b || c1c) && c2) {
+            return false;
+        }
+        if let (false, MappingBackend::Thread(mapper)) = (idle, &self.mapping) {
+            mapper.interrupt_ba();
+        }
+        may_insert
     }
 
     /// Makes a keyframe of `frame`, links its matches and creates map points from depth.
@@ -705,6 +837,11 @@ impl Tracker {
             return;
         };
         let mut map = self.map.write();
+        for m in frame.map_points.iter_mut().flatten() {
+            if let Some(id) = map.resolve_map_point(m.id) {
+                m.id = id;
+            }
+        }
         let keyframe = KeyFrame::from_frame(map.next_keyframe_id(), frame, pose);
         let kf_id = map.insert_keyframe(keyframe);
         let mut by_depth: Vec<(f64, usize)> = frame
@@ -735,24 +872,28 @@ impl Tracker {
         }
         // Covisibility edges and the spanning-tree parent (best covisible keyframe).
         map.update_connections(kf_id);
-        if self.settings.cull_recent_points {
+        if self.settings.cull_recent_points && matches!(self.mapping, MappingBackend::Off) {
             map.cull_recent_points(kf_id, 3);
         }
         drop(map);
+        self.hand_to_mapping(kf_id);
         self.reference_keyframe = Some(kf_id);
         self.last_keyframe_frame = frame.id;
     }
 
-    /// `(timestamp, T_wc)` of every tracked frame, from its reference keyframe's current pose.
+    /// `(timestamp, T_wc)` of every tracked frame, from its reference keyframe's current pose
+    /// (through the spanning tree when that keyframe was culled). Waits for the mapping
+    /// thread to finish its queue first.
     pub fn camera_trajectory(&self) -> Vec<(f64, Isometry3<f64>)> {
+        self.wait_for_mapping();
         let map = self.map.read();
         self.records
             .iter()
             .filter_map(|r| {
-                let kf = map.keyframe(r.reference)?;
+                let reference_from_world = map.camera_from_world_resolved(r.reference)?;
                 Some((
                     r.timestamp,
-                    (r.camera_from_reference * kf.camera_from_world).inverse(),
+                    (r.camera_from_reference * reference_from_world).inverse(),
                 ))
             })
             .collect()
@@ -760,6 +901,7 @@ impl Tracker {
 
     /// `(timestamp, T_wc)` of every keyframe.
     pub fn keyframe_trajectory(&self) -> Vec<(f64, Isometry3<f64>)> {
+        self.wait_for_mapping();
         self.map
             .read()
             .keyframes()
