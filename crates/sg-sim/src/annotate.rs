@@ -113,6 +113,40 @@ pub fn silhouette_box(
     (b[2] > b[0] && b[3] > b[1]).then_some(b)
 }
 
+/// The visible (modal) box of one label in a per-pixel label image (row-major, `width`
+/// pixels per row): the bounding rectangle of the pixels where `label` is the nearest surface,
+/// each pixel `(u, v)` covering `[u - 0.5, u + 0.5] x [v - 0.5, v + 0.5]` (the same pixel
+/// convention as [`silhouette_box`]). This is what a 2D detector reports: the extent of what
+/// it sees, not of the occluded parts. `None` when no pixel has the label.
+pub fn visible_box(labels: &[u16], width: usize, label: u16) -> Option<PixelBox> {
+    if width == 0 {
+        return None;
+    }
+    let (mut u0, mut v0, mut u1, mut v1) = (usize::MAX, usize::MAX, 0usize, 0usize);
+    for (v, row) in labels.chunks(width).enumerate() {
+        let mut first = None;
+        let mut last = 0;
+        for (u, &l) in row.iter().enumerate() {
+            if l == label {
+                first.get_or_insert(u);
+                last = u;
+            }
+        }
+        if let Some(first) = first {
+            u0 = u0.min(first);
+            u1 = u1.max(last);
+            v0 = v0.min(v);
+            v1 = v1.max(v);
+        }
+    }
+    (u0 != usize::MAX).then_some([
+        u0 as f64 - 0.5,
+        v0 as f64 - 0.5,
+        u1 as f64 + 0.5,
+        v1 as f64 + 0.5,
+    ])
+}
+
 /// Convex hull of 2D points (Andrew's monotone chain).
 fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
     let mut p = points.to_vec();
@@ -262,6 +296,18 @@ pub fn visibility(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn visible_box_bounds_the_labelled_pixels() {
+        // 6 x 4 image: label 7 at (1, 1), (4, 1) and (2, 3); label 9 nowhere.
+        let mut labels = vec![0u16; 24];
+        for (u, v) in [(1, 1), (4, 1), (2, 3)] {
+            labels[v * 6 + u] = 7;
+        }
+        assert_eq!(visible_box(&labels, 6, 7), Some([0.5, 0.5, 4.5, 3.5]));
+        assert_eq!(visible_box(&labels, 6, 9), None);
+        assert_eq!(visible_box(&labels, 0, 7), None);
+    }
 
     #[test]
     fn hull_clipping_of_a_circle_cut_by_the_border() {

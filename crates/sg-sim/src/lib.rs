@@ -19,4 +19,6 @@ pub use error::{Result, SimError};
 pub use noise::DepthNoise;
 pub use preset::Preset;
 pub use render::{Mapping, Material, MaterialLibrary, RenderedFrame, Renderer};
-pub use sim::{SequenceSummary, SimFrame, SimOptions, Simulation, TrajectorySource, WorldObject};
+pub use sim::{
+    ObjectBounds, SequenceSummary, SimFrame, SimOptions, Simulation, TrajectorySource, WorldObject,
+};

@@ -128,6 +128,36 @@ impl Primitive {
         out
     }
 
+    /// The exact axis-aligned bounds `(min, max)` of the primitive's solid in the frame
+    /// `frame_from_scene` maps to (e.g. `world_from_scene`): a cuboid's half extent along frame
+    /// axis `i` is `sum_k |R_ik| h_k`, a cylinder's (axis local z) `|R_i2| h_z + r sqrt(1 -
+    /// R_i2^2)`, a sphere's `r`, with `R` the frame-from-local rotation.
+    pub fn bounds_in(&self, frame_from_scene: &Isometry3<f64>) -> ([f64; 3], [f64; 3]) {
+        let frame_from_local = frame_from_scene.rotation.to_rotation_matrix().into_inner()
+            * self.local_from_scene.transpose().cast::<f64>();
+        let centre = frame_from_scene * Point3::from(self.centre.cast::<f64>());
+        let half: [f64; 3] = std::array::from_fn(|i| {
+            let r = frame_from_local.row(i);
+            match self.shape {
+                Shape::Cuboid { half } | Shape::Room { half } => {
+                    (0..3).map(|k| r[k].abs() * f64::from(half[k])).sum()
+                }
+                Shape::Cylinder {
+                    radius,
+                    half_height,
+                } => {
+                    r[2].abs() * f64::from(half_height)
+                        + f64::from(radius) * (1.0 - r[2] * r[2]).max(0.0).sqrt()
+                }
+                Shape::Sphere { radius } => f64::from(radius),
+            }
+        });
+        (
+            std::array::from_fn(|i| centre[i] - half[i]),
+            std::array::from_fn(|i| centre[i] + half[i]),
+        )
+    }
+
     /// Points on the primitive's silhouette hull in the scene frame (box corners, or rings of
     /// 64 points around each cylinder cap / sphere great circles), with hull edges given as
     /// index pairs. The 2D bounding box of the projected hull equals the bounding box of the

@@ -125,6 +125,68 @@ pub struct SimFrame {
     pub detections: Vec<AnnotatedBox>,
 }
 
+impl SimFrame {
+    /// The visible (modal) box `[x0, y0, x1, y1]` of an instance in this frame: the bounding
+    /// rectangle of the pixels where it is the nearest surface (see
+    /// [`annotate::visible_box`](crate::annotate::visible_box)). `None` when it is not visible.
+    ///
+    /// The boxes of [`detections`](Self::detections) are amodal (the whole silhouette, also
+    /// where it is occluded); a real detector reports this visible extent instead.
+    pub fn visible_box(&self, instance_id: u32) -> Option<[f64; 4]> {
+        let label = u16::try_from(instance_id).ok()?;
+        let width = self.depth.width() as usize;
+        crate::annotate::visible_box(&self.instance_ids, width, label)
+    }
+
+    /// [`detections`](Self::detections) with each box replaced by its instance's
+    /// [`visible_box`](Self::visible_box) (what a detector would report), in the same order;
+    /// boxes without an instance id are kept as they are.
+    pub fn visible_detections(&self) -> Vec<AnnotatedBox> {
+        self.detections
+            .iter()
+            .filter_map(|d| {
+                let Some(id) = d.instance_id else {
+                    return Some(d.clone());
+                };
+                let b = self.visible_box(id)?;
+                Some(AnnotatedBox {
+                    x: b[0],
+                    y: b[1],
+                    w: b[2] - b[0],
+                    h: b[3] - b[1],
+                    ..d.clone()
+                })
+            })
+            .collect()
+    }
+}
+
+/// The exact axis-aligned bounds of a static object's geometry in the world frame (see
+/// [`Simulation::world_object_bounds`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ObjectBounds {
+    /// PASCAL VOC class name.
+    pub class: String,
+    /// Instance id (as in [`WorldObject`] and the annotations).
+    pub instance_id: u32,
+    /// Smallest world coordinates of the object's solid (metres).
+    pub min: [f64; 3],
+    /// Largest world coordinates of the object's solid (metres).
+    pub max: [f64; 3],
+}
+
+impl ObjectBounds {
+    /// Centre of the bounds.
+    pub fn centre(&self) -> [f64; 3] {
+        std::array::from_fn(|i| 0.5 * (self.min[i] + self.max[i]))
+    }
+
+    /// Edge lengths along world x, y, z.
+    pub fn size(&self) -> [f64; 3] {
+        std::array::from_fn(|i| self.max[i] - self.min[i])
+    }
+}
+
 /// Summary of a written sequence.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SequenceSummary {
@@ -376,6 +438,40 @@ impl Simulation {
                         [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
                         [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
                     ],
+                }
+            })
+            .collect()
+    }
+
+    /// The exact world-frame axis-aligned bounds of every static object's geometry (the union
+    /// of its primitives' exact bounds), in [`world_objects`](Self::world_objects) order.
+    ///
+    /// The world frame (the first camera's) is not aligned with the objects' boxes, so these
+    /// bounds differ from the axis-aligned hull of a rotated [`WorldObject`] box where the
+    /// object does not fill its box's corners (a chair's back, a plant's foliage): this is the
+    /// quantity an axis-aligned map object of the world frame measures.
+    pub fn world_object_bounds(&self) -> Vec<ObjectBounds> {
+        let world_from_scene = self.scene_from_world.inverse();
+        self.room
+            .objects
+            .iter()
+            .map(|o| {
+                let mut min = [f64::INFINITY; 3];
+                let mut max = [f64::NEG_INFINITY; 3];
+                for &i in &o.primitives {
+                    if let Some(p) = self.room.primitives.get(i) {
+                        let (lo, hi) = p.bounds_in(&world_from_scene);
+                        for k in 0..3 {
+                            min[k] = min[k].min(lo[k]);
+                            max[k] = max[k].max(hi[k]);
+                        }
+                    }
+                }
+                ObjectBounds {
+                    class: o.class.clone(),
+                    instance_id: o.instance_id,
+                    min,
+                    max,
                 }
             })
             .collect()

@@ -347,3 +347,71 @@ fn objects_are_in_the_first_camera_frame() {
         "{scene}"
     );
 }
+
+/// The visible (modal) boxes lie inside the amodal annotation boxes (to the half pixel a
+/// pixel cell reaches beyond the silhouette through its centre), and the exact world
+/// bounds of each object's geometry contain every pixel where the object is seen (depth
+/// back-projected with the ground-truth pose) and lie inside the axis-aligned hull of the
+/// object's rotated ground-truth box.
+#[test]
+fn visible_boxes_and_world_bounds_agree_with_the_rendered_pixels() {
+    let sim = Simulation::new(options(Preset::Static, 240, 3)).expect("sim");
+    let camera = *sim.camera();
+    let bounds = sim.world_object_bounds();
+    let objects = sim.world_objects();
+    assert_eq!(bounds.len(), objects.len());
+    for (b, o) in bounds.iter().zip(&objects) {
+        assert_eq!(b.instance_id, o.instance_id);
+        let r = o.rotation_matrix;
+        for (i, row) in r.iter().enumerate() {
+            let half: f64 = (0..3).map(|k| row[k].abs() * o.size[k]).sum::<f64>() / 2.0;
+            assert!(
+                b.min[i] >= o.centre[i] - half - 1e-6 && b.max[i] <= o.centre[i] + half + 1e-6,
+                "{} #{}: bounds {:?}..{:?} outside its box hull",
+                b.class,
+                b.instance_id,
+                b.min,
+                b.max
+            );
+        }
+    }
+    let mut checked = 0usize;
+    for index in [0, 120, 239] {
+        let frame = sim.frame(index);
+        let visible = frame.visible_detections();
+        assert_eq!(visible.len(), frame.detections.len());
+        for (v, a) in visible.iter().zip(&frame.detections) {
+            assert_eq!(v.instance_id, a.instance_id);
+            assert!(
+                // A pixel whose centre is inside the silhouette covers up to half a pixel
+                // beyond it.
+                v.x >= a.x - 0.5
+                    && v.y >= a.y - 0.5
+                    && v.x + v.w <= a.x + a.w + 0.5
+                    && v.y + v.h <= a.y + a.h + 0.5,
+                "visible box {v:?} outside amodal box {a:?}"
+            );
+        }
+        let w = camera.width as usize;
+        for (p, &label) in frame.instance_ids.iter().enumerate() {
+            let Some(b) = bounds.iter().find(|b| b.instance_id == u32::from(label)) else {
+                continue;
+            };
+            let z = f64::from(frame.depth_metres[p]);
+            let pixel = Point2::new((p % w) as f64, (p / w) as f64);
+            let x = frame.world_from_camera * camera.back_project(&pixel, z);
+            for k in 0..3 {
+                assert!(
+                    x[k] >= b.min[k] - 1e-3 && x[k] <= b.max[k] + 1e-3,
+                    "frame {index}: pixel {pixel:?} of {} #{} at {x:?} outside {:?}..{:?}",
+                    b.class,
+                    b.instance_id,
+                    b.min,
+                    b.max
+                );
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked > 10_000, "{checked} object pixels checked");
+}
