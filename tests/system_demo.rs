@@ -29,10 +29,10 @@ fn walking_xyz_end_to_end() {
     let summary = system::run_sequence(
         &sequence_dir,
         &run_dir,
-        None,
-        Box::new(detector),
-        None,
-        &|_, _| {},
+        system::RunOptions {
+            detector: Some(Box::new(detector)),
+            ..system::RunOptions::default()
+        },
     )
     .expect("system runs");
     println!("{summary:#?}");
@@ -71,7 +71,9 @@ fn walking_xyz_end_to_end() {
     assert!((reported - ate).abs() < 1e-9, "{reported} vs {ate}");
     let keyframes = sg_dataset::read_tum_trajectory(run_dir.join("KeyFrameTrajectory.txt"))
         .expect("keyframe trajectory reads");
-    assert_eq!(keyframes.len() as u64, summary.keyframes);
+    assert_eq!(keyframes.len(), summary.map_keyframes);
+    // Local mapping may cull keyframes after the mapping thread has used them.
+    assert!(!keyframes.is_empty() && keyframes.len() as u64 <= summary.keyframes);
 
     // Cloud, read back by sg-pointcloud.
     let cloud = sg_pointcloud::read_ply(run_dir.join("cloud.ply")).expect("ply reads");

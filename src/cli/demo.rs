@@ -61,13 +61,15 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let detector = AnnotationDetector::open(&sequence_dir.join("annotations.json"))?;
     println!("running SG-SLAM (tracking, detection, mapping threads)");
     let bar = indicatif::ProgressBar::new(args.frames as u64);
+    let progress = |done: usize, _total: usize| bar.set_position(done as u64);
     let summary = system::run_sequence(
         &sequence_dir,
         &run_dir,
-        None,
-        Box::new(detector),
-        None,
-        &|done, _| bar.set_position(done as u64),
+        system::RunOptions {
+            detector: Some(Box::new(detector)),
+            progress: Some(&progress),
+            ..system::RunOptions::default()
+        },
     )?;
     bar.finish_and_clear();
 
@@ -94,13 +96,15 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     );
     println!(
         "timing: render {:.1} s, SLAM {:.1} s wall ({:.1} fps), tracking median {:.1} ms/frame, \
-         mapping mean {:.1} ms/keyframe; {} keypoints rejected as dynamic",
+         mapping mean {:.1} ms/keyframe; rejection {}: {} of {} keypoints rejected as dynamic",
         render_s,
         summary.wall_s,
-        summary.frames as f64 / summary.wall_s.max(1e-9),
+        summary.fps,
         summary.tracking_median_ms,
         summary.mapping_mean_ms,
-        summary.features_rejected
+        summary.rejection.mode,
+        summary.features_rejected,
+        summary.rejection.keypoints_before
     );
     println!("outputs in {}:", run_dir.display());
     for name in OUTPUT_FILES {

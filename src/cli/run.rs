@@ -1,141 +1,88 @@
-//! `sg-slam run --dataset DIR --out DIR [--config FILE] [--frames N]`: tracks a TUM-layout
-//! RGB-D sequence with sg-tracking and writes `CameraTrajectory.txt` (every tracked frame) and
-//! `KeyFrameTrajectory.txt` (TUM format, full precision), `frames.csv` (per-frame state,
-//! counts and stage times) and `run_summary.json`. It prints per-stage timing (median and 90th
-//! percentile), the fraction of frames tracked and, when the sequence has `groundtruth.txt`,
-//! the ATE computed by `sg_geometry::trajectory::evaluate` (the evaluator of `sg-slam eval`).
+//! `sg-slam run --dataset DIR --out DIR [--config FILE] [--mode off|s|g|sg]
+//! [--detector model|annotations|none|auto] [--frames N] [--debug-images DIR --debug-every N]`:
+//! runs the whole SG-SLAM system ([`sg_slam::system`]: tracking with dynamic-feature rejection,
+//! the detection thread, the mapping thread) on a TUM-layout RGB-D sequence and writes every
+//! output into `--out` (see [`OUTPUT_FILES`]: trajectories, `objects.json`, `octomap.bt`,
+//! `cloud.ply`, `map.pgm`/`map.yaml`, `frames.csv` with per-frame rejection statistics and stage
+//! times, `report.html`, `summary.json`). It shows a progress bar, prints per-stage timing
+//! (median and 90th percentile), the frames tracked, the rejection totals, fps and peak memory
+//! and, when the sequence has `groundtruth.txt`, the ATE computed by
+//! `sg_geometry::trajectory::evaluate` (the evaluator of `sg-slam eval`).
 //!
-//! Camera settings come from `--config` (an ORB-SLAM2 `TUM1.yaml`-style file, whose
-//! `ORBextractor.*` keys also set the extractor), else from the sequence's own `camera.yaml`
-//! (sg-sim writes one), else from the sequence name (`freiburg1`/`fr1`, `fr2`, `fr3`, `bonn`).
+//! Ctrl-C stops reading frames; the frames read so far are tracked and mapped and every output
+//! is written (a second Ctrl-C exits at once).
+//!
+//! Settings come from `--config` (an ORB-SLAM2 `TUM1.yaml`-style file with optional sg-slam
+//! sections, see `sg_slam::system::SystemSettings`), else from the sequence's own
+//! `camera.yaml` (sg-sim writes one), else from the sequence name (`freiburg1`/`fr1`, `fr2`,
+//! `fr3`, `bonn`) with default sg-slam settings. `--mode`, `--detector` and the other flags
+//! override the file.
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Arc;
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use clap::Args;
-use sg_dataset::{settings_for_sequence_name, write_tum_trajectory, TumSequence};
-use sg_geometry::trajectory::{evaluate, EvaluationOptions, Trajectory};
-use sg_geometry::{OrbSettings as SettingsFile, RgbdCameraSettings};
-use sg_tracking::{
-    DepthImage, FrameReport, GrayImage, OrbSettings, Tracker, TrackerSettings, TrackingState,
-};
+use sg_dataset::settings_for_sequence_name;
+use sg_geometry::RejectionMode;
+use sg_slam::system::{self, DetectorChoice, RunOptions, RunSummary, SystemSettings, OUTPUT_FILES};
 
 /// Arguments of `sg-slam run`.
 #[derive(Debug, Args)]
 pub struct RunArgs {
-    /// TUM-layout sequence folder (rgb.txt, depth.txt, rgb/, depth/, optional groundtruth.txt).
+    /// TUM-layout sequence folder (rgb.txt, depth.txt, rgb/, depth/, optional groundtruth.txt,
+    /// annotations.json).
     #[arg(long)]
     pub dataset: PathBuf,
     /// Output folder (created if missing).
     #[arg(long)]
     pub out: PathBuf,
-    /// ORB-SLAM2-style settings file (camera, depth factor, ORBextractor.*).
+    /// ORB-SLAM2-style settings file (camera, depth factor, ORBextractor.*, sg-slam sections).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Dynamic-feature rejection: off (plain ORB-SLAM2), s (semantic), g (geometric), sg (both).
+    /// Default: the settings file's `Rejection.mode`, else sg.
+    #[arg(long, value_name = "off|s|g|sg")]
+    pub mode: Option<RejectionMode>,
+    /// Detector: model (CNN), annotations (the sequence's annotations.json), none, or auto
+    /// (annotations when the sequence has them, else the model). Default: the settings file's
+    /// `Detection.detector`, else auto.
+    #[arg(long, value_name = "model|annotations|none|auto")]
+    pub detector: Option<DetectorChoice>,
+    /// Model directory or name for `--detector model`.
+    #[arg(long, value_name = "DIR")]
+    pub model: Option<PathBuf>,
+    /// Longest wait for a frame's detections, ms; a frame whose boxes come later is tracked
+    /// without them (counted in the summary). Default: `Detection.timeoutMs`, else 10000.
+    #[arg(long, value_name = "MS")]
+    pub detect_timeout_ms: Option<u64>,
     /// Process only the first N frames.
     #[arg(long)]
     pub frames: Option<usize>,
+    /// Write rejection debug images (static keypoints green, rejected red, unknown yellow,
+    /// boxes blue) into this folder.
+    #[arg(long, value_name = "DIR")]
+    pub debug_images: Option<PathBuf>,
+    /// Write a debug image every N frames.
+    #[arg(long, value_name = "N")]
+    pub debug_every: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
 }
 
-/// Reads camera and extractor settings from an ORB-SLAM2 settings file.
-pub fn settings_from_file(path: &Path) -> anyhow::Result<(RgbdCameraSettings, OrbSettings)> {
-    let file = SettingsFile::from_file(path)
-        .with_context(|| format!("reading settings {}", path.display()))?;
-    let camera = RgbdCameraSettings::from_orb_settings(&file)
-        .with_context(|| format!("camera settings in {}", path.display()))?;
-    let mut orb = OrbSettings::default();
-    let count = |key: &str| -> anyhow::Result<Option<f64>> {
-        file.get_f64(key)
-            .with_context(|| format!("{}: {key}", path.display()))
-    };
-    let as_count = |key: &str, v: f64| -> anyhow::Result<usize> {
-        if v >= 1.0 && v.fract() == 0.0 && v <= 1e6 {
-            Ok(v as usize)
-        } else {
-            bail!(
-                "{}: {key} must be a positive integer, got {v}",
-                path.display()
-            )
-        }
-    };
-    let as_threshold = |key: &str, v: f64| -> anyhow::Result<u8> {
-        if (1.0..=255.0).contains(&v) && v.fract() == 0.0 {
-            Ok(v as u8)
-        } else {
-            bail!(
-                "{}: {key} must be an integer in 1..=255, got {v}",
-                path.display()
-            )
-        }
-    };
-    if let Some(v) = count("ORBextractor.nFeatures")? {
-        orb.features = as_count("ORBextractor.nFeatures", v)?;
-    }
-    if let Some(v) = count("ORBextractor.nLevels")? {
-        orb.levels = as_count("ORBextractor.nLevels", v)?;
-    }
-    if let Some(v) = count("ORBextractor.scaleFactor")? {
-        orb.scale_factor = v;
-    }
-    if let Some(v) = count("ORBextractor.iniThFAST")? {
-        orb.initial_fast_threshold = as_threshold("ORBextractor.iniThFAST", v)?;
-    }
-    if let Some(v) = count("ORBextractor.minThFAST")? {
-        orb.min_fast_threshold = as_threshold("ORBextractor.minThFAST", v)?;
-    }
-    orb.validate()
-        .with_context(|| format!("ORBextractor settings in {}", path.display()))?;
-    Ok((camera, orb))
-}
-
-/// Median and 90th percentile (nearest rank) of durations, in milliseconds.
-fn median_p90(values: &mut [f64]) -> (f64, f64) {
-    if values.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    values.sort_by(f64::total_cmp);
-    let rank = |q: f64| {
-        let k = ((q * values.len() as f64).ceil() as usize).clamp(1, values.len());
-        values[k - 1]
-    };
-    let n = values.len();
-    let median = if n % 2 == 1 {
-        values[n / 2]
-    } else {
-        0.5 * (values[n / 2 - 1] + values[n / 2])
-    };
-    (median, rank(0.9))
-}
-
-fn ms(d: Duration) -> f64 {
-    d.as_secs_f64() * 1e3
-}
-
-/// CPU time used so far by all threads of this process (OpenCV may run worker threads), in
-/// nanoseconds, summed from `/proc/self/task/*/schedstat`; `None` where that is unavailable.
-/// Unlike wall-clock time it does not grow when other processes compete for the cores.
-fn process_cpu_ns() -> Option<u64> {
-    let mut total = 0u64;
-    for entry in std::fs::read_dir("/proc/self/task").ok()? {
-        let path = entry.ok()?.path().join("schedstat");
-        let text = std::fs::read_to_string(path).ok()?;
-        total += text.split_whitespace().next()?.parse::<u64>().ok()?;
-    }
-    Some(total)
-}
-
-/// Runs the subcommand.
-pub fn run(args: RunArgs) -> anyhow::Result<()> {
+/// The settings of a run: `--config`, else the sequence's `camera.yaml`, else the camera of
+/// the sequence's name; then the command-line overrides.
+pub fn settings_for(args: &RunArgs) -> anyhow::Result<SystemSettings> {
     let sequence_camera_file = args.dataset.join("camera.yaml");
     let config = args.config.clone().or_else(|| {
         sequence_camera_file
             .is_file()
             .then_some(sequence_camera_file)
     });
-    let (camera, orb) = match &config {
-        Some(path) => settings_from_file(path)?,
+    let mut settings = match &config {
+        Some(path) => SystemSettings::from_file(path)?,
         None => {
             let name = args
                 .dataset
@@ -146,241 +93,266 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
                 .unwrap_or_default();
             let camera = settings_for_sequence_name(&name).with_context(|| {
                 format!(
-                    "cannot tell the camera of sequence `{name}` from its name; pass --config \
-                     with an ORB-SLAM2 settings file (e.g. TUM1.yaml)"
+                    "cannot tell the camera of sequence `{name}` ({}) from its name; pass \
+                     --config with an ORB-SLAM2 settings file (e.g. TUM1.yaml)",
+                    args.dataset.display()
                 )
             })?;
-            (camera, OrbSettings::default())
+            SystemSettings::new(camera)
         }
     };
-    let sequence = TumSequence::open_with_settings(&args.dataset, &camera)
-        .with_context(|| format!("opening sequence {}", args.dataset.display()))?;
-    if sequence.is_empty() {
-        bail!(
-            "sequence {} has no associated RGB-D frames (empty or unmatched rgb.txt / depth.txt)",
-            args.dataset.display()
-        );
+    if let Some(mode) = args.mode {
+        settings.set_mode(mode);
     }
-    let total = args
-        .frames
-        .map_or(sequence.len(), |n| n.min(sequence.len()));
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating output folder {}", args.out.display()))?;
+    if let Some(detector) = args.detector {
+        settings.detection.detector = detector;
+    }
+    if let Some(model) = &args.model {
+        settings.detection.model = Some(model.clone());
+    }
+    if let Some(ms) = args.detect_timeout_ms {
+        settings.detection.timeout = std::time::Duration::from_millis(ms);
+    }
+    if let Some(dir) = &args.debug_images {
+        // Relative to the working directory, as every other path of the command line.
+        settings.output.debug_images = Some(if dir.is_relative() {
+            std::env::current_dir()?.join(dir)
+        } else {
+            dir.clone()
+        });
+    }
+    if let Some(n) = args.debug_every {
+        anyhow::ensure!(n >= 1, "--debug-every must be at least 1");
+        settings.output.debug_every = n;
+    }
+    Ok(settings)
+}
 
-    let settings = TrackerSettings {
-        orb,
-        max_frames_between_keyframes: camera.fps.round().max(1.0) as u64,
-        ..TrackerSettings::default()
-    };
-    let mut tracker = Tracker::new(settings, &camera).context("creating the tracker")?;
+/// Runs `sg-slam run`; `stop` is the flag a Ctrl-C handler sets.
+pub fn run_with_stop(args: RunArgs, stop: Arc<AtomicBool>) -> anyhow::Result<RunSummary> {
+    if !args.dataset.is_dir() {
+        anyhow::bail!("sequence folder {} does not exist", args.dataset.display());
+    }
+    let settings = settings_for(&args)?;
+    let mode = settings.mode();
     tracing::info!(
-        "tracking {} of {} frames of {}",
-        total,
-        sequence.len(),
-        sequence.name()
+        mode = %mode,
+        detector = %settings.detection.detector,
+        "running SG-SLAM on {}",
+        args.dataset.display()
     );
-
-    let mut reports: Vec<FrameReport> = Vec::with_capacity(total);
-    let mut load_ms: Vec<f64> = Vec::with_capacity(total);
-    let mut tracking_cpu_ms: Vec<f64> = Vec::with_capacity(total);
-    let mut unreadable = 0usize;
-    let mut csv = String::from(
-        "index,timestamp,state,keypoints,keypoints_with_depth,inliers,keyframe,new_segment,\
-         load_ms,orb_ms,matching_ms,pose_ms,local_map_ms,keyframe_ms,tracking_ms\n",
-    );
-    let wall = Instant::now();
-    for index in 0..total {
-        let t0 = Instant::now();
-        let frame = match sequence.load_frame(index) {
-            Ok(frame) => frame,
-            Err(e) => {
-                tracing::warn!("frame {index}: {e}; counted as not tracked");
-                unreadable += 1;
-                continue;
-            }
-        };
-        let rgb = &frame.rgb;
-        let grey = GrayImage::from_interleaved_rgb(
-            rgb.width(),
-            rgb.height(),
-            rgb.as_raw(),
-            camera.rgb_order,
-        )
-        .with_context(|| format!("frame {index}"))?;
-        let depth = DepthImage::new(
-            frame.depth.width(),
-            frame.depth.height(),
-            frame.depth.raw.as_raw().clone(),
-        )
-        .with_context(|| format!("frame {index}"))?;
-        let load = t0.elapsed();
-        let cpu_before = process_cpu_ns();
-        let report = tracker
-            .track_rgbd(&grey, &depth, frame.timestamp)
-            .with_context(|| format!("tracking frame {index} (t = {})", frame.timestamp))?;
-        if let (Some(a), Some(b)) = (cpu_before, process_cpu_ns()) {
-            tracking_cpu_ms.push(b.saturating_sub(a) as f64 * 1e-6);
-        }
-        let t = report.times;
-        let _ = writeln!(
-            csv,
-            "{index},{},{:?},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3}",
-            frame.timestamp,
-            report.state,
-            report.keypoints,
-            report.keypoints_with_depth,
-            report.inliers,
-            u8::from(report.keyframe),
-            u8::from(report.new_segment),
-            ms(load),
-            ms(t.orb),
-            ms(t.matching),
-            ms(t.pose),
-            ms(t.local_map),
-            ms(t.keyframe),
-            ms(t.total),
+    let bar = if args.no_progress {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let bar = indicatif::ProgressBar::new(0);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} frames  {per_sec}  eta {eta}  {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
-        if report.state != TrackingState::Ok && index > 0 {
-            tracing::debug!("frame {index}: {:?}", report.state);
-        }
-        if (index + 1) % 100 == 0 {
-            tracing::info!("{} / {total} frames", index + 1);
-        }
-        load_ms.push(ms(load));
-        reports.push(report);
-    }
-    let elapsed = wall.elapsed();
-
-    // Trajectories.
-    let camera_trajectory = Trajectory::new(
-        tracker
-            .camera_trajectory()
-            .into_iter()
-            .map(|(t, pose)| sg_geometry::trajectory::StampedPose::new(t, pose))
-            .collect(),
-    );
-    let keyframe_trajectory = Trajectory::new(
-        tracker
-            .keyframe_trajectory()
-            .into_iter()
-            .map(|(t, pose)| sg_geometry::trajectory::StampedPose::new(t, pose))
-            .collect(),
-    );
-    let camera_path = args.out.join("CameraTrajectory.txt");
-    let keyframe_path = args.out.join("KeyFrameTrajectory.txt");
-    write_tum_trajectory(&camera_path, &camera_trajectory, None)
-        .with_context(|| format!("writing {}", camera_path.display()))?;
-    write_tum_trajectory(&keyframe_path, &keyframe_trajectory, None)
-        .with_context(|| format!("writing {}", keyframe_path.display()))?;
-    let csv_path = args.out.join("frames.csv");
-    std::fs::write(&csv_path, csv).with_context(|| format!("writing {}", csv_path.display()))?;
-
-    // Report.
-    let tracked = reports
-        .iter()
-        .filter(|r| r.state == TrackingState::Ok)
-        .count();
-    let lost = reports
-        .iter()
-        .filter(|r| r.state == TrackingState::Lost)
-        .count();
-    let segments = reports.iter().filter(|r| r.new_segment).count();
-    let keyframes = tracker.map().read().keyframe_count();
-    let fraction = tracked as f64 / total.max(1) as f64;
-    let stage = |f: &dyn Fn(&FrameReport) -> Duration| -> (f64, f64) {
-        let mut v: Vec<f64> = reports.iter().map(|r| ms(f(r))).collect();
-        median_p90(&mut v)
+        bar
     };
-    let stages: Vec<(&str, (f64, f64))> = vec![
-        ("load", median_p90(&mut load_ms.clone())),
-        ("orb", stage(&|r| r.times.orb)),
-        ("matching", stage(&|r| r.times.matching)),
-        ("pose", stage(&|r| r.times.pose)),
-        ("local map", stage(&|r| r.times.local_map)),
-        ("keyframe", stage(&|r| r.times.keyframe)),
-        ("tracking total", stage(&|r| r.times.total)),
-    ];
-    let cpu = median_p90(&mut tracking_cpu_ms.clone());
-    println!("sequence: {} ({} frames processed)", sequence.name(), total);
-    println!("stage timing (ms per frame, wall clock):");
-    println!("  {:<16} {:>9} {:>9}", "stage", "median", "p90");
-    for (name, (median, p90)) in &stages {
-        println!("  {name:<16} {median:>9.2} {p90:>9.2}");
+    let last = AtomicUsize::new(0);
+    let progress = |done: usize, total: usize| {
+        if last.swap(done, Ordering::Relaxed) == 0 {
+            bar.set_length(total as u64);
+        }
+        bar.set_position(done as u64);
+    };
+    let summary = system::run_sequence(
+        &args.dataset,
+        &args.out,
+        RunOptions {
+            settings: Some(settings),
+            frames: args.frames,
+            stop: Some(stop),
+            progress: Some(&progress),
+            ..RunOptions::default()
+        },
+    )?;
+    bar.finish_and_clear();
+    print_summary(&summary, &args.out);
+    Ok(summary)
+}
+
+fn print_summary(s: &RunSummary, out: &Path) {
+    if s.stopped_early {
+        println!("stopped early (Ctrl-C) after {} frames", s.frames);
     }
-    if !tracking_cpu_ms.is_empty() {
+    println!("stage timing (ms per frame, wall clock, tracking thread):");
+    println!("  {:<22} {:>9} {:>9}", "stage", "median", "p90");
+    for (name, p) in &s.stage_ms {
+        println!("  {name:<22} {:>9.2} {:>9.2}", p.median, p.p90);
+    }
+    if let Some(p) = &s.detection.detector_ms {
         println!(
-            "  {:<16} {:>9.2} {:>9.2}   (CPU time of all threads; wall clock grows with machine load)",
-            "tracking CPU", cpu.0, cpu.1
+            "  {:<22} {:>9.2} {:>9.2}   (detection thread, in parallel)",
+            "detector", p.median, p.p90
         );
     }
     println!(
-        "frames tracked: {tracked} / {total} ({:.2}%), lost {lost}, unreadable {unreadable}, \
-         map segments {segments}, keyframes {keyframes}, wall time {:.1} s",
-        100.0 * fraction,
-        elapsed.as_secs_f64()
+        "  {:<22} {:>9.2}             (mapping thread, mean per keyframe)",
+        "mapping", s.mapping_mean_ms
     );
-    let mut ate_rmse = None;
-    if let Some(groundtruth) = sequence.groundtruth() {
-        match evaluate(
-            groundtruth,
-            &camera_trajectory,
-            &EvaluationOptions::default(),
-        ) {
-            Ok(evaluation) => {
-                let ape = evaluation.ape_translation;
-                println!(
-                    "ATE (SE(3)-aligned, {} pairs): rmse {:.6} m, mean {:.6} m, median {:.6} m, max {:.6} m",
-                    evaluation.pairs.len(),
-                    ape.rmse,
-                    ape.mean,
-                    ape.median,
-                    ape.max
-                );
-                ate_rmse = Some(ape.rmse);
-            }
-            Err(e) => println!("ATE: not computed ({e})"),
-        }
-    }
-    let summary = serde_json::json!({
-        "sequence": sequence.name(),
-        "frames": total,
-        "tracked": tracked,
-        "lost": lost,
-        "unreadable": unreadable,
-        "tracked_fraction": fraction,
-        "map_segments": segments,
-        "keyframes": keyframes,
-        "ate_rmse_m": ate_rmse,
-        "tracking_cpu_ms": {"median": cpu.0, "p90": cpu.1},
-        "timing_ms": stages
-            .iter()
-            .map(|(name, (median, p90))| (name.to_string(), serde_json::json!({"median": median, "p90": p90})))
-            .collect::<serde_json::Map<String, serde_json::Value>>(),
-    });
-    let summary_path = args.out.join("run_summary.json");
-    std::fs::write(&summary_path, serde_json::to_string_pretty(&summary)?)
-        .with_context(|| format!("writing {}", summary_path.display()))?;
     println!(
-        "wrote {}, {}, {}, {}",
-        camera_path.display(),
-        keyframe_path.display(),
-        csv_path.display(),
-        summary_path.display()
+        "frames tracked: {} / {} ({:.2}%), lost {}, unreadable {}, keyframes {}; {:.1} fps over {:.1} s \
+         (30 fps = real time); wall time with shutdown {:.1} s",
+        s.tracked,
+        s.frames,
+        100.0 * s.tracked as f64 / s.frames.max(1) as f64,
+        s.lost,
+        s.unreadable_frames,
+        s.keyframes,
+        s.fps,
+        s.tracking_wall_s,
+        s.wall_s
     );
-    Ok(())
+    let r = &s.rejection;
+    println!(
+        "rejection {}: keypoints {} -> {} ({} dynamic), mean F inliers {:.1}, fallbacks: {} F not \
+         fitted, {} too few survivors; detector {}: {} frames, {} failed, {} timed out, {} dropped",
+        r.mode,
+        r.keypoints_before,
+        r.keypoints_after,
+        r.dynamic,
+        r.mean_fundamental_inliers,
+        r.fit_fallbacks,
+        r.survivor_fallbacks,
+        s.detection.detector,
+        s.detection.completed,
+        s.detection.failed,
+        s.detection.timed_out,
+        s.detection.dropped,
+    );
+    println!(
+        "maps: {} objects, {} cloud points, {} octree leaves; peak memory {}",
+        s.objects,
+        s.cloud_points,
+        s.octree_leaves,
+        s.peak_rss_mib
+            .map_or("n/a".to_string(), |m| format!("{m:.0} MiB"))
+    );
+    match s.ate_rmse {
+        Some(ate) => println!("ATE (SE(3)-aligned) rmse {ate:.6} m"),
+        None => println!("ATE: not computed (no groundtruth.txt or too few matching poses)"),
+    }
+    println!("outputs in {}:", out.display());
+    for name in OUTPUT_FILES {
+        println!("  {}", out.join(name).display());
+    }
+}
+
+/// Runs the subcommand with a Ctrl-C handler: the first Ctrl-C stops reading frames (every
+/// output is still written), a second one exits at once.
+pub fn run(args: RunArgs) -> anyhow::Result<()> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let handler_stop = Arc::clone(&stop);
+    ctrlc::set_handler(move || {
+        if handler_stop.swap(true, Ordering::SeqCst) {
+            eprintln!("second Ctrl-C: exiting without writing the outputs");
+            std::process::exit(130);
+        }
+        eprintln!("Ctrl-C: stopping after the current frame and writing every output (Ctrl-C again to abort)");
+    })
+    .context("installing the Ctrl-C handler")?;
+    run_with_stop(args, stop).map(|_| ())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, Parser)]
+    struct Cli {
+        #[command(flatten)]
+        run: RunArgs,
+    }
+
+    fn parse(extra: &[&str]) -> Result<RunArgs, clap::Error> {
+        let mut argv = vec!["sg-slam-run", "--dataset", "seq", "--out", "out"];
+        argv.extend_from_slice(extra);
+        Cli::try_parse_from(argv).map(|c| c.run)
+    }
 
     #[test]
-    fn percentiles_use_nearest_rank() {
-        let mut v: Vec<f64> = (1..=10).map(f64::from).collect();
-        assert_eq!(median_p90(&mut v), (5.5, 9.0));
-        let mut one = vec![3.0];
-        assert_eq!(median_p90(&mut one), (3.0, 3.0));
-        assert!(median_p90(&mut []).0.is_nan());
+    fn mode_and_detector_flags_parse() {
+        let cases = [
+            ("off", RejectionMode::Off),
+            ("s", RejectionMode::Semantic),
+            ("g", RejectionMode::Geometric),
+            ("sg", RejectionMode::Fused),
+            ("SG", RejectionMode::Fused),
+        ];
+        for (text, mode) in cases {
+            let args = parse(&["--mode", text]).expect("parses");
+            assert_eq!(args.mode, Some(mode), "{text}");
+        }
+        for (text, choice) in [
+            ("model", DetectorChoice::Model),
+            ("annotations", DetectorChoice::Annotations),
+            ("none", DetectorChoice::None),
+            ("auto", DetectorChoice::Auto),
+        ] {
+            let args = parse(&["--detector", text]).expect("parses");
+            assert_eq!(args.detector, Some(choice), "{text}");
+        }
+        let args = parse(&[]).expect("parses");
+        assert_eq!((args.mode, args.detector), (None, None));
+
+        let err = parse(&["--mode", "sgx"]).expect_err("bad mode").to_string();
+        assert!(
+            err.contains("sgx") && err.contains("off, s, g or sg"),
+            "{err}"
+        );
+        let err = parse(&["--detector", "yolo"])
+            .expect_err("bad detector")
+            .to_string();
+        assert!(err.contains("yolo") && err.contains("annotations"), "{err}");
+    }
+
+    #[test]
+    fn flags_override_the_settings_file() {
+        let dir = sg_testdata::scratch_dir("run-flags").join("seq");
+        std::fs::create_dir_all(&dir).expect("dir");
+        std::fs::write(
+            dir.join("camera.yaml"),
+            "%YAML:1.0\nCamera.fx: 500\nCamera.fy: 500\nCamera.cx: 320\nCamera.cy: 240\n\
+             Rejection.mode: g\nDetection.detector: annotations\nORBextractor.nFeatures: 800\n",
+        )
+        .expect("write");
+        let argv = |extra: &[&str]| {
+            let mut v = vec![
+                "sg-slam-run",
+                "--dataset",
+                dir.to_str().expect("utf-8 path"),
+                "--out",
+                "out",
+            ];
+            v.extend_from_slice(extra);
+            Cli::try_parse_from(v).expect("parses").run
+        };
+        let s = settings_for(&argv(&[])).expect("settings");
+        assert_eq!(s.mode(), RejectionMode::Geometric);
+        assert_eq!(s.detection.detector, DetectorChoice::Annotations);
+        assert_eq!(s.orb.features, 800);
+        let s = settings_for(&argv(&[
+            "--mode",
+            "off",
+            "--detector",
+            "none",
+            "--detect-timeout-ms",
+            "40",
+            "--debug-every",
+            "3",
+        ]))
+        .expect("settings");
+        assert_eq!(s.mode(), RejectionMode::Off);
+        assert_eq!(s.detection.detector, DetectorChoice::None);
+        assert_eq!(s.detection.timeout, std::time::Duration::from_millis(40));
+        assert_eq!(s.output.debug_every, 3);
+        assert_eq!(s.orb.features, 800);
     }
 
     fn args(dataset: PathBuf, out: PathBuf) -> RunArgs {
@@ -388,44 +360,36 @@ mod tests {
             dataset,
             out,
             config: None,
+            mode: None,
+            detector: Some(DetectorChoice::None),
+            model: None,
+            detect_timeout_ms: None,
             frames: None,
+            debug_images: None,
+            debug_every: None,
+            no_progress: true,
         }
     }
 
     #[test]
     fn empty_or_missing_sequences_are_clear_errors() {
+        let stop = || Arc::new(AtomicBool::new(false));
         let dir = sg_testdata::scratch_dir("run-empty").join("fr1_empty");
-        std::fs::create_dir_all(&dir).unwrap();
-        std::fs::write(dir.join("rgb.txt"), "# color images\n").unwrap();
-        std::fs::write(dir.join("depth.txt"), "# depth maps\n").unwrap();
-        let err = run(args(dir.clone(), dir.join("out"))).unwrap_err();
+        std::fs::create_dir_all(&dir).expect("dir");
+        std::fs::write(dir.join("rgb.txt"), "# color images\n").expect("write");
+        std::fs::write(dir.join("depth.txt"), "# depth maps\n").expect("write");
+        let err = run_with_stop(args(dir.clone(), dir.join("out")), stop()).expect_err("empty");
         assert!(format!("{err:#}").contains("fr1_empty"), "{err:#}");
 
         let missing = dir.join("does_not_exist_fr1");
-        let err = run(args(missing.clone(), dir.join("out2"))).unwrap_err();
+        let err =
+            run_with_stop(args(missing.clone(), dir.join("out2")), stop()).expect_err("missing");
         assert!(format!("{err:#}").contains("does_not_exist_fr1"), "{err:#}");
 
         // A name that says nothing about the camera, and no camera.yaml: asks for --config.
         let unnamed = dir.join("unnamed");
-        std::fs::create_dir_all(&unnamed).unwrap();
-        let err = run(args(unnamed, dir.join("out3"))).unwrap_err();
+        std::fs::create_dir_all(&unnamed).expect("dir");
+        let err = run_with_stop(args(unnamed, dir.join("out3")), stop()).expect_err("unnamed");
         assert!(format!("{err:#}").contains("--config"), "{err:#}");
-    }
-
-    #[test]
-    fn settings_file_errors_name_the_file() {
-        let dir = sg_testdata::scratch_dir("run-settings");
-        let path = dir.join("TUM1.yaml");
-        std::fs::write(
-            &path,
-            "%YAML:1.0\nCamera.fx: 517.3\nCamera.fy: 516.5\nCamera.cx: 318.6\nCamera.cy: 255.3\nORBextractor.nFeatures: -5\n",
-        )
-        .unwrap();
-        let err = settings_from_file(&path).unwrap_err();
-        assert!(format!("{err:#}").contains("nFeatures"), "{err:#}");
-        std::fs::write(&path, "%YAML:1.0\nCamera.fx: 517.3\nCamera.fy: 516.5\nCamera.cx: 318.6\nCamera.cy: 255.3\nORBextractor.nFeatures: 1500\n").unwrap();
-        let (camera, orb) = settings_from_file(&path).unwrap();
-        assert_eq!(orb.features, 1500);
-        assert!((camera.camera.fx - 517.3).abs() < 1e-12);
     }
 }

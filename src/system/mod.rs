@@ -1,27 +1,39 @@
 //! The SG-SLAM system: tracking on the caller's thread, detection on a
-//! [`DetectionWorker`](sg_detect::DetectionWorker) thread, and a mapping thread fed with keyframes
-//! through a bounded crossbeam channel.
+//! [`DetectionWorker`] thread, and a mapping thread fed with keyframes through a bounded
+//! crossbeam channel.
 //!
-//! Per frame, [`System::track`] submits the colour image to the detector, extracts ORB features
-//! while it runs, drops keypoints inside boxes of dynamic classes (interim dynamic-feature
-//! rejection, see below), and tracks. For every new keyframe a [`KeyframeMessage`] (frame id,
-//! colour, depth, `world_from_camera`, detections) goes to the mapping thread, which builds a
-//! cloud (dynamic boxes masked, valid depth range, pixel stride), filters it (voxel grid + SOR),
-//! appends it to the global cloud, inserts it into the [`OcTree`] from the camera centre, and runs
-//! the semantic [`ObjectMapper`]. [`System::shutdown`] closes the channel, waits until the mapping
-//! thread has drained it, and writes every output into the run directory
-//! ([`OUTPUT_FILES`]).
+//! Per frame `k`, [`System::track`] submits the colour image to the detector (unless
+//! [`System::submit_detection`] did so ahead of time, see below), extracts ORB features while
+//! it runs, collects the detections **of frame `k`** (never another frame's: a late, failed or
+//! dropped result gives no boxes and is counted), runs SG-SLAM's dynamic-feature rejection
+//! ([`DynamicFeatureRejector`]: LK flow into the previous image, border and appearance checks,
+//! `F` by RANSAC, the epipolar test with the class weights of the detector's class table, in
+//! the [`RejectionMode`] of the settings), removes the rejected keypoints with
+//! [`Features::retain_flagged`](sg_tracking::Features::retain_flagged) and tracks the rest
+//! with [`Tracker::track_features`]: rejected keypoints never reach matching, pose
+//! optimisation, map points or keyframes.
 //!
-//! Dynamic-feature rejection hook: SG-SLAM's geometric + semantic classifier (issue 9) is not in
-//! sg-tracking yet; the system uses the extract / `track_features` split of the tracker and
-//! filters between the two (see `reject_dynamic`). Today that filter removes the keypoints
-//! inside boxes of classes flagged dynamic in the detector's class table (SG-SLAM's semantic
-//! test alone); the epipolar test plugs in at the same place.
+//! Pipelining: [`run_sequence`] loads frames on a loader thread and submits frame `k + L`
+//! (`L` = `Detection.lookahead`, default 1) to the detector before tracking frame `k`, so the
+//! detector works on the next frame while this one is tracked; with a detector slower than
+//! tracking the throughput is the detector's, not the sum of both.
+//!
+//! For every new keyframe a [`KeyframeMessage`] (frame id, colour, depth, `world_from_camera`,
+//! detections) goes to the mapping thread, which builds a cloud (dynamic boxes masked, valid
+//! depth range, pixel stride), filters it (voxel grid + SOR), appends it to the global cloud,
+//! inserts it into the [`OcTree`] from the camera centre, and runs the semantic
+//! [`ObjectMapper`]. [`System::shutdown`] closes the channel, waits until the mapping thread
+//! has drained it, and writes every output into the run directory ([`OUTPUT_FILES`]).
+//! [`run_sequence`] stops reading frames as soon as [`RunOptions::stop`] is set (Ctrl-C in
+//! `sg-slam run`) and still writes every output.
 
 mod report;
 mod settings;
 
+use std::collections::{BTreeMap, VecDeque};
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -30,21 +42,31 @@ use anyhow::{anyhow, Context};
 use crossbeam_channel::{bounded, Receiver, Sender};
 use nalgebra::{Isometry3, Point3, Vector3};
 use sg_dataset::write_tum_trajectory;
-use sg_detect::{ClassTable, Detection, DetectionWorker, Detector, RgbImage, WorkerConfig};
+use sg_detect::{
+    ClassTable, Detection, DetectionStatus, DetectionWorker, Detector, FrameDetections, RgbImage,
+    WorkerConfig,
+};
 use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajectory};
+use sg_geometry::RejectionMode;
 use sg_octree::{GridProjection, GroundRemoval, OcTree, OccupancyGrid2D};
 use sg_pointcloud::{
     DepthProjector, FrameOptions, PixelBox, PlyEncoding, PointCloud, StatisticalOutlierRemoval,
     VoxelGrid,
 };
 use sg_semantic::{Keyframe, MapperConfig, ObjectMapper, SemanticObject};
-use sg_tracking::{DepthImage, FrameReport, GrayImage, Tracker, TrackerSettings, TrackingState};
+use sg_tracking::{
+    DepthImage, DynamicFeatureRejector, FrameReport, GrayImage, RejectionStats, Tracker,
+    TrackerSettings, TrackingState,
+};
 
 pub use report::write_report;
-pub use settings::{MappingSettings, SystemSettings};
+pub use settings::{
+    orb_settings_from_file, DetectionSettings, DetectorChoice, MappingSettings, OutputSettings,
+    SystemSettings, SG_SLAM_KEYS,
+};
 
 /// Files [`System::shutdown`] writes into the run directory.
-pub const OUTPUT_FILES: [&str; 9] = [
+pub const OUTPUT_FILES: [&str; 10] = [
     "CameraTrajectory.txt",
     "KeyFrameTrajectory.txt",
     "objects.json",
@@ -52,6 +74,7 @@ pub const OUTPUT_FILES: [&str; 9] = [
     "cloud.ply",
     "map.pgm",
     "map.yaml",
+    "frames.csv",
     "report.html",
     "summary.json",
 ];
@@ -71,19 +94,33 @@ pub struct KeyframeMessage {
     pub detections: Vec<Detection>,
 }
 
-/// Per-frame record kept by the tracking loop.
+/// Per-frame record kept by the tracking loop (one line of `frames.csv`).
 #[derive(Debug, Clone)]
 pub struct FrameRecord {
-    /// The tracker's report.
+    /// Frame id given to [`System::track`] (the index in the sequence).
+    pub frame_id: u64,
+    /// The tracker's report (its `times.total` spans the whole of [`System::track`]).
     pub report: FrameReport,
-    /// Keypoints extracted.
-    pub features_extracted: usize,
-    /// Keypoints removed as dynamic.
-    pub features_rejected: usize,
-    /// Time waiting for the detector.
+    /// The rejection stage's statistics (keypoints before / after, F inliers, dynamic count,
+    /// fallbacks, LK and classifier times).
+    pub rejection: RejectionStats,
+    /// How the frame's detections came about.
+    pub detection_status: DetectionStatus,
+    /// Detections of the frame.
+    pub detections: usize,
+    /// Time the detector spent on the frame (on its own thread).
+    pub detector_time: Duration,
+    /// Time the tracking thread waited for the frame's detections.
     pub detection_wait: Duration,
-    /// Time of the rejection filter.
-    pub rejection: Duration,
+    /// Time the tracking thread waited for the frame to be loaded (set by [`run_sequence`]).
+    pub load_wait: Duration,
+}
+
+impl FrameRecord {
+    /// Keypoints removed as dynamic.
+    pub fn features_rejected(&self) -> usize {
+        self.rejection.dynamic
+    }
 }
 
 /// Times of the mapping stages, summed over keyframes.
@@ -109,15 +146,114 @@ struct MappingOutput {
     per_keyframe_ms: Vec<f64>,
 }
 
+/// Median and 90th percentile (nearest rank) of a stage, milliseconds.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Percentiles {
+    /// Median.
+    pub median: f64,
+    /// 90th percentile (nearest rank).
+    pub p90: f64,
+}
+
+impl Percentiles {
+    /// Of a list of values (NaN for an empty list).
+    pub fn of(mut values: Vec<f64>) -> Self {
+        if values.is_empty() {
+            return Self {
+                median: f64::NAN,
+                p90: f64::NAN,
+            };
+        }
+        values.sort_by(f64::total_cmp);
+        let n = values.len();
+        let median = if n % 2 == 1 {
+            values[n / 2]
+        } else {
+            0.5 * (values[n / 2 - 1] + values[n / 2])
+        };
+        let k = ((0.9 * n as f64).ceil() as usize).clamp(1, n);
+        Self {
+            median,
+            p90: values[k - 1],
+        }
+    }
+}
+
+/// Totals of the rejection stage over a run.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct RejectionTotals {
+    /// The mode (`off`, `s`, `g`, `sg`).
+    pub mode: String,
+    /// Keypoints before rejection, summed.
+    pub keypoints_before: usize,
+    /// Keypoints after rejection, summed.
+    pub keypoints_after: usize,
+    /// Keypoints rejected as dynamic, summed.
+    pub dynamic: usize,
+    /// Mean `F` inliers of the frames where `F` was fitted.
+    pub mean_fundamental_inliers: f64,
+    /// Frames without a previous image (everything kept).
+    pub no_previous_frame: usize,
+    /// Frames where `F` could not be fitted (semantic-only fallback).
+    pub fit_fallbacks: usize,
+    /// Frames where everything was kept for too few survivors.
+    pub survivor_fallbacks: usize,
+    /// Frames whose detections were not `Ok` (failed, timed out, dropped...).
+    pub detector_failures: usize,
+    /// Per-frame time of the rejection stage, ms.
+    pub time_ms: Option<Percentiles>,
+}
+
+/// Counters of the detection thread over a run.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct DetectionTotals {
+    /// The detector's name (`none` without one).
+    pub detector: String,
+    /// Frames queued.
+    pub submitted: u64,
+    /// Frames answered in time.
+    pub completed: u64,
+    /// Frames the detector failed on.
+    pub failed: u64,
+    /// Frames whose result missed its deadline.
+    pub timed_out: u64,
+    /// Frames not queued (queue full).
+    pub dropped: u64,
+    /// Frames skipped by the worker (nobody waited any more).
+    pub skipped: u64,
+    /// Time of the detector per frame it ran on, ms.
+    pub detector_ms: Option<Percentiles>,
+}
+
+/// One memory sample of a run.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct MemorySample {
+    /// Frames tracked when sampled.
+    pub frame: usize,
+    /// Resident set size (`VmRSS`), MiB.
+    pub rss_mib: f64,
+    /// Keyframes in the tracker's map.
+    pub keyframes: usize,
+}
+
 /// The result of a run, also written as `summary.json`.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct RunSummary {
     /// Frames given to [`System::track`].
     pub frames: usize,
+    /// True when the run was stopped before the end of its input (Ctrl-C).
+    pub stopped_early: bool,
+    /// Frames of the input that could not be loaded (skipped).
+    pub unreadable_frames: usize,
     /// Frames tracked (`Ok`).
     pub tracked: usize,
-    /// Keyframes mapped.
+    /// Frames lost.
+    pub lost: usize,
+    /// Keyframes sent to the mapping thread (every keyframe the tracker created).
     pub keyframes: u64,
+    /// Keyframes in the tracker's map at the end (after keyframe culling; the lines of
+    /// `KeyFrameTrajectory.txt`).
+    pub map_keyframes: usize,
     /// ATE RMSE against ground truth (SE(3) alignment), metres.
     pub ate_rmse: Option<f64>,
     /// Confirmed semantic objects.
@@ -126,46 +262,166 @@ pub struct RunSummary {
     pub cloud_points: usize,
     /// Leaves of the octree.
     pub octree_leaves: usize,
-    /// Median tracking time per frame (ORB + rejection + tracking), ms.
+    /// Median time of [`System::track`] per frame (ORB, detection wait, rejection, tracking), ms.
     pub tracking_median_ms: f64,
+    /// Per-stage time per frame, ms (tracking thread).
+    pub stage_ms: BTreeMap<String, Percentiles>,
     /// Mean mapping time per keyframe, ms.
     pub mapping_mean_ms: f64,
     /// Wall time from the first frame to the end of shutdown, s.
     pub wall_s: f64,
+    /// Wall time from the first frame to the last tracked frame, s.
+    pub tracking_wall_s: f64,
+    /// Frames per second over `tracking_wall_s` (input read as fast as the system goes).
+    pub fps: f64,
     /// Keypoints removed as dynamic, total.
     pub features_rejected: usize,
+    /// The rejection stage.
+    pub rejection: RejectionTotals,
+    /// The detection thread.
+    pub detection: DetectionTotals,
+    /// Peak resident set size of the process (`VmHWM`), MiB.
+    pub peak_rss_mib: Option<f64>,
+    /// Resident set size sampled every 100 frames.
+    pub memory: Vec<MemorySample>,
+    /// Keys of the settings file no section knows.
+    pub unknown_settings_keys: Vec<String>,
     /// Where the outputs are.
     pub out_dir: PathBuf,
+}
+
+/// `VmRSS` and `VmHWM` of this process in MiB (Linux `/proc/self/status`; `None` elsewhere).
+pub fn memory_mib() -> Option<(f64, f64)> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let field = |name: &str| -> Option<f64> {
+        let line = status.lines().find(|l| l.starts_with(name))?;
+        let kib: f64 = line
+            .trim_start_matches(name)
+            .trim()
+            .trim_end_matches("kB")
+            .trim()
+            .parse()
+            .ok()?;
+        Some(kib / 1024.0)
+    };
+    Some((field("VmRSS:")?, field("VmHWM:")?))
+}
+
+/// The detector of a run: `(detector, name)`, `None` for [`DetectorChoice::None`].
+/// [`DetectorChoice::Annotations`] reads `<sequence_dir>/annotations.json`;
+/// [`DetectorChoice::Auto`] does so when that file exists and loads the model otherwise.
+pub fn open_detector(
+    settings: &DetectionSettings,
+    sequence_dir: &Path,
+) -> anyhow::Result<Option<Box<dyn Detector>>> {
+    let annotations = sequence_dir.join("annotations.json");
+    let choice = match settings.detector {
+        DetectorChoice::Auto if annotations.is_file() => DetectorChoice::Annotations,
+        DetectorChoice::Auto => DetectorChoice::Model,
+        c => c,
+    };
+    match choice {
+        DetectorChoice::None => Ok(None),
+        DetectorChoice::Annotations => {
+            let detector =
+                sg_detect::AnnotationDetector::open(&annotations).with_context(|| {
+                    format!(
+                        "--detector annotations needs {} (sg-sim writes it)",
+                        annotations.display()
+                    )
+                })?;
+            let detector = match settings.score_threshold {
+                Some(t) => detector.with_score_threshold(t),
+                None => detector,
+            };
+            Ok(Some(Box::new(detector)))
+        }
+        _ => open_model(settings).map(Some),
+    }
+}
+
+#[cfg(feature = "opencv-dnn")]
+fn open_model(settings: &DetectionSettings) -> anyhow::Result<Box<dyn Detector>> {
+    use sg_detect::locate::{ModelSearch, DEFAULT_MODEL_NAME};
+    use sg_detect::opencv_dnn::{DnnConfig, OpenCvDetector};
+    let dir = ModelSearch::new(DEFAULT_MODEL_NAME)
+        .with_explicit(settings.model.as_ref())
+        .find()?;
+    let config = DnnConfig {
+        score_threshold: settings.score_threshold,
+        threads: settings.threads,
+        ..DnnConfig::default()
+    };
+    tracing::info!(model = %dir.display(), threads = settings.threads, "loading the detector");
+    Ok(Box::new(OpenCvDetector::load(&dir, &config)?))
+}
+
+#[cfg(not(feature = "opencv-dnn"))]
+fn open_model(_settings: &DetectionSettings) -> anyhow::Result<Box<dyn Detector>> {
+    anyhow::bail!(
+        "this sg-slam was built without the `opencv-dnn` feature: no CNN detector; use \
+         --detector annotations or none"
+    )
 }
 
 /// The running system (see the [module docs](self)).
 pub struct System {
     settings: SystemSettings,
     tracker: Tracker,
-    detector: DetectionWorker,
+    rejector: DynamicFeatureRejector,
+    detector: Option<DetectionWorker>,
+    detector_name: String,
     classes: ClassTable,
+    last_submitted: Option<u64>,
     sender: Option<Sender<KeyframeMessage>>,
     mapping: Option<JoinHandle<anyhow::Result<MappingOutput>>>,
     records: Vec<FrameRecord>,
+    memory: Vec<MemorySample>,
     started: Option<Instant>,
+    last_tracked: Option<Instant>,
+    stopped_early: bool,
+    unreadable_frames: usize,
 }
 
 impl System {
-    /// Starts the detection and mapping threads.
-    pub fn new(settings: SystemSettings, detector: Box<dyn Detector>) -> anyhow::Result<Self> {
-        let classes = detector.classes().clone();
+    /// Starts the detection thread (when `detector` is given) and the mapping thread.
+    pub fn new(
+        mut settings: SystemSettings,
+        detector: Option<Box<dyn Detector>>,
+    ) -> anyhow::Result<Self> {
+        let classes = detector
+            .as_ref()
+            .map_or_else(ClassTable::voc, |d| d.classes().clone());
         let tracker_settings = TrackerSettings {
-            orb: settings.orb.clone(),
+            orb: settings.orb,
             max_frames_between_keyframes: settings.camera.fps.round().max(1.0) as u64,
             ..TrackerSettings::default()
         };
         let tracker =
             Tracker::new(tracker_settings, &settings.camera).context("creating the tracker")?;
-        let config = WorkerConfig {
-            timeout: Duration::from_secs(10),
-            ..WorkerConfig::default()
+        settings.rejection.classifier.feature_budget = settings.orb.features;
+        let rejector =
+            DynamicFeatureRejector::new(settings.rejection, tracker.calibration().camera)
+                .context("creating the dynamic-feature rejector")?;
+        if detector.is_none() && settings.mode() == RejectionMode::Semantic {
+            tracing::warn!("rejection mode `s` without a detector rejects nothing");
+        }
+        let detector_name = detector.as_ref().map_or("none".to_string(), |d| d.name());
+        let detector = match detector {
+            Some(d) => {
+                let config = WorkerConfig {
+                    timeout: settings.detection.timeout,
+                    queue_capacity: settings.detection.lookahead + 2,
+                    ..WorkerConfig::default()
+                };
+                Some(DetectionWorker::spawn(d, config).context("detection thread")?)
+            }
+            None => None,
         };
-        let detector = DetectionWorker::spawn(detector, config).context("detection thread")?;
+        if let Some(dir) = &settings.output.debug_images {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("creating the debug image folder {}", dir.display()))?;
+        }
         let (sender, receiver) = bounded(settings.mapping.queue.max(1));
         let mapping_settings = settings.clone();
         let mapping_classes = classes.clone();
@@ -176,12 +432,19 @@ impl System {
         Ok(Self {
             settings,
             tracker,
+            rejector,
             detector,
+            detector_name,
             classes,
+            last_submitted: None,
             sender: Some(sender),
             mapping: Some(mapping),
             records: Vec::new(),
+            memory: Vec::new(),
             started: None,
+            last_tracked: None,
+            stopped_early: false,
+            unreadable_frames: 0,
         })
     }
 
@@ -195,6 +458,23 @@ impl System {
         &self.records
     }
 
+    /// Marks the run as stopped before the end of its input (reported in the summary).
+    pub fn mark_stopped_early(&mut self) {
+        self.stopped_early = true;
+    }
+
+    /// Submits frame `frame_id` to the detector ahead of [`System::track`] (pipelining); ids
+    /// must increase. Without a detector this does nothing.
+    pub fn submit_detection(&mut self, frame_id: u64, timestamp: f64, rgb: Arc<RgbImage>) {
+        self.started.get_or_insert_with(Instant::now);
+        if let Some(worker) = self.detector.as_mut() {
+            if self.last_submitted.is_none_or(|last| frame_id > last) {
+                worker.submit(frame_id, timestamp, rgb);
+                self.last_submitted = Some(frame_id);
+            }
+        }
+    }
+
     /// Tracks one registered RGB-D frame (`depth` raw, `width * height`).
     pub fn track(
         &mut self,
@@ -206,7 +486,7 @@ impl System {
         self.started.get_or_insert_with(Instant::now);
         let start = Instant::now();
         let (w, h) = rgb.dimensions();
-        self.detector.submit(frame_id, timestamp, rgb.clone());
+        self.submit_detection(frame_id, timestamp, rgb.clone());
         let grey =
             GrayImage::from_interleaved_rgb(w, h, rgb.as_raw(), self.settings.camera.rgb_order)
                 .with_context(|| format!("frame {frame_id}"))?;
@@ -218,21 +498,38 @@ impl System {
             .with_context(|| format!("frame {frame_id}"))?;
         let orb = start.elapsed();
         let wait_start = Instant::now();
-        let detections = self.detector.detections_for(frame_id).detections;
+        let found = match self.detector.as_mut() {
+            Some(worker) => worker.detections_for(frame_id),
+            None => FrameDetections {
+                frame_id,
+                detections: Vec::new(),
+                status: DetectionStatus::NotSubmitted,
+                detector_time: Duration::ZERO,
+            },
+        };
         let detection_wait = wait_start.elapsed();
-        let rejection_start = Instant::now();
-        let extracted = features.len();
-        if self.settings.mask_dynamic_boxes {
-            reject_dynamic(&mut features, &detections, &self.classes);
+        let outcome = self
+            .rejector
+            .reject(&grey, &features.keypoints, &found.detections, &self.classes)
+            .with_context(|| format!("dynamic-feature rejection of frame {frame_id}"))?;
+        if let Some(dir) = &self.settings.output.debug_images {
+            if frame_id % self.settings.output.debug_every.max(1) as u64 == 0 {
+                let path = dir.join(format!("rejection_{frame_id:06}.png"));
+                let image =
+                    sg_tracking::rejection::draw_rejection(&rgb, &features.keypoints, &outcome);
+                if let Err(e) = image.save(&path) {
+                    tracing::warn!("debug image {}: {e}", path.display());
+                }
+            }
         }
-        let rejected = extracted - features.len();
-        let rejection = rejection_start.elapsed();
+        features.retain_flagged(&outcome.keep);
         let mut report = self
             .tracker
             .track_features(features, &depth_image, timestamp)
             .with_context(|| format!("tracking frame {frame_id} (t = {timestamp})"))?;
         report.times.orb = orb;
         report.times.total = start.elapsed();
+        let detections = found.detections.len();
         if report.keyframe {
             if let Some(world_from_camera) = report.world_from_camera {
                 let message = KeyframeMessage {
@@ -240,7 +537,7 @@ impl System {
                     rgb,
                     depth,
                     world_from_camera,
-                    detections,
+                    detections: found.detections,
                 };
                 if let Some(sender) = &self.sender {
                     // Blocks when the mapping thread is `queue` keyframes behind (back-pressure).
@@ -251,12 +548,25 @@ impl System {
             }
         }
         self.records.push(FrameRecord {
+            frame_id,
             report,
-            features_extracted: extracted,
-            features_rejected: rejected,
+            rejection: outcome.stats,
+            detection_status: found.status,
+            detections,
+            detector_time: found.detector_time,
             detection_wait,
-            rejection,
+            load_wait: Duration::ZERO,
         });
+        self.last_tracked = Some(Instant::now());
+        if self.records.len() % 100 == 1 {
+            if let Some((rss, _)) = memory_mib() {
+                self.memory.push(MemorySample {
+                    frame: self.records.len(),
+                    rss_mib: rss,
+                    keyframes: self.tracker.map().read().keyframe_count(),
+                });
+            }
+        }
         self.records
             .last()
             .ok_or_else(|| anyhow!("no frame record"))
@@ -280,7 +590,7 @@ impl System {
             .ok_or_else(|| anyhow!("mapping thread already joined"))?
             .join()
             .map_err(|_| anyhow!("the mapping thread panicked"))??;
-        self.detector.shutdown();
+        let worker_stats = self.detector.take().map(|d| d.shutdown());
 
         let to_trajectory = |poses: Vec<(f64, Isometry3<f64>)>| {
             Trajectory::new(
@@ -312,6 +622,8 @@ impl System {
         let grid = occupancy_grid(&output.tree, &output.cloud, &self.settings.mapping)?;
         grid.write_map_server(path("map"))
             .context("writing map.pgm / map.yaml")?;
+        std::fs::write(path("frames.csv"), frames_csv(&self.records))
+            .context("writing frames.csv")?;
 
         let evaluation = groundtruth.and_then(|gt| {
             match evaluate(gt, &camera_trajectory, &EvaluationOptions::default()) {
@@ -322,39 +634,124 @@ impl System {
                 }
             }
         });
-        let mut tracking_ms: Vec<f64> = self
-            .records
-            .iter()
-            .map(|r| r.report.times.total.as_secs_f64() * 1e3)
-            .collect();
-        tracking_ms.sort_by(f64::total_cmp);
-        let median = tracking_ms
-            .get(tracking_ms.len() / 2)
-            .copied()
-            .unwrap_or(f64::NAN);
+        let records = &self.records;
+        let stage = |f: &dyn Fn(&FrameRecord) -> Duration| {
+            Percentiles::of(records.iter().map(|r| f(r).as_secs_f64() * 1e3).collect())
+        };
+        let mut stage_ms = BTreeMap::new();
+        for (name, p) in [
+            ("load wait", stage(&|r| r.load_wait)),
+            ("orb", stage(&|r| r.report.times.orb)),
+            ("detection wait", stage(&|r| r.detection_wait)),
+            ("rejection", stage(&|r| r.rejection.time)),
+            ("rejection: lk", stage(&|r| r.rejection.lk_time)),
+            ("rejection: classify", stage(&|r| r.rejection.classify_time)),
+            ("matching", stage(&|r| r.report.times.matching)),
+            ("pose", stage(&|r| r.report.times.pose)),
+            ("local map", stage(&|r| r.report.times.local_map)),
+            ("keyframe", stage(&|r| r.report.times.keyframe)),
+            ("tracking total", stage(&|r| r.report.times.total)),
+        ] {
+            stage_ms.insert(name.to_string(), p);
+        }
         let mapping_mean_ms = if output.per_keyframe_ms.is_empty() {
             0.0
         } else {
             output.per_keyframe_ms.iter().sum::<f64>() / output.per_keyframe_ms.len() as f64
         };
-        let summary = RunSummary {
-            frames: self.records.len(),
-            tracked: self
-                .records
+        let fitted: Vec<usize> = records
+            .iter()
+            .filter(|r| r.rejection.fundamental_inliers > 0)
+            .map(|r| r.rejection.fundamental_inliers)
+            .collect();
+        let rejection = RejectionTotals {
+            mode: self.settings.mode().to_string(),
+            keypoints_before: records.iter().map(|r| r.rejection.keypoints_before).sum(),
+            keypoints_after: records.iter().map(|r| r.rejection.keypoints_after).sum(),
+            dynamic: records.iter().map(|r| r.rejection.dynamic).sum(),
+            mean_fundamental_inliers: if fitted.is_empty() {
+                0.0
+            } else {
+                fitted.iter().sum::<usize>() as f64 / fitted.len() as f64
+            },
+            no_previous_frame: records
+                .iter()
+                .filter(|r| r.rejection.no_previous_frame)
+                .count(),
+            fit_fallbacks: records.iter().filter(|r| r.rejection.fit_fallback).count(),
+            survivor_fallbacks: records
+                .iter()
+                .filter(|r| r.rejection.survivor_fallback)
+                .count(),
+            detector_failures: if worker_stats.is_some() {
+                records
+                    .iter()
+                    .filter(|r| r.detection_status != DetectionStatus::Ok)
+                    .count()
+            } else {
+                0
+            },
+            time_ms: (!records.is_empty()).then(|| stage(&|r| r.rejection.time)),
+        };
+        let ran: Vec<f64> = records
+            .iter()
+            .filter(|r| r.detection_status == DetectionStatus::Ok)
+            .map(|r| r.detector_time.as_secs_f64() * 1e3)
+            .collect();
+        let w = worker_stats.unwrap_or_default();
+        let detection = DetectionTotals {
+            detector: self.detector_name.clone(),
+            submitted: w.submitted,
+            completed: w.completed,
+            failed: w.failed,
+            timed_out: w.timed_out,
+            dropped: w.dropped,
+            skipped: w.skipped,
+            detector_ms: (!ran.is_empty()).then(|| Percentiles::of(ran)),
+        };
+        let tracking_wall_s = match (self.started, self.last_tracked) {
+            (Some(s), Some(l)) => l.duration_since(s).as_secs_f64(),
+            _ => 0.0,
+        };
+        let mut summary = RunSummary {
+            frames: records.len(),
+            stopped_early: self.stopped_early,
+            unreadable_frames: self.unreadable_frames,
+            tracked: records
                 .iter()
                 .filter(|r| r.report.state == TrackingState::Ok)
                 .count(),
+            lost: records
+                .iter()
+                .filter(|r| r.report.state == TrackingState::Lost)
+                .count(),
             keyframes: output.keyframes,
+            map_keyframes: keyframe_trajectory.len(),
             ate_rmse: evaluation.as_ref().map(|e| e.ape_translation.rmse),
             objects: output.objects.len(),
             cloud_points: output.cloud.len(),
             octree_leaves: output.tree.num_leaves(),
-            tracking_median_ms: median,
+            tracking_median_ms: stage_ms
+                .get("tracking total")
+                .map_or(f64::NAN, |p| p.median),
+            stage_ms,
             mapping_mean_ms,
-            wall_s: self.started.map_or(0.0, |s| s.elapsed().as_secs_f64()),
-            features_rejected: self.records.iter().map(|r| r.features_rejected).sum(),
+            wall_s: 0.0,
+            tracking_wall_s,
+            fps: if tracking_wall_s > 0.0 {
+                records.len() as f64 / tracking_wall_s
+            } else {
+                0.0
+            },
+            features_rejected: rejection.dynamic,
+            rejection,
+            detection,
+            peak_rss_mib: memory_mib().map(|m| m.1),
+            memory: self.memory.clone(),
+            unknown_settings_keys: self.settings.unknown_keys.clone(),
             out_dir: out_dir.to_path_buf(),
         };
+        summary.wall_s = self.started.map_or(0.0, |s| s.elapsed().as_secs_f64());
         write_report(
             &path("report.html"),
             &report::ReportInput {
@@ -367,6 +764,8 @@ impl System {
                 groundtruth_objects,
             },
         )?;
+        summary.wall_s = self.started.map_or(0.0, |s| s.elapsed().as_secs_f64());
+        summary.peak_rss_mib = memory_mib().map(|m| m.1);
         std::fs::write(
             path("summary.json"),
             serde_json::to_string_pretty(&summary)?,
@@ -376,36 +775,69 @@ impl System {
     }
 }
 
-/// Removes keypoints inside boxes of dynamic classes (the semantic half of SG-SLAM's
-/// rejection; the hook where the full classifier goes).
-fn reject_dynamic(
-    features: &mut sg_tracking::Features,
-    detections: &[Detection],
-    classes: &ClassTable,
-) {
-    let boxes: Vec<_> = detections
-        .iter()
-        .filter(|d| classes.is_dynamic(d.class_id))
-        .map(|d| d.bbox)
-        .collect();
-    if boxes.is_empty() {
-        return;
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+/// `frames.csv`: one line per frame with the tracker's state and counts, the rejection stage's
+/// statistics and the stage times (ms).
+fn frames_csv(records: &[FrameRecord]) -> String {
+    let mut csv = String::from(
+        "index,timestamp,state,keypoints_before,keypoints_after,dynamic,lk_failed,border_rejected,\
+         appearance_rejected,regions,f_inliers,no_previous_frame,fit_fallback,survivor_fallback,\
+         detections,detection_status,keypoints_with_depth,inliers,keyframe,new_segment,\
+         load_wait_ms,orb_ms,detection_wait_ms,detector_ms,rejection_ms,lk_ms,classify_ms,\
+         matching_ms,pose_ms,local_map_ms,keyframe_ms,tracking_ms\n",
+    );
+    for r in records {
+        let (t, j) = (&r.report.times, &r.rejection);
+        let status = match &r.detection_status {
+            DetectionStatus::Ok => "ok",
+            DetectionStatus::Failed { .. } => "failed",
+            DetectionStatus::Panicked(_) => "panicked",
+            DetectionStatus::TimedOut => "timed_out",
+            DetectionStatus::Dropped => "dropped",
+            DetectionStatus::Superseded => "superseded",
+            DetectionStatus::NotSubmitted => "none",
+        };
+        let _ = writeln!(
+            csv,
+            "{},{},{:?},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3}",
+            r.frame_id,
+            r.report.timestamp,
+            r.report.state,
+            j.keypoints_before,
+            j.keypoints_after,
+            j.dynamic,
+            j.lk_failed,
+            j.border_rejected,
+            j.appearance_rejected,
+            j.regions,
+            j.fundamental_inliers,
+            u8::from(j.no_previous_frame),
+            u8::from(j.fit_fallback),
+            u8::from(j.survivor_fallback),
+            r.detections,
+            status,
+            r.report.keypoints_with_depth,
+            r.report.inliers,
+            u8::from(r.report.keyframe),
+            u8::from(r.report.new_segment),
+            ms(r.load_wait),
+            ms(t.orb),
+            ms(r.detection_wait),
+            ms(r.detector_time),
+            ms(j.time),
+            ms(j.lk_time),
+            ms(j.classify_time),
+            ms(t.matching),
+            ms(t.pose),
+            ms(t.local_map),
+            ms(t.keyframe),
+            ms(t.total),
+        );
     }
-    let keep: Vec<bool> = features
-        .keypoints
-        .iter()
-        .map(|k| !boxes.iter().any(|b| b.contains(k.x, k.y)))
-        .collect();
-    let mut i = 0;
-    features.keypoints.retain(|_| {
-        i += 1;
-        keep[i - 1]
-    });
-    let mut j = 0;
-    features.descriptors.retain(|_| {
-        j += 1;
-        keep[j - 1]
-    });
+    csv
 }
 
 fn mapping_thread(
@@ -613,41 +1045,152 @@ pub fn match_objects(
     }
 }
 
-/// Runs the whole system on a TUM-layout sequence (optionally only its first `frames`) and
-/// writes every output into `out_dir`. Settings: `settings`, else the sequence's `camera.yaml`
-/// (sg-sim writes one). Ground truth (`groundtruth.txt`) and ground-truth objects
-/// (`objects.json`) of the sequence are used for the ATE and the report when present.
-/// `progress` is called with the number of frames done.
+/// Options of [`run_sequence`].
+#[derive(Default)]
+pub struct RunOptions<'a> {
+    /// Settings; `None`: the sequence's `camera.yaml` (sg-sim writes one).
+    pub settings: Option<SystemSettings>,
+    /// Detector; `None`: opened from the settings' [`DetectionSettings`] by [`open_detector`].
+    pub detector: Option<Box<dyn Detector>>,
+    /// Process only the first N frames.
+    pub frames: Option<usize>,
+    /// When set (by a Ctrl-C handler, say), no further frame is read and the run shuts down,
+    /// writing every output.
+    pub stop: Option<Arc<AtomicBool>>,
+    /// Called with (frames done, frames to do) after every frame.
+    pub progress: Option<&'a dyn Fn(usize, usize)>,
+}
+
+struct LoadedFrame {
+    index: usize,
+    timestamp: f64,
+    rgb: Arc<RgbImage>,
+    depth: Vec<u16>,
+}
+
+/// Runs the whole system on a TUM-layout sequence (optionally only its first frames) and
+/// writes every output into `out_dir`. Frames are decoded on a loader thread and submitted to
+/// the detector `Detection.lookahead` frames ahead (see the [module docs](self)); a frame that
+/// cannot be loaded is skipped, logged and counted. Ground truth (`groundtruth.txt`) and
+/// ground-truth objects (`objects.json`) of the sequence are used for the ATE and the report
+/// when present. A relative `Output.debugImages` folder is placed inside `out_dir`.
 pub fn run_sequence(
     sequence_dir: &Path,
     out_dir: &Path,
-    settings: Option<SystemSettings>,
-    detector: Box<dyn Detector>,
-    frames: Option<usize>,
-    progress: &dyn Fn(usize, usize),
+    options: RunOptions<'_>,
 ) -> anyhow::Result<RunSummary> {
-    let settings = match settings {
+    let mut settings = match options.settings {
         Some(s) => s,
         None => SystemSettings::from_file(&sequence_dir.join("camera.yaml"))?,
     };
+    if let Some(dir) = &settings.output.debug_images {
+        if dir.is_relative() {
+            settings.output.debug_images = Some(out_dir.join(dir));
+        }
+    }
     let sequence = sg_dataset::TumSequence::open_with_settings(sequence_dir, &settings.camera)
         .with_context(|| format!("opening sequence {}", sequence_dir.display()))?;
     if sequence.is_empty() {
-        anyhow::bail!("sequence {} has no RGB-D frames", sequence_dir.display());
+        anyhow::bail!(
+            "sequence {} has no associated RGB-D frames (empty or unmatched rgb.txt / depth.txt)",
+            sequence_dir.display()
+        );
     }
-    let total = frames.map_or(sequence.len(), |n| n.min(sequence.len()));
+    let total = options
+        .frames
+        .map_or(sequence.len(), |n| n.min(sequence.len()));
     let groundtruth_objects = std::fs::read_to_string(sequence_dir.join("objects.json"))
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    let detector = match options.detector {
+        Some(d) => Some(d),
+        None => open_detector(&settings.detection, sequence_dir)?,
+    };
+    let lookahead = settings.detection.lookahead;
+    let stop = options
+        .stop
+        .unwrap_or_else(|| Arc::new(AtomicBool::new(false)));
     let mut system = System::new(settings, detector)?;
-    for index in 0..total {
-        let frame = sequence
-            .load_frame(index)
-            .with_context(|| format!("loading frame {index} of {}", sequence_dir.display()))?;
-        let depth = frame.depth.raw.into_raw();
-        system.track(index as u64, frame.timestamp, Arc::new(frame.rgb), depth)?;
-        progress(index + 1, total);
+
+    let (frame_sender, frames) = bounded::<Result<LoadedFrame, String>>(lookahead + 2);
+    let loader_sequence = sequence.clone();
+    let loader_stop = Arc::clone(&stop);
+    let loader = std::thread::Builder::new()
+        .name("sg-loader".into())
+        .spawn(move || {
+            for index in 0..total {
+                if loader_stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                let item = loader_sequence
+                    .load_frame(index)
+                    .map(|frame| LoadedFrame {
+                        index,
+                        timestamp: frame.timestamp,
+                        rgb: Arc::new(frame.rgb),
+                        depth: frame.depth.raw.into_raw(),
+                    })
+                    .map_err(|e| format!("frame {index}: {e}"));
+                if frame_sender.send(item).is_err() {
+                    break;
+                }
+            }
+        })
+        .context("starting the frame loader thread")?;
+
+    let mut pending: VecDeque<LoadedFrame> = VecDeque::new();
+    let mut input_done = false;
+    let mut done = 0usize;
+    let mut result = Ok(());
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            if done < total {
+                tracing::info!("stop requested after {done} of {total} frames");
+                system.mark_stopped_early();
+            }
+            break;
+        }
+        let wait = Instant::now();
+        while !input_done && pending.len() <= lookahead {
+            match frames.recv() {
+                Ok(Ok(frame)) => {
+                    system.submit_detection(frame.index as u64, frame.timestamp, frame.rgb.clone());
+                    pending.push_back(frame);
+                }
+                Ok(Err(e)) => {
+                    tracing::warn!("{}: {e}; skipped", sequence_dir.display());
+                    system.unreadable_frames += 1;
+                    done += 1;
+                }
+                Err(_) => input_done = true,
+            }
+            if stop.load(Ordering::Relaxed) {
+                break;
+            }
+        }
+        let load_wait = wait.elapsed();
+        let Some(frame) = pending.pop_front() else {
+            break;
+        };
+        if let Err(e) = system.track(frame.index as u64, frame.timestamp, frame.rgb, frame.depth) {
+            result = Err(e);
+            break;
+        }
+        if let Some(record) = system.records.last_mut() {
+            record.load_wait = load_wait;
+        }
+        done += 1;
+        tracing::debug!(frame = frame.index, done, total, "tracked");
+        if let Some(progress) = options.progress {
+            progress(done, total);
+        }
     }
+    // Unblocks the loader if it waits on a full channel.
+    drop(frames);
+    if loader.join().is_err() {
+        tracing::warn!("the frame loader thread panicked");
+    }
+    result?;
     system.shutdown(
         out_dir,
         sequence.groundtruth(),

@@ -201,10 +201,12 @@ pub fn write_report(path: &Path, input: &ReportInput<'_>) -> anyhow::Result<()> 
     let _ = write!(
         html,
         "<table><tr><th>frames</th><th>tracked</th><th>keyframes</th><th>ATE RMSE (m)</th><th>objects</th>\
-         <th>cloud points</th><th>octree leaves</th><th>tracking median (ms)</th><th>mapping mean per keyframe (ms)</th>\
-         <th>wall (s)</th></tr><tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
-         <td>{:.2}</td><td>{:.2}</td><td>{:.1}</td></tr></table>",
+         <th>cloud points</th><th>octree leaves</th><th>tracking median (ms)</th><th>fps</th>\
+         <th>mapping mean per keyframe (ms)</th><th>wall (s)</th><th>peak RSS (MiB)</th></tr>\
+         <tr><td>{}{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
+         <td>{:.2}</td><td>{:.1}</td><td>{:.2}</td><td>{:.1}</td><td>{}</td></tr></table>",
         s.frames,
+        if s.stopped_early { " (stopped early)" } else { "" },
         s.tracked,
         s.keyframes,
         s.ate_rmse.map_or("n/a".to_string(), |a| format!("{a:.4}")),
@@ -212,8 +214,32 @@ pub fn write_report(path: &Path, input: &ReportInput<'_>) -> anyhow::Result<()> 
         s.cloud_points,
         s.octree_leaves,
         s.tracking_median_ms,
+        s.fps,
         s.mapping_mean_ms,
-        s.wall_s
+        s.wall_s,
+        s.peak_rss_mib.map_or("n/a".to_string(), |m| format!("{m:.0}")),
+    );
+    let r = &s.rejection;
+    let d = &s.detection;
+    let _ = write!(
+        html,
+        "<p>Rejection mode <b>{}</b>, detector <b>{}</b> ({} frames detected, {} failed, {} timed out, \
+         {} dropped, {} skipped). Keypoints before rejection {}, after {}, rejected as dynamic {}; \
+         mean F inliers {:.1}; fallbacks: {} no previous frame, {} F not fitted, {} too few survivors.</p>",
+        escape(&r.mode),
+        escape(&d.detector),
+        d.completed,
+        d.failed,
+        d.timed_out,
+        d.dropped,
+        d.skipped,
+        r.keypoints_before,
+        r.keypoints_after,
+        r.dynamic,
+        r.mean_fundamental_inliers,
+        r.no_previous_frame,
+        r.fit_fallbacks,
+        r.survivor_fallbacks,
     );
     html.push_str("<h2>Trajectory</h2>");
     match input.evaluation {
@@ -297,7 +323,12 @@ pub fn write_report(path: &Path, input: &ReportInput<'_>) -> anyhow::Result<()> 
         &[
             ("ORB extraction".into(), ms(&|r| r.report.times.orb)),
             ("detector wait".into(), ms(&|r| r.detection_wait)),
-            ("rejection".into(), ms(&|r| r.rejection)),
+            ("rejection".into(), ms(&|r| r.rejection.time)),
+            ("  of which LK".into(), ms(&|r| r.rejection.lk_time)),
+            (
+                "  of which classify".into(),
+                ms(&|r| r.rejection.classify_time),
+            ),
             ("matching".into(), ms(&|r| r.report.times.matching)),
             ("pose".into(), ms(&|r| r.report.times.pose)),
             ("local map".into(), ms(&|r| r.report.times.local_map)),
@@ -322,12 +353,7 @@ pub fn write_report(path: &Path, input: &ReportInput<'_>) -> anyhow::Result<()> 
                     .records
                     .iter()
                     .enumerate()
-                    .map(|(i, r)| {
-                        (
-                            i as f64,
-                            (r.features_extracted - r.features_rejected) as f64,
-                        )
-                    })
+                    .map(|(i, r)| (i as f64, r.rejection.keypoints_after as f64))
                     .collect(),
             },
             Series {
@@ -337,10 +363,26 @@ pub fn write_report(path: &Path, input: &ReportInput<'_>) -> anyhow::Result<()> 
                     .records
                     .iter()
                     .enumerate()
-                    .map(|(i, r)| (i as f64, r.features_rejected as f64))
+                    .map(|(i, r)| (i as f64, r.rejection.dynamic as f64))
                     .collect(),
             },
         ],
+        false,
+    ));
+    html.push_str("<h2>Memory</h2>");
+    html.push_str(&line_plot(
+        "Resident set size over the run",
+        "frame",
+        "RSS (MiB)",
+        &[Series {
+            name: "RSS",
+            colour: "#4a7ebb",
+            points: s
+                .memory
+                .iter()
+                .map(|m| (m.frame as f64, m.rss_mib))
+                .collect(),
+        }],
         false,
     ));
     html.push_str("<h2>Objects</h2><table><tr><th>id</th><th>class</th><th>centre (m)</th><th>size (m)</th><th>observations</th></tr>");

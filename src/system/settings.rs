@@ -4,7 +4,17 @@
 //!
 //! | key | default | meaning |
 //! |---|---|---|
-//! | `Rejection.maskDynamicBoxes` | 1 | drop keypoints inside boxes of dynamic classes before tracking |
+//! | `Rejection.mode` | `sg` | dynamic-feature rejection: `off` (plain ORB-SLAM2), `s` (semantic), `g` (geometric), `sg` (fused) |
+//! | `Rejection.epsStd` | 1.0 | standard epipolar threshold, pixels |
+//! | `Rejection.lkWindow` / `Rejection.lkMaxLevel` | 21 / 2 | LK window side and top pyramid level (2 = 3 levels) |
+//! | `Rejection.maxPatchMad` | 25 | appearance check: largest mean absolute patch difference, grey levels |
+//! | `Rejection.fallbackRatio` | 0.1 | keep everything when fewer than this fraction of `nFeatures` survive |
+//! | `Detection.detector` | `auto` | `model` (CNN), `annotations` (the sequence's `annotations.json`), `none`; `auto`: annotations when the sequence has them, else the model |
+//! | `Detection.model` | (search path) | model directory or name for `model` |
+//! | `Detection.scoreThreshold` | (model's) | detector score threshold |
+//! | `Detection.threads` | 2 | OpenCV threads of the CNN |
+//! | `Detection.timeoutMs` | 10000 | longest wait for a frame's detections; later: the frame is tracked without boxes (counted) |
+//! | `Detection.lookahead` | 1 | frames submitted to the detector ahead of the one being tracked (pipelining) |
 //! | `Mapping.stride` | 4 | pixel stride of the per-keyframe clouds |
 //! | `Mapping.minDepth` / `Mapping.maxDepth` | 0.5 / 5.0 | valid depth range, metres |
 //! | `Mapping.voxelLeaf` | 0.02 | voxel grid leaf of keyframe and global clouds, metres |
@@ -14,15 +24,19 @@
 //! | `Octree.maxRange` | 5.0 | scan insertion max range, metres (<= 0: none) |
 //! | `Grid.minHeight` / `Grid.maxHeight` | 0.1 / 1.8 | obstacle band above the floor, metres |
 //! | `Semantic.enabled` | 1 | run the semantic object mapper on keyframes |
+//! | `Output.debugImages` | (none) | folder for rejection debug images (relative: inside the run folder) |
+//! | `Output.debugEvery` | 10 | write a debug image every N frames |
 //!
 //! Keys outside these sections and outside ORB-SLAM2's (`Camera.*`, `ORBextractor.*`,
 //! `Viewer.*`, `DepthMapFactor`, `ThDepth`) are reported by [`SystemSettings::unknown_keys`].
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::time::Duration;
 
 use anyhow::{bail, Context};
-use sg_geometry::{OrbSettings as SettingsFile, RgbdCameraSettings};
-use sg_tracking::OrbSettings;
+use sg_geometry::{OrbSettings as SettingsFile, RejectionMode, RgbdCameraSettings};
+use sg_tracking::{OrbSettings, RejectorSettings};
 
 /// Settings of the mapping thread.
 #[derive(Debug, Clone, PartialEq)]
@@ -72,6 +86,95 @@ impl Default for MappingSettings {
     }
 }
 
+/// Which detector feeds the detection thread.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DetectorChoice {
+    /// Annotations when the sequence has `annotations.json`, else the model.
+    #[default]
+    Auto,
+    /// The CNN detector (OpenCV DNN).
+    Model,
+    /// The sequence's `annotations.json` (as sg-sim writes it).
+    Annotations,
+    /// No detector: no boxes (`s` rejects nothing, `sg` works as `g`).
+    None,
+}
+
+impl FromStr for DetectorChoice {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "auto" => Ok(Self::Auto),
+            "model" | "cnn" => Ok(Self::Model),
+            "annotations" | "annotation" => Ok(Self::Annotations),
+            "none" | "off" => Ok(Self::None),
+            other => Err(format!(
+                "unknown detector `{other}` (expected model, annotations, none or auto)"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for DetectorChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Auto => "auto",
+            Self::Model => "model",
+            Self::Annotations => "annotations",
+            Self::None => "none",
+        })
+    }
+}
+
+/// Settings of the detection thread.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectionSettings {
+    /// Which detector.
+    pub detector: DetectorChoice,
+    /// Model directory or name (`None`: the default model on the search path).
+    pub model: Option<PathBuf>,
+    /// Score threshold (`None`: the model's default).
+    pub score_threshold: Option<f32>,
+    /// OpenCV threads of the CNN.
+    pub threads: i32,
+    /// Longest wait for a frame's detections after it was submitted.
+    pub timeout: Duration,
+    /// Frames submitted ahead of the frame being tracked.
+    pub lookahead: usize,
+}
+
+impl Default for DetectionSettings {
+    fn default() -> Self {
+        Self {
+            detector: DetectorChoice::Auto,
+            model: None,
+            score_threshold: None,
+            threads: 2,
+            timeout: Duration::from_secs(10),
+            lookahead: 1,
+        }
+    }
+}
+
+/// Optional outputs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutputSettings {
+    /// Folder for rejection debug images (relative paths are inside the run folder).
+    pub debug_images: Option<PathBuf>,
+    /// Write a debug image every N frames (>= 1).
+    pub debug_every: usize,
+}
+
+impl Default for OutputSettings {
+    fn default() -> Self {
+        Self {
+            debug_images: None,
+            debug_every: 10,
+        }
+    }
+}
+
 /// Everything a [`System`](super::System) needs.
 #[derive(Debug, Clone)]
 pub struct SystemSettings {
@@ -79,13 +182,120 @@ pub struct SystemSettings {
     pub camera: RgbdCameraSettings,
     /// ORB extractor.
     pub orb: OrbSettings,
-    /// Drop keypoints inside dynamic-class boxes before tracking.
-    pub mask_dynamic_boxes: bool,
+    /// Dynamic-feature rejector (its `classifier.mode` is the rejection mode;
+    /// `classifier.feature_budget` is set from `orb.features` by the system).
+    pub rejection: RejectorSettings,
+    /// Detection thread.
+    pub detection: DetectionSettings,
     /// Mapping thread.
     pub mapping: MappingSettings,
+    /// Optional outputs.
+    pub output: OutputSettings,
     /// Keys of the file that no section knows.
     pub unknown_keys: Vec<String>,
 }
+
+/// Reads the `ORBextractor.*` keys of an ORB-SLAM2 settings file (missing keys keep
+/// ORB-SLAM2's defaults); errors name the file and key.
+pub fn orb_settings_from_file(file: &SettingsFile, path: &Path) -> anyhow::Result<OrbSettings> {
+    let mut orb = OrbSettings::default();
+    let get = |key: &str| -> anyhow::Result<Option<f64>> {
+        file.get_f64(key)
+            .with_context(|| format!("{}: {key}", path.display()))
+    };
+    for (key, slot) in [
+        ("ORBextractor.nFeatures", &mut orb.features),
+        ("ORBextractor.nLevels", &mut orb.levels),
+    ] {
+        if let Some(v) = get(key)? {
+            *slot = positive_int(path, key, v)?;
+        }
+    }
+    if let Some(v) = get("ORBextractor.scaleFactor")? {
+        orb.scale_factor = v;
+    }
+    for (key, slot) in [
+        ("ORBextractor.iniThFAST", &mut orb.initial_fast_threshold),
+        ("ORBextractor.minThFAST", &mut orb.min_fast_threshold),
+    ] {
+        if let Some(v) = get(key)? {
+            if !((1.0..=255.0).contains(&v) && v.fract() == 0.0) {
+                bail!(
+                    "{}: {key} must be an integer in 1..=255, got {v}",
+                    path.display()
+                );
+            }
+            *slot = v as u8;
+        }
+    }
+    orb.validate()
+        .with_context(|| format!("ORBextractor settings in {}", path.display()))?;
+    Ok(orb)
+}
+
+fn positive_int(path: &Path, key: &str, v: f64) -> anyhow::Result<usize> {
+    if v >= 1.0 && v.fract() == 0.0 && v <= 1e6 {
+        Ok(v as usize)
+    } else {
+        bail!(
+            "{}: {key} must be a positive integer, got {v}",
+            path.display()
+        )
+    }
+}
+
+fn non_negative(path: &Path, key: &str, v: f64) -> anyhow::Result<f64> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        bail!("{}: {key} must be finite and >= 0, got {v}", path.display())
+    }
+}
+
+/// The sg-slam keys [`SystemSettings::from_file`] reads.
+pub const SG_SLAM_KEYS: [&str; 28] = [
+    "Rejection.mode",
+    "Rejection.epsStd",
+    "Rejection.lkWindow",
+    "Rejection.lkMaxLevel",
+    "Rejection.maxPatchMad",
+    "Rejection.fallbackRatio",
+    "Detection.detector",
+    "Detection.model",
+    "Detection.scoreThreshold",
+    "Detection.threads",
+    "Detection.timeoutMs",
+    "Detection.lookahead",
+    "Mapping.stride",
+    "Mapping.minDepth",
+    "Mapping.maxDepth",
+    "Mapping.voxelLeaf",
+    "Mapping.sorMeanK",
+    "Mapping.sorStdMul",
+    "Mapping.queue",
+    "Octree.resolution",
+    "Octree.maxRange",
+    "Grid.minHeight",
+    "Grid.maxHeight",
+    "Semantic.enabled",
+    "Output.debugImages",
+    "Output.debugEvery",
+    // Camera and depth keys that ORB-SLAM2 reads without a section.
+    "DepthMapFactor",
+    "ThDepth",
+];
+
+const SG_SLAM_SECTIONS: [&str; 7] = [
+    "Rejection.",
+    "Detection.",
+    "Mapping.",
+    "Octree.",
+    "Grid.",
+    "Semantic.",
+    "Output.",
+];
+
+const ORB_SLAM_SECTIONS: [&str; 5] = ["Camera.", "Camera1.", "ORBextractor.", "Viewer.", "File."];
 
 impl SystemSettings {
     /// Defaults for a camera.
@@ -93,10 +303,22 @@ impl SystemSettings {
         Self {
             camera,
             orb: OrbSettings::default(),
-            mask_dynamic_boxes: true,
+            rejection: RejectorSettings::default(),
+            detection: DetectionSettings::default(),
             mapping: MappingSettings::default(),
+            output: OutputSettings::default(),
             unknown_keys: Vec::new(),
         }
+    }
+
+    /// The rejection mode.
+    pub fn mode(&self) -> RejectionMode {
+        self.rejection.classifier.mode
+    }
+
+    /// Sets the rejection mode.
+    pub fn set_mode(&mut self, mode: RejectionMode) {
+        self.rejection.classifier.mode = mode;
     }
 
     /// Keys of the settings file no section knows (empty for built settings).
@@ -111,80 +333,88 @@ impl SystemSettings {
         let camera = RgbdCameraSettings::from_orb_settings(&file)
             .with_context(|| format!("camera settings in {}", path.display()))?;
         let mut settings = Self::new(camera);
+        settings.orb = orb_settings_from_file(&file, path)?;
         let get = |key: &str| -> anyhow::Result<Option<f64>> {
             file.get_f64(key)
                 .with_context(|| format!("{}: {key}", path.display()))
         };
-        let positive_int = |key: &str, v: f64| -> anyhow::Result<usize> {
-            if v >= 1.0 && v.fract() == 0.0 && v <= 1e6 {
-                Ok(v as usize)
-            } else {
+        let text = |key: &str| file.get(key).map(|v| (v.text.clone(), v.line));
+
+        let r = &mut settings.rejection;
+        if let Some((mode, line)) = text("Rejection.mode") {
+            r.classifier.mode = mode.parse().map_err(|e| {
+                anyhow::anyhow!("{} line {line}: Rejection.mode: {e}", path.display())
+            })?;
+        }
+        if let Some(v) = get("Rejection.epsStd")? {
+            r.classifier.eps_std = non_negative(path, "Rejection.epsStd", v)?;
+        }
+        if let Some(v) = get("Rejection.lkWindow")? {
+            r.lk_window = positive_int(path, "Rejection.lkWindow", v)? as i32;
+        }
+        if let Some(v) = get("Rejection.lkMaxLevel")? {
+            r.lk_max_level = non_negative(path, "Rejection.lkMaxLevel", v)? as i32;
+        }
+        if let Some(v) = get("Rejection.maxPatchMad")? {
+            r.max_patch_mad = non_negative(path, "Rejection.maxPatchMad", v)?;
+        }
+        if let Some(v) = get("Rejection.fallbackRatio")? {
+            r.classifier.fallback_ratio = non_negative(path, "Rejection.fallbackRatio", v)?;
+        }
+
+        let d = &mut settings.detection;
+        if let Some((choice, line)) = text("Detection.detector") {
+            d.detector = choice.parse().map_err(|e| {
+                anyhow::anyhow!("{} line {line}: Detection.detector: {e}", path.display())
+            })?;
+        }
+        if let Some((model, _)) = text("Detection.model") {
+            d.model = Some(PathBuf::from(model));
+        }
+        if let Some(v) = get("Detection.scoreThreshold")? {
+            if !(0.0..=1.0).contains(&v) {
                 bail!(
-                    "{}: {key} must be a positive integer, got {v}",
+                    "{}: Detection.scoreThreshold must be in [0, 1], got {v}",
                     path.display()
-                )
+                );
             }
-        };
-        let non_negative = |key: &str, v: f64| -> anyhow::Result<f64> {
-            if v.is_finite() && v >= 0.0 {
-                Ok(v)
-            } else {
-                bail!("{}: {key} must be finite and >= 0, got {v}", path.display())
-            }
-        };
-        let orb = &mut settings.orb;
-        if let Some(v) = get("ORBextractor.nFeatures")? {
-            orb.features = positive_int("ORBextractor.nFeatures", v)?;
+            d.score_threshold = Some(v as f32);
         }
-        if let Some(v) = get("ORBextractor.nLevels")? {
-            orb.levels = positive_int("ORBextractor.nLevels", v)?;
+        if let Some(v) = get("Detection.threads")? {
+            d.threads = positive_int(path, "Detection.threads", v)? as i32;
         }
-        if let Some(v) = get("ORBextractor.scaleFactor")? {
-            orb.scale_factor = v;
+        if let Some(v) = get("Detection.timeoutMs")? {
+            d.timeout =
+                Duration::from_secs_f64(non_negative(path, "Detection.timeoutMs", v)? / 1e3);
         }
-        for (key, slot) in [
-            ("ORBextractor.iniThFAST", &mut orb.initial_fast_threshold),
-            ("ORBextractor.minThFAST", &mut orb.min_fast_threshold),
-        ] {
-            if let Some(v) = get(key)? {
-                if !((1.0..=255.0).contains(&v) && v.fract() == 0.0) {
-                    bail!(
-                        "{}: {key} must be an integer in 1..=255, got {v}",
-                        path.display()
-                    );
-                }
-                *slot = v as u8;
-            }
+        if let Some(v) = get("Detection.lookahead")? {
+            d.lookahead = non_negative(path, "Detection.lookahead", v)? as usize;
         }
-        orb.validate()
-            .with_context(|| format!("ORBextractor settings in {}", path.display()))?;
-        if let Some(v) = get("Rejection.maskDynamicBoxes")? {
-            settings.mask_dynamic_boxes = v != 0.0;
-        }
+
         let m = &mut settings.mapping;
         if let Some(v) = get("Mapping.stride")? {
-            m.stride = positive_int("Mapping.stride", v)? as u32;
+            m.stride = positive_int(path, "Mapping.stride", v)? as u32;
         }
         if let Some(v) = get("Mapping.minDepth")? {
-            m.min_depth = non_negative("Mapping.minDepth", v)?;
+            m.min_depth = non_negative(path, "Mapping.minDepth", v)?;
         }
         if let Some(v) = get("Mapping.maxDepth")? {
-            m.max_depth = non_negative("Mapping.maxDepth", v)?;
+            m.max_depth = non_negative(path, "Mapping.maxDepth", v)?;
         }
         if let Some(v) = get("Mapping.voxelLeaf")? {
-            m.voxel_leaf = non_negative("Mapping.voxelLeaf", v)? as f32;
+            m.voxel_leaf = non_negative(path, "Mapping.voxelLeaf", v)? as f32;
         }
         if let Some(v) = get("Mapping.sorMeanK")? {
-            m.sor_mean_k = positive_int("Mapping.sorMeanK", v)?;
+            m.sor_mean_k = positive_int(path, "Mapping.sorMeanK", v)?;
         }
         if let Some(v) = get("Mapping.sorStdMul")? {
-            m.sor_std_mul = non_negative("Mapping.sorStdMul", v)?;
+            m.sor_std_mul = non_negative(path, "Mapping.sorStdMul", v)?;
         }
         if let Some(v) = get("Mapping.queue")? {
-            m.queue = positive_int("Mapping.queue", v)?;
+            m.queue = positive_int(path, "Mapping.queue", v)?;
         }
         if let Some(v) = get("Octree.resolution")? {
-            m.octree_resolution = non_negative("Octree.resolution", v)?;
+            m.octree_resolution = non_negative(path, "Octree.resolution", v)?;
         }
         if let Some(v) = get("Octree.maxRange")? {
             m.octree_max_range = (v > 0.0).then_some(v);
@@ -198,41 +428,19 @@ impl SystemSettings {
         if let Some(v) = get("Semantic.enabled")? {
             m.semantic = v != 0.0;
         }
-        const KNOWN: [&str; 9] = [
-            "Camera.",
-            "ORBextractor.",
-            "Viewer.",
-            "Rejection.",
-            "Mapping.",
-            "Octree.",
-            "Grid.",
-            "Semantic.",
-            "File.",
-        ];
-        const KNOWN_MAPPING: [&str; 12] = [
-            "Mapping.stride",
-            "Mapping.minDepth",
-            "Mapping.maxDepth",
-            "Mapping.voxelLeaf",
-            "Mapping.sorMeanK",
-            "Mapping.sorStdMul",
-            "Mapping.queue",
-            "Octree.resolution",
-            "Octree.maxRange",
-            "Grid.minHeight",
-            "Grid.maxHeight",
-            "Semantic.enabled",
-        ];
+
+        let o = &mut settings.output;
+        if let Some((dir, _)) = text("Output.debugImages") {
+            o.debug_images = Some(PathBuf::from(dir));
+        }
+        if let Some(v) = get("Output.debugEvery")? {
+            o.debug_every = positive_int(path, "Output.debugEvery", v)?;
+        }
+
         for (key, _) in file.iter() {
-            let ours = ["Rejection.", "Mapping.", "Octree.", "Grid.", "Semantic."]
-                .iter()
-                .any(|p| key.starts_with(p));
-            let known = if ours {
-                KNOWN_MAPPING.contains(&key) || key == "Rejection.maskDynamicBoxes"
-            } else {
-                KNOWN.iter().any(|p| key.starts_with(p))
-                    || ["DepthMapFactor", "ThDepth"].contains(&key)
-            };
+            let ours = SG_SLAM_SECTIONS.iter().any(|p| key.starts_with(p));
+            let known = SG_SLAM_KEYS.contains(&key)
+                || (!ours && ORB_SLAM_SECTIONS.iter().any(|p| key.starts_with(p)));
             if !known {
                 settings.unknown_keys.push(key.to_string());
             }
@@ -262,7 +470,9 @@ mod tests {
              Camera.fps: 30.0\nCamera.bf: 40.0\nCamera.RGB: 1\nThDepth: 40.0\nDepthMapFactor: 5000.0\n\
              ORBextractor.nFeatures: 1000\nORBextractor.scaleFactor: 1.2\nORBextractor.nLevels: 8\n\
              ORBextractor.iniThFAST: 20\nORBextractor.minThFAST: 7\nViewer.PointSize: 2\n\
-             Mapping.stride: 2\nOctree.resolution: 0.1\nMapping.strid: 3\nFoo: 1\n",
+             Mapping.stride: 2\nOctree.resolution: 0.1\nMapping.strid: 3\nFoo: 1\n\
+             Rejection.mode: g\nDetection.detector: none\nDetection.timeoutMs: 50\n\
+             Output.debugImages: debug\nOutput.debugEvery: 5\nRejection.maskDynamicBoxes: 1\n",
         )
         .expect("write");
         let s = SystemSettings::from_file(&path).expect("reads");
@@ -270,9 +480,69 @@ mod tests {
         assert_eq!(s.mapping.stride, 2);
         assert_eq!(s.mapping.octree_resolution, 0.1);
         assert_eq!(s.mapping.voxel_leaf, MappingSettings::default().voxel_leaf);
-        assert_eq!(s.unknown_keys(), ["Foo", "Mapping.strid"]);
+        assert_eq!(s.mode(), RejectionMode::Geometric);
+        assert_eq!(s.detection.detector, DetectorChoice::None);
+        assert_eq!(s.detection.timeout, Duration::from_millis(50));
+        assert_eq!(s.output.debug_images.as_deref(), Some(Path::new("debug")));
+        assert_eq!(s.output.debug_every, 5);
+        assert_eq!(
+            s.unknown_keys(),
+            ["Foo", "Mapping.strid", "Rejection.maskDynamicBoxes"]
+        );
         std::fs::write(&path, "%YAML:1.0\nCamera.fx: 517.3\nCamera.fy: 516.5\nCamera.cx: 318.6\nCamera.cy: 255.3\nMapping.stride: 0\n").expect("write");
         let err = SystemSettings::from_file(&path).expect_err("stride 0");
         assert!(format!("{err:#}").contains("Mapping.stride"), "{err:#}");
+        std::fs::write(&path, "%YAML:1.0\nCamera.fx: 517.3\nCamera.fy: 516.5\nCamera.cx: 318.6\nCamera.cy: 255.3\nRejection.mode: sgx\n").expect("write");
+        let err = format!(
+            "{:#}",
+            SystemSettings::from_file(&path).expect_err("bad mode")
+        );
+        assert!(err.contains("line 6") && err.contains("sgx"), "{err}");
+    }
+
+    #[test]
+    fn orb_keys_are_read_and_checked_once() {
+        let dir = std::env::temp_dir().join(format!("sg-slam-orb-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let path = dir.join("TUM1.yaml");
+        let head =
+            "%YAML:1.0\nCamera.fx: 517.3\nCamera.fy: 516.5\nCamera.cx: 318.6\nCamera.cy: 255.3\n";
+        std::fs::write(&path, format!("{head}ORBextractor.nFeatures: -5\n")).expect("write");
+        let err = SystemSettings::from_file(&path).expect_err("negative nFeatures");
+        assert!(format!("{err:#}").contains("nFeatures"), "{err:#}");
+        std::fs::write(&path, format!("{head}ORBextractor.minThFAST: 300\n")).expect("write");
+        let err = SystemSettings::from_file(&path).expect_err("threshold > 255");
+        assert!(format!("{err:#}").contains("minThFAST"), "{err:#}");
+        std::fs::write(
+            &path,
+            format!("{head}ORBextractor.nFeatures: 1500\nORBextractor.nLevels: 4\nORBextractor.iniThFAST: 12\n"),
+        )
+        .expect("write");
+        let s = SystemSettings::from_file(&path).expect("reads");
+        assert_eq!(s.orb.features, 1500);
+        assert_eq!(s.orb.levels, 4);
+        assert_eq!(s.orb.initial_fast_threshold, 12);
+        assert_eq!(
+            s.orb.min_fast_threshold,
+            OrbSettings::default().min_fast_threshold
+        );
+        assert!((s.camera.camera.fx - 517.3).abs() < 1e-12);
+        assert!(s.unknown_keys().is_empty());
+    }
+
+    #[test]
+    fn detector_choice_parses() {
+        assert_eq!("model".parse(), Ok(DetectorChoice::Model));
+        assert_eq!("Annotations".parse(), Ok(DetectorChoice::Annotations));
+        assert_eq!("none".parse(), Ok(DetectorChoice::None));
+        assert!("yolo".parse::<DetectorChoice>().is_err());
+        for c in [
+            DetectorChoice::Auto,
+            DetectorChoice::Model,
+            DetectorChoice::Annotations,
+            DetectorChoice::None,
+        ] {
+            assert_eq!(c.to_string().parse(), Ok(c));
+        }
     }
 }

@@ -1,0 +1,157 @@
+//! Early stop: a run stopped before the end of its sequence (the stop flag of
+//! [`system::RunOptions`], and a real SIGINT to `sg-slam run`) still writes every output, and
+//! the outputs describe exactly the frames that were tracked.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
+
+use sg_detect::AnnotationDetector;
+use sg_sim::{Preset, SimOptions, Simulation};
+use sg_slam::system::{self, OUTPUT_FILES};
+
+const FRAMES: usize = 60;
+
+/// One short walking_xyz sequence shared by the tests of this file.
+fn sequence() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = sg_testdata::scratch_dir("system-stop").join("sequence");
+        let options = SimOptions {
+            frames: Some(FRAMES),
+            seed: 5,
+            ..SimOptions::new(Preset::WalkingXyz)
+        }
+        .with_shared_dir(&sg_testdata::shared_dir());
+        Simulation::new(options)
+            .expect("simulation")
+            .write(&dir)
+            .expect("sequence written");
+        dir
+    })
+}
+
+/// Every output exists, is non-empty and is read back by its reader; the trajectory and
+/// frames.csv hold exactly the `frames` frames of the summary.
+fn check_outputs(run_dir: &Path, frames: usize) {
+    for name in OUTPUT_FILES {
+        let path = run_dir.join(name);
+        assert!(
+            path.metadata().map(|m| m.len() > 0).unwrap_or(false),
+            "{} missing or empty",
+            path.display()
+        );
+    }
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(run_dir.join("summary.json")).expect("summary.json"),
+    )
+    .expect("summary.json parses");
+    assert_eq!(summary["stopped_early"], serde_json::Value::Bool(true));
+    assert_eq!(summary["frames"].as_u64(), Some(frames as u64));
+    let csv = std::fs::read_to_string(run_dir.join("frames.csv")).expect("frames.csv");
+    assert_eq!(
+        csv.lines().count(),
+        frames + 1,
+        "header + one line per frame"
+    );
+    let tracked = summary["tracked"].as_u64().expect("tracked") as usize;
+    let trajectory = sg_dataset::read_tum_trajectory(run_dir.join("CameraTrajectory.txt"))
+        .expect("trajectory reads");
+    assert_eq!(trajectory.len(), tracked);
+    assert!(tracked + 2 >= frames, "{tracked} of {frames} tracked");
+    sg_pointcloud::read_ply(run_dir.join("cloud.ply")).expect("ply reads");
+    sg_octree::OcTree::read_bt(run_dir.join("octomap.bt")).expect(".bt reads");
+    sg_semantic::ObjectDatabase::load(
+        &run_dir.join("objects.json"),
+        sg_semantic::DatabaseConfig::default(),
+    )
+    .expect("objects.json reads");
+}
+
+#[test]
+fn stop_flag_stops_reading_and_writes_every_output() {
+    let sequence = sequence();
+    let run_dir = sg_testdata::scratch_dir("system-stop-flag").join("run");
+    let stop = Arc::new(AtomicBool::new(false));
+    const STOP_AFTER: usize = 12;
+    let flag = Arc::clone(&stop);
+    let progress = move |done: usize, total: usize| {
+        assert_eq!(total, FRAMES);
+        if done == STOP_AFTER {
+            flag.store(true, Ordering::SeqCst);
+        }
+    };
+    let detector = AnnotationDetector::open(&sequence.join("annotations.json")).expect("ann");
+    let summary = system::run_sequence(
+        sequence,
+        &run_dir,
+        system::RunOptions {
+            detector: Some(Box::new(detector)),
+            stop: Some(stop),
+            progress: Some(&progress),
+            ..system::RunOptions::default()
+        },
+    )
+    .expect("run");
+    assert!(summary.stopped_early);
+    assert_eq!(summary.frames, STOP_AFTER);
+    check_outputs(&run_dir, STOP_AFTER);
+}
+
+#[test]
+fn sigint_to_sg_slam_run_writes_every_output() {
+    let sequence = sequence();
+    let run_dir = sg_testdata::scratch_dir("system-stop-sigint").join("run");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sg-slam"))
+        .args(["--log", "sg_slam=debug,warn", "run", "--no-progress"])
+        .args(["--mode", "sg", "--detector", "annotations"])
+        .arg("--dataset")
+        .arg(sequence)
+        .arg("--out")
+        .arg(&run_dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("sg-slam starts");
+    let stderr = child.stderr.take().expect("stderr");
+    let mut lines = BufReader::new(stderr).lines();
+    // Wait until the run has tracked a few frames, then send SIGINT as a terminal's Ctrl-C does.
+    let mut seen = Vec::new();
+    loop {
+        let line = lines
+            .next()
+            .expect("sg-slam ended before tracking 5 frames")
+            .expect("stderr line");
+        let tracked_five = line.contains("tracked") && line.contains("done=5 ");
+        seen.push(line);
+        if tracked_five {
+            break;
+        }
+    }
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(status.success());
+    // Drain stderr so the child never blocks on a full pipe.
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    let output = child.wait_with_output().expect("sg-slam ends");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "status {:?}\nstdout:\n{stdout}\nstderr:\n{}\n{}",
+        output.status,
+        seen.join("\n"),
+        rest.join("\n")
+    );
+    assert!(stdout.contains("stopped early"), "{stdout}");
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(run_dir.join("summary.json")).expect("summary.json"),
+    )
+    .expect("parses");
+    let frames = summary["frames"].as_u64().expect("frames") as usize;
+    assert!((5..FRAMES).contains(&frames), "{frames} frames");
+    check_outputs(&run_dir, frames);
+}
