@@ -18,6 +18,16 @@ use sg_tracking::{
     DepthImage, GrayImage, LocalMappingMode, Tracker, TrackerSettings, TrackingState,
 };
 
+/// CPU time of the calling thread and its time waiting for a CPU, from
+/// `/proc/thread-self/schedstat` (nanoseconds; zero where unavailable).
+fn thread_schedstat() -> (u64, u64) {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").unwrap_or_default();
+    let mut fields = text
+        .split_whitespace()
+        .map(|f| f.parse::<u64>().unwrap_or(0));
+    (fields.next().unwrap_or(0), fields.next().unwrap_or(0))
+}
+
 fn median(mut v: Vec<Duration>) -> Duration {
     if v.is_empty() {
         return Duration::ZERO;
@@ -88,8 +98,14 @@ fn main() {
         let mut tracked = 0;
         let mut times = Vec::new();
         let mut keyframe_times = Vec::new();
+        let mut cpu_times = Vec::new();
+        let mut wait_times = Vec::new();
         for (grey, depth, t) in &frames {
+            let (cpu0, wait0) = thread_schedstat();
             let report = tracker.track_rgbd(grey, depth, *t).expect("tracking runs");
+            let (cpu1, wait1) = thread_schedstat();
+            cpu_times.push(Duration::from_nanos(cpu1.saturating_sub(cpu0)));
+            wait_times.push(Duration::from_nanos(wait1.saturating_sub(wait0)));
             if report.state == TrackingState::Ok {
                 tracked += 1;
             }
@@ -120,6 +136,25 @@ fn main() {
                 ba.iter().map(f).sum::<usize>() as f64 / ba.len() as f64
             }
         };
+        println!(
+            "  tracking thread per frame: CPU median {:.2} ms, waiting for a CPU median {:.2} ms \
+             (load average {})",
+            median(cpu_times).as_secs_f64() * 1e3,
+            median(wait_times).as_secs_f64() * 1e3,
+            std::fs::read_to_string("/proc/loadavg")
+                .unwrap_or_default()
+                .trim()
+        );
+        let step = |f: &dyn Fn(&sg_tracking::KeyFrameMappingReport) -> Duration| {
+            median(reports.iter().map(f).collect()).as_secs_f64() * 1e3
+        };
+        println!(
+            "  mapping step medians: triangulation {:.2} ms, fusion {:.2} ms, BA {:.2} ms, culling {:.2} ms",
+            step(&|r| r.triangulation_time),
+            step(&|r| r.fusion_time),
+            step(&|r| r.ba_time),
+            step(&|r| r.culling_time)
+        );
         let map = tracker.map();
         let map = map.read();
         println!(

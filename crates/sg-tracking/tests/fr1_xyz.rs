@@ -5,7 +5,9 @@
 use sg_dataset::TumSequence;
 use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajectory};
 use sg_geometry::RgbdCameraSettings;
-use sg_tracking::{DepthImage, GrayImage, Tracker, TrackerSettings, TrackingError, TrackingState};
+use sg_tracking::{
+    DepthImage, GrayImage, LocalMappingMode, Tracker, TrackerSettings, TrackingError, TrackingState,
+};
 
 fn open() -> TumSequence {
     let dir = sg_testdata::require("data/tum/fr1_xyz");
@@ -31,8 +33,10 @@ fn images(sequence: &TumSequence, index: usize) -> (GrayImage, DepthImage, f64) 
     (grey, depth, frame.timestamp)
 }
 
-/// The whole sequence: at least 99% of the frames tracked, ATE RMSE at most 0.020 m (the issue's
-/// bounds; ORB-SLAM2-class systems reach about 0.010 m here with bundle adjustment).
+/// The whole sequence with the default settings (local mapping on its own thread): every
+/// frame tracked and ATE RMSE at most 0.012 m (the local-mapping issue's bound; ORB-SLAM2-class
+/// systems reach about 0.010 m here). Run-to-run spread with the thread is measured by
+/// `examples/fr1_stability.rs`, not here.
 #[test]
 fn tracks_fr1_xyz_within_issue_bounds() {
     let sequence = open();
@@ -43,6 +47,7 @@ fn tracks_fr1_xyz_within_issue_bounds() {
         &RgbdCameraSettings::tum_freiburg1(),
     )
     .unwrap();
+    assert_eq!(tracker.mapping_mode(), LocalMappingMode::Thread);
     let mut tracked = 0;
     for index in 0..sequence.len() {
         let (grey, depth, t) = images(&sequence, index);
@@ -51,7 +56,6 @@ fn tracks_fr1_xyz_within_issue_bounds() {
             tracked += 1;
         }
     }
-    let fraction = tracked as f64 / sequence.len() as f64;
     let estimate = Trajectory::new(
         tracker
             .camera_trajectory()
@@ -62,17 +66,64 @@ fn tracks_fr1_xyz_within_issue_bounds() {
     let groundtruth = sequence.groundtruth().expect("fr1_xyz has ground truth");
     let evaluation = evaluate(groundtruth, &estimate, &EvaluationOptions::default()).unwrap();
     let rmse = evaluation.ape_translation.rmse;
+    let reports = tracker.mapping_reports();
     println!(
-        "fr1_xyz: tracked {tracked}/{} ({:.2}%), ATE RMSE {rmse:.4} m over {} pairs, {} keyframes",
+        "fr1_xyz: tracked {tracked}/{}, ATE RMSE {rmse:.4} m over {} pairs, {} keyframes ({} culled), {} local BAs",
         sequence.len(),
-        100.0 * fraction,
         evaluation.pairs.len(),
-        tracker.map().read().keyframe_count()
+        tracker.map().read().keyframe_count(),
+        tracker.map().read().erased_keyframe_count(),
+        reports.iter().filter(|r| r.ba_keyframes > 0).count()
     );
-    assert!(fraction >= 0.99, "tracked fraction {fraction}");
-    assert!(rmse <= 0.020, "ATE RMSE {rmse}");
-    // Keyframe trajectory is consistent with the frame trajectory at the keyframe times.
+    assert_eq!(tracked, sequence.len(), "every frame tracked");
+    assert_eq!(
+        evaluation.pairs.len(),
+        sequence.len(),
+        "every frame in the trajectory"
+    );
+    assert!(rmse <= 0.012, "ATE RMSE {rmse}");
+    // Local mapping really ran: keyframes processed, BAs run, keyframes culled.
+    assert!(reports.iter().filter(|r| r.ba_keyframes > 0).count() >= 10);
+    assert!(tracker.map().read().erased_keyframe_count() > 0);
     assert!(!tracker.keyframe_trajectory().is_empty());
+}
+
+/// Synchronous local mapping is deterministic: two runs over the first 150 frames give the
+/// same trajectory bit for bit, and it is close to the ground truth.
+#[test]
+fn synchronous_mapping_is_deterministic() {
+    let sequence = open();
+    let frames: Vec<_> = (0..150).map(|i| images(&sequence, i)).collect();
+    let run = || {
+        let settings = TrackerSettings {
+            local_mapping: LocalMappingMode::Synchronous,
+            ..TrackerSettings::default()
+        };
+        let mut tracker = Tracker::new(settings, &RgbdCameraSettings::tum_freiburg1()).unwrap();
+        for (grey, depth, t) in &frames {
+            let report = tracker.track_rgbd(grey, depth, *t).unwrap();
+            assert_eq!(report.state, TrackingState::Ok);
+        }
+        assert!(tracker.mapping_reports().iter().any(|r| r.ba_keyframes > 0));
+        tracker.camera_trajectory()
+    };
+    let first = run();
+    let second = run();
+    assert_eq!(first.len(), 150);
+    assert_eq!(first, second);
+    let estimate = Trajectory::new(
+        first
+            .into_iter()
+            .map(|(t, p)| StampedPose::new(t, p))
+            .collect(),
+    );
+    let groundtruth = sequence.groundtruth().expect("ground truth");
+    let rmse = evaluate(groundtruth, &estimate, &EvaluationOptions::default())
+        .unwrap()
+        .ape_translation
+        .rmse;
+    println!("fr1_xyz first 150 frames, synchronous mapping: ATE RMSE {rmse:.4} m");
+    assert!(rmse <= 0.012, "ATE RMSE {rmse}");
 }
 
 /// Black frames in the middle: they are reported `Lost` (no panic), and tracking is `Ok` again

@@ -185,24 +185,10 @@ impl Map {
         keyframe: KeyFrameId,
         index: usize,
     ) -> bool {
-        let Some(kf) = self.keyframes.get_mut(&keyframe) else {
-            return false;
-        };
-        if index >= kf.map_points.len() {
+        if !self.link_observation(point, keyframe, index) {
             return false;
         }
-        let Some(p) = self.map_points.get_mut(&point) else {
-            return false;
-        };
-        if p.observations.get(&keyframe).is_some_and(|&i| i != index) {
-            return false;
-        }
-        if p.observations.insert(keyframe, index).is_none() {
-            p.observation_weight += observation_weight(kf.right_u[index] >= 0.0);
-        }
-        kf.map_points[index] = Some(point);
-        self.compute_distinctive_descriptor(point);
-        self.update_normal_and_depth(point);
+        self.refresh_map_point(point);
         true
     }
 
@@ -335,16 +321,20 @@ impl Map {
             return;
         }
         let n = descriptors.len();
-        let mut best = (u32::MAX, 0usize);
-        let mut row = vec![0u32; n];
+        let mut distances = vec![0u32; n * n];
         for i in 0..n {
-            for j in 0..n {
-                row[j] = descriptors[i].distance(&descriptors[j]);
+            for j in i + 1..n {
+                let d = descriptors[i].distance(&descriptors[j]);
+                distances[i * n + j] = d;
+                distances[j * n + i] = d;
             }
-            row.sort_unstable();
-            let median = row[(n - 1) / 2];
-            if median < best.0 {
-                best = (median, i);
+        }
+        let mut best = (u32::MAX, 0usize);
+        for i in 0..n {
+            let row = &mut distances[i * n..(i + 1) * n];
+            let (_, median, _) = row.select_nth_unstable((n - 1) / 2);
+            if *median < best.0 {
+                best = (*median, i);
             }
         }
         if let Some(p) = self.map_points.get_mut(&point) {
@@ -494,6 +484,17 @@ impl Map {
     /// ([`resolve_map_point`](Self::resolve_map_point)). False when either is missing or they
     /// are the same.
     pub fn replace_map_point(&mut self, old: MapPointId, new: MapPointId) -> bool {
+        if !self.replace_map_point_deferred(old, new) {
+            return false;
+        }
+        self.refresh_map_point(new);
+        true
+    }
+
+    /// [`replace_map_point`](Self::replace_map_point) without refreshing the surviving point's
+    /// descriptor, normal and range (call [`refresh_map_point`](Self::refresh_map_point) once
+    /// after a batch).
+    pub fn replace_map_point_deferred(&mut self, old: MapPointId, new: MapPointId) -> bool {
         if old == new || !self.map_points.contains_key(&new) {
             return false;
         }
@@ -525,26 +526,41 @@ impl Map {
             p.found += old_point.found;
         }
         self.replaced_points.insert(old, new);
-        self.compute_distinctive_descriptor(new);
-        self.update_normal_and_depth(new);
         true
     }
 
-    /// Adds an observation without refreshing the point's descriptor and normal.
-    fn link_observation(&mut self, point: MapPointId, keyframe: KeyFrameId, index: usize) {
+    /// Recomputes a point's distinctive descriptor, normal and distance range.
+    pub fn refresh_map_point(&mut self, point: MapPointId) {
+        self.compute_distinctive_descriptor(point);
+        self.update_normal_and_depth(point);
+    }
+
+    /// [`add_observation`](Self::add_observation) without refreshing the point's descriptor,
+    /// normal and range (call [`refresh_map_point`](Self::refresh_map_point) after a batch).
+    /// Same checks and result.
+    pub fn link_observation(
+        &mut self,
+        point: MapPointId,
+        keyframe: KeyFrameId,
+        index: usize,
+    ) -> bool {
         let Some(kf) = self.keyframes.get_mut(&keyframe) else {
-            return;
+            return false;
         };
         if index >= kf.map_points.len() {
-            return;
+            return false;
         }
         let Some(p) = self.map_points.get_mut(&point) else {
-            return;
+            return false;
         };
+        if p.observations.get(&keyframe).is_some_and(|&i| i != index) {
+            return false;
+        }
         if p.observations.insert(keyframe, index).is_none() {
             p.observation_weight += observation_weight(kf.right_u[index] >= 0.0);
         }
         kf.map_points[index] = Some(point);
+        true
     }
 
     /// The live point standing for `id`: `id` itself, or the point it was fused into

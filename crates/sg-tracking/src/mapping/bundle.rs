@@ -1,7 +1,9 @@
 //! The local bundle-adjustment problem of a keyframe, taken out of the map and written back.
 //!
-//! Local keyframes: the new keyframe and every keyframe connected to it in the covisibility
-//! graph. Local points: every point those observe. Fixed keyframes: the other keyframes that
+//! Local keyframes: the new keyframe and the keyframes connected to it in the covisibility
+//! graph (ORB-SLAM2 takes all of them; here at most the `max_keyframes - 1` with the most
+//! shared points, which bounds the BA where, as in a desk-sized scene, nearly every keyframe is
+//! covisible with every other). Local points: every point those observe. Fixed keyframes: the other keyframes that
 //! observe a local point (they constrain the points but are not moved), plus segment origins
 //! (the gauge). The problem is copied out under a read lock, optimised without the lock and
 //! written back under a write lock: poses, positions, erasure of the outlier observations,
@@ -47,7 +49,11 @@ pub struct BundleWriteBack {
 
 /// Builds the local BA problem of `current` (module docs); `None` when the keyframe is absent
 /// or nothing would be optimised.
-pub fn build_local_bundle(map: &Map, current: KeyFrameId) -> Option<LocalBundle> {
+pub fn build_local_bundle(
+    map: &Map,
+    current: KeyFrameId,
+    max_keyframes: usize,
+) -> Option<LocalBundle> {
     let kf = map.keyframe(current)?;
     let calibration = kf.calibration.clone();
     let camera = &calibration.camera;
@@ -59,7 +65,12 @@ pub fn build_local_bundle(map: &Map, current: KeyFrameId) -> Option<LocalBundle>
         bf: calibration.bf,
     };
     let mut local: Vec<KeyFrameId> = vec![current];
-    local.extend(kf.ordered_connections.iter().map(|(k, _)| *k));
+    local.extend(
+        kf.ordered_connections
+            .iter()
+            .take(max_keyframes.saturating_sub(1))
+            .map(|(k, _)| *k),
+    );
     local.retain(|k| map.keyframe(*k).is_some());
     local.sort_unstable();
     local.dedup();

@@ -35,18 +35,29 @@ pub fn is_redundant(map: &Map, candidate: KeyFrameId, settings: &KeyFrameCulling
         return false;
     };
     let close = k.calibration.close_depth;
-    let mut points = 0usize;
+    let is_close = |i: usize| k.depths[i] > 0.0 && k.depths[i] <= close;
+    let points = k
+        .map_points
+        .iter()
+        .enumerate()
+        .filter(|(i, id)| id.is_some_and(|id| map.map_point(id).is_some()) && is_close(*i))
+        .count();
+    // Stop as soon as the non-redundant points rule the keyframe out.
+    let max_non_redundant = ((1.0 - settings.redundancy) * points as f64).floor() as usize;
     let mut redundant = 0usize;
+    let mut non_redundant = 0usize;
     for (i, id) in k.map_points.iter().enumerate() {
         let Some(p) = id.and_then(|id| map.map_point(id)) else {
             continue;
         };
-        let z = k.depths[i];
-        if !(z > 0.0 && z <= close) {
+        if !is_close(i) {
             continue;
         }
-        points += 1;
+        if non_redundant > max_non_redundant {
+            return false;
+        }
         if p.observation_weight() <= settings.min_observers {
+            non_redundant += 1;
             continue;
         }
         let level = k.keypoints[i].octave;
@@ -70,6 +81,8 @@ pub fn is_redundant(map: &Map, candidate: KeyFrameId, settings: &KeyFrameCulling
         }
         if observers >= settings.min_observers {
             redundant += 1;
+        } else {
+            non_redundant += 1;
         }
     }
     points > 0 && redundant as f64 > settings.redundancy * points as f64

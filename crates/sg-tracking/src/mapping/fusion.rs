@@ -137,11 +137,13 @@ pub fn fuse_matches(
     out
 }
 
-/// Applies fusion decisions in order against the current map state. Returns
+/// Applies fusion decisions in order against the current map state, then refreshes the
+/// descriptor, normal and range of every point that changed. Returns
 /// `(observations added, points replaced)`.
 pub fn apply_fusion(map: &mut Map, matches: &[FuseMatch]) -> (usize, usize) {
     let mut added = 0;
     let mut replaced = 0;
+    let mut touched: Vec<MapPointId> = Vec::new();
     for m in matches {
         let Some(point) = map.resolve_map_point(m.point) else {
             continue;
@@ -159,19 +161,30 @@ pub fn apply_fusion(map: &mut Map, matches: &[FuseMatch]) -> (usize, usize) {
             Some(existing) if existing == point => {}
             Some(existing) => {
                 let weight = |id| map.map_point(id).map_or(0, |p| p.observation_count());
-                if weight(existing) > weight(point) {
-                    map.replace_map_point(point, existing);
+                let (old, new) = if weight(existing) > weight(point) {
+                    (point, existing)
                 } else {
-                    map.replace_map_point(existing, point);
+                    (existing, point)
+                };
+                if map.replace_map_point_deferred(old, new) {
+                    replaced += 1;
+                    touched.push(new);
                 }
-                replaced += 1;
             }
             None if !observes => {
-                if map.add_observation(point, m.keyframe, m.index) {
+                if map.link_observation(point, m.keyframe, m.index) {
                     added += 1;
+                    touched.push(point);
                 }
             }
             None => {}
+        }
+    }
+    touched.sort_unstable();
+    touched.dedup();
+    for id in touched {
+        if let Some(live) = map.resolve_map_point(id) {
+            map.refresh_map_point(live);
         }
     }
     (added, replaced)

@@ -70,6 +70,8 @@ pub struct LocalMappingSettings {
     pub local_ba: bool,
     /// Local bundle adjustment.
     pub ba: LocalBaSettings,
+    /// Most keyframes optimised by one local BA: the new one and its best covisibles (20).
+    pub ba_max_keyframes: usize,
     /// Run keyframe culling.
     pub cull_keyframes: bool,
     /// Keyframe culling.
@@ -84,6 +86,7 @@ impl Default for LocalMappingSettings {
             fusion: FusionSettings::default(),
             local_ba: true,
             ba: LocalBaSettings::default(),
+            ba_max_keyframes: 20,
             cull_keyframes: true,
             culling: KeyFrameCullingSettings::default(),
         }
@@ -119,8 +122,14 @@ pub struct KeyFrameMappingReport {
     pub ba_write_back: BundleWriteBack,
     /// Keyframes erased by culling.
     pub culled_keyframes: Vec<KeyFrameId>,
+    /// Time of triangulation (search, checks, insertion).
+    pub triangulation_time: Duration,
+    /// Time of fusion (both directions, connections update).
+    pub fusion_time: Duration,
     /// Time of the BA optimisation alone (no lock held).
     pub ba_time: Duration,
+    /// Time of keyframe culling.
+    pub culling_time: Duration,
     /// Time of the whole keyframe.
     pub total_time: Duration,
 }
@@ -167,13 +176,16 @@ impl LocalMapping {
             report.culled_points =
                 map.cull_recent_points(id, self.settings.recent_point_min_weight);
         }
+        let t = Instant::now();
         {
             let map = self.map.upgradable_read();
             let found = find_new_points(&map, id, &self.settings.triangulation);
             let mut map = RwLockUpgradableReadGuard::upgrade(map);
             report.triangulated = insert_new_points(&mut map, id, &found);
         }
+        report.triangulation_time = t.elapsed();
         // 3: fusion with the neighbours.
+        let t = Instant::now();
         if !more_waiting() {
             report.fusion_ran = true;
             let map = self.map.upgradable_read();
@@ -217,10 +229,12 @@ impl LocalMapping {
             }
             map.update_connections(id);
         }
+        report.fusion_time = t.elapsed();
         // 4-5: local BA and keyframe culling.
         if !more_waiting() && !abort.is_some_and(|a| a.load(std::sync::atomic::Ordering::Relaxed)) {
             if self.settings.local_ba && self.map.read().keyframe_count() > 2 {
-                let bundle = build_local_bundle(&self.map.read(), id);
+                let bundle =
+                    build_local_bundle(&self.map.read(), id, self.settings.ba_max_keyframes);
                 if let Some(bundle) = bundle {
                     let t = Instant::now();
                     let result = local_bundle_adjustment(&bundle.problem, &self.settings.ba, abort);
@@ -235,8 +249,10 @@ impl LocalMapping {
                 }
             }
             if self.settings.cull_keyframes {
+                let t = Instant::now();
                 let mut map = self.map.write();
                 report.culled_keyframes = cull_keyframes(&mut map, id, &self.settings.culling);
+                report.culling_time = t.elapsed();
             }
         }
         report.total_time = start.elapsed();

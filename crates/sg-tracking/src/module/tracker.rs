@@ -180,6 +180,9 @@ pub struct FrameReport {
     pub inliers: usize,
     /// True when a keyframe was made from this frame.
     pub keyframe: bool,
+    /// The keyframe made from this frame: its pose after local BA is
+    /// `map.read().camera_from_world_resolved(id)` (also after the keyframe was culled).
+    pub keyframe_id: Option<KeyFrameId>,
     /// True when this frame started a new map segment (initialisation or re-initialisation).
     pub new_segment: bool,
     /// Estimated `T_wc` when tracked.
@@ -222,6 +225,9 @@ pub struct Tracker {
     last_good_pose: Option<Isometry3<f64>>,
     lost_frames: u64,
     records: Vec<FrameRecord>,
+    /// Visibility statistics not yet written (the map was locked by local mapping).
+    pending_visible: Vec<MapPointId>,
+    pending_found: Vec<MapPointId>,
 }
 
 impl std::fmt::Debug for Tracker {
@@ -287,6 +293,8 @@ impl Tracker {
             last_good_pose: None,
             lost_frames: 0,
             records: Vec::new(),
+            pending_visible: Vec::new(),
+            pending_found: Vec::new(),
         })
     }
 
@@ -438,6 +446,7 @@ impl Tracker {
             keypoints_with_depth: frame.depth_count(),
             inliers: 0,
             keyframe: false,
+            keyframe_id: None,
             new_segment: false,
             world_from_camera: None,
             times,
@@ -448,6 +457,7 @@ impl Tracker {
                 self.start_segment(&mut frame, Isometry3::identity());
                 report.new_segment = true;
                 report.keyframe = true;
+                report.keyframe_id = self.reference_keyframe;
                 report.inliers = frame.inlier_count();
             }
         } else {
@@ -484,6 +494,7 @@ impl Tracker {
                 if self.need_new_keyframe(&frame) {
                     self.insert_keyframe(&mut frame);
                     report.keyframe = true;
+                    report.keyframe_id = self.reference_keyframe;
                 }
                 times.keyframe = t2.elapsed();
                 report.inliers = frame.inlier_count();
@@ -499,6 +510,7 @@ impl Tracker {
                     self.last_reinit_frame = Some(frame.id);
                     report.new_segment = true;
                     report.keyframe = true;
+                    report.keyframe_id = self.reference_keyframe;
                     report.inliers = frame.inlier_count();
                 }
             }
@@ -770,7 +782,15 @@ impl Tracker {
             .filter(|(_, &o)| !o)
             .filter_map(|(m, _)| m.map(|m| m.id))
             .collect();
-        self.map.write().add_statistics(&visible, &found);
+        // Statistics only feed point culling: never wait for the mapper's lock for them.
+        self.pending_visible.extend(visible);
+        self.pending_found.extend(found);
+        if let Some(mut map) = self.map.try_write() {
+            map.add_statistics(&self.pending_visible, &self.pending_found);
+            drop(map);
+            self.pending_visible.clear();
+            self.pending_found.clear();
+        }
         frame.discard_outliers();
         let needed = if self
             .last_reinit_frame
@@ -837,6 +857,9 @@ impl Tracker {
             return;
         };
         let mut map = self.map.write();
+        map.add_statistics(&self.pending_visible, &self.pending_found);
+        self.pending_visible.clear();
+        self.pending_found.clear();
         for m in frame.map_points.iter_mut().flatten() {
             if let Some(id) = map.resolve_map_point(m.id) {
                 m.id = id;

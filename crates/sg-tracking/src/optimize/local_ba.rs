@@ -79,6 +79,9 @@ pub struct LocalBaSettings {
     pub chi2_mono: f64,
     /// Initial LM damping relative to the largest diagonal entry of the Hessian (1e-5).
     pub initial_lambda: f64,
+    /// A pass ends early when an accepted step lowers the cost by less than this fraction
+    /// (1e-6): converged.
+    pub min_relative_decrease: f64,
 }
 
 impl Default for LocalBaSettings {
@@ -89,6 +92,7 @@ impl Default for LocalBaSettings {
             chi2_stereo: 7.815,
             chi2_mono: 5.991,
             initial_lambda: 1e-5,
+            min_relative_decrease: 1e-6,
         }
     }
 }
@@ -296,7 +300,7 @@ impl<'a> SchurLm<'a> {
         let mut cost = total_cost(problem, state, active, &self.settings, robust);
         // Per-observation pose-point block, reused across iterations.
         let mut hpl: Vec<Matrix6x3<f64>> = vec![Matrix6x3::zeros(); problem.observations.len()];
-        let mut stale = 0;
+        let mut converged = false;
         while done < iterations {
             if abort.is_some_and(|a| a.load(Ordering::Relaxed)) {
                 break;
@@ -369,12 +373,12 @@ impl<'a> SchurLm<'a> {
                     cost = new_cost;
                     self.lambda = Some((lambda_now / 10.0).max(1e-12));
                     accepted = true;
-                    stale = if relative < 1e-9 { stale + 1 } else { 0 };
+                    converged = relative < self.settings.min_relative_decrease;
                     break;
                 }
                 self.lambda = Some(lambda_now * 10.0);
             }
-            if !accepted || stale >= 2 {
+            if !accepted || converged {
                 break;
             }
         }
@@ -396,18 +400,19 @@ impl<'a> SchurLm<'a> {
     ) -> Option<(DVector<f64>, Vec<Vector3<f64>>)> {
         let problem = self.problem;
         let n = self.free_count;
-        let mut s = DMatrix::<f64>::zeros(6 * n, 6 * n);
+        // Upper-triangle 6x6 blocks of the reduced system, row-major over (a, b >= a).
+        let mut blocks = vec![Matrix6::<f64>::zeros(); n * n];
         let mut rhs = DVector::<f64>::zeros(6 * n);
         for j in 0..n {
             let mut block = hpp[j];
             for d in 0..6 {
                 block[(d, d)] += lambda;
             }
-            s.fixed_view_mut::<6, 6>(6 * j, 6 * j).copy_from(&block);
+            blocks[j * n + j] = block;
             rhs.fixed_rows_mut::<6>(6 * j).copy_from(&(-gp[j]));
         }
         let mut hll_inv = vec![Matrix3::<f64>::zeros(); problem.points.len()];
-        let mut slots: Vec<(usize, usize)> = Vec::new();
+        let mut slots: Vec<(usize, usize, Matrix6x3<f64>)> = Vec::new();
         for (i, observations) in self.by_point.iter().enumerate() {
             let mut h = hll[i];
             for d in 0..3 {
@@ -429,25 +434,35 @@ impl<'a> SchurLm<'a> {
                     .iter()
                     .filter(|&&o| active[o])
                     .filter_map(|&o| {
-                        self.pose_slot[problem.observations[o].keyframe].map(|s| (o, s))
+                        self.pose_slot[problem.observations[o].keyframe]
+                            .map(|s| (o, s, hpl[o] * inv))
                     }),
             );
-            let vinv_gl = inv * gl[i];
-            for &(oa, a) in &slots {
-                let wa = hpl[oa] * inv;
+            for (ka, &(oa, a, ref wa)) in slots.iter().enumerate() {
                 let mut r = rhs.fixed_rows_mut::<6>(6 * a);
-                r += hpl[oa] * vinv_gl;
-                for &(ob, b) in &slots {
-                    if b < a {
-                        continue;
+                r += wa * gl[i];
+                for &(ob, b, ref wb) in &slots[ka..] {
+                    if b >= a {
+                        sub_outer(&mut blocks[a * n + b], wa, &hpl[ob]);
+                    } else {
+                        sub_outer(&mut blocks[b * n + a], wb, &hpl[oa]);
                     }
-                    let block = wa * hpl[ob].transpose();
-                    let mut target = s.fixed_view_mut::<6, 6>(6 * a, 6 * b);
-                    target -= block;
-                    if a != b {
-                        let mut mirror = s.fixed_view_mut::<6, 6>(6 * b, 6 * a);
-                        mirror -= block.transpose();
+                    if a == b && oa != ob {
+                        // Two observations of one point by the same keyframe cannot occur in
+                        // a map, but keep the block symmetric if they do.
+                        sub_outer(&mut blocks[a * n + a], wb, &hpl[oa]);
                     }
+                }
+            }
+        }
+        let mut s = DMatrix::<f64>::zeros(6 * n, 6 * n);
+        for a in 0..n {
+            for b in a..n {
+                let block = &blocks[a * n + b];
+                s.fixed_view_mut::<6, 6>(6 * a, 6 * b).copy_from(block);
+                if a != b {
+                    s.fixed_view_mut::<6, 6>(6 * b, 6 * a)
+                        .copy_from(&block.transpose());
                 }
             }
         }
@@ -474,6 +489,21 @@ impl<'a> SchurLm<'a> {
             dl[i] = hll_inv[i] * r;
         }
         Some((dp, dl))
+    }
+}
+
+/// `block -= a · bᵀ` for 6x3 `a`, `b` (column-major slices; the inner loop vectorises).
+#[inline(always)]
+fn sub_outer(block: &mut Matrix6<f64>, a: &Matrix6x3<f64>, b: &Matrix6x3<f64>) {
+    let a = a.as_slice();
+    let b = b.as_slice();
+    let out = block.as_mut_slice();
+    for c in 0..6 {
+        let (b0, b1, b2) = (b[c], b[6 + c], b[12 + c]);
+        let column = &mut out[6 * c..6 * c + 6];
+        for r in 0..6 {
+            column[r] -= a[r] * b0 + a[6 + r] * b1 + a[12 + r] * b2;
+        }
     }
 }
 

@@ -3,6 +3,7 @@
 
 pub mod local_ba;
 pub mod pose;
+pub mod synthetic;
 
 pub use local_ba::{
     local_bundle_adjustment, BundleObservation, BundlePose, BundleProblem, BundleResult,
