@@ -19,6 +19,11 @@ pub struct DatabaseConfig {
     pub gates: Gates,
     /// Keyframes an object must be seen in before it counts as mapped (2).
     pub confirmation_observations: u32,
+    /// After each keyframe, two objects of one class are merged (observation-weighted mean,
+    /// the older id kept) when the intersection of their boxes covers at least this fraction
+    /// of the smaller box (0.5; `None` never merges): one object that an earlier keyframe's
+    /// partial view had mapped a second time.
+    pub merge_overlap: Option<f64>,
 }
 
 impl Default for DatabaseConfig {
@@ -27,6 +32,7 @@ impl Default for DatabaseConfig {
             costs: CostModel::default(),
             gates: Gates::default(),
             confirmation_observations: 2,
+            merge_overlap: Some(0.5),
         }
     }
 }
@@ -38,6 +44,8 @@ pub struct IntegrationReport {
     pub fused: Vec<(usize, u64)>,
     /// `(observation index, new object id)` of the observations that became objects.
     pub created: Vec<(usize, u64)>,
+    /// `(kept id, merged id)` of the objects merged after the keyframe.
+    pub merged: Vec<(u64, u64)>,
     /// Total association cost of the fused pairs.
     pub total_cost: f64,
 }
@@ -67,6 +75,23 @@ struct ObjectRecord {
     /// Derived (observations >= the confirmation threshold); ignored when reading.
     #[serde(default)]
     confirmed: bool,
+}
+
+/// Volume of the intersection of two objects' boxes over the smaller box's volume (0 when
+/// either is empty).
+fn overlap_of_smaller(a: &SemanticObject, b: &SemanticObject) -> f64 {
+    let mut inter = 1.0;
+    for k in 0..3 {
+        let lo = (a.centre[k] - a.size[k] / 2.0).max(b.centre[k] - b.size[k] / 2.0);
+        let hi = (a.centre[k] + a.size[k] / 2.0).min(b.centre[k] + b.size[k] / 2.0);
+        inter *= (hi - lo).max(0.0);
+    }
+    let smaller = a.volume().min(b.volume());
+    if smaller > 0.0 {
+        inter / smaller
+    } else {
+        0.0
+    }
 }
 
 const FORMAT_NAME: &str = "sg-slam semantic objects";
@@ -168,7 +193,43 @@ impl ObjectDatabase {
             ));
             report.created.push((row, id));
         }
+        if let Some(fraction) = self.config.merge_overlap {
+            report.merged = self.merge_overlapping(fraction);
+        }
         report
+    }
+
+    /// Merges same-class objects whose boxes overlap by at least `fraction` of the smaller
+    /// box (see [`DatabaseConfig::merge_overlap`]); returns `(kept id, merged id)` pairs.
+    pub fn merge_overlapping(&mut self, fraction: f64) -> Vec<(u64, u64)> {
+        let mut merged = Vec::new();
+        loop {
+            let mut pair = None;
+            'search: for i in 0..self.objects.len() {
+                for j in i + 1..self.objects.len() {
+                    let (a, b) = (&self.objects[i], &self.objects[j]);
+                    if a.class == b.class && overlap_of_smaller(a, b) >= fraction {
+                        pair = Some((i, j));
+                        break 'search;
+                    }
+                }
+            }
+            let Some((i, j)) = pair else { break };
+            let b = self.objects.remove(j);
+            let a = &mut self.objects[i];
+            let (na, nb) = (f64::from(a.observations), f64::from(b.observations));
+            let w = nb / (na + nb).max(1.0);
+            for k in 0..3 {
+                a.centre[k] += (b.centre[k] - a.centre[k]) * w;
+                a.size[k] += (b.size[k] - a.size[k]) * w;
+            }
+            a.confidence += (b.confidence - a.confidence) * w;
+            a.observations = a.observations.saturating_add(b.observations);
+            a.first_keyframe = a.first_keyframe.min(b.first_keyframe);
+            a.last_keyframe = a.last_keyframe.max(b.last_keyframe);
+            merged.push((a.id, b.id));
+        }
+        merged
     }
 
     /// The database as `objects.json` text (every object, with its `confirmed` flag).
@@ -322,6 +383,44 @@ mod tests {
         );
         assert_eq!(r.fused.len(), 1);
         assert_eq!(r.created.len(), 1);
+    }
+
+    #[test]
+    fn overlapping_objects_of_one_class_merge() {
+        let mut db = ObjectDatabase::new(DatabaseConfig::default());
+        // Two boxes of one desk in one keyframe (a view split by an occluder): one fuses with
+        // the desk, the other would become a second desk, but it lies mostly inside the first.
+        db.integrate(
+            0,
+            &[obs("diningtable", [0.0, 0.0, 2.0], [0.8, 0.8, 0.8], 1.0)],
+        );
+        let r = db.integrate(
+            1,
+            &[
+                obs("diningtable", [0.0, 0.0, 2.0], [0.8, 0.8, 0.8], 1.0),
+                obs("diningtable", [0.3, 0.0, 2.0], [0.8, 0.8, 0.8], 1.0),
+            ],
+        );
+        assert_eq!((r.fused.len(), r.created.len()), (1, 1));
+        assert_eq!(r.merged, vec![(0, 1)]);
+        assert_eq!(db.len(), 1, "{:?}", db.objects());
+        let desk = &db.objects()[0];
+        assert_eq!((desk.id, desk.observations), (0, 3));
+        assert!((desk.centre[0] - 0.1).abs() < 1e-12);
+        // Far apart (no overlap): two desks.
+        let r = db.integrate(
+            2,
+            &[obs("diningtable", [2.0, 0.0, 2.0], [0.8, 0.8, 0.8], 1.0)],
+        );
+        assert!(r.merged.is_empty());
+        assert_eq!(db.len(), 2);
+        // Another class in the same place never merges.
+        db.integrate(3, &[obs("chair", [0.1, 0.0, 2.0], [0.5, 0.8, 0.5], 1.0)]);
+        assert_eq!(db.len(), 3);
+        // Exact overlap measure: a 1 m cube and a 0.5 m cube half inside it.
+        let a = SemanticObject::from_observation(0, &obs("x", [0.0; 3], [1.0; 3], 1.0), 0);
+        let b = SemanticObject::from_observation(1, &obs("x", [0.5, 0.0, 0.0], [0.5; 3], 1.0), 0);
+        assert!((overlap_of_smaller(&a, &b) - 0.5).abs() < 1e-12);
     }
 
     #[test]

@@ -41,11 +41,20 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::bounding_volume::Aabb as ParryAabb;
 use sg_geometry::{BoundingBox, PinholeCamera};
 use sg_pointcloud::{
-    DepthImage, DepthProjector, EuclideanClustering, FrameOptions, NeighborIndex, PixelBox,
-    PointCloud, StatisticalOutlierRemoval,
+    DepthImage, DepthProjector, FrameOptions, NeighborIndex, PixelBox, PointCloud,
+    StatisticalOutlierRemoval,
 };
 
 use crate::error::{Result, SemanticError};
+use crate::segment::{
+    border_continuation, cell_range, link_euclidean, link_grid_neighbours, link_occlusion_bridges,
+    plane_threshold, ransac_planes, DisjointSets, Plane, SampleGrid,
+};
+
+/// Fewest inliers of a plane (inside the box and in the ring).
+const MIN_PLANE_INLIERS: usize = 20;
+/// Fewest border cells through which a background plane continues beyond the box.
+const MIN_CONTINUING_CELLS: usize = 3;
 
 /// Where the object's centre and size are measured (see the [module docs](self), step 6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -107,6 +116,40 @@ pub struct ExtractorConfig {
     pub min_box_side_px: f64,
     /// Where centre and size are measured.
     pub extent: ExtentSource,
+    /// Background planes: at most this many RANSAC planes are tested per box (4; 0 disables
+    /// background removal).
+    pub background_planes: usize,
+    /// RANSAC iterations per plane (100).
+    pub plane_iterations: usize,
+    /// Plane inlier distance at depth `z`: `plane_distance + plane_distance_per_z2 * z^2`
+    /// metres (0.01 + 0.001 z²: depth noise of RGB-D cameras grows with z²).
+    pub plane_distance: f64,
+    /// See [`plane_distance`](Self::plane_distance).
+    pub plane_distance_per_z2: f64,
+    /// A plane needs at least this fraction of the box-and-ring samples (0.05) to be tested.
+    pub plane_min_fraction: f64,
+    /// The ring of samples outside the box that decides whether a plane is background starts
+    /// this far outside the box (8 px: beyond box jitter, so the object's own faces do not
+    /// reach it)...
+    pub ring_margin_px: f64,
+    /// ...and is this wide (12 px).
+    pub ring_width_px: f64,
+    /// A plane is background (floor, wall, supporting table top) when at least this fraction
+    /// of its inliers on the box's border continue outward into the ring (0.3): it goes on
+    /// beyond the object's box.
+    pub background_continuation: f64,
+    /// Occlusion bridges join two parts of the object seen on both sides of something in
+    /// front of them (`None` disables them): the occluder is nearer than both parts by more
+    /// than this margin (0.05 m).
+    pub occlusion_margin: Option<f64>,
+    /// Largest 3D gap an occlusion bridge spans (1.0 m).
+    pub occlusion_max_gap: f64,
+    /// Grid neighbours are also joined when closer than `grazing_factor` times the sample
+    /// spacing of a surface facing the camera (6: surfaces seen down to 9.6° from grazing,
+    /// a table top from a camera above it, stay one cluster; 0 disables).
+    pub grazing_factor: f64,
+    /// Seed of the RANSAC sampling.
+    pub seed: u64,
 }
 
 impl Default for ExtractorConfig {
@@ -114,7 +157,7 @@ impl Default for ExtractorConfig {
         Self {
             crop_fraction: 0.6,
             stride: Stride::Adaptive {
-                target_samples: 2500,
+                target_samples: 600,
                 max: 4,
             },
             min_depth: 0.5,
@@ -125,10 +168,22 @@ impl Default for ExtractorConfig {
             min_cluster_points: 1000,
             max_cluster_points: 30000,
             min_cluster_fraction: 0.25,
-            ratio: 0.1,
+            ratio: 0.5,
             min_deviate_px: 1.0,
             min_box_side_px: 4.0,
             extent: ExtentSource::FullBox,
+            background_planes: 4,
+            plane_iterations: 100,
+            plane_distance: 0.01,
+            plane_distance_per_z2: 0.001,
+            plane_min_fraction: 0.05,
+            ring_margin_px: 8.0,
+            ring_width_px: 12.0,
+            background_continuation: 0.3,
+            occlusion_margin: Some(0.05),
+            occlusion_max_gap: 1.0,
+            grazing_factor: 6.0,
+            seed: 0,
         }
     }
 }
@@ -206,6 +261,28 @@ impl ExtractorConfig {
                 "min_box_side_px",
                 format!("must be at least 1, got {}", self.min_box_side_px),
             );
+        }
+        let non_negative = [
+            ("plane_distance", self.plane_distance),
+            ("plane_distance_per_z2", self.plane_distance_per_z2),
+            ("ring_margin_px", self.ring_margin_px),
+            ("ring_width_px", self.ring_width_px),
+            ("occlusion_max_gap", self.occlusion_max_gap),
+            ("grazing_factor", self.grazing_factor),
+            ("occlusion_margin", self.occlusion_margin.unwrap_or(0.0)),
+        ];
+        for (name, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return bad(name, format!("must be finite and >= 0, got {value}"));
+            }
+        }
+        for (name, value) in [
+            ("plane_min_fraction", self.plane_min_fraction),
+            ("background_continuation", self.background_continuation),
+        ] {
+            if !(0.0..=1.0).contains(&value) {
+                return bad(name, format!("must be in [0, 1], got {value}"));
+            }
         }
         Ok(())
     }
@@ -390,68 +467,179 @@ impl ObjectExtractor {
         let stride = self.choose_stride(depth, &crop);
         let projector = self.projector.clone().with_stride(stride)?;
         let exclusions: Vec<PixelBox> = dynamic_boxes.iter().map(PixelBox::from).collect();
-        let region = match cfg.extent {
-            ExtentSource::FullBox => full,
-            ExtentSource::Crop => crop,
-        };
+        // The box and the ring around it (clipped to the image).
+        let outer = cfg.ring_margin_px + cfg.ring_width_px;
+        let region = BoundingBox::new(
+            full.x_min - outer,
+            full.y_min - outer,
+            full.x_max + outer,
+            full.y_max + outer,
+        )
+        .clipped(camera.width, camera.height)
+        .unwrap_or(full);
         let options = FrameOptions::new()
             .exclude(exclusions)
             .region(PixelBox::from(region));
-        let (box_cloud, box_pixels) = projector.project_with_pixels(depth, None, &options)?;
-        // The crop's samples (the grid is anchored at pixel 0, so they are a subset).
+        let (cloud, pixels) = projector.project_with_pixels(depth, None, &options)?;
+        let (points, _) = cloud.into_parts();
+        let span = |lo: f64, hi: f64, n: u32| {
+            let clamp = |x: f64| x.max(0.0).ceil().min(f64::from(n)) as u32;
+            (clamp(lo), clamp(hi))
+        };
+        let grid = SampleGrid::new(
+            stride,
+            span(region.x_min, region.x_max, camera.width),
+            span(region.y_min, region.y_max, camera.height),
+            points,
+            &pixels,
+            depth.data,
+            camera.width as usize,
+            self.projector.depth_factor() as f32,
+        );
+        let n = grid.points.len();
+        let full_px = PixelBox::from(full);
         let crop_px = PixelBox::from(crop);
-        let crop_indices: Vec<usize> = box_pixels
-            .iter()
-            .enumerate()
-            .filter(|(_, p)| crop_px.contains(f64::from(p[0]), f64::from(p[1])))
-            .map(|(i, _)| i)
-            .collect();
+        let inside = |b: &PixelBox, i: usize| {
+            let [u, v] = pixels[i];
+            b.contains(f64::from(u), f64::from(v))
+        };
+        let in_box: Vec<bool> = (0..n).map(|i| inside(&full_px, i)).collect();
+        let in_crop: Vec<bool> = (0..n).map(|i| inside(&crop_px, i)).collect();
+        // Background planes: planes of the box and its ring that continue beyond the box.
+        let mut active = in_box.clone();
+        let background = self.background_planes(&grid, &full);
+        if !background.is_empty() {
+            let (a, b) = self.plane_distance();
+            for (i, p) in grid.points.iter().enumerate() {
+                if active[i]
+                    && background
+                        .iter()
+                        .any(|plane| plane.distance(p) < plane_threshold(a, b, p[2]))
+                {
+                    active[i] = false;
+                }
+            }
+        }
+        // Statistical outlier removal of the crop's samples (thesis step 2).
+        let crop_indices: Vec<usize> = (0..n).filter(|&i| active[i] && in_crop[i]).collect();
         if crop_indices.len() <= cfg.sor_mean_k {
             return Ok(Extraction::Rejected(Rejection::TooFewPoints {
                 samples: crop_indices.len(),
             }));
         }
-        let crop_cloud = box_cloud.select(&crop_indices)?;
-        let inliers = self.sor.inlier_indices(&crop_cloud)?;
+        let crop_cloud =
+            PointCloud::from_points(crop_indices.iter().map(|&i| grid.points[i]).collect());
+        let crop_inliers = self.sor.inlier_indices(&crop_cloud)?;
+        // Outliers do not count as the object's samples (scores and extent), but they stay
+        // in the connectivity: they are the crop's border rows (their neighbours are
+        // farther), and cutting them would cut the crop off from the rest of the box.
+        let mut counted = active.clone();
+        for &i in &crop_indices {
+            counted[i] = false;
+        }
+        for &k in &crop_inliers {
+            counted[crop_indices[k]] = true;
+        }
+        let crop_inlier_count = crop_inliers.len();
+        // Euclidean connectivity over the box (exact, on the grid) and occlusion bridges.
+        let mut sets = DisjointSets::new(n);
+        link_euclidean(
+            &grid,
+            &active,
+            cfg.cluster_tolerance,
+            camera.fx,
+            camera.fy,
+            &mut sets,
+        );
+        if cfg.grazing_factor > 0.0 {
+            link_grid_neighbours(
+                &grid,
+                &active,
+                cfg.grazing_factor as f32,
+                camera.fx.min(camera.fy) as f32,
+                &mut sets,
+            );
+        }
+        if let Some(margin) = cfg.occlusion_margin {
+            link_occlusion_bridges(
+                &grid,
+                &active,
+                margin as f32,
+                cfg.occlusion_max_gap as f32,
+                &mut sets,
+            );
+        }
+        // Components, in order of their first sample.
+        let mut slot: Vec<u32> = vec![u32::MAX; n];
+        let mut components: Vec<Vec<usize>> = Vec::new();
+        for i in (0..n).filter(|&i| counted[i]) {
+            let root = sets.find(i as u32) as usize;
+            if slot[root] == u32::MAX {
+                slot[root] = components.len() as u32;
+                components.push(Vec::new());
+            }
+            components[slot[root] as usize].push(i);
+        }
+        // Clusters of the crop: each component's crop samples (thesis steps 3-4).
         let s2 = (stride * stride) as usize;
-        let fraction_cap = (cfg.min_cluster_fraction * inliers.len() as f64).ceil() as usize;
+        let fraction_cap = (cfg.min_cluster_fraction * crop_inlier_count as f64).ceil() as usize;
         let min_size = cfg.min_cluster_points.div_ceil(s2).min(fraction_cap).max(1);
         let max_size = cfg.max_cluster_points.div_ceil(s2).max(min_size);
-        let clustering = EuclideanClustering::new(cfg.cluster_tolerance, min_size, max_size)?;
-        let inlier_cloud = crop_cloud.select(&inliers)?;
-        let clusters = clustering.extract(&inlier_cloud)?;
-        if clusters.is_empty() {
-            return Ok(Extraction::Rejected(Rejection::NoCluster));
-        }
-        // Cluster indices back to box-cloud indices.
-        let clusters: Vec<Vec<usize>> = clusters
-            .into_iter()
-            .map(|c| c.into_iter().map(|i| crop_indices[inliers[i]]).collect())
-            .collect();
         let half = 0.5 * f64::from(stride);
-        let similarities: Vec<f64> = clusters
-            .iter()
-            .map(|c| {
-                let r3 = pixel_bounds(c.iter().map(|&i| box_pixels[i]), half);
-                score_cluster(&crop, &r3, c.len(), cfg.min_deviate_px).similarity
-            })
-            .collect();
+        let mut candidates: Vec<(usize, f64)> = Vec::new();
+        for (c, members) in components.iter().enumerate() {
+            let crop_part: Vec<usize> = members.iter().copied().filter(|&i| in_crop[i]).collect();
+            if crop_part.len() < min_size || crop_part.len() > max_size {
+                continue;
+            }
+            let r3 = pixel_bounds(crop_part.iter().map(|&i| pixels[i]), half);
+            let score = score_cluster(&crop, &r3, crop_part.len(), cfg.min_deviate_px);
+            candidates.push((c, score.similarity));
+        }
+        let similarities: Vec<f64> = candidates.iter().map(|c| c.1).collect();
         let Some((best_index, best, second)) = best_and_second(&similarities) else {
             return Ok(Extraction::Rejected(Rejection::NoCluster));
         };
+        if let Some(dir) = std::env::var_os("SG_SEMANTIC_DEBUG_DIR") {
+            // Debug image of the grid: black = no sample, grey = background or outside the box,
+            // colours = components, white = the best.
+            let mut img = vec![0u8; grid.cols * grid.rows * 3];
+            for i in 0..n {
+                let k = grid.cell_of[i] as usize;
+                let colour = if !counted[i] {
+                    [90, 90, 90]
+                } else {
+                    let root = slot[sets.find(i as u32) as usize] as usize;
+                    if root == candidates[best_index].0 {
+                        [255, 255, 255]
+                    } else {
+                        let h = (root as u32).wrapping_mul(2654435761);
+                        [
+                            (h >> 24) as u8 | 64,
+                            (h >> 16) as u8 | 64,
+                            (h >> 8) as u8 | 64,
+                        ]
+                    }
+                };
+                img[3 * k..3 * k + 3].copy_from_slice(&colour);
+            }
+            let mut out = format!("P6 {} {} 255\n", grid.cols, grid.rows).into_bytes();
+            out.extend_from_slice(&img);
+            let name = format!("{class}_{:.0}_{:.0}.ppm", full.x_min, full.y_min);
+            let _ = std::fs::write(std::path::Path::new(&dir).join(name), out);
+        }
         if !passes_ratio_test(best, second, cfg.ratio) {
             return Ok(Extraction::Rejected(Rejection::Ambiguous { best, second }));
         }
-        let chosen = match cfg.extent {
-            ExtentSource::Crop => clusters[best_index].clone(),
-            ExtentSource::FullBox => {
-                grow(&box_cloud, &clusters[best_index], cfg.cluster_tolerance)?
-            }
+        let members = &components[candidates[best_index].0];
+        let chosen: Vec<usize> = match cfg.extent {
+            ExtentSource::Crop => members.iter().copied().filter(|&i| in_crop[i]).collect(),
+            ExtentSource::FullBox => members.clone(),
         };
         let world: Vec<Point3<f64>> = chosen
             .iter()
             .map(|&i| {
-                let p = box_cloud.point(i);
+                let p = grid.points[i];
                 world_from_camera * Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
             })
             .collect();
@@ -468,6 +656,74 @@ impl ObjectExtractor {
         }))
     }
 
+    /// The plane inlier distance coefficients `(a, b)` of `a + b z^2`.
+    fn plane_distance(&self) -> (f32, f32) {
+        (
+            self.config.plane_distance as f32,
+            self.config.plane_distance_per_z2 as f32,
+        )
+    }
+
+    /// The background planes of a box: RANSAC planes of the box-and-ring samples that go on
+    /// beyond the box (at least `background_continuation` of their inliers on the box's border
+    /// continue into the ring outward, see [`border_continuation`]).
+    fn background_planes(&self, grid: &SampleGrid, full: &BoundingBox) -> Vec<Plane> {
+        let cfg = &self.config;
+        if cfg.background_planes == 0 || grid.points.is_empty() {
+            return Vec::new();
+        }
+        let (a, b) = self.plane_distance();
+        let points = &grid.points;
+        let min_inliers =
+            ((cfg.plane_min_fraction * points.len() as f64).ceil() as usize).max(MIN_PLANE_INLIERS);
+        let seed = cfg.seed ^ (points.len() as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        let all: Vec<usize> = (0..points.len()).collect();
+        let planes = ransac_planes(
+            points,
+            &all,
+            cfg.background_planes,
+            min_inliers,
+            cfg.plane_iterations,
+            (a, b),
+            seed,
+        );
+        let (s, m, w) = (grid.stride, cfg.ring_margin_px, cfg.ring_width_px);
+        let cols = |lo: f64, hi: f64| cell_range(lo, hi, grid.u0, s, grid.cols);
+        let rows = |lo: f64, hi: f64| cell_range(lo, hi, grid.v0, s, grid.rows);
+        let box_cells = (cols(full.x_min, full.x_max), rows(full.y_min, full.y_max));
+        let bands = [
+            cols(full.x_min - m - w, full.x_min - m),
+            cols(full.x_max + m, full.x_max + m + w),
+            rows(full.y_min - m - w, full.y_min - m),
+            rows(full.y_max + m, full.y_max + m + w),
+        ];
+        // Two cells of border, at least 3 px.
+        let border_cells = (3u32.div_ceil(s) as usize).max(2);
+        planes
+            .into_iter()
+            .filter(|plane| {
+                let is_inlier =
+                    |i: usize| plane.distance(&points[i]) < plane_threshold(a, b, points[i][2]);
+                let (border, continuing) = border_continuation(
+                    grid,
+                    &is_inlier,
+                    box_cells.clone(),
+                    border_cells,
+                    bands.clone(),
+                );
+                if std::env::var_os("SG_SEMANTIC_DEBUG").is_some() {
+                    eprintln!(
+                        "  plane n {:?} d {:.3}: border {border}, continuing {continuing}",
+                        plane.normal.map(|x| (x * 100.0).round() / 100.0),
+                        plane.offset,
+                    );
+                }
+                continuing >= MIN_CONTINUING_CELLS
+                    && continuing as f64 >= cfg.background_continuation * border as f64
+            })
+            .collect()
+    }
+
     /// The stride for a crop (see [`Stride`]).
     fn choose_stride(&self, depth: DepthImage<'_>, crop: &BoundingBox) -> u32 {
         match self.config.stride {
@@ -482,7 +738,7 @@ impl ObjectExtractor {
                     if let Some(z) = median_depth(depth, crop, self.projector.depth_factor()) {
                         let fx = self.projector.camera().fx;
                         let tol = f64::from(self.config.cluster_tolerance);
-                        let by_spacing = (0.75 * tol * fx / z).floor().max(1.0) as u32;
+                        let by_spacing = (tol * fx / z).floor().max(1.0) as u32;
                         s = s.min(by_spacing);
                     }
                 }
@@ -637,7 +893,11 @@ mod tests {
         // full box also sees the wall at 3 m (a separate cluster, far from the face).
         let depth = depth_image(3.0, &[(60, 40, 100, 80, 1.5)]);
         let bbox = BoundingBox::new(50.0, 30.0, 110.0, 90.0);
-        let ex = extractor(ExtractorConfig::default());
+        // Full resolution, so the spans below are whole pixels.
+        let ex = extractor(ExtractorConfig {
+            stride: Stride::Fixed(1),
+            ..ExtractorConfig::default()
+        });
         let Extraction::Object(o) = run(&ex, &depth, bbox, &[]) else {
             panic!("expected an object");
         };
@@ -647,12 +907,16 @@ mod tests {
         assert!((o.size.y - expect).abs() < 1e-4);
         assert!(o.size.z.abs() < 1e-4);
         assert!(o.centre.coords.xy().norm() < 1e-4 && (o.centre.z - 1.5).abs() < 1e-4);
-        assert_eq!(o.n_points, 1600);
+        // 1600 face pixels, less the crop's border samples that outlier removal does not count
+        // (std_mul 1 trims a few rows of the 36 x 36 crop's border: their neighbours are
+        // farther); the extent still reaches the face's edges through them.
+        assert!((1400..=1600).contains(&o.n_points), "{}", o.n_points);
         // The crop-only extent sees only the central 36 x 36 px of the box (60% of 60 px,
         // u in 62..=97, 35 px spacing); outlier removal with std_mul 1 trims the crop's
         // border samples (their neighbours are farther), so 33 to 35 px remain.
         let ex = extractor(ExtractorConfig {
             extent: ExtentSource::Crop,
+            stride: Stride::Fixed(1),
             ..ExtractorConfig::default()
         });
         let Extraction::Object(c) = run(&ex, &depth, bbox, &[]) else {

@@ -6,6 +6,7 @@ pub mod error;
 pub mod extract;
 pub mod mapper;
 pub mod object;
+mod segment;
 
 pub use association::{
     assign, Assignment, CentreDistanceCost, ClassCost, CostModel, CostTerm, Gates,

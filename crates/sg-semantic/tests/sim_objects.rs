@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use sg_detect::{BoundingBox as DetBox, ClassTable, Detection};
 use sg_pointcloud::DepthImage;
 use sg_semantic::{Keyframe, MapperConfig, ObjectMapper, SemanticObject};
-use sg_sim::{Preset, SimFrame, SimOptions, Simulation, WorldObject};
+use sg_sim::{ObjectBounds, Preset, SimFrame, SimOptions, Simulation};
 
 const FRAMES: usize = 300;
 const KEYFRAME_STEP: usize = 10;
@@ -50,7 +50,7 @@ fn detections(
         .filter(|&i| !classes.is_dynamic(i))
         .collect();
     let mut out = Vec::new();
-    for b in &frame.detections {
+    for b in &frame.visible_detections() {
         let Some(mut class_id) = classes.id_of(&b.class) else {
             continue;
         };
@@ -128,11 +128,6 @@ fn mapper_config() -> MapperConfig {
     config
 }
 
-fn world_aabb_extent(o: &WorldObject) -> [f64; 3] {
-    let r = o.rotation_matrix;
-    std::array::from_fn(|i| (0..3).map(|k| r[i][k].abs() * o.size[k]).sum())
-}
-
 fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
@@ -152,13 +147,13 @@ fn median(v: &mut [f64]) -> f64 {
 
 struct Evaluation {
     /// (gt object, keyframes annotated, mapped objects related to it)
-    per_gt: Vec<(WorldObject, usize, Vec<SemanticObject>)>,
+    per_gt: Vec<(ObjectBounds, usize, Vec<SemanticObject>)>,
     false_objects: Vec<SemanticObject>,
 }
 
 fn evaluate(sim: &Simulation, frames: &[SimFrame], mapped: &[SemanticObject]) -> Evaluation {
-    let gt = sim.world_objects();
-    let mut per_gt: Vec<(WorldObject, usize, Vec<SemanticObject>)> = gt
+    let gt = sim.world_object_bounds();
+    let mut per_gt: Vec<(ObjectBounds, usize, Vec<SemanticObject>)> = gt
         .iter()
         .map(|o| {
             let seen = frames
@@ -172,12 +167,22 @@ fn evaluate(sim: &Simulation, frames: &[SimFrame], mapped: &[SemanticObject]) ->
             (o.clone(), seen, Vec::new())
         })
         .collect();
+    for (g, o) in gt.iter().zip(sim.world_objects()) {
+        eprintln!(
+            "{:>12} #{:<3} geometry bounds centre {:?} size {:?}; box centre {:.3} m away",
+            g.class,
+            g.instance_id,
+            g.centre().map(|s| (s * 1000.0).round() / 1000.0),
+            g.size().map(|s| (s * 1000.0).round() / 1000.0),
+            dist(&g.centre(), &o.centre)
+        );
+    }
     let mut false_objects = Vec::new();
     for m in mapped {
         let nearest = per_gt
             .iter_mut()
             .filter(|(g, _, _)| g.class == m.class)
-            .map(|entry| (dist(&entry.0.centre, &m.centre), entry))
+            .map(|entry| (dist(&entry.0.centre(), &m.centre), entry))
             .min_by(|a, b| a.0.total_cmp(&b.0));
         match nearest {
             Some((d, entry)) if d < MATCH_RADIUS => entry.2.push(m.clone()),
@@ -186,13 +191,13 @@ fn evaluate(sim: &Simulation, frames: &[SimFrame], mapped: &[SemanticObject]) ->
     }
     for (g, seen, ms) in &per_gt {
         for m in ms {
-            let e = world_aabb_extent(g);
+            let e = g.size();
             eprintln!(
                 "{:>12} #{:<3} gt {:?} seen {seen:>2}: centre err {:.3} m, size {:?} vs gt {:?} (obs {})",
                 g.class,
                 g.instance_id,
-                g.centre.map(|s| (s * 100.0).round() / 100.0),
-                dist(&g.centre, &m.centre),
+                g.centre().map(|s| (s * 100.0).round() / 100.0),
+                dist(&g.centre(), &m.centre),
                 m.size.map(|s| (s * 100.0).round() / 100.0),
                 e.map(|s| (s * 100.0).round() / 100.0),
                 m.observations
@@ -241,8 +246,8 @@ fn check_accuracy(preset: Preset) {
             g.instance_id,
             ms.len()
         );
-        let e = world_aabb_extent(g);
-        centre_errors.push(dist(&g.centre, &ms[0].centre));
+        let e = g.size();
+        centre_errors.push(dist(&g.centre(), &ms[0].centre));
         size_errors.push(dist(&e, &ms[0].size));
     }
     assert!(

@@ -1,0 +1,115 @@
+//! Per-detection diagnosis of object extraction on an sg-sim sequence: for every static
+//! ground-truth (visible) box of every 10th frame, the extraction's outcome against the
+//! object's exact world-frame bounds.
+//!
+//! `cargo run --release -p sg-semantic --example sim_diagnose -- static [frames] [class]`
+
+use sg_detect::ClassTable;
+use sg_geometry::BoundingBox;
+use sg_pointcloud::DepthImage;
+use sg_semantic::{Extraction, ExtractorConfig, ObjectExtractor};
+use sg_sim::{Preset, SimOptions, Simulation};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let preset: Preset = args.get(1).map_or("static", String::as_str).parse()?;
+    let frames: usize = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(300);
+    let only = args.get(3).cloned();
+    let options = SimOptions {
+        frames: Some(frames),
+        seed: 3,
+        ..SimOptions::new(preset)
+    }
+    .with_shared_dir(&sg_testdata::shared_dir());
+    let sim = Simulation::new(options)?;
+    let bounds = sim.world_object_bounds();
+    let classes = ClassTable::voc();
+    let mut config = ExtractorConfig::default();
+    if let Ok(f) = std::env::var("SG_GRAZING") {
+        config.grazing_factor = f.parse()?;
+    }
+    if let Ok(m) = std::env::var("SG_BRIDGE") {
+        config.occlusion_margin = m.parse().ok();
+    }
+    let extractor = ObjectExtractor::new(*sim.camera(), 5000.0, config)?;
+    for index in (0..frames).step_by(10) {
+        let frame = sim.frame(index);
+        let (w, h) = frame.depth.dimensions();
+        let depth = DepthImage {
+            data: frame.depth.as_raw(),
+            width: w,
+            height: h,
+        };
+        let visible = frame.visible_detections();
+        let people: Vec<BoundingBox> = visible
+            .iter()
+            .filter(|d| {
+                classes
+                    .id_of(&d.class)
+                    .is_some_and(|c| classes.is_dynamic(c))
+            })
+            .map(|d| BoundingBox::new(d.x, d.y, d.x + d.w, d.y + d.h))
+            .collect();
+        for d in &visible {
+            if d.class == "person" || only.as_ref().is_some_and(|c| *c != d.class) {
+                continue;
+            }
+            let Some(gt) = bounds.iter().find(|b| Some(b.instance_id) == d.instance_id) else {
+                continue;
+            };
+            let bbox = BoundingBox::new(d.x, d.y, d.x + d.w, d.y + d.h);
+            let start = std::time::Instant::now();
+            let result = extractor.extract(
+                depth,
+                &frame.world_from_camera,
+                &d.class,
+                1.0,
+                &bbox,
+                &people,
+            )?;
+            let ms = start.elapsed().as_secs_f64() * 1e3;
+            let c = gt.centre();
+            match result {
+                Extraction::Object(o) => {
+                    let e = ((o.centre.x - c[0]).powi(2)
+                        + (o.centre.y - c[1]).powi(2)
+                        + (o.centre.z - c[2]).powi(2))
+                    .sqrt();
+                    let gs = gt.size();
+                    println!(
+                        "{index:>4} {:>12}#{} {:>5.1} ms s{} vis {:.2}: err {:.3} size [{:.2} {:.2} {:.2}] gt [{:.2} {:.2} {:.2}] n {} sim {:.0}/{:.0}",
+                        d.class,
+                        gt.instance_id,
+                        ms,
+                        o.stride,
+                        d.visible_fraction.unwrap_or(0.0),
+                        e,
+                        o.size.x, o.size.y, o.size.z, gs[0], gs[1], gs[2],
+                        o.n_points,
+                        o.similarity,
+                        o.second_similarity
+                    );
+                    if std::env::var_os("SG_SEMANTIC_DEBUG").is_some() {
+                        let lo = o.centre - o.size / 2.0;
+                        let hi = o.centre + o.size / 2.0;
+                        println!(
+                            "      min {:.2?} max {:.2?} | gt min {:.2?} max {:.2?}",
+                            lo.coords.as_slice(),
+                            hi.coords.as_slice(),
+                            gt.min,
+                            gt.max
+                        );
+                    }
+                }
+                Extraction::Rejected(r) => println!(
+                    "{index:>4} {:>12}#{} {:>5.1} ms vis {:.2}: rejected {r:?}",
+                    d.class,
+                    gt.instance_id,
+                    ms,
+                    d.visible_fraction.unwrap_or(0.0)
+                ),
+            }
+        }
+    }
+    Ok(())
+}
