@@ -23,7 +23,8 @@ pub enum PlaneArg {
 /// Arguments of `sg-slam goto`.
 #[derive(Debug, Args)]
 pub struct GotoArgs {
-    /// Run directory with objects.json and map.yaml (+ the map.pgm it names).
+    /// Run directory with objects.json (sg-semantic's file) and map.yaml (+ the map.pgm it
+    /// names, ROS map_server format).
     #[arg(long)]
     pub map: PathBuf,
     /// Object to go to: a class name ("chair") or an object id.
@@ -32,9 +33,15 @@ pub struct GotoArgs {
     /// Drive the plan on the simulated base, report the result and plot the executed path.
     #[arg(long)]
     pub sim: bool,
-    /// Start pose "x,y,theta" in the grid frame (metres, radians).
-    #[arg(long, default_value = "0,0,0", allow_hyphen_values = true)]
-    pub start: String,
+    /// Start pose "x,y,theta" in the grid frame (metres, radians). Default: the first camera's
+    /// pose (the world origin facing world +z, on the grid plane).
+    #[arg(long, allow_hyphen_values = true)]
+    pub start: Option<String>,
+    /// If the start is inside an inflated obstacle (the first camera's never-observed
+    /// surroundings count as obstacles), start from the nearest free cell at most this far,
+    /// metres; 0 refuses a blocked start.
+    #[arg(long, default_value_t = 1.0)]
+    pub snap_start: f64,
     /// Distance from the object's circumscribed circle to the robot's centre at the goal, metres.
     #[arg(long, default_value_t = 0.5)]
     pub standoff: f64,
@@ -74,7 +81,13 @@ fn numbers(text: &str, separator: char, count: usize, what: &str) -> anyhow::Res
 
 /// Runs `sg-slam goto`.
 pub fn run(args: GotoArgs) -> anyhow::Result<()> {
-    let start = numbers(&args.start, ',', 3, "--start")?;
+    let start = match &args.start {
+        Some(text) => {
+            let v = numbers(text, ',', 3, "--start")?;
+            Some(Pose2::new(v[0], v[1], v[2]))
+        }
+        None => None,
+    };
     let footprint = numbers(&args.footprint.to_ascii_lowercase(), 'x', 2, "--footprint")?;
     let plot = args
         .plot
@@ -83,7 +96,8 @@ pub fn run(args: GotoArgs) -> anyhow::Result<()> {
     let options = GotoOptions {
         run_dir: args.map.clone(),
         object: args.object.clone(),
-        start: Pose2::new(start[0], start[1], start[2]),
+        start,
+        snap_start: args.snap_start,
         standoff: args.standoff,
         footprint: [footprint[0], footprint[1]],
         plane: match args.plane {
@@ -101,14 +115,35 @@ pub fn run(args: GotoArgs) -> anyhow::Result<()> {
     let report = goto(&options)?;
     let plan = &report.plan;
     println!(
-        "map {}: {} x {} cells at {} m, {} objects, inflation radius {:.3} m",
+        "map {}: {} x {} cells at {} m, origin ({:.3}, {:.3}); {} confirmed objects ({} unconfirmed ignored); inflation radius {:.3} m",
         args.map.display(),
         report.grid.width,
         report.grid.height,
         report.grid.resolution,
+        report.grid.origin.x,
+        report.grid.origin.y,
         report.object_count,
+        report.unconfirmed_objects,
         report.inflation_radius
     );
+    let start = report.start;
+    match report.start_snapped_from {
+        Some(from) => println!(
+            "start: ({:.3}, {:.3}) is blocked; starting from the nearest free cell ({:.3}, {:.3}), {:.3} m away, heading {:.1} deg",
+            from.x,
+            from.y,
+            start.x,
+            start.y,
+            from.distance(&start),
+            start.theta.to_degrees()
+        ),
+        None => println!(
+            "start: ({:.3}, {:.3}), heading {:.1} deg",
+            start.x,
+            start.y,
+            start.theta.to_degrees()
+        ),
+    }
     println!(
         "goal: {} #{} at ({:.3}, {:.3}); stand at ({:.3}, {:.3}) facing {:.1} deg",
         plan.object.class,

@@ -1,19 +1,24 @@
-//! A* on a 400 x 400 grid (20 m x 20 m at 5 cm) with seeded clutter, corner to corner, and the
-//! full plan to an object (flood fill + multi-target A* + smoothing) on the same grid.
+//! A* on a 400 x 400 grid (20 m x 20 m at 5 cm) with seeded clutter, corner to corner: our
+//! `GridAstar` (reused, and built fresh per call) side by side with the `pathfinding` crate's
+//! `astar` on the same inflated grids; then the full plan to an object (multi-target A* +
+//! smoothing) and the inflation on the same grid.
 #![allow(missing_docs)] // criterion_group! generates undocumented items
 
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::Vector2;
 use parry2d_f64::shape::Cuboid;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sg_robot::grid::{InflatedGrid, InflationConfig, OccupancyGrid, FREE, OCCUPIED};
+use sg_robot::grid::{GridExt, InflatedGrid, InflationConfig, OccupancyGrid2D, FREE, OCCUPIED};
 use sg_robot::kinematics::Pose2;
-use sg_robot::nav::{astar_cells, plan_to_object, GoalQuery, NavGoalObject, PlannerConfig};
+use sg_robot::nav::{
+    astar_cells, astar_cells_pathfinding, plan_to_object, GoalQuery, GridAstar, NavGoalObject,
+    PlannerConfig,
+};
 
-fn cluttered_grid(seed: u64) -> OccupancyGrid {
+fn cluttered_grid(seed: u64) -> OccupancyGrid2D {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut grid = OccupancyGrid::filled(0.05, [0.0, 0.0], 400, 400, FREE).expect("grid");
+    let mut grid = OccupancyGrid2D::filled(0.05, [0.0, 0.0], 400, 400, FREE).expect("grid");
     for _ in 0..60 {
         let (x, y) = (rng.random_range(1.0..19.0), rng.random_range(1.0..19.0));
         let (w, h) = (rng.random_range(0.2..2.0), rng.random_range(0.2..2.0));
@@ -50,14 +55,30 @@ fn bench(c: &mut Criterion) {
         path.len(),
         cost as f64 / 1000.0 * 0.05
     );
-    c.bench_function("astar_400x400_corner_to_corner", |b| {
-        b.iter(|| astar_cells(black_box(&inflated), start, goal))
-    });
-    let empty = OccupancyGrid::filled(0.05, [0.0, 0.0], 400, 400, FREE).expect("grid");
+    let empty = OccupancyGrid2D::filled(0.05, [0.0, 0.0], 400, 400, FREE).expect("grid");
     let empty_inflated = InflatedGrid::new(&empty, &footprint, InflationConfig::default());
-    c.bench_function("astar_400x400_empty_corner_to_corner", |b| {
-        b.iter(|| astar_cells(black_box(&empty_inflated), (10, 10), (389, 389)))
-    });
+    let empty_ends = ((10, 10), (389, 389));
+    for (name, g, (a, b)) in [
+        ("cluttered", &inflated, (start, goal)),
+        ("empty", &empty_inflated, empty_ends),
+    ] {
+        let mut reused = GridAstar::new(g);
+        let ours = reused.path(a, b).map(|(_, c)| c);
+        let theirs = astar_cells_pathfinding(g, a, b).map(|(_, c)| c);
+        assert_eq!(ours, theirs, "{name}: equal optimal costs");
+        eprintln!("{name}: GridAstar expands {} cells", reused.expanded());
+        let mut group = c.benchmark_group(format!("astar_400x400_{name}"));
+        group.bench_function(BenchmarkId::new("grid_astar", "reused"), |bench| {
+            bench.iter(|| reused.path(black_box(a), black_box(b)))
+        });
+        group.bench_function(BenchmarkId::new("grid_astar", "fresh"), |bench| {
+            bench.iter(|| astar_cells(black_box(g), a, b))
+        });
+        group.bench_function(BenchmarkId::new("pathfinding_astar", "u32"), |bench| {
+            bench.iter(|| astar_cells_pathfinding(black_box(g), a, b))
+        });
+        group.finish();
+    }
     let objects = vec![NavGoalObject {
         id: 1,
         class: "chair".into(),

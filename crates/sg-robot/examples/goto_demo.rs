@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use sg_robot::grid::{OccupancyGrid, FREE, OCCUPIED, UNKNOWN};
+use sg_robot::grid::{GridExt, OccupancyGrid2D, FREE, OCCUPIED, UNKNOWN};
 use sg_robot::mapio::{write_map, GridPlane};
 use sg_robot::mission::{goto, GotoOptions, SimOptions};
 use sg_robot::Pose2;
@@ -17,7 +17,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     std::fs::create_dir_all(&out)?;
     // A 7 m x 5 m flat with two rooms; grid (x, y) = world (x, z) as in sg-slam.
-    let mut grid = OccupancyGrid::filled(0.05, [-1.0, -1.0], 140, 100, FREE)?;
+    let mut grid = OccupancyGrid2D::filled(0.05, [-1.0, -1.0], 140, 100, FREE)?;
     grid.fill_box(-1.0, -1.0, 6.0, -0.9, OCCUPIED);
     grid.fill_box(-1.0, 3.9, 6.0, 4.0, OCCUPIED);
     grid.fill_box(-1.0, -1.0, -0.9, 4.0, OCCUPIED);
@@ -36,7 +36,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let report = goto(&GotoOptions {
         run_dir: out.clone(),
         object: "chair".into(),
-        start: Pose2::new(0.0, 0.0, 0.0),
+        start: Some(Pose2::new(0.0, 0.0, 0.0)),
+        snap_start: 0.0,
         standoff: 0.5,
         footprint: [0.4, 0.3],
         plane: Some(GridPlane::XZ),

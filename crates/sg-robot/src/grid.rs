@@ -1,9 +1,10 @@
-//! 2D occupancy grids (ROS `nav_msgs/OccupancyGrid` conventions), inflation by the robot's
-//! footprint, line-of-sight tests and footprint collision checks.
+//! Inflation of sg-octree's 2D occupancy grid by the robot's footprint, line-of-sight tests and
+//! footprint collision checks.
 //!
 //! # Conventions
 //!
-//! A grid has `width x height` square cells of side `resolution` metres, stored row-major with
+//! The grid is sg-octree's [`OccupancyGrid2D`] (ROS `nav_msgs/OccupancyGrid` conventions); the
+//! [`GridExt`] trait adds signed cell coordinates and painting. A grid has `width x height` square cells of side `resolution` metres, stored row-major with
 //! row 0 at the `origin`: cell `(ix, iy)` is `cells[iy * width + ix]` and covers
 //! `[ox + ix r, ox + (ix + 1) r) x [oy + iy r, oy + (iy + 1) r)`, where `origin = (ox, oy)` is the
 //! world position of cell (0, 0)'s outer corner. Values: `-1` unknown, `0` free, `100` occupied
@@ -19,177 +20,135 @@
 //! every obstacle, because it lies in a free cell whose centre is farther than the inflation
 //! radius from any obstacle.
 
-use nalgebra::{Isometry2, Vector2};
+use nalgebra::{Isometry2, Point2, Vector2};
 use parry2d_f64::query;
 use parry2d_f64::shape::{Cuboid, Shape};
 
 use crate::kinematics::Pose2;
 
-/// Value of an unknown cell.
-pub const UNKNOWN: i8 = -1;
-/// Value of a free cell.
-pub const FREE: i8 = 0;
-/// Value of an occupied cell.
-pub const OCCUPIED: i8 = 100;
+pub use sg_octree::grid::{FREE, OCCUPIED, UNKNOWN};
+pub use sg_octree::OccupancyGrid2D;
 
 /// Errors building grids.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum GridError {
-    /// `cells.len()` differs from `width * height`.
-    #[error("grid has {cells} cells but width x height = {width} x {height}")]
-    SizeMismatch {
-        /// Cells given.
-        cells: usize,
-        /// Width.
-        width: usize,
-        /// Height.
-        height: usize,
-    },
-    /// The resolution is not a positive finite number.
-    #[error("grid resolution {0} is not positive and finite")]
-    BadResolution(f64),
+    /// sg-octree refused the grid (a resolution that is not positive and finite).
+    #[error(transparent)]
+    Octree(#[from] sg_octree::OctreeError),
     /// The origin is not finite.
     #[error("grid origin ({0}, {1}) is not finite")]
     BadOrigin(f64, f64),
-    /// A cell value outside -1..=100.
-    #[error("cell {index} has value {value}, outside -1..=100")]
-    BadValue {
-        /// Row-major index.
-        index: usize,
-        /// Value.
-        value: i8,
-    },
 }
 
-/// A 2D occupancy grid with ROS `nav_msgs/OccupancyGrid` conventions (see the module docs).
-#[derive(Debug, Clone, PartialEq)]
-pub struct OccupancyGrid {
-    /// Cell side, metres.
-    pub resolution: f64,
-    /// World `(x, y)` of cell (0, 0)'s outer corner, metres.
-    pub origin: [f64; 2],
-    /// Cells per row.
-    pub width: usize,
-    /// Rows.
-    pub height: usize,
-    /// Row-major values, row 0 at the origin: -1 unknown, 0 free, 100 occupied.
-    pub cells: Vec<i8>,
-}
-
-impl OccupancyGrid {
-    /// A grid from its parts, validated.
-    pub fn new(
-        resolution: f64,
-        origin: [f64; 2],
-        width: usize,
-        height: usize,
-        cells: Vec<i8>,
-    ) -> Result<Self, GridError> {
-        if !(resolution.is_finite() && resolution > 0.0) {
-            return Err(GridError::BadResolution(resolution));
-        }
-        if !(origin[0].is_finite() && origin[1].is_finite()) {
-            return Err(GridError::BadOrigin(origin[0], origin[1]));
-        }
-        if width.checked_mul(height) != Some(cells.len()) {
-            return Err(GridError::SizeMismatch {
-                cells: cells.len(),
-                width,
-                height,
-            });
-        }
-        if let Some((index, &value)) = cells
-            .iter()
-            .enumerate()
-            .find(|(_, &v)| !(-1..=100).contains(&v))
-        {
-            return Err(GridError::BadValue { index, value });
-        }
-        Ok(Self {
-            resolution,
-            origin,
-            width,
-            height,
-            cells,
-        })
-    }
-
-    /// A grid of `width x height` cells all set to `value`.
-    pub fn filled(
+/// Robot-side helpers on sg-octree's [`OccupancyGrid2D`] (the one grid type of the workspace):
+/// signed cell coordinates (anything outside the grid is `None` / ignored), world-to-cell
+/// lookups and painting of boxes and discs (test maps, known furniture).
+pub trait GridExt: Sized {
+    /// A grid of `width x height` cells all set to `value`, cell (0, 0)'s outer corner at
+    /// `origin`, identity `grid_from_world`.
+    fn filled(
         resolution: f64,
         origin: [f64; 2],
         width: usize,
         height: usize,
         value: i8,
-    ) -> Result<Self, GridError> {
-        Self::new(
-            resolution,
-            origin,
-            width,
-            height,
-            vec![value; width * height],
-        )
-    }
+    ) -> Result<Self, GridError>;
 
     /// The value of cell `(ix, iy)`, or `None` outside the grid.
-    pub fn get(&self, ix: i64, iy: i64) -> Option<i8> {
-        if ix < 0 || iy < 0 || ix as usize >= self.width || iy as usize >= self.height {
-            None
-        } else {
-            Some(self.cells[iy as usize * self.width + ix as usize])
-        }
-    }
+    fn value(&self, ix: i64, iy: i64) -> Option<i8>;
 
     /// Sets cell `(ix, iy)`; cells outside the grid are ignored.
-    pub fn set(&mut self, ix: i64, iy: i64, value: i8) {
-        if ix >= 0 && iy >= 0 && (ix as usize) < self.width && (iy as usize) < self.height {
-            self.cells[iy as usize * self.width + ix as usize] = value;
-        }
-    }
+    fn set_value(&mut self, ix: i64, iy: i64, value: i8);
 
-    /// The (possibly out-of-grid) cell containing world point `(x, y)`.
-    pub fn world_to_cell(&self, x: f64, y: f64) -> (i64, i64) {
-        (
-            ((x - self.origin[0]) / self.resolution).floor() as i64,
-            ((y - self.origin[1]) / self.resolution).floor() as i64,
-        )
-    }
+    /// The (possibly out-of-grid) cell containing grid-frame point `(x, y)`.
+    fn world_to_cell(&self, x: f64, y: f64) -> (i64, i64);
 
-    /// World position of the centre of cell `(ix, iy)`.
-    pub fn cell_centre(&self, ix: i64, iy: i64) -> (f64, f64) {
-        (
-            self.origin[0] + (ix as f64 + 0.5) * self.resolution,
-            self.origin[1] + (iy as f64 + 0.5) * self.resolution,
-        )
-    }
+    /// Grid-frame position of the centre of cell `(ix, iy)` (inside the grid or not).
+    fn cell_centre(&self, ix: i64, iy: i64) -> (f64, f64);
 
-    /// Sets every cell whose centre lies in the axis-aligned box `[x0, x1] x [y0, y1]` to `value`.
-    pub fn fill_box(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, value: i8) {
-        let (ax, ay) = self.world_to_cell(x0.min(x1), y0.min(y1));
-        let (bx, by) = self.world_to_cell(x0.max(x1), y0.max(y1));
+    /// Sets every cell whose centre lies in the axis-aligned box `[x0, x1] x [y0, y1]`.
+    fn fill_box(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, value: i8) {
+        let (lx, hx) = (x0.min(x1), x0.max(x1));
+        let (ly, hy) = (y0.min(y1), y0.max(y1));
+        let (ax, ay) = self.world_to_cell(lx, ly);
+        let (bx, by) = self.world_to_cell(hx, hy);
         for iy in ay..=by {
             for ix in ax..=bx {
                 let (cx, cy) = self.cell_centre(ix, iy);
-                if cx >= x0.min(x1) && cx <= x0.max(x1) && cy >= y0.min(y1) && cy <= y0.max(y1) {
-                    self.set(ix, iy, value);
+                if cx >= lx && cx <= hx && cy >= ly && cy <= hy {
+                    self.set_value(ix, iy, value);
                 }
             }
         }
     }
 
-    /// Sets every cell whose centre lies within `radius` of `(x, y)` to `value`.
-    pub fn fill_disc(&mut self, x: f64, y: f64, radius: f64, value: i8) {
+    /// Sets every cell whose centre lies within `radius` of `(x, y)`.
+    fn fill_disc(&mut self, x: f64, y: f64, radius: f64, value: i8) {
         let (ax, ay) = self.world_to_cell(x - radius, y - radius);
         let (bx, by) = self.world_to_cell(x + radius, y + radius);
         for iy in ay..=by {
             for ix in ax..=bx {
                 let (cx, cy) = self.cell_centre(ix, iy);
                 if (cx - x).hypot(cy - y) <= radius {
-                    self.set(ix, iy, value);
+                    self.set_value(ix, iy, value);
                 }
             }
         }
     }
+}
+
+impl GridExt for OccupancyGrid2D {
+    fn filled(
+        resolution: f64,
+        origin: [f64; 2],
+        width: usize,
+        height: usize,
+        value: i8,
+    ) -> Result<Self, GridError> {
+        if !(origin[0].is_finite() && origin[1].is_finite()) {
+            return Err(GridError::BadOrigin(origin[0], origin[1]));
+        }
+        let mut grid =
+            OccupancyGrid2D::new(resolution, Point2::new(origin[0], origin[1]), width, height)?;
+        grid.cells.fill(value);
+        Ok(grid)
+    }
+
+    fn value(&self, ix: i64, iy: i64) -> Option<i8> {
+        let x = usize::try_from(ix).ok()?;
+        let y = usize::try_from(iy).ok()?;
+        self.get(x, y)
+    }
+
+    fn set_value(&mut self, ix: i64, iy: i64, value: i8) {
+        if let (Ok(x), Ok(y)) = (usize::try_from(ix), usize::try_from(iy)) {
+            self.set(x, y, value);
+        }
+    }
+
+    fn world_to_cell(&self, x: f64, y: f64) -> (i64, i64) {
+        cell_containing([self.origin.x, self.origin.y], self.resolution, x, y)
+    }
+
+    fn cell_centre(&self, ix: i64, iy: i64) -> (f64, f64) {
+        centre_of_cell([self.origin.x, self.origin.y], self.resolution, ix, iy)
+    }
+}
+
+/// The cell containing `(x, y)` in a grid with cell (0, 0)'s outer corner at `origin`.
+fn cell_containing(origin: [f64; 2], resolution: f64, x: f64, y: f64) -> (i64, i64) {
+    (
+        ((x - origin[0]) / resolution).floor() as i64,
+        ((y - origin[1]) / resolution).floor() as i64,
+    )
+}
+
+/// The centre of cell `(ix, iy)` in a grid with cell (0, 0)'s outer corner at `origin`.
+fn centre_of_cell(origin: [f64; 2], resolution: f64, ix: i64, iy: i64) -> (f64, f64) {
+    (
+        origin[0] + (ix as f64 + 0.5) * resolution,
+        origin[1] + (iy as f64 + 0.5) * resolution,
+    )
 }
 
 /// How cell values are read as obstacles.
@@ -269,7 +228,7 @@ impl InflatedGrid {
     /// Inflates `grid` for a robot of shape `footprint` (see the module docs): a cell is blocked
     /// when an obstacle cell (or the outside, if unknown counts as obstacle) comes closer to its
     /// centre than `footprint_radius + clearance + resolution / sqrt(2)`.
-    pub fn new(grid: &OccupancyGrid, footprint: &dyn Shape, config: InflationConfig) -> Self {
+    pub fn new(grid: &OccupancyGrid2D, footprint: &dyn Shape, config: InflationConfig) -> Self {
         let radius = footprint_radius(footprint)
             + config.clearance.max(0.0)
             + grid.resolution * std::f64::consts::FRAC_1_SQRT_2;
@@ -277,7 +236,7 @@ impl InflatedGrid {
     }
 
     /// Inflates `grid` by an explicit `radius` (metres).
-    pub fn with_radius(grid: &OccupancyGrid, radius: f64, rule: ObstacleRule) -> Self {
+    pub fn with_radius(grid: &OccupancyGrid2D, radius: f64, rule: ObstacleRule) -> Self {
         let res = grid.resolution;
         let reach = (radius / res).ceil() as i64 + 1;
         // Offsets of cells whose square comes closer than `radius` to the centre of cell (0,0).
@@ -294,7 +253,7 @@ impl InflatedGrid {
         let mut blocked = vec![false; grid.width * grid.height];
         for iy in 0..h {
             for ix in 0..w {
-                if rule.is_obstacle(grid.get(ix, iy)) {
+                if rule.is_obstacle(grid.value(ix, iy)) {
                     for &(dx, dy) in &kernel {
                         let (x, y) = (ix + dx, iy + dy);
                         if x >= 0 && y >= 0 && x < w && y < h {
@@ -317,7 +276,7 @@ impl InflatedGrid {
         }
         Self {
             resolution: res,
-            origin: grid.origin,
+            origin: [grid.origin.x, grid.origin.y],
             width: grid.width,
             height: grid.height,
             radius,
@@ -342,18 +301,12 @@ impl InflatedGrid {
 
     /// The (possibly out-of-grid) cell containing world point `(x, y)`.
     pub fn world_to_cell(&self, x: f64, y: f64) -> (i64, i64) {
-        (
-            ((x - self.origin[0]) / self.resolution).floor() as i64,
-            ((y - self.origin[1]) / self.resolution).floor() as i64,
-        )
+        cell_containing(self.origin, self.resolution, x, y)
     }
 
     /// World position of the centre of cell `(ix, iy)`.
     pub fn cell_centre(&self, ix: i64, iy: i64) -> (f64, f64) {
-        (
-            self.origin[0] + (ix as f64 + 0.5) * self.resolution,
-            self.origin[1] + (iy as f64 + 0.5) * self.resolution,
-        )
+        centre_of_cell(self.origin, self.resolution, ix, iy)
     }
 
     /// Row-major blocked flags.
@@ -432,7 +385,7 @@ impl InflatedGrid {
 /// Exact collision test of a footprint against the occupied cells of a grid (each cell a square).
 #[derive(Clone)]
 pub struct FootprintChecker<'a> {
-    grid: &'a OccupancyGrid,
+    grid: &'a OccupancyGrid2D,
     footprint: &'a dyn Shape,
     radius: f64,
     rule: ObstacleRule,
@@ -451,7 +404,7 @@ impl std::fmt::Debug for FootprintChecker<'_> {
 impl<'a> FootprintChecker<'a> {
     /// A checker of `footprint` against the cells of `grid` that `rule` calls obstacles (cells
     /// outside the grid are never obstacles here: they have no extent to test).
-    pub fn new(grid: &'a OccupancyGrid, footprint: &'a dyn Shape, rule: ObstacleRule) -> Self {
+    pub fn new(grid: &'a OccupancyGrid2D, footprint: &'a dyn Shape, rule: ObstacleRule) -> Self {
         Self {
             grid,
             footprint,
@@ -472,7 +425,7 @@ impl<'a> FootprintChecker<'a> {
             .world_to_cell(pose.x + self.radius, pose.y + self.radius);
         for iy in ay..=by {
             for ix in ax..=bx {
-                let Some(value) = self.grid.get(ix, iy) else {
+                let Some(value) = self.grid.value(ix, iy) else {
                     continue;
                 };
                 if !self.rule.is_obstacle(Some(value)) {

@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+pub mod astar;
 pub mod base;
 pub mod grid;
 pub mod kinematics;
@@ -13,7 +14,7 @@ pub mod serial;
 pub mod sim;
 
 pub use base::{Base, BaseStatus, ErrorKind, Odometry};
-pub use grid::{InflatedGrid, InflationConfig, OccupancyGrid};
+pub use grid::{GridExt, InflatedGrid, InflationConfig, OccupancyGrid2D};
 pub use kinematics::{MecanumGeometry, Pose2, Twist, WheelSpeeds};
 pub use nav::{GoalQuery, NavGoalObject, NavPlan, PlanError};
 pub use sim::{SimConfig, SimulatedBase};

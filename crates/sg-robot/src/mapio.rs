@@ -1,28 +1,40 @@
-//! Reading and writing maps in the ROS `map_server` format (a PGM image plus a YAML file) and
-//! reading the semantic objects of a run directory (`objects.json`).
+//! Reading and writing the maps of a run directory: the 2D grid in the ROS `map_server` format
+//! (`map.yaml` + `map.pgm`, read and written by sg-octree's [`OccupancyGrid2D`], exactly as
+//! `sg-slam` writes them) and the semantic objects (`objects.json`, read by sg-semantic's
+//! [`ObjectDatabase`]).
 //!
 //! # map.yaml
 //!
-//! Keys as in `map_server`: `image` (path relative to the YAML file), `resolution` (m/cell),
-//! `origin: [x, y, yaw]` (world pose of the lower-left pixel's corner; only `yaw = 0` is
-//! supported), `negate` (0/1), `occupied_thresh`, `free_thresh` and optionally `mode`
-//! (`trinary`, the default, `scale` or `raw`). With `p = (255 - v) / 255` (or `v / 255` when
-//! `negate`), trinary gives 100 for `p > occupied_thresh`, 0 for `p < free_thresh` and -1 between;
-//! `scale` gives `99 (p - free) / (occupied - free)` between; `raw` stores `v` itself. The image's
-//! top row is the grid's last row (row 0 is at the origin).
+//! The standard `map_server` keys: `image` (relative to the YAML file), `resolution`,
+//! `origin: [x, y, yaw]` (grid-frame position of the lower-left pixel's outer corner; yaw must be
+//! 0), `negate`, `occupied_thresh`, `free_thresh`, read with the trinary interpretation (a `mode`
+//! other than `trinary` is refused). One optional key that `map_server` ignores:
+//! `grid_from_world: [tx, ty, tz, qx, qy, qz, qw]`, the world-to-grid transform (grid z is height)
+//! that places 3D objects on the grid; [`write_map_with_frame`] writes it. Without it the caller
+//! chooses a [`GridPlane`] (sg-slam's grids are [`GridPlane::XZ`]).
 //!
-//! Writing follows `map_saver`: free 254, occupied 0, unknown 205, thresholds 0.65 and 0.196.
+//! # objects.json
+//!
+//! The file of [`ObjectDatabase::to_json`]. Only confirmed objects (seen in at least the file's
+//! `confirmation_observations` keyframes) are navigation goals; the others are counted.
 
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
+use sg_octree::{OccupancyGrid2D, OctreeError};
+use sg_semantic::{DatabaseConfig, ObjectDatabase, SemanticError};
 
-use crate::grid::{GridError, OccupancyGrid};
 use crate::nav::NavGoalObject;
 
 /// Errors reading or writing maps and objects.
 #[derive(Debug, thiserror::Error)]
 pub enum MapError {
+    /// sg-octree could not read or write the map (the message names the file).
+    #[error(transparent)]
+    Octree(#[from] OctreeError),
+    /// sg-semantic could not read `objects.json` (the message names the file).
+    #[error(transparent)]
+    Semantic(#[from] SemanticError),
     /// A file could not be read or written.
     #[error("{path}: {source}")]
     Io {
@@ -31,7 +43,7 @@ pub enum MapError {
         /// The I/O error.
         source: std::io::Error,
     },
-    /// The YAML file is not valid.
+    /// A key of the YAML file that sg-octree does not read is invalid.
     #[error("{path}: invalid map YAML: {message}")]
     Yaml {
         /// The file.
@@ -39,212 +51,43 @@ pub enum MapError {
         /// What is wrong.
         message: String,
     },
-    /// The PGM image is not valid.
-    #[error("{path}: invalid PGM: {message}")]
-    Pgm {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        message: String,
-    },
-    /// The objects file is not valid.
-    #[error("{path}: invalid objects file: {message}")]
-    Objects {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        message: String,
-    },
-    /// The grid built from the files is invalid.
-    #[error("{path}: {source}")]
-    Grid {
-        /// The file.
-        path: PathBuf,
-        /// The grid error.
-        source: GridError,
-    },
 }
 
-fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> MapError + '_ {
-    move |source| MapError::Io {
-        path: path.to_path_buf(),
-        source,
-    }
-}
-
-/// A decoded greyscale PGM image.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct PgmImage {
-    /// Width, pixels.
-    pub width: usize,
-    /// Height, pixels.
-    pub height: usize,
-    /// Largest value.
-    pub max_value: u16,
-    /// Row-major values, top row first.
-    pub pixels: Vec<u16>,
-}
-
-/// Parses a PGM (binary `P5` with 8- or 16-bit samples, or ASCII `P2`).
-pub fn parse_pgm(bytes: &[u8]) -> Result<PgmImage, String> {
-    let mut pos = 0usize;
-    let mut token = || -> Result<String, String> {
-        // Skip whitespace and comments.
-        loop {
-            while pos < bytes.len() && bytes[pos].is_ascii_whitespace() {
-                pos += 1;
-            }
-            if pos < bytes.len() && bytes[pos] == b'#' {
-                while pos < bytes.len() && bytes[pos] != b'\n' {
-                    pos += 1;
-                }
-            } else {
-                break;
-            }
-        }
-        let start = pos;
-        while pos < bytes.len() && !bytes[pos].is_ascii_whitespace() && bytes[pos] != b'#' {
-            pos += 1;
-        }
-        if start == pos {
-            return Err("unexpected end of header".into());
-        }
-        Ok(String::from_utf8_lossy(&bytes[start..pos]).into_owned())
-    };
-    let magic = token()?;
-    let number = |t: String, what: &str| -> Result<usize, String> {
-        t.parse::<usize>()
-            .map_err(|_| format!("{what} \"{t}\" is not a number"))
-    };
-    let width = number(token()?, "width")?;
-    let height = number(token()?, "height")?;
-    let max_value = number(token()?, "maxval")?;
-    if max_value == 0 || max_value > 65535 {
-        return Err(format!("maxval {max_value} outside 1..=65535"));
-    }
-    let count = width
-        .checked_mul(height)
-        .ok_or_else(|| "image too large".to_string())?;
-    let pixels = match magic.as_str() {
-        "P5" => {
-            // Exactly one whitespace byte separates the header from the raster.
-            let data_start = pos + 1;
-            let bytes_per = if max_value < 256 { 1 } else { 2 };
-            let need = count * bytes_per;
-            let data = bytes.get(data_start..).unwrap_or(&[]);
-            if data.len() < need {
-                return Err(format!(
-                    "raster truncated: {} bytes, need {need} for {width}x{height}",
-                    data.len()
-                ));
-            }
-            if bytes_per == 1 {
-                data[..need].iter().map(|&b| u16::from(b)).collect()
-            } else {
-                data[..need]
-                    .chunks_exact(2)
-                    .map(|c| u16::from_be_bytes([c[0], c[1]]))
-                    .collect()
-            }
-        }
-        "P2" => {
-            let mut pixels = Vec::with_capacity(count);
-            for k in 0..count {
-                let t =
-                    token().map_err(|_| format!("raster truncated at sample {k} of {count}"))?;
-                let v = number(t, "sample")?;
-                pixels.push(v.min(max_value) as u16);
-            }
-            pixels
-        }
-        other => return Err(format!("magic \"{other}\" is not P5 or P2")),
-    };
-    Ok(PgmImage {
-        width,
-        height,
-        max_value: max_value as u16,
-        pixels,
-    })
-}
-
-/// The fields of a map_server YAML file.
+/// The keys of a map YAML beyond those sg-octree reads.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct MapMetadata {
-    /// Image path, relative to the YAML file.
-    pub image: String,
-    /// Metres per cell.
-    pub resolution: f64,
-    /// `[x, y, yaw]` of the lower-left pixel's corner.
-    pub origin: Vec<f64>,
-    /// 1 when white means occupied.
+struct ExtraKeys {
     #[serde(default)]
-    pub negate: i64,
-    /// Occupancy probability above which a cell is occupied.
-    #[serde(default = "default_occupied")]
-    pub occupied_thresh: f64,
-    /// Occupancy probability below which a cell is free.
-    #[serde(default = "default_free")]
-    pub free_thresh: f64,
-    /// `trinary` (default), `scale` or `raw`.
+    mode: Option<String>,
     #[serde(default)]
-    pub mode: Option<String>,
-    /// Optional (not map_server's): `[tx, ty, tz, qx, qy, qz, qw]`, the world-to-grid transform
-    /// of the map (grid z is height), so that 3D objects can be placed on the grid.
-    #[serde(default)]
-    pub grid_from_world: Option<Vec<f64>>,
+    grid_from_world: Option<Vec<f64>>,
 }
 
-fn default_occupied() -> f64 {
-    0.65
-}
-
-fn default_free() -> f64 {
-    0.196
-}
-
-/// Reads a map_server map: the YAML file and the image it names.
-pub fn read_map(yaml_path: &Path) -> Result<OccupancyGrid, MapError> {
+/// Reads a map_server map; its `grid_from_world` is set from the optional key (identity
+/// without it).
+pub fn read_map(yaml_path: &Path) -> Result<OccupancyGrid2D, MapError> {
     read_map_with_frame(yaml_path).map(|(grid, _)| grid)
 }
 
-/// Reads a map_server map and its optional `grid_from_world` key (see [`MapMetadata`]).
+/// Reads a map_server map and its optional `grid_from_world` key (see the [module docs](self)):
+/// the grid (with that transform, or the identity) and the transform when the key is present.
 pub fn read_map_with_frame(
     yaml_path: &Path,
-) -> Result<(OccupancyGrid, Option<nalgebra::Isometry3<f64>>), MapError> {
-    let text = std::fs::read_to_string(yaml_path).map_err(io_error(yaml_path))?;
+) -> Result<(OccupancyGrid2D, Option<nalgebra::Isometry3<f64>>), MapError> {
+    let text = std::fs::read_to_string(yaml_path).map_err(|source| MapError::Io {
+        path: yaml_path.to_path_buf(),
+        source,
+    })?;
     let yaml_error = |message: String| MapError::Yaml {
         path: yaml_path.to_path_buf(),
         message,
     };
-    let meta: MapMetadata = serde_yaml::from_str(&text).map_err(|e| yaml_error(e.to_string()))?;
-    if meta.origin.len() < 2 || meta.origin.iter().any(|v| !v.is_finite()) {
+    let extra: ExtraKeys = serde_yaml::from_str(&text).map_err(|e| yaml_error(e.to_string()))?;
+    if let Some(mode) = extra.mode.as_deref().filter(|m| *m != "trinary") {
         return Err(yaml_error(format!(
-            "origin {:?} must be [x, y, yaw] with finite values",
-            meta.origin
+            "mode \"{mode}\" is not supported (only trinary)"
         )));
     }
-    if meta.origin.get(2).is_some_and(|yaw| yaw.abs() > 1e-9) {
-        return Err(yaml_error(format!(
-            "origin yaw {} is not supported (only axis-aligned maps)",
-            meta.origin[2]
-        )));
-    }
-    if meta.free_thresh.partial_cmp(&meta.occupied_thresh) != Some(std::cmp::Ordering::Less) {
-        return Err(yaml_error(format!(
-            "free_thresh {} must be below occupied_thresh {}",
-            meta.free_thresh, meta.occupied_thresh
-        )));
-    }
-    let image_path = yaml_path
-        .parent()
-        .unwrap_or_else(|| Path::new("."))
-        .join(&meta.image);
-    let bytes = std::fs::read(&image_path).map_err(io_error(&image_path))?;
-    let image = parse_pgm(&bytes).map_err(|message| MapError::Pgm {
-        path: image_path.clone(),
-        message,
-    })?;
-    let frame = match &meta.grid_from_world {
+    let frame = match &extra.grid_from_world {
         None => None,
         Some(v) if v.len() == 7 && v.iter().all(|x| x.is_finite()) => {
             let q = nalgebra::Quaternion::new(v[6], v[3], v[4], v[5]);
@@ -262,76 +105,43 @@ pub fn read_map_with_frame(
             )))
         }
     };
-    let mode = meta.mode.as_deref().unwrap_or("trinary");
-    if !matches!(mode, "trinary" | "scale" | "raw") {
-        return Err(yaml_error(format!("unknown mode \"{mode}\"")));
+    let mut grid = OccupancyGrid2D::read_map_server(yaml_path)?;
+    if let Some(frame) = frame {
+        grid.grid_from_world = frame;
     }
-    let max = f64::from(image.max_value);
-    let mut cells = vec![-1i8; image.width * image.height];
-    for row in 0..image.height {
-        let grid_row = image.height - 1 - row;
-        for col in 0..image.width {
-            let v = image.pixels[row * image.width + col];
-            let value = if mode == "raw" {
-                v.min(100) as i8
-            } else {
-                let p = if meta.negate != 0 {
-                    f64::from(v) / max
-                } else {
-                    (max - f64::from(v)) / max
-                };
-                if p > meta.occupied_thresh {
-                    100
-                } else if p < meta.free_thresh {
-                    0
-                } else if mode == "scale" {
-                    (99.0 * (p - meta.free_thresh) / (meta.occupied_thresh - meta.free_thresh))
-                        .round() as i8
-                } else {
-                    -1
-                }
-            };
-            cells[grid_row * image.width + col] = value;
-        }
-    }
-    let grid = OccupancyGrid::new(
-        meta.resolution,
-        [meta.origin[0], meta.origin[1]],
-        image.width,
-        image.height,
-        cells,
-    )
-    .map_err(|source| MapError::Grid {
-        path: yaml_path.to_path_buf(),
-        source,
-    })?;
     Ok((grid, frame))
 }
 
-/// Writes `grid` as `<dir>/<stem>.pgm` and `<dir>/<stem>.yaml` (map_saver conventions).
-/// Returns the YAML path.
-pub fn write_map(grid: &OccupancyGrid, dir: &Path, stem: &str) -> Result<PathBuf, MapError> {
-    let pgm_path = dir.join(format!("{stem}.pgm"));
-    let yaml_path = dir.join(format!("{stem}.yaml"));
-    let mut bytes = format!("P5\n# sg-robot\n{} {}\n255\n", grid.width, grid.height).into_bytes();
-    for row in (0..grid.height).rev() {
-        for col in 0..grid.width {
-            let v = grid.cells[row * grid.width + col];
-            bytes.push(match v {
-                v if v < 0 => 205,
-                v if v >= 65 => 0,
-                v if v <= 19 => 254,
-                _ => 205,
-            });
-        }
-    }
-    std::fs::write(&pgm_path, bytes).map_err(io_error(&pgm_path))?;
-    let yaml = format!(
-        "image: {stem}.pgm\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
-        grid.resolution, grid.origin[0], grid.origin[1]
+/// Writes `grid` as `<dir>/<stem>.pgm` and `<dir>/<stem>.yaml` with sg-octree's map_server
+/// writer (what `sg-slam` writes). Returns the YAML path.
+pub fn write_map(grid: &OccupancyGrid2D, dir: &Path, stem: &str) -> Result<PathBuf, MapError> {
+    Ok(grid.write_map_server(dir.join(stem))?)
+}
+
+/// [`write_map`], plus the grid's `grid_from_world` as the optional YAML key.
+pub fn write_map_with_frame(
+    grid: &OccupancyGrid2D,
+    dir: &Path,
+    stem: &str,
+) -> Result<PathBuf, MapError> {
+    let yaml = write_map(grid, dir, stem)?;
+    let t = grid.grid_from_world.translation.vector;
+    let q = grid.grid_from_world.rotation.coords; // (x, y, z, w)
+    let line = format!(
+        "grid_from_world: [{:?}, {:?}, {:?}, {:?}, {:?}, {:?}, {:?}]\n",
+        t.x, t.y, t.z, q.x, q.y, q.z, q.w
     );
-    std::fs::write(&yaml_path, yaml).map_err(io_error(&yaml_path))?;
-    Ok(yaml_path)
+    let io = |source| MapError::Io {
+        path: yaml.clone(),
+        source,
+    };
+    let mut text = std::fs::read_to_string(&yaml).map_err(io)?;
+    text.push_str(&line);
+    std::fs::write(&yaml, text).map_err(|source| MapError::Io {
+        path: yaml.clone(),
+        source,
+    })?;
+    Ok(yaml)
 }
 
 /// How 3D world points (object centres) map into the grid's 2D frame.
@@ -377,76 +187,71 @@ impl GridPlane {
     }
 }
 
-fn vec3(value: &serde_json::Value) -> Option<[f64; 3]> {
-    match value {
-        serde_json::Value::Array(items) if items.len() == 3 => {
-            let mut out = [0.0; 3];
-            for (o, item) in out.iter_mut().zip(items) {
-                *o = item.as_f64()?;
-            }
-            Some(out)
-        }
-        serde_json::Value::Object(map) => Some([
-            map.get("x")?.as_f64()?,
-            map.get("y")?.as_f64()?,
-            map.get("z")?.as_f64()?,
-        ]),
-        _ => None,
+/// The objects of a run directory as navigation goals.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunObjects {
+    /// The confirmed objects, projected to the grid plane.
+    pub goals: Vec<NavGoalObject>,
+    /// Objects in the file that are not confirmed (not goals).
+    pub unconfirmed: usize,
+}
+
+/// The confirmed objects of `database`, projected with `plane` (see the [module docs](self)).
+pub fn goals_from_database(database: &ObjectDatabase, plane: GridPlane) -> RunObjects {
+    let goals: Vec<NavGoalObject> = database
+        .confirmed()
+        .map(|o| NavGoalObject {
+            id: o.id,
+            class: o.class.clone(),
+            centre_xy: plane.project(o.centre),
+            size_xy: plane.project_size(o.size),
+        })
+        .collect();
+    RunObjects {
+        unconfirmed: database.len() - goals.len(),
+        goals,
     }
 }
 
-/// Parses `objects.json` text: a list of objects, or an object with an `objects` list. Each object
-/// needs `id` (non-negative integer), `class` (or `class_name`/`label`), `centre` (or `center`)
-/// and `size` as `[x, y, z]` or `{x, y, z}`; other fields are ignored. 3D centres and sizes are
-/// projected with `plane`.
-pub fn parse_objects(text: &str, plane: GridPlane) -> Result<Vec<NavGoalObject>, String> {
-    let root: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
-    let list = match &root {
-        serde_json::Value::Array(items) => items,
-        serde_json::Value::Object(map) => match map.get("objects") {
-            Some(serde_json::Value::Array(items)) => items,
-            _ => return Err("expected a list of objects or {\"objects\": [...]}".into()),
-        },
-        _ => return Err("expected a list of objects or {\"objects\": [...]}".into()),
-    };
-    let mut objects = Vec::with_capacity(list.len());
-    for (k, item) in list.iter().enumerate() {
-        let id = item
-            .get("id")
-            .and_then(|v| v.as_u64())
-            .ok_or_else(|| format!("object {k}: missing or invalid \"id\""))?;
-        let class = ["class", "class_name", "label"]
-            .iter()
-            .find_map(|key| item.get(*key).and_then(|v| v.as_str()))
-            .ok_or_else(|| format!("object {k} (id {id}): missing \"class\""))?;
-        let centre = ["centre", "center"]
-            .iter()
-            .find_map(|key| item.get(*key).and_then(vec3))
-            .ok_or_else(|| {
-                format!("object {k} (id {id}): missing or invalid \"centre\" [x, y, z]")
-            })?;
-        let size = item.get("size").and_then(vec3).ok_or_else(|| {
-            format!("object {k} (id {id}): missing or invalid \"size\" [x, y, z]")
-        })?;
-        if centre.iter().chain(size.iter()).any(|v| !v.is_finite()) {
-            return Err(format!("object {k} (id {id}): non-finite centre or size"));
-        }
-        let size_xy = plane.project_size(size);
-        objects.push(NavGoalObject {
-            id,
-            class: class.to_string(),
-            centre_xy: plane.project(centre),
-            size_xy,
-        });
-    }
-    Ok(objects)
+/// Reads `objects.json` with [`ObjectDatabase::load`] (see [`goals_from_database`]).
+pub fn read_objects(path: &Path, plane: GridPlane) -> Result<RunObjects, MapError> {
+    let database = ObjectDatabase::load(path, DatabaseConfig::default())?;
+    Ok(goals_from_database(&database, plane))
 }
 
-/// Reads `objects.json` (see [`parse_objects`]).
-pub fn read_objects(path: &Path, plane: GridPlane) -> Result<Vec<NavGoalObject>, MapError> {
-    let text = std::fs::read_to_string(path).map_err(io_error(path))?;
-    parse_objects(&text, plane).map_err(|message| MapError::Objects {
-        path: path.to_path_buf(),
-        message,
-    })
+/// A known object for [`database_with_objects`]: class, world centre and world size.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KnownObject {
+    /// Class name.
+    pub class: String,
+    /// Centre of the axis-aligned box, world frame, metres.
+    pub centre: [f64; 3],
+    /// Edge lengths along world x, y, z, metres.
+    pub size: [f64; 3],
+}
+
+/// An [`ObjectDatabase`] (default settings) holding `objects` as confirmed objects, ids from 0
+/// in order, built the way the system builds it: every object observed in as many keyframes as
+/// confirmation needs, through [`ObjectDatabase::integrate`]. For demo and test run
+/// directories (`database.save(run_dir.join("objects.json"))`).
+pub fn database_with_objects(objects: &[KnownObject]) -> ObjectDatabase {
+    let mut database = ObjectDatabase::new(DatabaseConfig::default());
+    let observations: Vec<sg_semantic::ObjectObservation> = objects
+        .iter()
+        .map(|o| sg_semantic::ObjectObservation {
+            class: o.class.clone(),
+            score: 0.9,
+            centre: nalgebra::Point3::from(o.centre),
+            size: nalgebra::Vector3::from(o.size),
+            n_points: 1000,
+            similarity: 1.0,
+            second_similarity: 0.0,
+            stride: 1,
+        })
+        .collect();
+    let keyframes = u64::from(database.config().confirmation_observations.max(1));
+    for keyframe in 0..keyframes {
+        database.integrate(keyframe, &observations);
+    }
+    database
 }

@@ -8,12 +8,12 @@ use nalgebra::Vector2;
 use parry2d_f64::shape::Cuboid;
 
 use crate::base::Base;
-use crate::grid::{FootprintChecker, InflatedGrid, InflationConfig, ObstacleRule, OccupancyGrid};
+use crate::grid::{FootprintChecker, InflatedGrid, InflationConfig, ObstacleRule, OccupancyGrid2D};
 use crate::kinematics::{wrap_angle, Pose2};
 use crate::mapio::{read_map_with_frame, read_objects, GridPlane, MapError};
 use crate::nav::{
-    follow_path, plan_to_object, DriveConfig, FollowerConfig, GoalQuery, NavPlan, PathFollower,
-    PlanError, PlannerConfig,
+    follow_path, nearest_free_cell, plan_to_object, DriveConfig, FollowerConfig, GoalQuery,
+    NavPlan, PathFollower, PlanError, PlannerConfig,
 };
 use crate::plot::{plot_plan, PlotError, PlotLayers};
 use crate::sim::{SimConfig, SimError, SimulatedBase};
@@ -56,8 +56,13 @@ pub struct GotoOptions {
     pub run_dir: PathBuf,
     /// Class name or object id.
     pub object: String,
-    /// Start pose in the grid frame.
-    pub start: Pose2,
+    /// Start pose in the grid frame; `None`: the first camera's pose (the world origin, facing
+    /// world +z, projected with the grid plane).
+    pub start: Option<Pose2>,
+    /// When the start is inside an inflated obstacle (as the first camera is when its
+    /// surroundings were never observed, unknown counting as obstacle), start instead from the
+    /// nearest free cell at most this far away, metres (0: never move the start).
+    pub snap_start: f64,
     /// Standoff from the object's circumscribed circle, metres.
     pub standoff: f64,
     /// Robot footprint, length (along body x) and width, metres.
@@ -94,15 +99,36 @@ pub struct SimOutcome {
 #[derive(Debug, Clone)]
 pub struct GotoReport {
     /// The map read.
-    pub grid: OccupancyGrid,
-    /// Number of objects in `objects.json`.
+    pub grid: OccupancyGrid2D,
+    /// Confirmed objects in `objects.json` (the navigation goals).
     pub object_count: usize,
+    /// Objects in `objects.json` that are not confirmed (ignored).
+    pub unconfirmed_objects: usize,
     /// Inflation radius used, metres.
     pub inflation_radius: f64,
+    /// The start pose used.
+    pub start: Pose2,
+    /// The requested start, when it was blocked and the start was moved to the nearest free
+    /// cell (see [`GotoOptions::snap_start`]).
+    pub start_snapped_from: Option<Pose2>,
     /// The plan.
     pub plan: NavPlan,
     /// The simulation result, when asked for.
     pub sim: Option<SimOutcome>,
+}
+
+/// The first camera's pose on the grid: the world origin, heading along world +z (the camera's
+/// optical axis), both projected with `plane` (heading 0 when +z is vertical in the grid).
+pub fn first_camera_pose(plane: GridPlane) -> Pose2 {
+    let [x, y] = plane.project([0.0, 0.0, 0.0]);
+    let [fx, fy] = plane.project([0.0, 0.0, 1.0]);
+    let (dx, dy) = (fx - x, fy - y);
+    let theta = if dx.hypot(dy) > 1e-9 {
+        dy.atan2(dx)
+    } else {
+        0.0
+    };
+    Pose2::new(x, y, theta)
 }
 
 /// Reads the run directory, plans, optionally simulates and plots (see the module docs).
@@ -123,15 +149,28 @@ pub fn goto(options: &GotoOptions) -> Result<GotoReport, GotoError> {
     let plane = options
         .plane
         .unwrap_or_else(|| frame.map_or(GridPlane::XZ, GridPlane::Transform));
-    let objects = read_objects(&options.run_dir.join("objects.json"), plane)?;
+    let run_objects = read_objects(&options.run_dir.join("objects.json"), plane)?;
+    let objects = run_objects.goals;
     let footprint = Cuboid::new(Vector2::new(length / 2.0, width / 2.0));
     let inflated = InflatedGrid::new(&grid, &footprint, InflationConfig::default());
     let planner = PlannerConfig {
         standoff: options.standoff,
     };
+    let requested = options.start.unwrap_or_else(|| first_camera_pose(plane));
+    let (start, start_snapped_from) = if inflated.is_free_at(requested.x, requested.y) {
+        (requested, None)
+    } else {
+        match nearest_free_cell(&inflated, requested.x, requested.y, options.snap_start) {
+            Some(((ix, iy), _)) => {
+                let (x, y) = inflated.cell_centre(ix, iy);
+                (Pose2::new(x, y, requested.theta), Some(requested))
+            }
+            None => (requested, None), // the planner reports the blocked start
+        }
+    };
     let plan = plan_to_object(
         &inflated,
-        options.start,
+        start,
         &objects,
         &GoalQuery::parse(&options.object),
         &planner,
@@ -140,7 +179,7 @@ pub fn goto(options: &GotoOptions) -> Result<GotoReport, GotoError> {
         None => None,
         Some(sim) => {
             let config = SimConfig {
-                start: options.start,
+                start,
                 ..SimConfig::with_disturbances(sim.slip, sim.noise)
             };
             let mut base = SimulatedBase::new(config, sim.seed);
@@ -193,7 +232,10 @@ pub fn goto(options: &GotoOptions) -> Result<GotoReport, GotoError> {
     Ok(GotoReport {
         grid,
         object_count: objects.len(),
+        unconfirmed_objects: run_objects.unconfirmed,
         inflation_radius: inflated.radius,
+        start,
+        start_snapped_from,
         plan,
         sim,
     })

@@ -16,22 +16,14 @@
 //!
 //! A* runs on the inflated grid's cells, 8-connected, with integer costs 1000 per straight step
 //! and 1414 per diagonal step, diagonal steps only when both side cells are free (no corner
-//! cutting), and the octile heuristic (exact on an empty grid, so consistent). It is the
-//! `pathfinding` crate's `astar`.
+//! cutting), and the octile heuristic (exact on an empty grid, so consistent): [`GridAstar`],
+//! checked and benchmarked against the `pathfinding` crate's `astar`
+//! ([`astar_cells_pathfinding`]).
 
-use pathfinding::directed::astar::astar;
-
+pub use crate::astar::{octile, Cell, GridAstar, DIAGONAL_COST, STRAIGHT_COST};
 use crate::base::Base;
 use crate::grid::InflatedGrid;
 use crate::kinematics::{wrap_angle, Pose2, Twist};
-
-/// A grid cell `(ix, iy)`.
-pub type Cell = (i64, i64);
-
-/// Cost of a straight step.
-pub const STRAIGHT_COST: u64 = 1000;
-/// Cost of a diagonal step (1000 sqrt 2, rounded down).
-pub const DIAGONAL_COST: u64 = 1414;
 
 /// An object the robot can be sent to (from the semantic map, projected to the grid plane).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -246,28 +238,28 @@ fn neighbour_indices(grid: &InflatedGrid, index: u32) -> impl Iterator<Item = (u
     out.into_iter().take(n)
 }
 
-/// Octile distance between cells in cost units (exact path cost on an empty grid).
-pub fn octile(a: (i64, i64), b: (i64, i64)) -> u64 {
-    let dx = (a.0 - b.0).unsigned_abs();
-    let dy = (a.1 - b.1).unsigned_abs();
-    STRAIGHT_COST * dx.max(dy) + (DIAGONAL_COST - STRAIGHT_COST) * dx.min(dy)
+/// A* between two cells of the inflated grid ([`GridAstar`], octile heuristic). Returns the
+/// cells (start first) and the cost in cost units, or `None` when an end is blocked or the goal
+/// is unreachable. Plans repeatedly on one grid should keep a [`GridAstar`] instead.
+pub fn astar_cells(grid: &InflatedGrid, start: Cell, goal: Cell) -> Option<(Vec<Cell>, u64)> {
+    GridAstar::new(grid).path(start, goal)
 }
 
-/// A* between two cells of the inflated grid. Returns the cells (start first) and the cost in
-/// cost units, or `None` when the goal is blocked or unreachable.
-pub fn astar_cells(
+/// The same search done by the `pathfinding` crate's `astar` (same moves, costs and heuristic):
+/// the reference [`GridAstar`] is checked and benchmarked against.
+pub fn astar_cells_pathfinding(
     grid: &InflatedGrid,
-    start: (i64, i64),
-    goal: (i64, i64),
-) -> Option<(Vec<(i64, i64)>, u64)> {
+    start: Cell,
+    goal: Cell,
+) -> Option<(Vec<Cell>, u64)> {
     if !grid.is_free(start.0, start.1) || !grid.is_free(goal.0, goal.1) {
         return None;
     }
     let w = grid.width as i64;
-    let to_index = |(x, y): (i64, i64)| (y * w + x) as u32;
+    let to_index = |(x, y): Cell| (y * w + x) as u32;
     let to_cell = |i: u32| (i64::from(i) % w, i64::from(i) / w);
     let target = to_index(goal);
-    let (indices, cost) = astar(
+    let (indices, cost) = pathfinding::directed::astar::astar(
         &to_index(start),
         |&i| neighbour_indices(grid, i),
         |&i| octile(to_cell(i), goal),
@@ -320,6 +312,35 @@ pub fn standoff_cells(
     cells
 }
 
+/// The free cell of `grid` whose centre is nearest to `(x, y)` and at most `max_distance`
+/// away, with that distance (ties: the lowest row, then column).
+pub fn nearest_free_cell(
+    grid: &InflatedGrid,
+    x: f64,
+    y: f64,
+    max_distance: f64,
+) -> Option<(Cell, f64)> {
+    if !(x.is_finite() && y.is_finite() && max_distance >= 0.0) {
+        return None;
+    }
+    let (ax, ay) = grid.world_to_cell(x - max_distance, y - max_distance);
+    let (bx, by) = grid.world_to_cell(x + max_distance, y + max_distance);
+    let mut best: Option<(Cell, f64)> = None;
+    for iy in ay.max(0)..=by.min(grid.height as i64 - 1) {
+        for ix in ax.max(0)..=bx.min(grid.width as i64 - 1) {
+            if !grid.is_free(ix, iy) {
+                continue;
+            }
+            let (cx, cy) = grid.cell_centre(ix, iy);
+            let d = (cx - x).hypot(cy - y);
+            if d <= max_distance && best.is_none_or(|(_, b)| d < b) {
+                best = Some(((ix, iy), d));
+            }
+        }
+    }
+    best
+}
+
 /// Greedy line-of-sight shortcutting: from each kept point, jump to the farthest following
 /// point that is still visible through free cells of `grid`.
 pub fn smooth_path(grid: &InflatedGrid, points: &[(f64, f64)]) -> Vec<(f64, f64)> {
@@ -358,18 +379,14 @@ pub fn plan_to_object(
             y: start.y,
         });
     }
-    let reachable = reachable_cells(grid, start_cell);
     let index = |(x, y): (i64, i64)| y as usize * grid.width + x as usize;
+    let mut astar = GridAstar::new(grid);
     let mut reasons = Vec::new();
     let mut best: Option<(u64, &NavGoalObject, Vec<Cell>)> = None;
     for object in matching {
         let candidates = standoff_cells(grid, object, config.standoff);
         if candidates.is_empty() {
             reasons.push((object.id, NoPathReason::NoFreeStandoff));
-            continue;
-        }
-        if !candidates.iter().any(|&c| reachable[index(c)]) {
-            reasons.push((object.id, NoPathReason::Unreachable));
             continue;
         }
         let ring = object.radius() + config.standoff;
@@ -381,20 +398,12 @@ pub fn plan_to_object(
         }
         // Admissible: every target is within `tolerance` of the ring, and a path of cost C
         // (units of 1000 per cell) is at least C / 1000 * 1414 / 1414.2136 cells long.
-        let heuristic = |&(x, y): &(i64, i64)| -> u64 {
+        let heuristic = |(x, y): Cell| -> u64 {
             let (cx, cy) = grid.cell_centre(x, y);
             let gap = ((cx - ox).hypot(cy - oy) - ring).abs() - tolerance;
             (gap.max(0.0) / grid.resolution * 999.0) as u64
         };
-        let w = grid.width as i64;
-        let to_cell = |i: u32| (i64::from(i) % w, i64::from(i) / w);
-        let found = astar(
-            &(index(start_cell) as u32),
-            |&i| neighbour_indices(grid, i),
-            |&i| heuristic(&to_cell(i)),
-            |&i| is_target[i as usize],
-        )
-        .map(|(cells, cost)| (cells.into_iter().map(to_cell).collect::<Vec<_>>(), cost));
+        let found = astar.search(start_cell, heuristic, |c| is_target[index(c)]);
         match found {
             Some((cells, cost)) => {
                 if best.as_ref().is_none_or(|(c, _, _)| cost < *c) {

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::grid::{InflatedGrid, ObstacleRule, OccupancyGrid};
+use crate::grid::{GridExt, InflatedGrid, ObstacleRule, OccupancyGrid2D};
 use crate::kinematics::Pose2;
 use crate::nav::NavPlan;
 
@@ -38,7 +38,7 @@ pub struct PlotLayers<'a> {
 /// Draws `grid` and `layers` to `path` (`.png` or `.svg`), about `pixels` wide.
 pub fn plot_plan(
     path: &Path,
-    grid: &OccupancyGrid,
+    grid: &OccupancyGrid2D,
     layers: PlotLayers<'_>,
     pixels: u32,
 ) -> Result<(), PlotError> {
@@ -79,12 +79,12 @@ pub fn plot_plan(
 
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
-    grid: &OccupancyGrid,
+    grid: &OccupancyGrid2D,
     layers: PlotLayers<'_>,
 ) -> Result<(), String> {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
-    let (x0, y0) = (grid.origin[0], grid.origin[1]);
+    let (x0, y0) = (grid.origin.x, grid.origin.y);
     let (x1, y1) = (
         x0 + grid.width as f64 * grid.resolution,
         y0 + grid.height as f64 * grid.resolution,
@@ -119,7 +119,7 @@ fn draw<DB: DrawingBackend>(
     let mut rects = Vec::new();
     for iy in 0..grid.height as i64 {
         for ix in 0..grid.width as i64 {
-            let value = grid.get(ix, iy);
+            let value = grid.value(ix, iy);
             let colour = match value {
                 Some(v) if v < 0 => Some(unknown_colour),
                 v if rule.is_obstacle(v) => Some(BLACK),

@@ -1,14 +1,17 @@
 //! The run-directory mission (`sg-slam goto`'s library side) on files written in the ROS
 //! map_server format.
 
-use sg_robot::grid::{OccupancyGrid, FREE, OCCUPIED, UNKNOWN};
-use sg_robot::mapio::{read_map, write_map, GridPlane};
+use sg_robot::grid::{GridExt, OccupancyGrid2D, FREE, OCCUPIED, UNKNOWN};
+use sg_robot::mapio::{
+    database_with_objects, read_map, read_map_with_frame, write_map, write_map_with_frame,
+    GridPlane, KnownObject,
+};
 use sg_robot::mission::{goto, GotoError, GotoOptions, SimOptions};
 use sg_robot::nav::PlanError;
 use sg_robot::Pose2;
 
-fn room() -> OccupancyGrid {
-    let mut grid = OccupancyGrid::filled(0.05, [-1.0, -2.0], 120, 100, FREE).expect("grid");
+fn room() -> OccupancyGrid2D {
+    let mut grid = OccupancyGrid2D::filled(0.05, [-1.0, -2.0], 120, 100, FREE).expect("grid");
     grid.fill_box(-1.0, -2.0, 5.0, -1.9, OCCUPIED);
     grid.fill_box(-1.0, 2.9, 5.0, 3.0, OCCUPIED);
     grid.fill_box(1.5, -2.0, 1.6, 1.5, OCCUPIED); // a wall with a gap at the top
@@ -17,35 +20,77 @@ fn room() -> OccupancyGrid {
     grid
 }
 
-const OBJECTS: &str = r#"{"objects": [
-  {"id": 3, "class": "chair", "centre": [3.5, -0.4, 0.5], "size": [0.4, 0.8, 0.4], "observations": 5},
-  {"id": 9, "class": "tv", "centre": {"x": -0.5, "y": -1.0, "z": 2.5}, "size": [0.6, 0.4, 0.1]}
-]}"#;
+/// `objects.json` as sg-semantic writes it: a chair (id 0) and a tv (id 1), both confirmed,
+/// plus a bottle seen once (unconfirmed, id 2).
+fn write_objects(dir: &std::path::Path) {
+    let known = |class: &str, centre, size| KnownObject {
+        class: class.into(),
+        centre,
+        size,
+    };
+    let mut database = database_with_objects(&[
+        known("chair", [3.5, -0.4, 0.5], [0.4, 0.8, 0.4]),
+        known("tvmonitor", [-0.5, -1.0, 2.5], [0.6, 0.4, 0.1]),
+    ]);
+    let bottle = sg_semantic::ObjectObservation {
+        class: "bottle".into(),
+        score: 0.5,
+        centre: nalgebra::Point3::new(0.0, -0.5, 0.0),
+        size: nalgebra::Vector3::new(0.1, 0.2, 0.1),
+        n_points: 100,
+        similarity: 1.0,
+        second_similarity: 0.0,
+        stride: 1,
+    };
+    database.integrate(9, &[bottle]);
+    database
+        .save(&dir.join("objects.json"))
+        .expect("objects.json");
+}
 
 #[test]
 fn map_files_round_trip_in_map_server_format() {
     let dir = tempfile::tempdir().expect("tempdir");
     let grid = room();
     let yaml = write_map(&grid, dir.path(), "map").expect("write");
-    let back = read_map(&yaml).expect("read");
+    let (back, frame) = read_map_with_frame(&yaml).expect("read");
     assert_eq!(back, grid);
+    assert_eq!(frame, None, "sg-octree's writer has no grid_from_world key");
     // The image's top row is the grid's last row: the unknown corner is top right in the PGM.
     let pgm = std::fs::read(dir.path().join("map.pgm")).expect("pgm");
-    let header = b"P5\n# sg-robot\n120 100\n255\n".len();
+    let header = pgm.len() - 120 * 100;
     assert_eq!(pgm[header + 119], 205);
     assert_eq!(pgm[header + 50 * 120], 254);
+    // With the optional key, the transform round-trips exactly.
+    let mut framed = grid.clone();
+    framed.grid_from_world = nalgebra::Isometry3::new(
+        nalgebra::Vector3::new(0.1, -0.2, 1.5),
+        nalgebra::Vector3::new(-std::f64::consts::FRAC_PI_2, 0.0, 0.3),
+    );
+    let yaml = write_map_with_frame(&framed, dir.path(), "framed").expect("write");
+    let (back, frame) = read_map_with_frame(&yaml).expect("read");
+    let frame = frame.expect("grid_from_world key");
+    assert!(
+        (frame.to_matrix() - framed.grid_from_world.to_matrix())
+            .abs()
+            .max()
+            < 1e-15
+    );
+    assert_eq!(back.grid_from_world, frame);
+    assert_eq!(back.cells, framed.cells);
 }
 
 #[test]
 fn goto_drives_to_the_chair_and_plots() {
     let dir = tempfile::tempdir().expect("tempdir");
     write_map(&room(), dir.path(), "map").expect("write");
-    std::fs::write(dir.path().join("objects.json"), OBJECTS).expect("objects");
+    write_objects(dir.path());
     let plot = dir.path().join("path.png");
     let options = GotoOptions {
         run_dir: dir.path().to_path_buf(),
         object: "chair".into(),
-        start: Pose2::new(0.0, -1.0, 0.0),
+        start: Some(Pose2::new(0.0, -1.0, 0.0)),
+        snap_start: 0.0,
         standoff: 0.5,
         footprint: [0.4, 0.3],
         plane: Some(GridPlane::XZ),
@@ -57,8 +102,8 @@ fn goto_drives_to_the_chair_and_plots() {
         plot: Some(plot.clone()),
     };
     let report = goto(&options).expect("goto");
-    assert_eq!(report.object_count, 2);
-    assert_eq!(report.plan.object.id, 3);
+    assert_eq!((report.object_count, report.unconfirmed_objects), (2, 1));
+    assert_eq!(report.plan.object.id, 0);
     // XZ plane: the chair's grid centre is (x, z) = (3.5, 0.5).
     assert_eq!(report.plan.object.centre_xy, [3.5, 0.5]);
     let sim = report.sim.expect("simulated");
@@ -72,7 +117,7 @@ fn goto_drives_to_the_chair_and_plots() {
     // SVG too, and the id query finds the same object.
     let svg = dir.path().join("path.svg");
     let by_id = GotoOptions {
-        object: "3".into(),
+        object: "0".into(),
         sim: None,
         plot: Some(svg.clone()),
         ..options.clone()
@@ -118,8 +163,21 @@ fn bad_files_are_errors_naming_the_file() {
         "{error}"
     );
     std::fs::write(
+        &yaml,
+        "image: map.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nmode: scale\n",
+    )
+    .expect("yaml");
+    let error = read_map(&yaml).expect_err("scale").to_string();
+    assert!(
+        error.contains("map.yaml") && error.contains("scale"),
+        "{error}"
+    );
+    // sg-semantic's file with the centre key misspelt.
+    write_objects(dir.path());
+    let text = std::fs::read_to_string(dir.path().join("objects.json")).expect("json");
+    std::fs::write(
         dir.path().join("objects.json"),
-        r#"[{"id": 1, "class": "chair"}]"#,
+        text.replace("\"centre\"", "\"center\""),
     )
     .expect("json");
     let error = sg_robot::mapio::read_objects(&dir.path().join("objects.json"), GridPlane::XY)
@@ -132,9 +190,9 @@ fn bad_files_are_errors_naming_the_file() {
 }
 
 #[test]
-fn sg_octree_grids_convert_and_place_objects_with_their_frame() {
+fn sg_octree_grids_plan_and_place_objects_with_their_frame() {
     use nalgebra::{Point2, Point3, Vector3};
-    use sg_octree::{GridProjection, OccupancyGrid2D};
+    use sg_octree::GridProjection;
     let mut octree_grid = OccupancyGrid2D::new(0.1, Point2::new(-2.0, -1.0), 40, 30).expect("grid");
     assert!(octree_grid.set(5, 7, 100));
     assert!(octree_grid.set(6, 7, 0));
@@ -142,14 +200,16 @@ fn sg_octree_grids_convert_and_place_objects_with_their_frame() {
     let projection =
         GridProjection::with_up(-Vector3::y(), Point3::new(0.0, 1.0, 0.0)).expect("up");
     octree_grid.grid_from_world = projection.grid_from_world;
-    let grid = OccupancyGrid::from(&octree_grid);
-    assert_eq!(
-        (grid.width, grid.height, grid.resolution, grid.origin),
-        (40, 30, 0.1, [-2.0, -1.0])
-    );
-    assert_eq!(grid.get(5, 7), Some(100));
-    assert_eq!(grid.get(6, 7), Some(0));
-    assert_eq!(grid.get(0, 0), Some(-1));
+    // The robot's signed cell access reads the same cells (outside is None).
+    assert_eq!(octree_grid.value(5, 7), Some(100));
+    assert_eq!(octree_grid.value(6, 7), Some(0));
+    assert_eq!(octree_grid.value(0, 0), Some(-1));
+    assert_eq!(octree_grid.value(-1, 0), None);
+    assert_eq!(octree_grid.value(40, 0), None);
+    assert_eq!(octree_grid.world_to_cell(-1.45, -0.25), (5, 7));
+    let (cx, cy) = octree_grid.cell_centre(5, 7);
+    let centre = octree_grid.cell_center(5, 7);
+    assert_eq!((cx, cy), (centre.x, centre.y));
     // A chair 2 m in front of and 0.5 m right of the first camera, 0.6 m above the floor.
     let chair =
         sg_robot::octree::goal_object(&octree_grid, 4, "chair", [0.5, 0.4, 2.0], [0.4, 0.8, 0.6]);

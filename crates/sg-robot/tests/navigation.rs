@@ -9,7 +9,8 @@ use parry2d_f64::shape::{Ball, Cuboid};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sg_robot::grid::{
-    FootprintChecker, InflatedGrid, InflationConfig, ObstacleRule, OccupancyGrid, FREE, OCCUPIED,
+    FootprintChecker, GridExt, InflatedGrid, InflationConfig, ObstacleRule, OccupancyGrid2D, FREE,
+    OCCUPIED,
 };
 use sg_robot::kinematics::{wrap_angle, Pose2};
 use sg_robot::nav::{
@@ -27,7 +28,7 @@ fn footprint() -> Cuboid {
 }
 
 struct Scenario {
-    grid: OccupancyGrid,
+    grid: OccupancyGrid2D,
     objects: Vec<NavGoalObject>,
     start: Pose2,
     inflated: InflatedGrid,
@@ -37,7 +38,7 @@ struct Scenario {
 /// part of the map, with a door of random width (some narrower than the robot).
 fn scenario(seed: u64) -> Scenario {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut grid = OccupancyGrid::filled(RES, [-1.0, -0.5], WIDTH, HEIGHT, FREE).expect("grid");
+    let mut grid = OccupancyGrid2D::filled(RES, [-1.0, -0.5], WIDTH, HEIGHT, FREE).expect("grid");
     let (x0, y0) = (-1.0, -0.5);
     let (x1, y1) = (x0 + WIDTH as f64 * RES, y0 + HEIGHT as f64 * RES);
     // Outer walls.
@@ -181,14 +182,14 @@ fn inflation_matches_brute_force_distances() {
         let (cx, cy) = s.grid.cell_centre(ix, iy);
         // Blocked iff a disc of the inflation radius at the centre strictly overlaps an obstacle
         // square, or reaches past the grid border (unknown space).
-        let border = cx - s.grid.origin[0] < radius
-            || cy - s.grid.origin[1] < radius
-            || s.grid.origin[0] + WIDTH as f64 * RES - cx < radius
-            || s.grid.origin[1] + HEIGHT as f64 * RES - cy < radius;
+        let border = cx - s.grid.origin.x < radius
+            || cy - s.grid.origin.y < radius
+            || s.grid.origin.x + WIDTH as f64 * RES - cx < radius
+            || s.grid.origin.y + HEIGHT as f64 * RES - cy < radius;
         let mut overlaps = false;
         for jy in 0..HEIGHT as i64 {
             for jx in 0..WIDTH as i64 {
-                if !rule.is_obstacle(s.grid.get(jx, jy)) {
+                if !rule.is_obstacle(s.grid.value(jx, jy)) {
                     continue;
                 }
                 let (ox, oy) = s.grid.cell_centre(jx, jy);
