@@ -48,11 +48,15 @@ use sg_pointcloud::{
 use crate::error::{Result, SemanticError};
 use crate::segment::{
     border_continuation, cell_range, link_euclidean, link_grid_neighbours, link_occlusion_bridges,
-    plane_threshold, ransac_planes, DisjointSets, Plane, SampleGrid,
+    link_smooth_continuations, plane_threshold, ransac_planes, DisjointSets, Plane, SampleGrid,
 };
 
 /// Fewest inliers of a plane (inside the box and in the ring).
 const MIN_PLANE_INLIERS: usize = 20;
+/// Grazing-surface links never span more than this many clustering tolerances.
+const GRAZING_CAP_TOLERANCES: f32 = 3.0;
+/// Smooth-continuation links never span more than this many clustering tolerances per step.
+const SMOOTH_MAX_STEP_TOLERANCES: f32 = 10.0;
 /// Fewest border cells through which a background plane continues beyond the box.
 const MIN_CONTINUING_CELLS: usize = 3;
 
@@ -135,8 +139,8 @@ pub struct ExtractorConfig {
     /// ...and is this wide (12 px).
     pub ring_width_px: f64,
     /// A plane is background (floor, wall, supporting table top) when at least this fraction
-    /// of its inliers on the box's border continue outward into the ring (0.3): it goes on
-    /// beyond the object's box.
+    /// of its inliers on the box's border continue outward into the ring (0.5, a majority):
+    /// it goes on beyond the object's box.
     pub background_continuation: f64,
     /// Occlusion bridges join two parts of the object seen on both sides of something in
     /// front of them (`None` disables them): the occluder is nearer than both parts by more
@@ -179,7 +183,7 @@ impl Default for ExtractorConfig {
             plane_min_fraction: 0.05,
             ring_margin_px: 8.0,
             ring_width_px: 12.0,
-            background_continuation: 0.3,
+            background_continuation: 0.5,
             occlusion_margin: Some(0.05),
             occlusion_max_gap: 1.0,
             grazing_factor: 6.0,
@@ -555,8 +559,20 @@ impl ObjectExtractor {
             link_grid_neighbours(
                 &grid,
                 &active,
-                cfg.grazing_factor as f32,
+                (
+                    cfg.grazing_factor as f32,
+                    GRAZING_CAP_TOLERANCES * cfg.cluster_tolerance,
+                ),
                 camera.fx.min(camera.fy) as f32,
+                &mut sets,
+            );
+        }
+        if cfg.grazing_factor > 0.0 {
+            link_smooth_continuations(
+                &grid,
+                &active,
+                cfg.cluster_tolerance,
+                SMOOTH_MAX_STEP_TOLERANCES * cfg.cluster_tolerance,
                 &mut sets,
             );
         }
@@ -589,11 +605,27 @@ impl ObjectExtractor {
         let mut candidates: Vec<(usize, f64)> = Vec::new();
         for (c, members) in components.iter().enumerate() {
             let crop_part: Vec<usize> = members.iter().copied().filter(|&i| in_crop[i]).collect();
-            if crop_part.len() < min_size || crop_part.len() > max_size {
+            // The size limits hold for what is measured: the crop's cluster (thesis), or the
+            // whole component of a crop cluster (full-box extent; an occluded object's crop
+            // may hold only its legs).
+            let measured = match cfg.extent {
+                ExtentSource::Crop => crop_part.len(),
+                ExtentSource::FullBox => members.len(),
+            };
+            if crop_part.is_empty() || measured < min_size || measured > max_size {
                 continue;
             }
-            let r3 = pixel_bounds(crop_part.iter().map(|&i| pixels[i]), half);
-            let score = score_cluster(&crop, &r3, crop_part.len(), cfg.min_deviate_px);
+            let score = match cfg.extent {
+                ExtentSource::Crop => {
+                    let r3 = pixel_bounds(crop_part.iter().map(|&i| pixels[i]), half);
+                    score_cluster(&crop, &r3, crop_part.len(), cfg.min_deviate_px)
+                }
+                // The cluster as it will be measured, against the box it has to explain.
+                ExtentSource::FullBox => {
+                    let r3 = pixel_bounds(members.iter().map(|&i| pixels[i]), half);
+                    score_cluster(&full, &r3, members.len(), cfg.min_deviate_px)
+                }
+            };
             candidates.push((c, score.similarity));
         }
         let similarities: Vec<f64> = candidates.iter().map(|c| c.1).collect();
@@ -738,7 +770,7 @@ impl ObjectExtractor {
                     if let Some(z) = median_depth(depth, crop, self.projector.depth_factor()) {
                         let fx = self.projector.camera().fx;
                         let tol = f64::from(self.config.cluster_tolerance);
-                        let by_spacing = (tol * fx / z).floor().max(1.0) as u32;
+                        let by_spacing = (0.75 * tol * fx / z).floor().max(1.0) as u32;
                         s = s.min(by_spacing);
                     }
                 }

@@ -274,11 +274,12 @@ pub(crate) fn link_occlusion_bridges(
 /// Joins grid neighbours (the 8 adjacent cells) of `active` samples closer than
 /// `factor * s * z / f` (`s * z / f` is the spacing of neighbouring samples on a surface facing
 /// the camera; on a surface seen at a grazing angle `g` it is `1 / sin g` times larger), so
-/// surfaces seen down to `asin(1 / factor)` stay connected at any stride.
+/// surfaces seen down to `asin(1 / factor)` stay connected at any stride; never farther
+/// than `cap` metres.
 pub(crate) fn link_grid_neighbours(
     grid: &SampleGrid,
     active: &[bool],
-    factor: f32,
+    (factor, cap): (f32, f32),
     focal: f32,
     sets: &mut DisjointSets,
 ) {
@@ -289,7 +290,7 @@ pub(crate) fn link_grid_neighbours(
         }
         let k = grid.cell_of[i] as usize;
         let (r, c) = (k / grid.cols, k % grid.cols);
-        let limit = factor * s * p[2] / focal;
+        let limit = (factor * s * p[2] / focal).min(cap);
         let limit2 = limit * limit;
         let neighbours = [(0isize, 1isize), (1, -1), (1, 0), (1, 1)];
         for (dr, dc) in neighbours {
@@ -305,6 +306,55 @@ pub(crate) fn link_grid_neighbours(
                 sets.union(i as u32, j);
             }
         }
+    }
+}
+
+/// Smooth-continuation links: along every grid row and column, three consecutive active
+/// samples `o, p, q` whose steps agree (`|(q - p) - (p - o)| < tolerance`: one smooth surface,
+/// however grazing the view) join `o, p, q` when each step is shorter than `max_step`.
+/// A depth discontinuity (an object's edge over the background) changes the step and joins
+/// nothing.
+pub(crate) fn link_smooth_continuations(
+    grid: &SampleGrid,
+    active: &[bool],
+    tolerance: f32,
+    max_step: f32,
+    sets: &mut DisjointSets,
+) {
+    let t2 = tolerance * tolerance;
+    let m2 = max_step * max_step;
+    let sample = |k: usize| {
+        let j = grid.cell[k];
+        (j != EMPTY && active[j as usize]).then_some(j)
+    };
+    let scan = |cells: &mut dyn Iterator<Item = usize>, sets: &mut DisjointSets| {
+        let (mut o, mut p): (Option<u32>, Option<u32>) = (None, None);
+        for k in cells {
+            let q = sample(k);
+            if let (Some(o), Some(p), Some(q)) = (o, p, q) {
+                let (po, pp, pq) = (
+                    grid.points[o as usize],
+                    grid.points[p as usize],
+                    grid.points[q as usize],
+                );
+                let a = [pp[0] - po[0], pp[1] - po[1], pp[2] - po[2]];
+                let b = [pq[0] - pp[0], pq[1] - pp[1], pq[2] - pp[2]];
+                let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+                let n2 = |v: [f32; 3]| v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+                if n2(d) < t2 && n2(a) < m2 && n2(b) < m2 {
+                    sets.union(o, p);
+                    sets.union(p, q);
+                }
+            }
+            o = p;
+            p = q;
+        }
+    };
+    for r in 0..grid.rows {
+        scan(&mut (r * grid.cols..(r + 1) * grid.cols), sets);
+    }
+    for c in 0..grid.cols {
+        scan(&mut (0..grid.rows).map(|r| r * grid.cols + c), sets);
     }
 }
 
