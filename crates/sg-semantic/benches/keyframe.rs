@@ -1,6 +1,6 @@
 //! Time per keyframe of the object mapper with 5 static detections (target <= 30 ms on the
 //! project's 2-core machine). The keyframe is frame 0 of sg-sim's `walking_xyz` (640x480,
-//! ground-truth boxes): the 5 largest static boxes, plus the people's boxes as masks.
+//! ground-truth visible boxes): the 5 largest static boxes, plus the people's boxes as masks.
 //!
 //! `cargo bench -p sg-semantic --bench keyframe`
 
@@ -23,7 +23,7 @@ fn bench_keyframe(c: &mut Criterion) {
     let classes = ClassTable::voc();
     let mut statics: Vec<Detection> = Vec::new();
     let mut people: Vec<Detection> = Vec::new();
-    for b in &frame.detections {
+    for b in &frame.visible_detections() {
         let Some(id) = classes.id_of(&b.class) else {
             continue;
         };
@@ -74,6 +74,37 @@ fn bench_keyframe(c: &mut Criterion) {
             mapper.process_keyframe(&keyframe).expect("fits")
         })
     });
+    // CPU time per keyframe (user + system of the whole process, all threads), to read the
+    // wall-clock numbers above on a loaded machine.
+    let cpu_ticks = || -> Option<u64> {
+        let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+        let rest = stat.rsplit_once(')')?.1;
+        let fields: Vec<&str> = rest.split_whitespace().collect();
+        Some(fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?)
+    };
+    if let Some(before) = cpu_ticks() {
+        let wall = std::time::Instant::now();
+        let n = 100u64;
+        for _ in 0..n {
+            id += 1;
+            let keyframe = Keyframe {
+                id,
+                rgb: None,
+                depth,
+                world_from_camera: frame.world_from_camera,
+                detections: &detections,
+            };
+            mapper.process_keyframe(&keyframe).expect("fits");
+        }
+        if let Some(after) = cpu_ticks() {
+            // Clock ticks are 1/100 s on Linux.
+            eprintln!(
+                "keyframe with 5 detections: CPU {:.1} ms, wall {:.1} ms (mean of {n})",
+                (after - before) as f64 * 10.0 / n as f64,
+                wall.elapsed().as_secs_f64() * 1e3 / n as f64
+            );
+        }
+    }
     let extractor: &ObjectExtractor = mapper.extractor();
     let largest = &statics[0];
     let bbox = sg_geometry::BoundingBox::new(

@@ -1,41 +1,57 @@
 //! Object extraction: one static detection in one keyframe to one 3D observation
-//! (SG-SLAM.md §4, the thesis algorithm with the reference code's bugs fixed).
+//! (SG-SLAM.md §4, the thesis algorithm with the reference code's bugs fixed, and the
+//! additions below that make it measure occluded objects and objects standing on or in front
+//! of planes; each is a field of [`ExtractorConfig`] and can be switched off).
 //!
-//! For a detection box `B` (clipped to the image):
+//! For a detection box `B` (clipped to the image) and its central part `C`
+//! (`crop_fraction` = 0.6 of its width and height):
 //!
-//! 1. take the depth pixels of the central part `C` of `B` (`crop_fraction` = 0.6 of its width
-//!    and height) on a pixel grid of stride `s` (see [`ExtractorConfig::stride`]), skipping
-//!    invalid depth (never placed at the origin), depths outside `[min_depth, max_depth]` and
-//!    pixels inside dynamic boxes, and back-project them into the camera frame;
-//! 2. statistical outlier removal (`k = 50`, `std_mul = 1.0`);
-//! 3. Euclidean clustering (tolerance 0.02 m; the reference's 1000 / 30000 points at stride 1
-//!    become `1000 / s²` and `30000 / s²`, see [`ExtractorConfig::min_cluster_points`]);
-//! 4. each cluster `k` goes back to the image as the bounding box `r3_k` of its sample pixels
-//!    (each sample covers an `s x s` cell centred on it; for the raw-grid back-projection this
-//!    is exactly the pinhole projection of the points), and
+//! 1. **Samples.** The depth pixels of `B` and of a ring around it (from `ring_margin_px` to
+//!    `ring_margin_px + ring_width_px` outside `B`) on a pixel grid of stride `s` (see
+//!    [`ExtractorConfig::stride`]) are back-projected (`sg-pointcloud`), skipping invalid depth
+//!    (never placed at the origin), depths outside `[min_depth, max_depth]` and pixels inside
+//!    dynamic boxes.
+//! 2. **Background planes** (addition). Up to `background_planes` RANSAC planes of the samples
+//!    (seeded, inliers within `plane_distance + plane_distance_per_z2 z²`). A plane is
+//!    *background* (floor, wall, the table an object stands on) when most of its inliers on
+//!    the border of `B` continue outward into the ring: it goes on beyond the detection,
+//!    which a face of the detected object does not (the box is the object's visible extent).
+//!    Background inliers are removed from `B`.
+//! 3. **Statistical outlier removal** of the samples of `C` (`k = 50`, `std_mul = 1.0`):
+//!    outliers do not count for the scores or the extent.
+//! 4. **Euclidean clustering** (tolerance 0.02 m) of the remaining samples of `B`, computed
+//!    exactly on the sample grid (see the `segment` module: a pixel window bound replaces the
+//!    k-d tree radius search), plus two kinds of links for what 2 cm misses (additions):
+//!    grid neighbours on a surface seen at a grazing angle (closer than `grazing_factor`
+//!    sample spacings, at most 3 tolerances, or three samples in a row with equal steps), and
+//!    *occlusion bridges* between two parts of one surface layer seen on both sides of
+//!    something in front of them (a chair behind a desk: back rest above, legs below).
+//!    The clusters of the crop are the components with samples in `C`; the reference's
+//!    limits of 1000 / 30000 points at stride 1 become `1000 / s²` and `30000 / s²` (the
+//!    minimum capped at `min_cluster_fraction` of the crop's samples).
+//! 5. **Similarity.** Each cluster `k` goes back to the image as the bounding box `r3_k` of its
+//!    sample pixels (each sample covers an `s x s` cell) and
 //!
 //!    ```text
-//!    overlap_k   = IoU(C, r3_k)
-//!    deviate_k   = max(|centre(C) - centre(r3_k)|, min_deviate_px)      (pixels)
+//!    overlap_k   = IoU(R, r3_k)
+//!    deviate_k   = max(|centre(R) - centre(r3_k)|, min_deviate_px)      (pixels)
 //!    similarity_k = overlap_k * n_points_k / deviate_k
 //!    ```
 //!
-//!    The floor `min_deviate_px` (1 px) is the guard against `deviate = 0`: cluster centres are
-//!    quantised to the pixel grid, so a smaller deviation carries no information.
-//! 5. the best and the second-best similarity are tracked (a new best demotes the old best to
-//!    second, the bug of the reference code fixed); the best cluster is kept only when
-//!    `best * ratio > second` (thesis `ratio = 0.1`: the best must be 10x the runner-up). No
-//!    cluster, or a best similarity of 0, rejects the detection (the reference added an empty
-//!    object).
-//! 6. the object's extent: with [`ExtentSource::FullBox`] (default) the chosen cluster is grown
-//!    over the whole box `B` by the same Euclidean connectivity (every sample of `B` connected
-//!    to the cluster by a chain of neighbours closer than the tolerance). The crop only
-//!    *selects* the object, the full box *measures* it: the central 60% alone would give about
-//!    60% of the object's width and height. [`ExtentSource::Crop`] keeps the thesis's literal
-//!    behaviour (centre and size of the crop cluster).
-//! 7. the points go to the world frame with `world_from_camera` and the centre and
-//!    axis-aligned size (length x, width y, height z of the world frame) come from their
-//!    bounding volume ([`parry3d_f64::bounding_volume::Aabb`]).
+//!    with `R = C` and the crop part of the cluster for [`ExtentSource::Crop`] (the thesis),
+//!    and `R = B` and the whole component for [`ExtentSource::FullBox`] (default: the cluster
+//!    as it will be measured, against the box it has to explain; the clutter in front of an
+//!    occluded chair fills its crop but not its box). The floor `min_deviate_px` (1 px)
+//!    guards `deviate = 0`.
+//! 6. **Ratio test.** The best and the second-best similarity are tracked (a new best demotes
+//!    the old best, the reference's bug fixed); the best is kept only when
+//!    `best * ratio > second`. Default `ratio = 0.5` (the reference's other setting; the
+//!    thesis's 0.1 rejects most occluded objects, whose occluder is a runner-up). No cluster,
+//!    or a best similarity of 0, rejects the detection (the reference added an empty object).
+//! 7. **Extent.** The chosen cluster's samples (the whole component in `B` for
+//!    [`ExtentSource::FullBox`], its crop part for [`ExtentSource::Crop`]) go to the world
+//!    frame with `world_from_camera`; the centre and axis-aligned size (along world x, y, z)
+//!    are their bounding volume ([`parry3d_f64::bounding_volume::Aabb`]).
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::bounding_volume::Aabb as ParryAabb;
@@ -152,6 +168,11 @@ pub struct ExtractorConfig {
     /// spacing of a surface facing the camera (6: surfaces seen down to 9.6° from grazing,
     /// a table top from a camera above it, stay one cluster; 0 disables).
     pub grazing_factor: f64,
+    /// Boxes reaching within this many pixels of the image border are rejected as partial
+    /// views ([`Rejection::AtImageBorder`]; 2 px; `None` keeps them): the part of the object
+    /// outside the image is not measured, and the running mean of the database cannot undo
+    /// the cut.
+    pub border_margin_px: Option<f64>,
     /// Seed of the RANSAC sampling.
     pub seed: u64,
 }
@@ -187,6 +208,7 @@ impl Default for ExtractorConfig {
             occlusion_margin: Some(0.05),
             occlusion_max_gap: 1.0,
             grazing_factor: 6.0,
+            border_margin_px: Some(2.0),
             seed: 0,
         }
     }
@@ -273,6 +295,7 @@ impl ExtractorConfig {
             ("ring_width_px", self.ring_width_px),
             ("occlusion_max_gap", self.occlusion_max_gap),
             ("grazing_factor", self.grazing_factor),
+            ("border_margin_px", self.border_margin_px.unwrap_or(0.0)),
             ("occlusion_margin", self.occlusion_margin.unwrap_or(0.0)),
         ];
         for (name, value) in non_negative {
@@ -328,6 +351,9 @@ pub enum Rejection {
     /// Nothing of the box is inside the image, or what is left is thinner than
     /// `min_box_side_px`.
     DegenerateBox,
+    /// The box reaches the image border (within `border_margin_px`): the object may go on
+    /// outside the image, so the box does not bound it and its extent would be cut.
+    AtImageBorder,
     /// The crop has too few valid depth samples for outlier removal (`<= sor_mean_k`).
     TooFewPoints {
         /// Valid samples in the crop.
@@ -458,6 +484,17 @@ impl ObjectExtractor {
     ) -> Result<Extraction> {
         let camera = self.projector.camera();
         let cfg = &self.config;
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        if depth.width != camera.width || depth.height != camera.height || depth.data.len() < w * h
+        {
+            return Err(sg_pointcloud::PointCloudError::ImageSize(format!(
+                "depth image is {}x{} ({} values), the camera is {w}x{h}",
+                depth.width,
+                depth.height,
+                depth.data.len()
+            ))
+            .into());
+        }
         if !bbox.is_finite() {
             return Ok(Extraction::Rejected(Rejection::NonFiniteBox));
         }
@@ -466,6 +503,17 @@ impl ObjectExtractor {
         };
         if full.width() < cfg.min_box_side_px || full.height() < cfg.min_box_side_px {
             return Ok(Extraction::Rejected(Rejection::DegenerateBox));
+        }
+        if let Some(margin) = cfg.border_margin_px {
+            let (w, h) = (f64::from(camera.width), f64::from(camera.height));
+            // Pixel edges of the image are -0.5 and w - 0.5 (pixel centres at integers).
+            if full.x_min < margin - 0.5
+                || full.y_min < margin - 0.5
+                || full.x_max > w - 0.5 - margin
+                || full.y_max > h - 0.5 - margin
+            {
+                return Ok(Extraction::Rejected(Rejection::AtImageBorder));
+            }
         }
         let crop = full.scaled_about_centre(cfg.crop_fraction);
         let stride = self.choose_stride(depth, &crop);
@@ -632,34 +680,6 @@ impl ObjectExtractor {
         let Some((best_index, best, second)) = best_and_second(&similarities) else {
             return Ok(Extraction::Rejected(Rejection::NoCluster));
         };
-        if let Some(dir) = std::env::var_os("SG_SEMANTIC_DEBUG_DIR") {
-            // Debug image of the grid: black = no sample, grey = background or outside the box,
-            // colours = components, white = the best.
-            let mut img = vec![0u8; grid.cols * grid.rows * 3];
-            for i in 0..n {
-                let k = grid.cell_of[i] as usize;
-                let colour = if !counted[i] {
-                    [90, 90, 90]
-                } else {
-                    let root = slot[sets.find(i as u32) as usize] as usize;
-                    if root == candidates[best_index].0 {
-                        [255, 255, 255]
-                    } else {
-                        let h = (root as u32).wrapping_mul(2654435761);
-                        [
-                            (h >> 24) as u8 | 64,
-                            (h >> 16) as u8 | 64,
-                            (h >> 8) as u8 | 64,
-                        ]
-                    }
-                };
-                img[3 * k..3 * k + 3].copy_from_slice(&colour);
-            }
-            let mut out = format!("P6 {} {} 255\n", grid.cols, grid.rows).into_bytes();
-            out.extend_from_slice(&img);
-            let name = format!("{class}_{:.0}_{:.0}.ppm", full.x_min, full.y_min);
-            let _ = std::fs::write(std::path::Path::new(&dir).join(name), out);
-        }
         if !passes_ratio_test(best, second, cfg.ratio) {
             return Ok(Extraction::Rejected(Rejection::Ambiguous { best, second }));
         }
@@ -743,13 +763,6 @@ impl ObjectExtractor {
                     border_cells,
                     bands.clone(),
                 );
-                if std::env::var_os("SG_SEMANTIC_DEBUG").is_some() {
-                    eprintln!(
-                        "  plane n {:?} d {:.3}: border {border}, continuing {continuing}",
-                        plane.normal.map(|x| (x * 100.0).round() / 100.0),
-                        plane.offset,
-                    );
-                }
                 continuing >= MIN_CONTINUING_CELLS
                     && continuing as f64 >= cfg.background_continuation * border as f64
             })
@@ -770,7 +783,7 @@ impl ObjectExtractor {
                     if let Some(z) = median_depth(depth, crop, self.projector.depth_factor()) {
                         let fx = self.projector.camera().fx;
                         let tol = f64::from(self.config.cluster_tolerance);
-                        let by_spacing = (0.75 * tol * fx / z).floor().max(1.0) as u32;
+                        let by_spacing = (tol * fx / z).floor().max(1.0) as u32;
                         s = s.min(by_spacing);
                     }
                 }
@@ -826,7 +839,7 @@ fn pixel_bounds(pixels: impl Iterator<Item = [u32; 2]>, half: f64) -> BoundingBo
 }
 
 /// All points of `cloud` connected to `seed` by chains of neighbours closer than `tolerance`
-/// (the Euclidean-cluster relation of [`EuclideanClustering`]), increasing indices.
+/// (the Euclidean-cluster relation of [`EuclideanClustering`](sg_pointcloud::EuclideanClustering)), increasing indices.
 pub fn grow(cloud: &PointCloud, seed: &[usize], tolerance: f32) -> Result<Vec<usize>> {
     let index = NeighborIndex::new(cloud)?;
     let mut visited = vec![false; cloud.len()];
@@ -1037,10 +1050,23 @@ mod tests {
             ),
             Extraction::Rejected(Rejection::NonFiniteBox)
         );
-        // A box half outside the top-left corner: clipped to the object's visible part.
-        let Extraction::Object(o) =
-            run(&ex, &depth, BoundingBox::new(-40.0, -40.0, 40.0, 40.0), &[])
-        else {
+        // A box half outside the top-left corner is a partial view (rejected by default); a
+        // box 2 px or more inside the border is not. Without the border rule the box is
+        // clipped to the object's visible part.
+        let corner = BoundingBox::new(-40.0, -40.0, 40.0, 40.0);
+        assert_eq!(
+            run(&ex, &depth, corner, &[]),
+            Extraction::Rejected(Rejection::AtImageBorder)
+        );
+        assert!(matches!(
+            run(&ex, &depth, BoundingBox::new(1.5, 1.5, 40.0, 40.0), &[]),
+            Extraction::Object(_)
+        ));
+        let ex_clipping = extractor(ExtractorConfig {
+            border_margin_px: None,
+            ..ExtractorConfig::default()
+        });
+        let Extraction::Object(o) = run(&ex_clipping, &depth, corner, &[]) else {
             panic!("expected an object");
         };
         assert!((o.centre.z - 1.0).abs() < 1e-6);
@@ -1053,7 +1079,12 @@ mod tests {
         // A dynamic box covering the whole detection leaves nothing.
         let b = BoundingBox::new(0.0, 0.0, 40.0, 40.0);
         assert!(matches!(
-            run(&ex, &depth, b, &[BoundingBox::new(0.0, 0.0, 60.0, 60.0)]),
+            run(
+                &ex_clipping,
+                &depth,
+                b,
+                &[BoundingBox::new(0.0, 0.0, 60.0, 60.0)]
+            ),
             Extraction::Rejected(Rejection::TooFewPoints { .. })
         ));
         // Wrong depth image size is an error, not a rejection.

@@ -50,6 +50,8 @@ pub struct MapperStats {
     pub observations: u64,
     /// Rejected: box outside the image, degenerate or non-finite.
     pub rejected_box: u64,
+    /// Rejected: the box reaches the image border (a partial view).
+    pub rejected_border: u64,
     /// Rejected: too few valid depth samples in the crop.
     pub rejected_depth: u64,
     /// Rejected: no cluster.
@@ -184,6 +186,7 @@ impl ObjectMapper {
                 }
                 Extraction::Rejected(r) => {
                     match r {
+                        Rejection::AtImageBorder => self.stats.rejected_border += 1,
                         Rejection::NonFiniteBox | Rejection::DegenerateBox => {
                             self.stats.rejected_box += 1
                         }
