@@ -139,6 +139,24 @@ pub enum FeatureLabel {
     Unknown,
 }
 
+/// Where a keypoint lies relative to the dynamic objects, when the caller has segmented them
+/// (for instance by depth inside their boxes); see [`classify_dynamic_features_layered`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum PointLayer {
+    /// Not segmented: the region weight is looked up in the boxes (the rule of §2).
+    Box,
+    /// On a segmented dynamic object: rejected in [`RejectionMode::Fused`] whatever its
+    /// epipolar distance (the semantic prior where the object actually is).
+    OnObject,
+    /// Inside a segmented dynamic object's box but off the object (background seen through or
+    /// around it): the given weight replaces the box lookup (`None`: outside every other
+    /// region, so the plain geometric test applies).
+    OffObject {
+        /// The largest weight of the unsegmented regions containing the point, if any.
+        weight: Option<f64>,
+    },
+}
+
 /// Why the frame did not get the full rule.
 #[derive(Debug, Clone, PartialEq)]
 pub enum FitFailure {
@@ -218,6 +236,29 @@ pub fn classify_dynamic_features(
     previous_dynamic_boxes: &[BoundingBox],
     settings: &ClassifierSettings,
 ) -> Classification {
+    classify_dynamic_features_layered(
+        pairs,
+        current_regions,
+        previous_dynamic_boxes,
+        &[],
+        settings,
+    )
+}
+
+/// [`classify_dynamic_features`] with a per-keypoint [`PointLayer`] from a segmentation of the
+/// dynamic objects (missing entries count as [`PointLayer::Box`]). Layers only change the
+/// [`RejectionMode::Fused`] rule: a point [`PointLayer::OnObject`] is dynamic, a point
+/// [`PointLayer::OffObject`] is tested with its own weight (`d · w < eps_std`, `w = 1` off
+/// every other region); when `F` cannot be fitted, on-object points are dynamic and off-object
+/// points follow the semantic rule of their own weight. The fit, its exclusion of the previous
+/// dynamic boxes and the survivor fallback are unchanged.
+pub fn classify_dynamic_features_layered(
+    pairs: &[FlowPair],
+    current_regions: &[WeightedRegion],
+    previous_dynamic_boxes: &[BoundingBox],
+    layers: &[PointLayer],
+    settings: &ClassifierSettings,
+) -> Classification {
     let n = pairs.len();
     let regions: Vec<WeightedRegion> = current_regions
         .iter()
@@ -247,13 +288,24 @@ pub fn classify_dynamic_features(
         })
         .collect();
     stats.valid_pairs = valid.iter().filter(|&&v| v).count();
+    let layer = |i: usize| {
+        if settings.mode == RejectionMode::Fused {
+            layers.get(i).copied().unwrap_or(PointLayer::Box)
+        } else {
+            PointLayer::Box
+        }
+    };
     let weights: Vec<Option<f64>> = pairs
         .iter()
-        .map(|p| {
-            if p.current.x.is_finite() && p.current.y.is_finite() {
-                region_weight(&regions, &p.current)
-            } else {
-                None
+        .enumerate()
+        .map(|(i, p)| match layer(i) {
+            PointLayer::OffObject { weight } => weight.filter(|w| w.is_finite() && *w > 0.0),
+            PointLayer::Box | PointLayer::OnObject => {
+                if p.current.x.is_finite() && p.current.y.is_finite() {
+                    region_weight(&regions, &p.current)
+                } else {
+                    None
+                }
             }
         })
         .collect();
@@ -301,6 +353,7 @@ pub fn classify_dynamic_features(
                     }
                 }
             },
+            RejectionMode::Fused if layer(i) == PointLayer::OnObject => FeatureLabel::Dynamic,
             RejectionMode::Fused => match (fundamental.is_some(), distances[i]) {
                 (false, _) => semantic_label(weights[i]),
                 (true, None) => {

@@ -12,8 +12,9 @@ pub mod trajectory;
 
 pub use camera::{BrownConrady, PinholeCamera};
 pub use classifier::{
-    classify_dynamic_features, Classification, ClassifierSettings, ClassifierStats, FeatureLabel,
-    FitFailure, FlowPair, RejectionMode,
+    classify_dynamic_features, classify_dynamic_features_layered, Classification,
+    ClassifierSettings, ClassifierStats, FeatureLabel, FitFailure, FlowPair, PointLayer,
+    RejectionMode,
 };
 pub use error::{GeometryError, Result};
 pub use fundamental::{

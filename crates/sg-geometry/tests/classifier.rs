@@ -6,8 +6,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sg_geometry::synthetic::standard_normal;
 use sg_geometry::{
-    classify_dynamic_features, BoundingBox, ClassifierSettings, FeatureLabel, FitFailure, FlowPair,
-    PinholeCamera, RejectionMode, WeightedRegion,
+    classify_dynamic_features, classify_dynamic_features_layered, BoundingBox, ClassifierSettings,
+    FeatureLabel, FitFailure, FlowPair, PinholeCamera, PointLayer, RejectionMode, WeightedRegion,
 };
 
 /// A frame pair: static background points everywhere, and a "person" (a box of points 2 m in
@@ -410,4 +410,79 @@ fn invalid_and_non_finite_pairs_never_panic() {
             FeatureLabel::Unknown
         }
     );
+}
+
+/// The layered rule: on-object points are rejected whatever their distance, off-object points
+/// inside the box get the plain test (`d < eps`) instead of `d * 5 < eps`, box points the rule
+/// of §2; the fit is the same as without layers. Static points seen through the person box are
+/// kept more often, and still-standing person points (d ~ 0) are rejected.
+#[test]
+fn layers_split_the_box_into_object_and_background() {
+    let s = scene(21, 0.1, 800, 200);
+    let mut cfg = settings(RejectionMode::Fused);
+    cfg.fallback_ratio = 0.0;
+    let plain = classify_dynamic_features(&s.pairs, &person(&s), &[s.person_box_previous], &cfg);
+    let layers: Vec<PointLayer> = s
+        .pairs
+        .iter()
+        .zip(&s.moving)
+        .map(|(p, &m)| {
+            if m {
+                PointLayer::OnObject
+            } else if s.person_box.contains(&p.current) {
+                PointLayer::OffObject { weight: None }
+            } else {
+                PointLayer::Box
+            }
+        })
+        .collect();
+    let layered = classify_dynamic_features_layered(
+        &s.pairs,
+        &person(&s),
+        &[s.person_box_previous],
+        &layers,
+        &cfg,
+    );
+    assert_eq!(layered.fundamental, plain.fundamental);
+    let mut background_in_box = 0;
+    for (i, layer) in layers.iter().enumerate() {
+        let d = layered.distances[i].unwrap();
+        let expected = match layer {
+            PointLayer::OnObject => FeatureLabel::Dynamic,
+            PointLayer::OffObject { .. } => {
+                background_in_box += 1;
+                if d < cfg.eps_std {
+                    FeatureLabel::Static
+                } else {
+                    FeatureLabel::Dynamic
+                }
+            }
+            PointLayer::Box => plain.labels[i],
+        };
+        assert_eq!(
+            layered.labels[i], expected,
+            "point {i} ({layer:?}), d = {d}"
+        );
+    }
+    assert!(
+        background_in_box > 10,
+        "the scene has background in the box"
+    );
+    // Other modes ignore layers.
+    for mode in [
+        RejectionMode::Semantic,
+        RejectionMode::Geometric,
+        RejectionMode::Off,
+    ] {
+        let cfg = settings(mode);
+        let a = classify_dynamic_features(&s.pairs, &person(&s), &[s.person_box_previous], &cfg);
+        let b = classify_dynamic_features_layered(
+            &s.pairs,
+            &person(&s),
+            &[s.person_box_previous],
+            &layers,
+            &cfg,
+        );
+        assert_eq!(a.labels, b.labels, "{mode:?}");
+    }
 }

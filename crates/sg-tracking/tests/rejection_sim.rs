@@ -2,105 +2,16 @@
 //! (camera poses and per-pixel dynamic masks), the annotation detector degraded to a realistic
 //! one (10% of person boxes missed, 5 px edge jitter, seeded).
 
-use std::sync::Arc;
 use std::time::Duration;
 
-use sg_dataset::Annotations;
-use sg_detect::{AnnotationDetector, ClassTable, Detector, WorkerConfig};
-use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajectory};
-use sg_geometry::{RejectionMode, RgbdCameraSettings};
-use sg_sim::{Preset, SimOptions, Simulation};
-use sg_tracking::rejection::{
-    run_sequence_with_rejection, DegradeSettings, DegradedDetector, FrameSource, RejectionResult,
-    RunOutput, RunSettings, SourceFrame,
-};
-use sg_tracking::DepthImage;
+use sg_detect::{Detector, WorkerConfig};
+use sg_geometry::RejectionMode;
+use sg_sim::Preset;
+use sg_tracking::rejection::{run_sequence_with_rejection, RunOutput, RunSettings};
 
-/// A rendered sg-sim sequence held in memory (rendered once, replayed per mode).
-struct SimSource {
-    frames: Vec<SourceFrame>,
-    annotations: Annotations,
-    groundtruth: Trajectory,
-    camera: RgbdCameraSettings,
-}
-
-impl SimSource {
-    fn render(preset: Preset, frames: usize, seed: u64) -> Self {
-        let options = SimOptions {
-            frames: Some(frames),
-            seed,
-            ..SimOptions::new(preset)
-        }
-        .with_shared_dir(&sg_testdata::shared_dir());
-        let sim = Simulation::new(options).expect("simulation builds");
-        let camera = *sim.camera();
-        let mut annotations = Annotations::new(camera.width, camera.height);
-        let mut out = Vec::with_capacity(sim.len());
-        for index in 0..sim.len() {
-            let frame = sim.frame(index);
-            annotations
-                .insert(frame.timestamp, frame.detections.clone())
-                .expect("annotations insert");
-            let depth = DepthImage::new(
-                frame.depth.width(),
-                frame.depth.height(),
-                frame.depth.into_raw(),
-            )
-            .expect("depth");
-            out.push(SourceFrame {
-                timestamp: frame.timestamp,
-                rgb: Arc::new(frame.rgb),
-                depth,
-                dynamic_mask: Some(frame.dynamic_mask),
-            });
-        }
-        let settings = RgbdCameraSettings {
-            camera,
-            ..RgbdCameraSettings::tum_freiburg3()
-        };
-        Self {
-            frames: out,
-            annotations,
-            groundtruth: sim.groundtruth(),
-            camera: settings,
-        }
-    }
-
-    fn detector(&self, seed: u64) -> Box<dyn Detector> {
-        let exact =
-            AnnotationDetector::new(self.annotations.clone(), ClassTable::voc()).expect("detector");
-        Box::new(DegradedDetector::new(
-            exact,
-            DegradeSettings {
-                seed,
-                ..DegradeSettings::default()
-            },
-        ))
-    }
-
-    fn ate(&self, output: &RunOutput) -> f64 {
-        let estimate = Trajectory::new(
-            output
-                .trajectory
-                .iter()
-                .map(|(t, p)| StampedPose::new(*t, *p))
-                .collect(),
-        );
-        evaluate(&self.groundtruth, &estimate, &EvaluationOptions::default())
-            .expect("evaluation")
-            .ape_translation
-            .rmse
-    }
-}
-
-impl FrameSource for SimSource {
-    fn len(&self) -> usize {
-        self.frames.len()
-    }
-    fn frame(&mut self, index: usize) -> RejectionResult<SourceFrame> {
-        Ok(self.frames[index].clone())
-    }
-}
+#[path = "common/sim_source.rs"]
+mod sim_source;
+use sim_source::SimSource;
 
 fn settings(source: &SimSource) -> RunSettings {
     let mut settings = RunSettings::new(source.camera);

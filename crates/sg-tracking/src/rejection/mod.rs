@@ -40,6 +40,7 @@
 
 pub mod degrade;
 pub mod runner;
+pub mod segment;
 
 use std::time::{Duration, Instant};
 
@@ -47,18 +48,21 @@ use nalgebra::Point2;
 use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
 use sg_detect::{ClassTable, Detection};
 use sg_geometry::{
-    classify_dynamic_features, BoundingBox, ClassifierSettings, ClassifierStats, FeatureLabel,
-    FlowPair, PinholeCamera, RejectionMode, WeightedRegion,
+    classify_dynamic_features_layered, BoundingBox, ClassifierSettings, ClassifierStats,
+    FeatureLabel, FlowPair, PinholeCamera, PointLayer, RejectionMode, WeightedRegion,
 };
 use thiserror::Error;
 
-use crate::{GrayImage, KeyPoint, TrackingError};
+use crate::{DepthImage, GrayImage, KeyPoint, TrackingError};
+
+use segment::{dilate, iou, ForegroundModel};
 
 pub use degrade::{DegradeSettings, DegradedDetector};
 pub use runner::{
     run_sequence_with_rejection, FrameSource, MaskScore, RunOutput, RunSettings, SequenceStats,
     SourceFrame,
 };
+pub use segment::SegmentationSettings;
 
 /// Errors of the rejection stage and its runner.
 #[derive(Debug, Error)]
@@ -91,6 +95,9 @@ pub enum RejectionError {
     },
 }
 
+/// Where each keypoint was tracked to in the previous image (raw pixels), `None` when failed.
+type TrackedPoints = Vec<Option<Point2<f64>>>;
+
 /// Short alias for results of this module.
 pub type RejectionResult<T> = std::result::Result<T, RejectionError>;
 
@@ -115,6 +122,9 @@ pub struct RejectorSettings {
     pub max_patch_mad: f64,
     /// Detections below this score are not dynamic regions (0.2, SG-SLAM.md §3).
     pub min_region_score: f32,
+    /// Depth segmentation of dynamic boxes in the fused mode
+    /// ([`DynamicFeatureRejector::reject_rgbd`] only).
+    pub segmentation: SegmentationSettings,
 }
 
 impl Default for RejectorSettings {
@@ -129,6 +139,7 @@ impl Default for RejectorSettings {
             patch_radius: 3,
             max_patch_mad: 25.0,
             min_region_score: 0.2,
+            segmentation: SegmentationSettings::default(),
         }
     }
 }
@@ -148,6 +159,15 @@ pub struct RejectionStats {
     pub appearance_rejected: usize,
     /// Dynamic regions of the frame (after the score threshold).
     pub regions: usize,
+    /// Dynamic boxes segmented by depth (fused mode with depth), held ones included.
+    pub segmented_regions: usize,
+    /// Of which: boxes of the previous frame held because the detector missed them.
+    pub held_regions: usize,
+    /// Keypoints on a segmented dynamic object.
+    pub on_object: usize,
+    /// Flow pairs off the object whose LK window overlaps a segmented object (the flow's
+    /// brightness-constancy assumption does not hold): treated as failed flow.
+    pub window_overlap: usize,
     /// Inliers of the fundamental matrix (0 when none was fitted).
     pub fundamental_inliers: usize,
     /// Keypoints rejected.
@@ -184,6 +204,14 @@ pub struct RejectionOutcome {
     pub keep: Vec<bool>,
     /// The classifier's labels (all `Static` when it did not run).
     pub labels: Vec<FeatureLabel>,
+    /// Epipolar distance of each keypoint's flow partner in undistorted pixels (`None` when
+    /// the flow failed or no `F` was fitted).
+    pub distances: Vec<Option<f64>>,
+    /// Where each keypoint was tracked to in the previous image, raw pixels (`None` when the
+    /// flow failed its status, border or appearance check, or did not run).
+    pub previous_points: Vec<Option<Point2<f64>>>,
+    /// Depth-segmentation layer of each keypoint (empty when the segmentation did not run).
+    pub layers: Vec<PointLayer>,
     /// The frame's dynamic regions in raw pixels (for drawing).
     pub regions: Vec<WeightedRegion>,
     /// Statistics.
@@ -197,6 +225,8 @@ pub struct DynamicFeatureRejector {
     camera: PinholeCamera,
     previous_grey: Option<GrayImage>,
     previous_dynamic_boxes: Vec<BoundingBox>,
+    /// Dynamic regions of recent frames with the frames since they were last detected.
+    held_dynamic: Vec<(WeightedRegion, u32)>,
 }
 
 impl DynamicFeatureRejector {
@@ -240,6 +270,7 @@ impl DynamicFeatureRejector {
             camera,
             previous_grey: None,
             previous_dynamic_boxes: Vec::new(),
+            held_dynamic: Vec::new(),
         })
     }
 
@@ -257,6 +288,7 @@ impl DynamicFeatureRejector {
     pub fn reset(&mut self) {
         self.previous_grey = None;
         self.previous_dynamic_boxes.clear();
+        self.held_dynamic.clear();
     }
 
     /// Rejects the dynamic keypoints of `grey` (raw pixel keypoints) given the frame's own
@@ -269,10 +301,44 @@ impl DynamicFeatureRejector {
         detections: &[Detection],
         classes: &ClassTable,
     ) -> RejectionResult<RejectionOutcome> {
+        self.reject_impl(grey, None, keypoints, detections, classes)
+    }
+
+    /// [`reject`](Self::reject) with the frame's depth image (raw units, `metres = raw /
+    /// depth_factor`): in the fused mode the dynamic boxes are segmented by depth
+    /// ([`segment`]) so that keypoints on the object are rejected whatever their epipolar
+    /// distance and background keypoints inside the box get the plain geometric test
+    /// ([`sg_geometry::classify_dynamic_features_layered`]). A depth image of another size than
+    /// `grey` is not used (the plain rule applies). Never panics.
+    pub fn reject_rgbd(
+        &mut self,
+        grey: &GrayImage,
+        depth: &DepthImage,
+        depth_factor: f64,
+        keypoints: &[KeyPoint],
+        detections: &[Detection],
+        classes: &ClassTable,
+    ) -> RejectionResult<RejectionOutcome> {
+        let depth = (depth.width() == grey.width()
+            && depth.height() == grey.height()
+            && depth_factor.is_finite()
+            && depth_factor > 0.0)
+            .then_some((depth, depth_factor));
+        self.reject_impl(grey, depth, keypoints, detections, classes)
+    }
+
+    fn reject_impl(
+        &mut self,
+        grey: &GrayImage,
+        depth: Option<(&DepthImage, f64)>,
+        keypoints: &[KeyPoint],
+        detections: &[Detection],
+        classes: &ClassTable,
+    ) -> RejectionResult<RejectionOutcome> {
         let start = Instant::now();
         let n = keypoints.len();
         let mode = self.settings.classifier.mode;
-        let (regions, dynamic_boxes) = self.regions(detections, classes, mode);
+        let (regions, dynamic_flags, mut dynamic_boxes) = self.regions(detections, classes, mode);
         let mut stats = RejectionStats {
             keypoints_before: n,
             regions: regions.len(),
@@ -286,6 +352,9 @@ impl DynamicFeatureRejector {
             RejectionOutcome {
                 keep: vec![true; n],
                 labels: vec![FeatureLabel::Static; n],
+                distances: vec![None; n],
+                previous_points: vec![None; n],
+                layers: Vec::new(),
                 regions: Vec::new(),
                 stats: RejectionStats::default(),
             }
@@ -294,16 +363,21 @@ impl DynamicFeatureRejector {
             RejectionOutcome {
                 keep: vec![true; n],
                 labels: vec![FeatureLabel::Static; n],
+                distances: vec![None; n],
+                previous_points: vec![None; n],
+                layers: Vec::new(),
                 regions: Vec::new(),
                 stats: RejectionStats::default(),
             }
         } else {
             let flow_start = Instant::now();
             let previous = self.previous_grey.as_ref().map(|p| p as &GrayImage);
-            let pairs = match previous {
+            let (mut pairs, previous_points) = match previous {
                 Some(previous) => self.flow_pairs(grey, previous, keypoints, &mut stats)?,
-                None => Vec::new(),
+                None => (Vec::new(), Vec::new()),
             };
+            let mut previous_points = previous_points;
+            previous_points.resize(n, None);
             let undistorted_regions: Vec<WeightedRegion> = regions
                 .iter()
                 .map(|r| WeightedRegion {
@@ -317,11 +391,35 @@ impl DynamicFeatureRejector {
                 .map(|b| undistort_box(&self.camera, b))
                 .collect();
             stats.flow_time = flow_start.elapsed();
+            let layers = match depth {
+                Some((depth, factor))
+                    if mode == RejectionMode::Fused && self.settings.segmentation.enabled =>
+                {
+                    let (layers, held_boxes, unreliable) = self.layers(
+                        keypoints,
+                        &regions,
+                        &dynamic_flags,
+                        depth,
+                        factor,
+                        &mut stats,
+                    );
+                    for (pair, bad) in pairs.iter_mut().zip(&unreliable) {
+                        if *bad && pair.valid {
+                            pair.valid = false;
+                            stats.window_overlap += 1;
+                        }
+                    }
+                    dynamic_boxes.extend(held_boxes);
+                    layers
+                }
+                _ => Vec::new(),
+            };
             let classify_start = Instant::now();
-            let classification = classify_dynamic_features(
+            let classification = classify_dynamic_features_layered(
                 &pairs,
                 &undistorted_regions,
                 &undistorted_previous,
+                &layers,
                 &self.settings.classifier,
             );
             stats.classify_time = classify_start.elapsed();
@@ -341,6 +439,9 @@ impl DynamicFeatureRejector {
                     .map(|l| *l != FeatureLabel::Dynamic)
                     .collect(),
                 labels: classification.labels,
+                distances: classification.distances,
+                previous_points,
+                layers,
                 regions: Vec::new(),
                 stats: RejectionStats::default(),
             }
@@ -358,15 +459,130 @@ impl DynamicFeatureRejector {
         Ok(outcome)
     }
 
+    /// The per-keypoint layers of the depth segmentation of the dynamic regions (current and
+    /// held), the held boxes used, and per keypoint whether its flow window overlaps an
+    /// object it is not on; updates the held list for the next frame.
+    fn layers(
+        &mut self,
+        keypoints: &[KeyPoint],
+        regions: &[WeightedRegion],
+        dynamic_flags: &[bool],
+        depth: &DepthImage,
+        depth_factor: f64,
+        stats: &mut RejectionStats,
+    ) -> (Vec<PointLayer>, Vec<BoundingBox>, Vec<bool>) {
+        let seg = self.settings.segmentation;
+        let window_radius = f64::from(self.settings.lk_window / 2);
+        let current: Vec<WeightedRegion> = regions
+            .iter()
+            .zip(dynamic_flags)
+            .filter(|(_, &d)| d)
+            .map(|(r, _)| *r)
+            .collect();
+        // Previous dynamic regions the detector missed in this frame.
+        let held: Vec<(WeightedRegion, u32)> = self
+            .held_dynamic
+            .iter()
+            .filter(|(r, age)| {
+                *age < seg.hold_frames
+                    && !current.iter().any(|c| {
+                        iou(&dilate(&c.bbox, seg.margin), &dilate(&r.bbox, seg.margin)) > 0.3
+                    })
+            })
+            .map(|(r, age)| (*r, age + 1))
+            .collect();
+        let mut models = Vec::new();
+        // Current regions that were segmented: their off-object points get the plain test.
+        let mut segmented: Vec<BoundingBox> = Vec::new();
+        for r in &current {
+            if let Some(m) =
+                ForegroundModel::estimate(&dilate(&r.bbox, seg.margin), depth, depth_factor, &seg)
+            {
+                models.push(m);
+                segmented.push(r.bbox);
+            }
+        }
+        let mut held_boxes = Vec::new();
+        for (r, _) in &held {
+            if let Some(m) =
+                ForegroundModel::estimate(&dilate(&r.bbox, seg.margin), depth, depth_factor, &seg)
+            {
+                models.push(m);
+                held_boxes.push(r.bbox);
+                stats.held_regions += 1;
+            }
+        }
+        stats.segmented_regions = models.len();
+        // Unsegmented regions keep their weights (chairs, dynamic boxes without depth).
+        let others: Vec<WeightedRegion> = regions
+            .iter()
+            .filter(|r| !segmented.iter().any(|b| b == &r.bbox))
+            .copied()
+            .collect();
+        let unreliable: Vec<bool> = keypoints
+            .iter()
+            .map(|k| {
+                models
+                    .iter()
+                    .any(|m| m.overlaps_window(k.x, k.y, window_radius))
+            })
+            .collect();
+        let layers: Vec<PointLayer> = keypoints
+            .iter()
+            .map(|k| {
+                let z = depth
+                    .get(k.x.round() as i64, k.y.round() as i64)
+                    .filter(|&raw| raw > 0)
+                    .map(|raw| f64::from(raw) / depth_factor);
+                let Some(z) = z else {
+                    return PointLayer::Box;
+                };
+                if models.iter().any(|m| m.contains(k.x, k.y, z)) {
+                    stats.on_object += 1;
+                    return PointLayer::OnObject;
+                }
+                let p = Point2::new(k.x, k.y);
+                if segmented.iter().any(|b| b.contains(&p)) {
+                    let weight = others
+                        .iter()
+                        .filter(|r| r.bbox.contains(&p))
+                        .map(|r| r.weight)
+                        .fold(None, |acc: Option<f64>, w| {
+                            Some(acc.map_or(w, |a| a.max(w)))
+                        });
+                    PointLayer::OffObject { weight }
+                } else {
+                    PointLayer::Box
+                }
+            })
+            .collect();
+        self.held_dynamic = current
+            .iter()
+            .map(|r| (*r, 0))
+            .chain(
+                held.into_iter()
+                    .filter(|(r, _)| held_boxes.contains(&r.bbox)),
+            )
+            .collect();
+        let unreliable = unreliable
+            .into_iter()
+            .zip(&layers)
+            .map(|(overlap, layer)| overlap && *layer != PointLayer::OnObject)
+            .collect();
+        (layers, held_boxes, unreliable)
+    }
+
     /// Weighted regions (classes that are dynamic or have a weight above 1; only dynamic ones
-    /// in the semantic mode) and the dynamic boxes to exclude in the next frame, raw pixels.
+    /// in the semantic mode) with a flag per region telling whether its class is dynamic, and
+    /// the dynamic boxes to exclude in the next frame, raw pixels.
     fn regions(
         &self,
         detections: &[Detection],
         classes: &ClassTable,
         mode: RejectionMode,
-    ) -> (Vec<WeightedRegion>, Vec<BoundingBox>) {
+    ) -> (Vec<WeightedRegion>, Vec<bool>, Vec<BoundingBox>) {
         let mut regions = Vec::new();
+        let mut dynamic_flags = Vec::new();
         let mut dynamic_boxes = Vec::new();
         for d in detections {
             if !d.bbox.is_finite() || d.score < self.settings.min_region_score {
@@ -384,9 +600,10 @@ impl DynamicFeatureRejector {
             };
             if is_region && weight.is_finite() && weight > 0.0 {
                 regions.push(WeightedRegion { bbox, weight });
+                dynamic_flags.push(dynamic);
             }
         }
-        (regions, dynamic_boxes)
+        (regions, dynamic_flags, dynamic_boxes)
     }
 
     /// LK from the current keypoints into the previous image, with status, border and
@@ -397,7 +614,7 @@ impl DynamicFeatureRejector {
         previous: &GrayImage,
         keypoints: &[KeyPoint],
         stats: &mut RejectionStats,
-    ) -> RejectionResult<Vec<FlowPair>> {
+    ) -> RejectionResult<(Vec<FlowPair>, TrackedPoints)> {
         let rows = grey.height() as i32;
         let cols = grey.width() as i32;
         let current_mat = Mat::new_rows_cols_with_data(rows, cols, grey.data())?;
@@ -433,6 +650,7 @@ impl DynamicFeatureRejector {
         let height = f64::from(grey.height());
         let border = self.settings.border;
         let mut pairs = Vec::with_capacity(keypoints.len());
+        let mut previous_points = Vec::with_capacity(keypoints.len());
         for (i, k) in keypoints.iter().enumerate() {
             let current = Point2::new(k.x, k.y);
             let (prev, ok) = match (tracked.get(i), status.get(i)) {
@@ -459,6 +677,7 @@ impl DynamicFeatureRejector {
                 valid = false;
                 stats.appearance_rejected += 1;
             }
+            previous_points.push(valid.then_some(prev));
             pairs.push(FlowPair {
                 current: self.camera.undistort_pixel(&current),
                 previous: if valid {
@@ -469,7 +688,7 @@ impl DynamicFeatureRejector {
                 valid,
             });
         }
-        Ok(pairs)
+        Ok((pairs, previous_points))
     }
 }
 

@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Isometry3;
 use sg_detect::{ClassTable, DetectionStatus, DetectionWorker, Detector, WorkerConfig};
-use sg_geometry::{RejectionMode, RgbdCameraSettings};
+use sg_geometry::{FeatureLabel, RejectionMode, RgbdCameraSettings};
 
 use super::{
     DynamicFeatureRejector, RejectionError, RejectionResult, RejectionStats, RejectorSettings,
@@ -100,7 +100,18 @@ impl RunSettings {
     }
 }
 
+/// Radius of FAST's test circle (pixels): a keypoint off the mask but within this distance of
+/// a mask pixel is a silhouette corner (its FAST test, and so the corner itself, involves the
+/// moving object's outline); [`MaskScore`] counts such keypoints apart.
+pub const SILHOUETTE_RADIUS: i64 = 3;
+
 /// Dynamic-keypoint precision and recall against ground-truth masks.
+///
+/// A keypoint is dynamic when its pixel is on the mask. Keypoints off the mask but within
+/// [`SILHOUETTE_RADIUS`] of it (silhouette corners, which move with the object's outline) are
+/// neither positives nor negatives: they are counted in `silhouette` and
+/// `silhouette_rejected`, and [`precision_counting_silhouettes`](Self::precision_counting_silhouettes)
+/// gives the precision with them counted as static.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct MaskScore {
     /// Rejected keypoints on the mask.
@@ -111,6 +122,10 @@ pub struct MaskScore {
     pub false_negatives: usize,
     /// Of the false negatives: those labelled unknown (flow failed outside every region).
     pub false_negatives_unknown: usize,
+    /// Silhouette keypoints (off the mask, within [`SILHOUETTE_RADIUS`] of it).
+    pub silhouette: usize,
+    /// Of which rejected.
+    pub silhouette_rejected: usize,
 }
 
 impl MaskScore {
@@ -121,6 +136,61 @@ impl MaskScore {
             1.0
         } else {
             self.true_positives as f64 / d as f64
+        }
+    }
+
+    /// `tp / (tp + fp + silhouette_rejected)`: the precision if silhouette corners counted as
+    /// static.
+    pub fn precision_counting_silhouettes(&self) -> f64 {
+        let d = self.true_positives + self.false_positives + self.silhouette_rejected;
+        if d == 0 {
+            1.0
+        } else {
+            self.true_positives as f64 / d as f64
+        }
+    }
+
+    /// Adds the label of one keypoint at pixel `(x, y)` (rounded) against `mask`
+    /// (`> 127` = dynamic).
+    pub fn add(
+        &mut self,
+        mask: &image::GrayImage,
+        x: f64,
+        y: f64,
+        kept: bool,
+        label: FeatureLabel,
+    ) {
+        let on = |x: i64, y: i64| {
+            x >= 0
+                && y >= 0
+                && mask
+                    .get_pixel_checked(x as u32, y as u32)
+                    .is_some_and(|p| p.0[0] > 127)
+        };
+        if !(x.is_finite() && y.is_finite()) {
+            return;
+        }
+        let (cx, cy) = (x.round() as i64, y.round() as i64);
+        let r = SILHOUETTE_RADIUS;
+        let on_mask = on(cx, cy);
+        let near_mask = !on_mask
+            && (-r..=r).any(|dy| {
+                (-r..=r).any(|dx| dx * dx + dy * dy <= r * r + 1 && on(cx + dx, cy + dy))
+            });
+        match (on_mask, near_mask, kept) {
+            (true, _, false) => self.true_positives += 1,
+            (true, _, true) => {
+                self.false_negatives += 1;
+                if label == FeatureLabel::Unknown {
+                    self.false_negatives_unknown += 1;
+                }
+            }
+            (false, true, kept) => {
+                self.silhouette += 1;
+                self.silhouette_rejected += usize::from(!kept);
+            }
+            (false, false, false) => self.false_positives += 1,
+            (false, false, true) => {}
         }
     }
 
@@ -250,7 +320,14 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
         if worker.is_some() && !found.is_ok() {
             stats.detector_failures += 1;
         }
-        let outcome = rejector.reject(&grey, &features.keypoints, &found.detections, &classes)?;
+        let outcome = rejector.reject_rgbd(
+            &grey,
+            &frame.depth,
+            settings.camera.depth_map_factor,
+            &features.keypoints,
+            &found.detections,
+            &classes,
+        )?;
         if let (Some(mask), false) = (&frame.dynamic_mask, outcome.stats.no_previous_frame) {
             if mode != RejectionMode::Off || index > 0 {
                 scored = true;
@@ -260,23 +337,7 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
                     .zip(&outcome.keep)
                     .zip(&outcome.labels)
                 {
-                    let (x, y) = (k.x.round(), k.y.round());
-                    let on_mask = x >= 0.0
-                        && y >= 0.0
-                        && mask
-                            .get_pixel_checked(x as u32, y as u32)
-                            .is_some_and(|p| p.0[0] > 127);
-                    match (on_mask, *keep) {
-                        (true, false) => score.true_positives += 1,
-                        (false, false) => score.false_positives += 1,
-                        (true, true) => {
-                            score.false_negatives += 1;
-                            if *label == sg_geometry::FeatureLabel::Unknown {
-                                score.false_negatives_unknown += 1;
-                            }
-                        }
-                        (false, true) => {}
-                    }
+                    score.add(mask, k.x, k.y, *keep, *label);
                 }
             }
         }

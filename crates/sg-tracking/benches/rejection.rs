@@ -1,0 +1,152 @@
+//! The rejection stage on consecutive fr1_xyz frames (1000 ORB keypoints of this crate's
+//! extractor, depth, one synthetic "person" box in the image centre so the fused rule and the
+//! depth segmentation run), next to OpenCV's `calcOpticalFlowPyrLK` alone with the same points
+//! and parameters (21x21, `maxLevel` 2, 30 iterations, eps 0.01): the stage's overhead over
+//! its one unavoidable call.
+#![allow(missing_docs)] // criterion_group! generates undocumented items
+
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
+use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
+use sg_detect::{BoundingBox, ClassTable, Detection};
+use sg_geometry::{RejectionMode, RgbdCameraSettings};
+use sg_tracking::rejection::{DynamicFeatureRejector, RejectorSettings};
+use sg_tracking::{DepthImage, FeatureExtractor, GrayImage, KeyPoint, OrbExtractor, OrbSettings};
+
+struct Pair {
+    previous: GrayImage,
+    current: GrayImage,
+    depth: DepthImage,
+    keypoints: Vec<KeyPoint>,
+}
+
+fn grey(path: &std::path::Path) -> GrayImage {
+    let rgb = image::open(path).expect("readable frame").to_rgb8();
+    let (w, h) = rgb.dimensions();
+    GrayImage::from_interleaved_rgb(w, h, rgb.as_raw(), true).expect("grey")
+}
+
+fn load_pairs(count: usize) -> Vec<Pair> {
+    let seq = sg_testdata::require("data/tum/fr1_xyz");
+    let sorted = |dir: &str| {
+        let mut paths: Vec<_> = std::fs::read_dir(seq.join(dir))
+            .expect("folder")
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .collect();
+        paths.sort();
+        paths
+    };
+    let rgb = sorted("rgb");
+    let depth = sorted("depth");
+    let mut extractor = OrbExtractor::new(OrbSettings::default()).expect("extractor");
+    (0..count)
+        .map(|i| {
+            let k = 40 * i + 1;
+            let current = grey(&rgb[k]);
+            let d = image::open(&depth[k]).expect("depth").to_luma16();
+            let (w, h) = d.dimensions();
+            Pair {
+                previous: grey(&rgb[k - 1]),
+                keypoints: extractor.extract(&current).expect("extract").keypoints,
+                current,
+                depth: DepthImage::new(w, h, d.into_raw()).expect("depth image"),
+            }
+        })
+        .collect()
+}
+
+fn rejection(c: &mut Criterion) {
+    let pairs = load_pairs(8);
+    let camera = RgbdCameraSettings::tum_freiburg1();
+    let classes = ClassTable::voc();
+    let person = classes.id_of("person").expect("VOC has person");
+    let detections = vec![Detection::new(
+        person,
+        "person",
+        0.9,
+        BoundingBox::new(220.0, 120.0, 200.0, 300.0),
+    )];
+    let mut group = c.benchmark_group("rejection_fr1_xyz");
+    group.sample_size(30);
+    let mut k = 0;
+    for (name, mode) in [
+        ("stage_sg_rgbd", RejectionMode::Fused),
+        ("stage_g", RejectionMode::Geometric),
+    ] {
+        group.bench_function(name, |b| {
+            b.iter_batched(
+                || {
+                    k = (k + 1) % pairs.len();
+                    let mut settings = RejectorSettings::default();
+                    settings.classifier.mode = mode;
+                    let mut rejector =
+                        DynamicFeatureRejector::new(settings, camera.camera).expect("rejector");
+                    let p = &pairs[k];
+                    // Prime with the previous image (no flow on a first frame).
+                    rejector
+                        .reject(&p.previous, &[], &detections, &classes)
+                        .expect("prime");
+                    (rejector, k)
+                },
+                |(mut rejector, k)| {
+                    let p = &pairs[k];
+                    rejector
+                        .reject_rgbd(
+                            &p.current,
+                            &p.depth,
+                            camera.depth_map_factor,
+                            &p.keypoints,
+                            &detections,
+                            &classes,
+                        )
+                        .expect("reject")
+                        .stats
+                        .dynamic
+                },
+                BatchSize::SmallInput,
+            )
+        });
+    }
+    group.bench_function("opencv_lk_alone", |b| {
+        b.iter(|| {
+            k = (k + 1) % pairs.len();
+            let p = &pairs[k];
+            let (rows, cols) = (p.current.height() as i32, p.current.width() as i32);
+            let current = Mat::new_rows_cols_with_data(rows, cols, p.current.data()).expect("mat");
+            let previous =
+                Mat::new_rows_cols_with_data(rows, cols, p.previous.data()).expect("mat");
+            let points: Vector<Point2f> = p
+                .keypoints
+                .iter()
+                .map(|k| Point2f::new(k.x as f32, k.y as f32))
+                .collect();
+            let mut tracked: Vector<Point2f> = Vector::new();
+            let mut status: Vector<u8> = Vector::new();
+            let mut errors: Vector<f32> = Vector::new();
+            let criteria = TermCriteria::new(
+                TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+                30,
+                0.01,
+            )
+            .expect("criteria");
+            opencv::video::calc_optical_flow_pyr_lk(
+                &current,
+                &previous,
+                &points,
+                &mut tracked,
+                &mut status,
+                &mut errors,
+                Size::new(21, 21),
+                2,
+                criteria,
+                0,
+                1e-4,
+            )
+            .expect("lk");
+            tracked.len()
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, rejection);
+criterion_main!(benches);
