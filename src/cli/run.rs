@@ -208,6 +208,25 @@ fn print_summary(s: &RunSummary, out: &Path) {
         s.tracking_wall_s,
         s.wall_s
     );
+    let c = &s.cpu;
+    let show = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.1}"));
+    println!(
+        "CPU time per frame (ms; independent of other load on the machine): process {} \
+         (all threads), tracking thread {}, detection thread {}, mapping thread {}",
+        show(c.process_ms_per_frame),
+        show(c.tracking_ms_per_frame),
+        show(c.detection_ms_per_frame),
+        show(c.mapping_ms_per_frame),
+    );
+    let threads: Vec<String> = c
+        .threads_ms_per_frame
+        .iter()
+        .map(|(name, ms)| format!("{name} {ms:.1}"))
+        .collect();
+    println!(
+        "  threads alive at shutdown (ms per frame): {}",
+        threads.join(", ")
+    );
     let r = &s.rejection;
     println!(
         "rejection {}: keypoints {} -> {} ({} dynamic), mean F inliers {:.1}, fallbacks: {} F not \

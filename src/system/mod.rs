@@ -144,6 +144,7 @@ struct MappingOutput {
     keyframes: u64,
     times: MappingTimes,
     per_keyframe_ms: Vec<f64>,
+    cpu_s: Option<f64>,
 }
 
 /// Median and 90th percentile (nearest rank) of a stage, milliseconds.
@@ -280,6 +281,9 @@ pub struct RunSummary {
     pub rejection: RejectionTotals,
     /// The detection thread.
     pub detection: DetectionTotals,
+    /// CPU time per thread (unlike wall time, it does not grow when other processes compete
+    /// for the cores).
+    pub cpu: CpuTimes,
     /// Peak resident set size of the process (`VmHWM`), MiB.
     pub peak_rss_mib: Option<f64>,
     /// Resident set size sampled every 100 frames.
@@ -305,6 +309,70 @@ pub fn memory_mib() -> Option<(f64, f64)> {
         Some(kib / 1024.0)
     };
     Some((field("VmRSS:")?, field("VmHWM:")?))
+}
+
+/// CPU time (user + system) of the calling thread, seconds (`/proc/thread-self/schedstat`;
+/// `None` where that is unavailable).
+pub fn thread_cpu_seconds() -> Option<f64> {
+    schedstat_seconds(Path::new("/proc/thread-self/schedstat"))
+}
+
+/// CPU time of the whole process (every thread, also those that ended), seconds, from
+/// `/proc/self/stat` (`utime + stime` at the usual 100 ticks per second).
+pub fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let after_name = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = after_name.split_whitespace().collect();
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
+/// CPU seconds of the live threads of this process, summed by thread name (trailing digits
+/// removed, so rayon's `rayon-worker-3` style names group together).
+fn live_threads_cpu_seconds() -> BTreeMap<String, f64> {
+    let mut by_name = BTreeMap::new();
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return by_name;
+    };
+    for entry in tasks.flatten() {
+        let comm = std::fs::read_to_string(entry.path().join("comm")).unwrap_or_default();
+        let name = comm
+            .trim_end()
+            .trim_end_matches(|c: char| c.is_ascii_digit() || c == '-' || c == '_')
+            .to_string();
+        if let Some(s) = schedstat_seconds(&entry.path().join("schedstat")) {
+            *by_name.entry(name).or_insert(0.0) += s;
+        }
+    }
+    by_name
+}
+
+fn schedstat_seconds(path: &Path) -> Option<f64> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
+}
+
+/// CPU time of a run per thread, milliseconds per frame.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct CpuTimes {
+    /// Whole process (all threads, OpenCV's workers included) over the run, seconds.
+    pub process_s: Option<f64>,
+    /// Whole process per frame, ms.
+    pub process_ms_per_frame: Option<f64>,
+    /// The tracking thread (the caller of [`System::track`]) per frame, ms.
+    pub tracking_ms_per_frame: Option<f64>,
+    /// The detection threads (the worker and the OpenCV threads it started) per frame, ms.
+    pub detection_ms_per_frame: Option<f64>,
+    /// The mapping thread per frame, ms (work it hands to rayon is in `threads`).
+    pub mapping_ms_per_frame: Option<f64>,
+    /// Every thread alive at shutdown (the mapping thread itself has ended by then), by name,
+    /// ms per frame since the thread started. Unnamed threads inherit the name of the thread
+    /// that created them, so OpenCV's and rayon's worker threads count under the thread that
+    /// first used them (`sg-detect`: the CNN; `sg-mapping`: rayon work of the mapping thread;
+    /// the process name: the tracking thread and its OpenCV calls).
+    pub threads_ms_per_frame: BTreeMap<String, f64>,
 }
 
 /// The detector of a run: `(detector, name)`, `None` for [`DetectorChoice::None`].
@@ -378,6 +446,8 @@ pub struct System {
     records: Vec<FrameRecord>,
     memory: Vec<MemorySample>,
     started: Option<Instant>,
+    cpu_at_start: Option<f64>,
+    tracking_cpu_s: f64,
     last_tracked: Option<Instant>,
     stopped_early: bool,
     unreadable_frames: usize,
@@ -442,6 +512,8 @@ impl System {
             records: Vec::new(),
             memory: Vec::new(),
             started: None,
+            cpu_at_start: process_cpu_seconds(),
+            tracking_cpu_s: 0.0,
             last_tracked: None,
             stopped_early: false,
             unreadable_frames: 0,
@@ -485,6 +557,7 @@ impl System {
     ) -> anyhow::Result<&FrameRecord> {
         self.started.get_or_insert_with(Instant::now);
         let start = Instant::now();
+        let cpu_start = thread_cpu_seconds();
         let (w, h) = rgb.dimensions();
         self.submit_detection(frame_id, timestamp, rgb.clone());
         let grey =
@@ -529,6 +602,9 @@ impl System {
             .with_context(|| format!("tracking frame {frame_id} (t = {timestamp})"))?;
         report.times.orb = orb;
         report.times.total = start.elapsed();
+        if let (Some(a), Some(b)) = (cpu_start, thread_cpu_seconds()) {
+            self.tracking_cpu_s += (b - a).max(0.0);
+        }
         let detections = found.detections.len();
         if report.keyframe {
             if let Some(world_from_camera) = report.world_from_camera {
@@ -590,7 +666,29 @@ impl System {
             .ok_or_else(|| anyhow!("mapping thread already joined"))?
             .join()
             .map_err(|_| anyhow!("the mapping thread panicked"))??;
+        let threads = live_threads_cpu_seconds();
+        let detection_cpu_s = self
+            .detector
+            .as_ref()
+            .and_then(|_| threads.get("sg-detect").copied());
         let worker_stats = self.detector.take().map(|d| d.shutdown());
+        let frames_done = self.records.len().max(1) as f64;
+        let per_frame = |s: Option<f64>| s.map(|s| s * 1e3 / frames_done);
+        let process_s = match (self.cpu_at_start, process_cpu_seconds()) {
+            (Some(a), Some(b)) => Some(b - a),
+            _ => None,
+        };
+        let cpu = CpuTimes {
+            process_s,
+            process_ms_per_frame: per_frame(process_s),
+            tracking_ms_per_frame: per_frame(Some(self.tracking_cpu_s)),
+            detection_ms_per_frame: per_frame(detection_cpu_s),
+            mapping_ms_per_frame: per_frame(output.cpu_s),
+            threads_ms_per_frame: threads
+                .iter()
+                .map(|(name, s)| (name.clone(), s * 1e3 / frames_done))
+                .collect(),
+        };
 
         let to_trajectory = |poses: Vec<(f64, Isometry3<f64>)>| {
             Trajectory::new(
@@ -746,6 +844,7 @@ impl System {
             features_rejected: rejection.dynamic,
             rejection,
             detection,
+            cpu,
             peak_rss_mib: memory_mib().map(|m| m.1),
             memory: self.memory.clone(),
             unknown_settings_keys: self.settings.unknown_keys.clone(),
@@ -940,6 +1039,7 @@ fn mapping_thread(
         keyframes,
         times,
         per_keyframe_ms,
+        cpu_s: thread_cpu_seconds(),
     })
 }
 

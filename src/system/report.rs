@@ -41,6 +41,17 @@ fn escape(s: &str) -> String {
         .replace('>', "&gt;")
 }
 
+/// An axis end label with as many decimals as the axis range needs.
+fn tick(value: f64, range: f64) -> String {
+    if range >= 50.0 {
+        format!("{value:.0}")
+    } else if range >= 1.0 {
+        format!("{value:.2}")
+    } else {
+        format!("{value:.3}")
+    }
+}
+
 /// A line plot as an inline SVG (equal axis scales when `equal` is set).
 fn line_plot(
     title: &str,
@@ -100,21 +111,23 @@ fn line_plot(
     );
     let _ = write!(
         svg,
-        r#"<text x="{}" y="{}" font-size="11">{x0:.3}</text><text x="{}" y="{}" font-size="11" text-anchor="end">{:.3}</text>"#,
+        r#"<text x="{}" y="{}" font-size="11">{}</text><text x="{}" y="{}" font-size="11" text-anchor="end">{}</text>"#,
         margin,
         h - margin + 14.0,
+        tick(x0, x1 - x0),
         px(x1),
         h - margin + 14.0,
-        x1
+        tick(x1, x1 - x0)
     );
     let _ = write!(
         svg,
-        r#"<text x="{}" y="{}" font-size="11" text-anchor="end">{y0:.3}</text><text x="{}" y="{}" font-size="11" text-anchor="end">{:.3}</text>"#,
+        r#"<text x="{}" y="{}" font-size="11" text-anchor="end">{}</text><text x="{}" y="{}" font-size="11" text-anchor="end">{}</text>"#,
         margin - 3.0,
         h - margin,
+        tick(y0, y1 - y0),
         margin - 3.0,
         py(y1) + 10.0,
-        y1
+        tick(y1, y1 - y0)
     );
     let _ = write!(
         svg,
