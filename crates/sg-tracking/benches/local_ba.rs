@@ -17,8 +17,10 @@
 //! CARGO_TARGET_DIR=... cargo bench -p sg-tracking --bench local_ba [--features solver-comparison]
 //! ```
 
+#![allow(missing_docs)] // criterion_group! generates undocumented items
+
 use criterion::{criterion_group, criterion_main, Criterion};
-use nalgebra::{Isometry3, Point3};
+use nalgebra::Isometry3;
 use sg_tracking::optimize::local_ba::{total_cost, LmState};
 use sg_tracking::optimize::synthetic::{SyntheticBundle, SyntheticProblem};
 use sg_tracking::optimize::{local_bundle_adjustment, BundleProblem, LocalBaSettings, SchurLm};
@@ -145,12 +147,10 @@ fn isometry_from_matrix(m: &nalgebra::Matrix4<f64>) -> Isometry3<f64> {
     )
 }
 
-#[allow(dead_code)]
-fn _unused(_: Point3<f64>) {}
-
 #[cfg(feature = "solver-comparison")]
 mod candidates {
     use super::*;
+    use nalgebra::Point3;
     use sg_tracking::optimize::{BundleObservation, StereoIntrinsics};
 
     // ---------------------------------------------------------------- apex-solver

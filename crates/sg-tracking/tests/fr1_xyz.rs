@@ -76,8 +76,10 @@ fn tracks_fr1_xyz_within_issue_bounds() {
         reports.iter().filter(|r| r.ba_keyframes > 0).count()
     );
     assert_eq!(tracked, sequence.len(), "every frame tracked");
+    // Every tracked frame is in the trajectory (also those whose reference keyframe was culled);
+    // the evaluator pairs those with a ground-truth pose within 0.01 s.
     assert_eq!(
-        evaluation.pairs.len(),
+        estimate.len(),
         sequence.len(),
         "every frame in the trajectory"
     );

@@ -171,11 +171,9 @@ pub fn apply_fusion(map: &mut Map, matches: &[FuseMatch]) -> (usize, usize) {
                     touched.push(new);
                 }
             }
-            None if !observes => {
-                if map.link_observation(point, m.keyframe, m.index) {
-                    added += 1;
-                    touched.push(point);
-                }
+            None if !observes && map.link_observation(point, m.keyframe, m.index) => {
+                added += 1;
+                touched.push(point);
             }
             None => {}
         }

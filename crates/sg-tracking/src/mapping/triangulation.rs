@@ -6,10 +6,12 @@
 //! degree of freedom, `3.84 σ²` of the second keypoint's level), then by descriptor distance
 //! (at most [`TH_LOW`]) with a best/second-best ratio test and the rotation histogram.
 //!
-//! Each match is triangulated as ORB-SLAM2 does for RGB-D: linear (DLT) triangulation when the
-//! parallax between the two viewing rays exceeds the parallax of the virtual stereo pair of
-//! either view (and is not tiny for pure monocular pairs), otherwise back-projection of the
-//! view with depth whose stereo parallax is the larger. The point must then lie in front of
+//! Each match is placed by back-projecting the closer keypoint with a measured depth
+//! ([`TriangulationSettings::prefer_depth`], default), or, without depth (or with that option
+//! off), as ORB-SLAM2 does for RGB-D: linear (DLT) triangulation when the parallax between the
+//! two viewing rays exceeds the parallax of the virtual stereo pair of either view (and is not
+//! tiny for pure monocular pairs), otherwise back-projection of the view with depth whose
+//! stereo parallax is the larger. The point must then lie in front of
 //! both cameras, reproject within its χ² gate in both (`u_r` included for keypoints with depth)
 //! and pass the scale-consistency test: the ratio of its distances to the two cameras must
 //! agree with the ratio of the keypoints' pyramid scales within `1.5 · scale_factor`.
@@ -33,6 +35,12 @@ pub struct TriangulationSettings {
     /// Largest cosine of the ray parallax accepted for a pair where neither keypoint has
     /// depth (0.9998, about 1.1°).
     pub max_mono_parallax_cos: f64,
+    /// When either keypoint has a measured depth, place the point by back-projecting the
+    /// closer one (then checked in both views like any triangulation) instead of choosing by
+    /// parallax (ORB-SLAM2's rule, which models depth as a disparity with pixel noise on a 7.7 cm
+    /// virtual baseline and so prefers two-view triangulation whenever the keyframes are
+    /// further apart than that, although a depth camera measures close depth far better).
+    pub prefer_depth: bool,
 }
 
 impl Default for TriangulationSettings {
@@ -42,6 +50,7 @@ impl Default for TriangulationSettings {
             ratio: 0.8,
             check_orientation: true,
             max_mono_parallax_cos: 0.9998,
+            prefer_depth: true,
         }
     }
 }
@@ -85,8 +94,8 @@ fn search_for_triangulation(
     let mut taken = vec![false; kf2.keypoints.len()];
     let mut best_for2: Vec<Option<(u32, usize)>> = vec![None; kf2.keypoints.len()];
     let mut candidates: Vec<(usize, usize, u32)> = Vec::new();
-    for i in 0..kf1.keypoints.len() {
-        if kf1.map_points[i].is_some() || skip1[i] {
+    for (i, (slot, &skip)) in kf1.map_points.iter().zip(skip1).enumerate() {
+        if slot.is_some() || skip {
             continue;
         }
         let kp1 = &kf1.keypoints[i];
@@ -239,7 +248,18 @@ fn triangulate_pair(
     let cos_stereo1 = stereo_cos(z1);
     let cos_stereo2 = stereo_cos(z2);
     let cos_stereo = cos_stereo1.min(cos_stereo2);
-    let position = if cos_rays < cos_stereo
+    let from_depth = || {
+        if z1 > 0.0 && (z2 <= 0.0 || z1 <= z2) {
+            kf1.unproject_to_world(i)
+        } else if z2 > 0.0 {
+            kf2.unproject_to_world(j)
+        } else {
+            None
+        }
+    };
+    let position = if settings.prefer_depth && (z1 > 0.0 || z2 > 0.0) {
+        from_depth()?
+    } else if cos_rays < cos_stereo
         && cos_rays > 0.0
         && (z1 > 0.0 || z2 > 0.0 || cos_rays < settings.max_mono_parallax_cos)
     {

@@ -797,6 +797,36 @@ mod tests {
     }
 
     #[test]
+    fn abort_flag_raised_by_another_thread_interrupts_a_running_adjustment() {
+        let problem = crate::optimize::synthetic::SyntheticBundle {
+            points: 4000,
+            ..Default::default()
+        }
+        .generate()
+        .problem;
+        let abort = std::sync::Arc::new(AtomicBool::new(false));
+        let raiser = {
+            let abort = abort.clone();
+            std::thread::spawn(move || {
+                std::thread::sleep(std::time::Duration::from_millis(1));
+                abort.store(true, Ordering::SeqCst);
+            })
+        };
+        let result = local_bundle_adjustment(&problem, &LocalBaSettings::default(), Some(&abort));
+        raiser.join().expect("raiser thread");
+        let full = local_bundle_adjustment(&problem, &LocalBaSettings::default(), None);
+        // The flag went up while the adjustment was running (it takes far longer than 1 ms).
+        assert!(result.aborted);
+        assert!(
+            result.iterations < full.iterations,
+            "{} vs {}",
+            result.iterations,
+            full.iterations
+        );
+        assert!(!full.aborted);
+    }
+
+    #[test]
     fn invalid_observations_are_outliers_not_panics() {
         let mut problem = scene(1, 3, 50, 2);
         problem.observations[0].u = f64::NAN;
