@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! CARGO_TARGET_DIR=... cargo run --release -p sg-tracking --example ablation -- \
-//!     [--frames 300] [--seed 3] [--presets walking_xyz,walking_static,...]
+//!     [--frames 300 (0 = full length)] [--seed 3] [--presets walking_xyz,walking_static,...]
 //! ```
 
 use std::time::Duration;

@@ -30,10 +30,10 @@ pub struct SimSource {
 }
 
 impl SimSource {
-    /// Renders `frames` frames of `preset` with `seed`.
+    /// Renders `frames` frames of `preset` with `seed` (0: the preset's full length).
     pub fn render(preset: Preset, frames: usize, seed: u64) -> Self {
         let options = SimOptions {
-            frames: Some(frames),
+            frames: (frames > 0).then_some(frames),
             seed,
             ..SimOptions::new(preset)
         }
