@@ -197,11 +197,11 @@ impl Default for ExtractorConfig {
             min_deviate_px: 1.0,
             min_box_side_px: 4.0,
             extent: ExtentSource::FullBox,
-            background_planes: 4,
+            background_planes: 6,
             plane_iterations: 100,
             plane_distance: 0.01,
             plane_distance_per_z2: 0.001,
-            plane_min_fraction: 0.05,
+            plane_min_fraction: 0.02,
             ring_margin_px: 8.0,
             ring_width_px: 12.0,
             background_continuation: 0.5,
@@ -438,6 +438,9 @@ pub fn passes_ratio_test(best: f64, second: f64, ratio: f64) -> bool {
 #[derive(Debug, Clone)]
 pub struct ObjectExtractor {
     projector: DepthProjector,
+    /// One projector per stride the configuration can choose (index = stride - 1), built once:
+    /// a projector holds a ray per pixel.
+    strided: Vec<DepthProjector>,
     config: ExtractorConfig,
     sor: StatisticalOutlierRemoval,
 }
@@ -449,8 +452,16 @@ impl ObjectExtractor {
         let projector = DepthProjector::new(camera, depth_factor)?
             .with_depth_range(config.min_depth, config.max_depth)?;
         let sor = StatisticalOutlierRemoval::new(config.sor_mean_k, config.sor_std_mul)?;
+        let max_stride = match config.stride {
+            Stride::Fixed(s) => s,
+            Stride::Adaptive { max, .. } => max,
+        };
+        let strided = (1..=max_stride)
+            .map(|s| projector.clone().with_stride(s))
+            .collect::<std::result::Result<Vec<_>, _>>()?;
         Ok(Self {
             projector,
+            strided,
             config,
             sor,
         })
@@ -517,7 +528,7 @@ impl ObjectExtractor {
         }
         let crop = full.scaled_about_centre(cfg.crop_fraction);
         let stride = self.choose_stride(depth, &crop);
-        let projector = self.projector.clone().with_stride(stride)?;
+        let projector = &self.strided[(stride as usize).clamp(1, self.strided.len()) - 1];
         let exclusions: Vec<PixelBox> = dynamic_boxes.iter().map(PixelBox::from).collect();
         // The box and the ring around it (clipped to the image).
         let outer = cfg.ring_margin_px + cfg.ring_width_px;
@@ -783,7 +794,7 @@ impl ObjectExtractor {
                     if let Some(z) = median_depth(depth, crop, self.projector.depth_factor()) {
                         let fx = self.projector.camera().fx;
                         let tol = f64::from(self.config.cluster_tolerance);
-                        let by_spacing = (tol * fx / z).floor().max(1.0) as u32;
+                        let by_spacing = (2.0 * tol * fx / z).floor().max(1.0) as u32;
                         s = s.min(by_spacing);
                     }
                 }

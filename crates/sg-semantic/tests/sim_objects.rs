@@ -1,11 +1,16 @@
-//! The semantic object map on sg-sim sequences, against the simulator's ground-truth 3D boxes.
+//! The semantic object map on sg-sim sequences, against the simulator's exact geometry.
 //!
 //! Keyframes (every 10th frame of the first 300) are fed with their ground-truth poses and the
-//! simulator's ground-truth boxes (`annotations.json` content), optionally degraded on a
+//! simulator's ground-truth *visible* boxes ([`SimFrame::visible_detections`]: the extent of
+//! each object's pixels in the instance render, what a detector reports; the boxes of
+//! `annotations.json` are amodal and cover occluded parts too), optionally degraded on a
 //! seeded schedule. Mapped objects (confirmed: seen in 2+ keyframes) are related to the
 //! ground-truth objects of the same class by nearest centre (within 0.5 m; farther ones are
-//! false objects). The ground truth of a mapped object's size is the world-frame axis-aligned
-//! extent of the (rotated) ground-truth box, the quantity an axis-aligned map object measures.
+//! false objects). The truth of a mapped object is the exact world-frame axis-aligned bounds
+//! of the object's geometry ([`sg_sim::Simulation::world_object_bounds`]): its centre and
+//! size are what an axis-aligned map object of the world frame measures (the axis-aligned hull
+//! of the rotated `objects.json` box is larger where the object does not fill its box's
+//! corners; the centres differ by at most 4.4 cm, printed by each test).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -234,35 +239,40 @@ fn check_accuracy(preset: Preset) {
     );
     let mut centre_errors = Vec::new();
     let mut size_errors = Vec::new();
+    // Objects seen in 3+ keyframes that are not mapped exactly once (reported after the
+    // error statistics of the others).
+    let mut not_once = Vec::new();
     for (g, seen, ms) in &eval.per_gt {
         if *seen < 3 {
             continue;
         }
-        assert_eq!(
-            ms.len(),
-            1,
-            "{} #{} seen in {seen} keyframes is mapped {} times",
-            g.class,
-            g.instance_id,
-            ms.len()
-        );
+        if ms.len() != 1 {
+            not_once.push(format!(
+                "{} #{} seen in {seen} keyframes is mapped {} times",
+                g.class,
+                g.instance_id,
+                ms.len()
+            ));
+            continue;
+        }
         let e = g.size();
         centre_errors.push(dist(&g.centre(), &ms[0].centre));
         size_errors.push(dist(&e, &ms[0].size));
     }
     assert!(
         !centre_errors.is_empty(),
-        "no object visible in 3 keyframes"
+        "no object visible in 3 keyframes is mapped once"
     );
     let max_centre = centre_errors.iter().copied().fold(0.0, f64::max);
     let median_centre = median(&mut centre_errors);
     let median_size = median(&mut size_errors);
     eprintln!(
-        "{preset:?}: {} objects; centre error median {median_centre:.3} m, max {max_centre:.3} m; \
-         size error median {median_size:.3} m; false objects {}",
+        "{preset:?}: {} objects mapped once; centre error median {median_centre:.3} m, max \
+         {max_centre:.3} m; size error median {median_size:.3} m; false objects {}; {not_once:?}",
         size_errors.len(),
         eval.false_objects.len()
     );
+    assert!(not_once.is_empty(), "{not_once:?}");
     assert!(
         median_centre <= 0.05,
         "median centre error {median_centre:.3} m"
