@@ -41,13 +41,28 @@ pub fn octile(a: Cell, b: Cell) -> u64 {
     STRAIGHT_COST * dx.max(dy) + (DIAGONAL_COST - STRAIGHT_COST) * dx.min(dy)
 }
 
-/// One open-list entry. The derived order (max-heap) pops the smallest `f`, then the largest
-/// `g`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-struct Open {
-    f: std::cmp::Reverse<u64>,
-    g: u64,
-    index: u32,
+/// One open-list entry packed in one integer for a max-heap: bits 64..128 hold `!f` (so the
+/// smallest `f` is the largest key), bits 32..64 `g` (ties go to the deeper node), bits 0..32 the
+/// padded cell index. Costs are kept below 2^32 (see [`GridAstar::set_grid`]).
+fn open_key(f: u64, g: u64, index: u32) -> u128 {
+    (u128::from(!f) << 64) | (u128::from(g) << 32) | u128::from(index)
+}
+
+/// `(g, index)` of an open-list key.
+fn open_entry(key: u128) -> (u64, u32) {
+    (((key >> 32) as u64) & 0xFFFF_FFFF, key as u32)
+}
+
+/// Search state of one cell; `g` and `parent` count only where `seen` is the current generation,
+/// the cell is closed where `closed` is.
+#[derive(Debug, Clone, Copy, Default)]
+struct Node {
+    /// Cost so far.
+    g: u32,
+    /// Predecessor (padded index).
+    parent: u32,
+    seen: u32,
+    closed: u32,
 }
 
 /// A reusable A* planner over one inflated grid (see the [module docs](self)).
@@ -59,14 +74,10 @@ pub struct GridAstar {
     stride: usize,
     /// Padded free flags: `(width + 2) x (height + 2)`, the border blocked.
     free: Vec<bool>,
-    /// Cost so far, valid where `seen == generation`.
-    g: Vec<u64>,
-    /// Predecessor (padded index), valid where `seen == generation`.
-    parent: Vec<u32>,
-    seen: Vec<u32>,
-    closed: Vec<u32>,
+    /// Search state per padded cell, in one array so that a cell's state is one cache line.
+    nodes: Vec<Node>,
     generation: u32,
-    open: BinaryHeap<Open>,
+    open: BinaryHeap<u128>,
     expanded: usize,
 }
 
@@ -75,17 +86,14 @@ impl GridAstar {
     ///
     /// # Panics
     ///
-    /// If the padded grid has `u32::MAX` cells or more (a 65535 x 65535 grid).
+    /// If a path cost could reach 2^32: grids of 3 million cells or more (about 1700 x 1700).
     pub fn new(grid: &InflatedGrid) -> Self {
         let mut planner = Self {
             width: 0,
             height: 0,
             stride: 2,
             free: Vec::new(),
-            g: Vec::new(),
-            parent: Vec::new(),
-            seen: Vec::new(),
-            closed: Vec::new(),
+            nodes: Vec::new(),
             generation: 0,
             open: BinaryHeap::new(),
             expanded: 0,
@@ -98,14 +106,15 @@ impl GridAstar {
     ///
     /// # Panics
     ///
-    /// As [`GridAstar::new`].
+    /// As [`GridAstar::new`]: every path visits each cell at most once, so its cost is below
+    /// `cells * DIAGONAL_COST`, which must fit in 32 bits.
     pub fn set_grid(&mut self, grid: &InflatedGrid) {
         let (w, h) = (grid.width, grid.height);
         let stride = w + 2;
         let padded = stride * (h + 2);
         assert!(
-            u32::try_from(padded).is_ok_and(|n| n < u32::MAX),
-            "grid of {w} x {h} cells is too large for u32 indices"
+            (padded as u64).saturating_mul(DIAGONAL_COST) < u64::from(u32::MAX),
+            "grid of {w} x {h} cells is too large for 32-bit path costs"
         );
         self.width = w;
         self.height = h;
@@ -120,15 +129,11 @@ impl GridAstar {
                 *o = !b;
             }
         }
-        if self.g.len() < padded {
-            self.g.resize(padded, 0);
-            self.parent.resize(padded, 0);
-            self.seen.resize(padded, 0);
-            self.closed.resize(padded, 0);
+        if self.nodes.len() < padded {
+            self.nodes.resize(padded, Node::default());
         }
         // Stamps in the reused part may equal a later generation: start over.
-        self.seen.fill(0);
-        self.closed.fill(0);
+        self.nodes.fill(Node::default());
         self.generation = 0;
     }
 
@@ -201,8 +206,7 @@ impl GridAstar {
 
     fn next_generation(&mut self) -> u32 {
         if self.generation == u32::MAX {
-            self.seen.fill(0);
-            self.closed.fill(0);
+            self.nodes.fill(Node::default());
             self.generation = 0;
         }
         self.generation += 1;
@@ -234,20 +238,22 @@ impl GridAstar {
             (-stride, 0, -1),
         ];
         let start_index = self.padded(start);
-        self.g[start_index] = 0;
-        self.parent[start_index] = start_index as u32;
-        self.seen[start_index] = generation;
-        self.open.push(Open {
-            f: std::cmp::Reverse(heuristic(start)),
+        self.nodes[start_index] = Node {
             g: 0,
-            index: start_index as u32,
-        });
-        while let Some(Open { g, index, .. }) = self.open.pop() {
+            parent: start_index as u32,
+            seen: generation,
+            closed: 0,
+        };
+        self.open
+            .push(open_key(heuristic(start), 0, start_index as u32));
+        while let Some(key) = self.open.pop() {
+            let (g, index) = open_entry(key);
             let current = index as usize;
-            if self.closed[current] == generation || g > self.g[current] {
+            let node = &mut self.nodes[current];
+            if node.closed == generation || g > u64::from(node.g) {
                 continue; // stale entry
             }
-            self.closed[current] = generation;
+            node.closed = generation;
             self.expanded += 1;
             let cell = self.cell(current);
             if is_goal(current, cell) {
@@ -289,26 +295,27 @@ impl GridAstar {
         generation: u32,
         heuristic: impl FnOnce() -> u64,
     ) {
-        if self.seen[next] == generation && g >= self.g[next] {
+        let node = &mut self.nodes[next];
+        if node.seen == generation && g >= u64::from(node.g) {
             return;
         }
-        self.seen[next] = generation;
-        self.g[next] = g;
-        self.parent[next] = from as u32;
-        // Reopen a closed cell reached more cheaply (only with an inconsistent heuristic).
-        self.closed[next] = 0;
-        self.open.push(Open {
-            f: std::cmp::Reverse(g + heuristic()),
-            g,
-            index: next as u32,
-        });
+        // Reopens a closed cell reached more cheaply (only with an inconsistent heuristic).
+        *node = Node {
+            // Below 2^32: see `set_grid`.
+            g: g as u32,
+            parent: from as u32,
+            seen: generation,
+            closed: 0,
+        };
+        self.open
+            .push(open_key(g.saturating_add(heuristic()), g, next as u32));
     }
 
     fn trace(&self, goal: usize) -> Vec<Cell> {
         let mut cells = vec![self.cell(goal)];
         let mut at = goal;
-        while self.parent[at] as usize != at {
-            at = self.parent[at] as usize;
+        while self.nodes[at].parent as usize != at {
+            at = self.nodes[at].parent as usize;
             cells.push(self.cell(at));
         }
         cells.reverse();
