@@ -4,6 +4,8 @@
 //! simulator's objects, timing, and where every output is.
 
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 use anyhow::Context;
 use clap::Args;
@@ -62,12 +64,22 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     println!("running SG-SLAM (tracking, detection, mapping threads)");
     let bar = indicatif::ProgressBar::new(args.frames as u64);
     let progress = |done: usize, _total: usize| bar.set_position(done as u64);
+    let stop = Arc::new(AtomicBool::new(false));
+    let handler_stop = Arc::clone(&stop);
+    ctrlc::set_handler(move || {
+        if handler_stop.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("Ctrl-C: stopping and writing every output (Ctrl-C again to abort)");
+    })
+    .context("installing the Ctrl-C handler")?;
     let summary = system::run_sequence(
         &sequence_dir,
         &run_dir,
         system::RunOptions {
             detector: Some(Box::new(detector)),
             progress: Some(&progress),
+            stop: Some(stop),
             ..system::RunOptions::default()
         },
     )?;

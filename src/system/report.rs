@@ -254,6 +254,18 @@ pub fn write_report(path: &Path, input: &ReportInput<'_>) -> anyhow::Result<()> 
         r.fit_fallbacks,
         r.survivor_fallbacks,
     );
+    let c = &s.cpu;
+    let show = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.1}"));
+    let _ = write!(
+        html,
+        "<p>CPU time per frame (ms, independent of other load on the machine): whole process {}, \
+         tracking thread {}, detection thread {}, mapping thread {}. Real time at 30 fps on 2 cores \
+         needs at most 33 ms on the busiest thread and 67 ms for the whole process.</p>",
+        show(c.process_ms_per_frame),
+        show(c.tracking_ms_per_frame),
+        show(c.detection_ms_per_frame),
+        show(c.mapping_ms_per_frame),
+    );
     html.push_str("<h2>Trajectory</h2>");
     match input.evaluation {
         Some(e) => {
