@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! CARGO_TARGET_DIR=... cargo run --release -p sg-tracking --example ablation -- \
-//!     [--frames 300 (0 = full length)] [--seed 3] [--presets walking_xyz,walking_static,...]
+//!     [--frames 300 (0 = full length)] [--seed 3] [--modes off,s,g,sg] [--runs 1] [--presets walking_xyz,walking_static,...]
 //! ```
 
 use std::time::Duration;
@@ -45,12 +45,19 @@ fn main() {
             .collect(),
         None => Preset::ALL.to_vec(),
     };
-    let modes = [
-        RejectionMode::Off,
-        RejectionMode::Semantic,
-        RejectionMode::Geometric,
-        RejectionMode::Fused,
-    ];
+    let modes: Vec<RejectionMode> = match value("--modes") {
+        Some(list) => list.split(',').filter_map(|m| m.parse().ok()).collect(),
+        None => vec![
+            RejectionMode::Off,
+            RejectionMode::Semantic,
+            RejectionMode::Geometric,
+            RejectionMode::Fused,
+        ],
+    };
+    let runs: usize = value("--runs")
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1)
+        .max(1);
     println!("frames {frames}, sim seed {seed}, detector: annotations degraded (miss 10% persons, jitter 5 px, seed {seed})");
     let mut table = Vec::new();
     for preset in presets {
@@ -68,7 +75,7 @@ fn main() {
             ..WorkerConfig::default()
         };
         let mut row = Vec::new();
-        for mode in modes {
+        for (run, mode) in (0..runs).flat_map(|r| modes.iter().map(move |m| (r, *m))) {
             let detector = source.detector(seed);
             let output =
                 match run_sequence_with_rejection(&mut source, &settings, Some(detector), mode) {
@@ -108,7 +115,7 @@ fn main() {
                     .collect(),
             );
             println!(
-                "{:<19} {:<3} ATE {:.4} m  tracked {}/{}  kept {}/{}  precision {:.3} recall {:.3} (silhouette {}/{} rejected; precision counting them {:.3})  fallbacks fit {} survivors {}  det-fail {}  median: rejection {:.2} ms (flow {:.2}, classify {:.2}), frame {:.2} ms",
+                "{:<19} {:<3} run {run} ATE {:.4} m  tracked {}/{}  kept {}/{}  precision {:.3} recall {:.3} (silhouette {}/{} rejected; precision counting them {:.3})  fallbacks fit {} survivors {}  det-fail {}  median: rejection {:.2} ms (flow {:.2}, classify {:.2}), frame {:.2} ms",
                 preset.name(), mode.to_string(), ate, output.stats.tracked, output.stats.frames,
                 output.stats.keypoints_after, output.stats.keypoints_before,
                 mask.precision(), mask.recall(), mask.silhouette_rejected, mask.silhouette,
@@ -122,9 +129,34 @@ fn main() {
         }
         table.push((preset, row));
     }
-    println!("\nATE RMSE (m), sg-sim, {frames} frames\n| preset | off | s | g | sg |\n|---|---|---|---|---|");
+    let names: Vec<String> = modes.iter().map(|m| m.to_string()).collect();
+    println!(
+        "\nATE RMSE (m), sg-sim, {frames} frames, median of {runs} run(s) [worst/median]\n| preset | {} |\n|---|{}",
+        names.join(" | "),
+        "---|".repeat(modes.len())
+    );
     for (preset, row) in table {
-        let cells: Vec<String> = row.iter().map(|(_, a)| format!("{a:.4}")).collect();
+        let cells: Vec<String> = modes
+            .iter()
+            .map(|m| {
+                let mut ates: Vec<f64> = row
+                    .iter()
+                    .filter(|(mm, _)| mm == m)
+                    .map(|(_, a)| *a)
+                    .collect();
+                ates.sort_by(f64::total_cmp);
+                if ates.is_empty() {
+                    return "-".to_string();
+                }
+                let median = ates[ates.len() / 2];
+                let worst = ates[ates.len() - 1];
+                if ates.len() > 1 {
+                    format!("{median:.4} [{:.2}]", worst / median)
+                } else {
+                    format!("{median:.4}")
+                }
+            })
+            .collect();
         println!("| {} | {} |", preset.name(), cells.join(" | "));
     }
 }
