@@ -24,6 +24,11 @@ pub struct DatabaseConfig {
     /// of the smaller box (0.5; `None` never merges): one object that an earlier keyframe's
     /// partial view had mapped a second time.
     pub merge_overlap: Option<f64>,
+    /// Objects of *different* classes are merged too when their boxes' intersection over
+    /// union reaches `merge_overlap` and one has at most this fraction of the other's
+    /// observations (0.25; `None` never): a few misclassified detections of a well-observed
+    /// object. The merged object keeps the class of the one with more observations.
+    pub merge_other_class_ratio: Option<f64>,
 }
 
 impl Default for DatabaseConfig {
@@ -33,6 +38,7 @@ impl Default for DatabaseConfig {
             gates: Gates::default(),
             confirmation_observations: 2,
             merge_overlap: Some(0.5),
+            merge_other_class_ratio: Some(0.25),
         }
     }
 }
@@ -77,21 +83,22 @@ struct ObjectRecord {
     confirmed: bool,
 }
 
-/// Volume of the intersection of two objects' boxes over the smaller box's volume (0 when
-/// either is empty).
-fn overlap_of_smaller(a: &SemanticObject, b: &SemanticObject) -> f64 {
+/// `(intersection / smaller volume, intersection / union volume)` of two objects' boxes
+/// (0 when a box is empty).
+fn overlaps(a: &SemanticObject, b: &SemanticObject) -> (f64, f64) {
     let mut inter = 1.0;
     for k in 0..3 {
         let lo = (a.centre[k] - a.size[k] / 2.0).max(b.centre[k] - b.size[k] / 2.0);
         let hi = (a.centre[k] + a.size[k] / 2.0).min(b.centre[k] + b.size[k] / 2.0);
         inter *= (hi - lo).max(0.0);
     }
-    let smaller = a.volume().min(b.volume());
-    if smaller > 0.0 {
-        inter / smaller
-    } else {
-        0.0
-    }
+    let (va, vb) = (a.volume(), b.volume());
+    let smaller = va.min(vb);
+    let union = va + vb - inter;
+    (
+        if smaller > 0.0 { inter / smaller } else { 0.0 },
+        if union > 0.0 { inter / union } else { 0.0 },
+    )
 }
 
 const FORMAT_NAME: &str = "sg-slam semantic objects";
@@ -199,8 +206,10 @@ impl ObjectDatabase {
         report
     }
 
-    /// Merges same-class objects whose boxes overlap by at least `fraction` of the smaller
-    /// box (see [`DatabaseConfig::merge_overlap`]); returns `(kept id, merged id)` pairs.
+    /// Merges objects whose boxes overlap by at least `fraction` of the smaller box: of one
+    /// class, or of two classes when one has few observations (see
+    /// [`DatabaseConfig::merge_overlap`], [`DatabaseConfig::merge_other_class_ratio`]); the
+    /// older id is kept. Returns `(kept id, merged id)` pairs.
     pub fn merge_overlapping(&mut self, fraction: f64) -> Vec<(u64, u64)> {
         let mut merged = Vec::new();
         loop {
@@ -208,7 +217,20 @@ impl ObjectDatabase {
             'search: for i in 0..self.objects.len() {
                 for j in i + 1..self.objects.len() {
                     let (a, b) = (&self.objects[i], &self.objects[j]);
-                    if a.class == b.class && overlap_of_smaller(a, b) >= fraction {
+                    let (na, nb) = (f64::from(a.observations), f64::from(b.observations));
+                    let (of_smaller, iou) = overlaps(a, b);
+                    // One class: one box mostly inside the other. Two classes: the same box
+                    // (IoU), so that an object standing on another is never absorbed.
+                    let merge = if a.class == b.class {
+                        of_smaller >= fraction
+                    } else {
+                        iou >= fraction
+                            && self
+                                .config
+                                .merge_other_class_ratio
+                                .is_some_and(|r| na.min(nb) <= r * na.max(nb))
+                    };
+                    if merge {
                         pair = Some((i, j));
                         break 'search;
                     }
@@ -217,6 +239,10 @@ impl ObjectDatabase {
             let Some((i, j)) = pair else { break };
             let b = self.objects.remove(j);
             let a = &mut self.objects[i];
+            if b.observations > a.observations {
+                // The better-observed object's class wins (equal for one class).
+                a.class = b.class.clone();
+            }
             let (na, nb) = (f64::from(a.observations), f64::from(b.observations));
             let w = nb / (na + nb).max(1.0);
             for k in 0..3 {
@@ -414,13 +440,45 @@ mod tests {
         );
         assert!(r.merged.is_empty());
         assert_eq!(db.len(), 2);
-        // Another class in the same place never merges.
-        db.integrate(3, &[obs("chair", [0.1, 0.0, 2.0], [0.5, 0.8, 0.5], 1.0)]);
+        // Another class with the same box: a single observation of it is absorbed by the
+        // desk seen 4 times (a misclassification: at most a quarter of the desk's), the desk
+        // keeps its class.
+        let r = db.integrate(
+            3,
+            &[
+                obs("diningtable", [0.1, 0.0, 2.0], [0.8, 0.8, 0.8], 1.0),
+                obs("chair", [0.1, 0.0, 2.0], [0.8, 0.8, 0.8], 1.0),
+            ],
+        );
+        assert_eq!(r.created, vec![(1, 3)]);
+        assert_eq!(r.merged, vec![(0, 3)]);
+        assert_eq!(db.len(), 2);
+        assert_eq!(db.objects()[0].class, "diningtable");
+        assert_eq!(db.objects()[0].observations, 5);
+        // A small object of another class inside the desk's box (a bottle on it) stays.
+        let r = db.integrate(
+            4,
+            &[obs("bottle", [0.1, -0.2, 2.0], [0.08, 0.3, 0.08], 1.0)],
+        );
+        assert!(r.merged.is_empty());
         assert_eq!(db.len(), 3);
+        // Without the cross-class rule it stays a separate chair.
+        let mut strict = ObjectDatabase::new(DatabaseConfig {
+            merge_other_class_ratio: None,
+            ..DatabaseConfig::default()
+        });
+        strict.integrate(
+            0,
+            &[obs("diningtable", [0.0, 0.0, 2.0], [0.8, 0.8, 0.8], 1.0)],
+        );
+        strict.integrate(1, &[obs("chair", [0.1, 0.0, 2.0], [0.8, 0.8, 0.8], 1.0)]);
+        assert_eq!(strict.len(), 2);
         // Exact overlap measure: a 1 m cube and a 0.5 m cube half inside it.
         let a = SemanticObject::from_observation(0, &obs("x", [0.0; 3], [1.0; 3], 1.0), 0);
         let b = SemanticObject::from_observation(1, &obs("x", [0.5, 0.0, 0.0], [0.5; 3], 1.0), 0);
-        assert!((overlap_of_smaller(&a, &b) - 0.5).abs() < 1e-12);
+        let (of_smaller, iou) = overlaps(&a, &b);
+        assert!((of_smaller - 0.5).abs() < 1e-12);
+        assert!((iou - 0.0625 / 1.0625).abs() < 1e-12);
     }
 
     #[test]
