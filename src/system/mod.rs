@@ -583,7 +583,14 @@ impl System {
         let detection_wait = wait_start.elapsed();
         let outcome = self
             .rejector
-            .reject(&grey, &features.keypoints, &found.detections, &self.classes)
+            .reject_rgbd(
+                &grey,
+                &depth_image,
+                self.settings.camera.depth_map_factor,
+                &features.keypoints,
+                &found.detections,
+                &self.classes,
+            )
             .with_context(|| format!("dynamic-feature rejection of frame {frame_id}"))?;
         if let Some(dir) = &self.settings.output.debug_images {
             if frame_id % self.settings.output.debug_every.max(1) as u64 == 0 {
