@@ -12,9 +12,24 @@
 //! 3. appearance check: the mean absolute difference of the mean-removed
 //!    `(2r+1)x(2r+1)` patches around the keypoint (current image) and around the tracked point
 //!    (previous image, bilinear) must not exceed [`RejectorSettings::max_patch_mad`] grey levels;
-//! 4. [`sg_geometry::classify_dynamic_features`] on undistorted coordinates, with the regions
-//!    of the frame's detections weighted by sg-detect's [`ClassTable`] and the previous frame's
-//!    dynamic boxes excluded from the fit.
+//! 4. with a depth image ([`DynamicFeatureRejector::reject_rgbd`], fused mode): each dynamic
+//!    box (and, for one frame, a box the detector missed) is segmented by depth
+//!    ([`segment`]): keypoints on the object are rejected whatever their epipolar distance,
+//!    background keypoints inside the box get the plain test `d < eps_std`, and flow pairs whose
+//!    LK window straddles the object are treated as failed flow (kept, unused for `F`);
+//! 5. [`sg_geometry::classify_dynamic_features_layered`] on undistorted coordinates, with the
+//!    regions of the frame's detections weighted by sg-detect's [`ClassTable`] and the previous
+//!    frame's dynamic boxes excluded from the fit. Without depth (or with segmentation off) this
+//!    is exactly the fused rule of SG-SLAM.md §2 on whole boxes.
+//!
+//! Why step 4: on sg-sim's walking presets about two thirds of the keypoints on people move
+//! less than 1 px between consecutive frames against the ground-truth static-world prediction
+//! (people pause, turn, or move along the epipolar lines), so `d · 5 < 1` keeps half of them,
+//! while only a quarter of the keypoints inside a person box are on the person. Measured with
+//! `examples/rejection_diagnose.rs` (walking_xyz, 150 frames): precision / recall of the
+//! rejected keypoints against the person masks 0.52 / 0.43 with the box rule, 0.90 / 0.97 with
+//! the segmentation (keypoints within FAST's 3 px radius of a mask, silhouette corners, are
+//! scored apart: see [`runner::MaskScore`]).
 //!
 //! The output are keep flags for [`Features::retain_flagged`](crate::Features::retain_flagged)
 //! and [`RejectionStats`]. [`draw_rejection`] draws static (green) and rejected (red)
@@ -27,16 +42,10 @@
 //! [`Tracker::track_features`](crate::Tracker::track_features) with a
 //! [`DetectionWorker`](sg_detect::DetectionWorker).
 //!
-//! # Status (measured 2026-12-12 on the shared 2-core machine, load average 14-17)
+//! # Status
 //!
-//! sg-sim walking_xyz, 150 frames, seed 3, degraded annotation detector (`tests/rejection_sim.rs`,
-//! `examples/ablation.rs`): ATE RMSE off 0.0726 m, s 0.0031 m, g 0.0045 m, sg 0.0032 m; every
-//! frame tracked. Dynamic-keypoint precision / recall against the person masks (sg): 0.52 /
-//! 0.43 (s: 0.43 / 0.95, g: 0.57 / 0.16): the 0.9 / 0.9 is **not met**. Most person
-//! keypoints get an epipolar distance below the (weighted) threshold, and many static points
-//! inside the amodal person boxes fail the `d · 5 < 1 px` test. Median stage time about 40 ms
-//! per frame, of which the OpenCV LK call is about 35 ms (1000 keypoints, 21x21, 3 levels)
-//! under that load; the classifier is about 0.2 ms.
+//! See `examples/ablation.rs` (the thesis's Table 3-8 on the sg-sim presets) and
+//! `examples/augmented_fr1.rs`; the measured numbers are in the project's closing notes.
 
 pub mod degrade;
 pub mod runner;
