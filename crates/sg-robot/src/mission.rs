@@ -1,6 +1,13 @@
 //! "Go to the chair" from a run directory: read `map.yaml` (+ its PGM) and `objects.json`, plan
 //! to the object, optionally drive the plan on the simulated base, and plot it. This is the
 //! library side of `sg-slam goto`.
+//!
+//! The objects are placed on the grid with the map's `grid_from_world` key when present, else
+//! with [`GridPlane::XZ`] (sg-slam's grids: world x and z, height -y). The default start is the
+//! first camera's pose ([`first_camera_pose`]). Unknown cells count as obstacles, and the first
+//! camera's own surroundings are usually unknown (depth is only measured from 0.5 m on), so a
+//! start inside an inflated obstacle is moved to the nearest free cell within
+//! [`GotoOptions::snap_start`]; the report says so ([`GotoReport::start_snapped_from`]).
 
 use std::path::PathBuf;
 

@@ -152,25 +152,26 @@ fn bad_files_are_errors_naming_the_file() {
         error.contains("map.pgm") && error.contains("truncated"),
         "{error}"
     );
-    std::fs::write(
-        &yaml,
+    // A YAML the reader refuses, with an error naming map.yaml and the key's problem.
+    let refused = |text: &str, word: &str| {
+        std::fs::write(&yaml, text).expect("yaml");
+        let error = read_map(&yaml).expect_err(word).to_string();
+        assert!(
+            error.contains("map.yaml") && error.contains(word),
+            "{error}"
+        );
+    };
+    refused(
         "image: map.pgm\nresolution: 0.05\norigin: [0, 0, 0.5]\n",
-    )
-    .expect("yaml");
-    let error = read_map(&yaml).expect_err("rotated").to_string();
-    assert!(
-        error.contains("map.yaml") && error.contains("yaw"),
-        "{error}"
+        "yaw",
     );
-    std::fs::write(
-        &yaml,
+    refused(
         "image: map.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nmode: scale\n",
-    )
-    .expect("yaml");
-    let error = read_map(&yaml).expect_err("scale").to_string();
-    assert!(
-        error.contains("map.yaml") && error.contains("scale"),
-        "{error}"
+        "scale",
+    );
+    refused(
+        "image: map.pgm\nresolution: 0.05\norigin: [0, 0, 0]\ngrid_from_world: [1, 2]\n",
+        "grid_from_world",
     );
     // sg-semantic's file with the centre key misspelt.
     write_objects(dir.path());
