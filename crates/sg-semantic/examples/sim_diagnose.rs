@@ -3,6 +3,10 @@
 //! object's exact world-frame bounds.
 //!
 //! `cargo run --release -p sg-semantic --example sim_diagnose -- static [frames] [class]`
+//!
+//! Environment: `SG_RATIO` (ratio test), `SG_GRAZING` (grazing factor), `SG_BRIDGE`
+//! (occlusion margin in metres, or anything else to disable bridges), `SG_SEMANTIC_DEBUG=1`
+//! (print the measured and true bounds).
 
 use sg_detect::ClassTable;
 use sg_geometry::BoundingBox;
@@ -27,6 +31,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut config = ExtractorConfig::default();
     if let Ok(f) = std::env::var("SG_GRAZING") {
         config.grazing_factor = f.parse()?;
+    }
+    if let Ok(r) = std::env::var("SG_RATIO") {
+        config.ratio = r.parse()?;
     }
     if let Ok(m) = std::env::var("SG_BRIDGE") {
         config.occlusion_margin = m.parse().ok();

@@ -45,9 +45,9 @@
 //!    guards `deviate = 0`.
 //! 6. **Ratio test.** The best and the second-best similarity are tracked (a new best demotes
 //!    the old best, the reference's bug fixed); the best is kept only when
-//!    `best * ratio > second`. Default `ratio = 0.5` (the reference's other setting; the
-//!    thesis's 0.1 rejects most occluded objects, whose occluder is a runner-up). No cluster,
-//!    or a best similarity of 0, rejects the detection (the reference added an empty object).
+//!    `best * ratio > second` (thesis `ratio = 0.1`: the best must be 10x the runner-up). No
+//!    cluster, or a best similarity of 0, rejects the detection (the reference added an empty
+//!    object).
 //! 7. **Extent.** The chosen cluster's samples (the whole component in `B` for
 //!    [`ExtentSource::FullBox`], its crop part for [`ExtentSource::Crop`]) go to the world
 //!    frame with `world_from_camera`; the centre and axis-aligned size (along world x, y, z)
@@ -193,7 +193,7 @@ impl Default for ExtractorConfig {
             min_cluster_points: 1000,
             max_cluster_points: 30000,
             min_cluster_fraction: 0.25,
-            ratio: 0.5,
+            ratio: 0.1,
             min_deviate_px: 1.0,
             min_box_side_px: 4.0,
             extent: ExtentSource::FullBox,

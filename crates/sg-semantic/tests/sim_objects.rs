@@ -352,13 +352,11 @@ fn walking_xyz_objects_match_ground_truth_and_people_are_not_objects() {
 }
 
 #[test]
-#[ignore = "duplicate target not met yet (see the crate README, Status)"]
 fn degraded_detections_give_no_duplicates_static() {
     check_degraded(Preset::Static);
 }
 
 #[test]
-#[ignore = "duplicate target not met yet (see the crate README, Status)"]
 fn degraded_detections_give_no_duplicates_walking_xyz() {
     check_degraded(Preset::WalkingXyz);
 }
