@@ -6,7 +6,7 @@
 //! process: the rejection stage's cost).
 //!
 //! ```text
-//! cargo run --release -p sg-tracking --example augmented_fr1 -- [--out DIR] [--seed 3] [--runs 1]
+//! cargo run --release -p sg-tracking --example augmented_fr1 -- [--out DIR] [--seed 3] [--runs 1] [--actors 2]
 //! ```
 
 use std::path::PathBuf;
@@ -44,10 +44,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let seed: u64 = value("--seed").and_then(|s| s.parse().ok()).unwrap_or(3);
     let runs: usize = value("--runs").and_then(|s| s.parse().ok()).unwrap_or(1);
+    let actors: usize = value("--actors").and_then(|s| s.parse().ok()).unwrap_or(2);
     let clean_dir = sg_testdata::require("data/tum/fr1_xyz");
-    let out = value("--out")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| std::env::temp_dir().join(format!("sg-fr1_xyz-augmented-{seed}")));
+    let out = value("--out").map(PathBuf::from).unwrap_or_else(|| {
+        std::env::temp_dir().join(format!("sg-fr1_xyz-augmented-{actors}-{seed}"))
+    });
     let camera = RgbdCameraSettings::tum_freiburg1();
     if !out.join("annotations.json").exists() {
         let started = std::time::Instant::now();
@@ -55,7 +56,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             &clean_dir,
             &out,
             &AugmentOptions {
-                actors: 2,
+                actors,
                 seed,
                 settings: Some(camera),
                 ..AugmentOptions::default()
