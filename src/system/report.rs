@@ -269,26 +269,41 @@ pub fn write_report(path: &Path, input: &ReportInput<'_>) -> anyhow::Result<()> 
     html.push_str("<h2>Trajectory</h2>");
     match input.evaluation {
         Some(e) => {
-            let top = |poses: &[nalgebra::Isometry3<f64>]| {
+            // The two axes along which the ground truth extends most (the view that shows the
+            // motion, whatever the ground truth's world frame is).
+            let extent = |axis: usize| {
+                let values = e.reference.iter().map(|p| p.translation.vector[axis]);
+                let (lo, hi) =
+                    values.fold((f64::MAX, f64::MIN), |(lo, hi), v| (lo.min(v), hi.max(v)));
+                hi - lo
+            };
+            let mut axes = [0usize, 1, 2];
+            axes.sort_by(|a, b| extent(*b).total_cmp(&extent(*a)));
+            let (a, b) = (axes[0].min(axes[1]), axes[0].max(axes[1]));
+            let names = ["x", "y", "z"];
+            let view = |poses: &[nalgebra::Isometry3<f64>]| {
                 poses
                     .iter()
-                    .map(|p| (p.translation.x, p.translation.z))
+                    .map(|p| (p.translation.vector[a], p.translation.vector[b]))
                     .collect::<Vec<_>>()
             };
             html.push_str(&line_plot(
-                "Top view (x, z) of ground truth and the SE(3)-aligned estimate",
-                "x (m)",
-                "z (m)",
+                &format!(
+                    "Ground truth and the SE(3)-aligned estimate, ({}, {}) plane of the ground truth",
+                    names[a], names[b]
+                ),
+                &format!("{} (m)", names[a]),
+                &format!("{} (m)", names[b]),
                 &[
                     Series {
                         name: "ground truth",
                         colour: "#222",
-                        points: top(&e.reference),
+                        points: view(&e.reference),
                     },
                     Series {
                         name: "estimate",
                         colour: "#d33",
-                        points: top(&e.aligned_estimate),
+                        points: view(&e.aligned_estimate),
                     },
                 ],
                 true,
