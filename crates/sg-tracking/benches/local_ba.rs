@@ -88,20 +88,32 @@ fn bench(c: &mut Criterion) {
         &schur_huber(problem, 15),
     );
     #[cfg(feature = "solver-comparison")]
-    {
+    let factrs_ok = {
         match candidates::apex(problem, 15) {
             Ok(state) => report("apex_solver/huber_15", &synthetic, &state),
             Err(e) => println!("apex_solver/huber_15: failed: {e}"),
         }
-        match candidates::factrs(problem, 15) {
-            Ok(state) => report("factrs/huber_15", &synthetic, &state),
-            Err(e) => println!("factrs/huber_15: failed: {e}"),
-        }
+        // factrs panics on this problem (see `candidates::factrs`); report it and go on.
+        let ok = match std::panic::catch_unwind(|| candidates::factrs(problem, 15)) {
+            Ok(Ok(state)) => {
+                report("factrs/huber_15", &synthetic, &state);
+                true
+            }
+            Ok(Err(e)) => {
+                println!("factrs/huber_15: failed: {e}");
+                false
+            }
+            Err(_) => {
+                println!("factrs/huber_15: panicked (message above)");
+                false
+            }
+        };
         match candidates::tiny(problem, 15) {
             Ok(state) => report("tiny_solver/huber_15", &synthetic, &state),
             Err(e) => println!("tiny_solver/huber_15: failed: {e}"),
         }
-    }
+        ok
+    };
     let mut group = c.benchmark_group("local_ba");
     group.sample_size(10);
     group.bench_function("schur_lm_nalgebra/orb_slam2_schedule", |b| {
@@ -115,9 +127,11 @@ fn bench(c: &mut Criterion) {
         group.bench_function("apex_solver/huber_15", |b| {
             b.iter(|| candidates::apex(problem, 15))
         });
-        group.bench_function("factrs/huber_15", |b| {
-            b.iter(|| candidates::factrs(problem, 15))
-        });
+        if factrs_ok {
+            group.bench_function("factrs/huber_15", |b| {
+                b.iter(|| candidates::factrs(problem, 15))
+            });
+        }
         group.bench_function("tiny_solver/huber_15", |b| {
             b.iter(|| candidates::tiny(problem, 15))
         });
@@ -178,9 +192,9 @@ mod candidates {
             jacobian: Option<faer::mat::MatMut<'_, f64>>,
         ) {
             let pose = ApexSe3::from_param_slice(params[0]);
-            let p_world = nalgebra::Vector3::new(params[1][0], params[1][1], params[1][2]);
+            let p_world = nalgebra033::Vector3::new(params[1][0], params[1][1], params[1][2]);
             let mut j_pose = ApexSe3::zero_jacobian();
-            let mut j_point = nalgebra::Matrix3::zeros();
+            let mut j_point = nalgebra033::Matrix3::zeros();
             let p = pose.act(&p_world, Some(&mut j_pose), Some(&mut j_point));
             let dim = self.residual_dim();
             if p.z <= 1e-6 {
@@ -202,7 +216,7 @@ mod candidates {
             let v = k.fy * p.y * inv_z + k.cy;
             residual[0] = self.sqrt_info * (u - self.obs.u);
             residual[1] = self.sqrt_info * (v - self.obs.v);
-            let mut d_proj = nalgebra::Matrix3::zeros();
+            let mut d_proj = nalgebra033::Matrix3::zeros();
             d_proj[(0, 0)] = k.fx * inv_z;
             d_proj[(0, 2)] = -k.fx * p.x * inv_z * inv_z;
             d_proj[(1, 1)] = k.fy * inv_z;
@@ -247,7 +261,7 @@ mod candidates {
             let q = pose.camera_from_world.rotation;
             let key = p.add_variable(
                 ManifoldType::SE3,
-                nalgebra::DVector::from_vec(vec![t.x, t.y, t.z, q.w, q.i, q.j, q.k]),
+                nalgebra033::DVector::from_vec(vec![t.x, t.y, t.z, q.w, q.i, q.j, q.k]),
             );
             if pose.fixed {
                 for d in 0..6 {
@@ -260,7 +274,7 @@ mod candidates {
         for point in &problem.points {
             let key = p.add_variable(
                 ManifoldType::RN,
-                nalgebra::DVector::from_vec(vec![point.x, point.y, point.z]),
+                nalgebra033::DVector::from_vec(vec![point.x, point.y, point.z]),
             );
             p.mark_for_elimination(key);
             point_keys.push(key);
@@ -312,7 +326,8 @@ mod candidates {
     use factrs::traits::{Optimizer, Variable};
     use factrs::variables::{MatrixLieGroup, VectorVar3};
 
-    factrs::assign_symbols!(X: SE3; L: VectorVar3);
+    use factrs::assign_symbols;
+    assign_symbols!(X: SE3; L: VectorVar3);
 
     fn project<T: Numeric>(
         p: nalgebra::Vector3<T>,
@@ -456,6 +471,13 @@ mod candidates {
         }
         let mut params = factrs::optimizers::LevenParams::default();
         params.base.max_iterations = iterations;
+        // factrs 0.3 on this problem: with diagonal (Marquardt) damping it panics in
+        // `LevenMarquardt::step` (`jtj[(i, i)]` on the sparse JᵀJ is None: unwrap at
+        // levenberg_marquardt.rs:142); with identity damping the first Cholesky fails
+        // (`NonPositivePivot`, solvers.rs:61, a panic): its initial λ is a private 1e-10 and the
+        // problem has points seen once without depth (rank-deficient blocks that every other
+        // candidate's damping handles).
+        params.diagonal_damping = false;
         let mut opt = LevenMarquardt::new(params, graph);
         let result = match opt.optimize(values) {
             Ok(v) => v,
