@@ -3,14 +3,14 @@
 //! For each new keyframe (already inserted in the map by the tracker, with its matches linked,
 //! its points from depth created and its covisibility edges computed), [`LocalMapping`] runs:
 //!
-//! 1. **recent-point culling** ([`Map::cull_recent_points`]): points found in fewer than 25% of
+//! 1. **recent-point culling** ([`Map::cull_recent_points`](crate::data::Map::cull_recent_points)): points found in fewer than 25% of
 //!    the frames predicted to see them, or still weakly observed two keyframes after their
 //!    creation, are erased;
 //! 2. **triangulation** ([`triangulation`]) of new points between the keyframe and its best
 //!    covisible keyframes;
 //! 3. **duplicate fusion** ([`fusion`]) with the neighbours (skipped when more keyframes wait),
 //!    then the covisibility edges are recomputed;
-//! 4. **local bundle adjustment** ([`bundle`], [`local_bundle_adjustment`](crate::optimize::local_bundle_adjustment))
+//! 4. **local bundle adjustment** ([`bundle`], [`crate::optimize::local_bundle_adjustment`])
 //!    over the keyframe, its covisible keyframes and their points (skipped when more keyframes
 //!    wait; interrupted through the abort flag when one arrives);
 //! 5. **keyframe culling** ([`culling`]).
