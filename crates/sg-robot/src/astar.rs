@@ -53,16 +53,13 @@ fn open_entry(key: u128) -> (u64, u32) {
     (((key >> 32) as u64) & 0xFFFF_FFFF, key as u32)
 }
 
-/// Search state of one cell; `g` and `parent` count only where `seen` is the current generation,
-/// the cell is closed where `closed` is.
-#[derive(Debug, Clone, Copy, Default)]
-struct Node {
-    /// Cost so far.
-    g: u32,
-    /// Predecessor (padded index).
-    parent: u32,
-    seen: u32,
-    closed: u32,
+/// Largest generation: stamps are `2 generation` (open) or `2 generation + 1` (closed) in 32
+/// bits.
+const MAX_GENERATION: u32 = u32::MAX / 2;
+
+/// The state word of a cell: the stamp in bits 32..64, the cost so far in bits 0..32.
+fn state_word(stamp: u32, g: u64) -> u64 {
+    (u64::from(stamp) << 32) | g
 }
 
 /// A reusable A* planner over one inflated grid (see the [module docs](self)).
@@ -74,8 +71,13 @@ pub struct GridAstar {
     stride: usize,
     /// Padded free flags: `(width + 2) x (height + 2)`, the border blocked.
     free: Vec<bool>,
-    /// Search state per padded cell, in one array so that a cell's state is one cache line.
-    nodes: Vec<Node>,
+    /// Per padded cell, [`state_word`]: the stamp (`2 generation` when the cost so far is of
+    /// this search, `+ 1` once closed) and the cost so far. Read for every neighbour, so it is
+    /// kept to 8 bytes a cell.
+    state: Vec<u64>,
+    /// Predecessor (padded index), valid where the stamp is of this search; only written when a
+    /// cost improves and read when the path is traced.
+    parent: Vec<u32>,
     generation: u32,
     open: BinaryHeap<u128>,
     expanded: usize,
@@ -93,7 +95,8 @@ impl GridAstar {
             height: 0,
             stride: 2,
             free: Vec::new(),
-            nodes: Vec::new(),
+            state: Vec::new(),
+            parent: Vec::new(),
             generation: 0,
             open: BinaryHeap::new(),
             expanded: 0,
@@ -129,11 +132,12 @@ impl GridAstar {
                 *o = !b;
             }
         }
-        if self.nodes.len() < padded {
-            self.nodes.resize(padded, Node::default());
+        if self.state.len() < padded {
+            self.state.resize(padded, 0);
+            self.parent.resize(padded, 0);
         }
         // Stamps in the reused part may equal a later generation: start over.
-        self.nodes.fill(Node::default());
+        self.state.fill(0);
         self.generation = 0;
     }
 
@@ -205,8 +209,8 @@ impl GridAstar {
     }
 
     fn next_generation(&mut self) -> u32 {
-        if self.generation == u32::MAX {
-            self.nodes.fill(Node::default());
+        if self.generation >= MAX_GENERATION {
+            self.state.fill(0);
             self.generation = 0;
         }
         self.generation += 1;
@@ -238,22 +242,19 @@ impl GridAstar {
             (-stride, 0, -1),
         ];
         let start_index = self.padded(start);
-        self.nodes[start_index] = Node {
-            g: 0,
-            parent: start_index as u32,
-            seen: generation,
-            closed: 0,
-        };
+        let (open, closed) = (2 * generation, 2 * generation + 1);
+        self.state[start_index] = state_word(open, 0);
+        self.parent[start_index] = start_index as u32;
         self.open
             .push(open_key(heuristic(start), 0, start_index as u32));
         while let Some(key) = self.open.pop() {
             let (g, index) = open_entry(key);
             let current = index as usize;
-            let node = &mut self.nodes[current];
-            if node.closed == generation || g > u64::from(node.g) {
+            let word = self.state[current];
+            if (word >> 32) as u32 == closed || g > word & 0xFFFF_FFFF {
                 continue; // stale entry
             }
-            node.closed = generation;
+            self.state[current] = state_word(closed, g);
             self.expanded += 1;
             let cell = self.cell(current);
             if is_goal(current, cell) {
@@ -264,7 +265,7 @@ impl GridAstar {
                 let next = (current as isize + offset) as usize;
                 side_free[k] = self.free[next];
                 if side_free[k] {
-                    self.relax(next, current, g + STRAIGHT_COST, generation, || {
+                    self.relax(next, current, g + STRAIGHT_COST, open, || {
                         heuristic((cell.0 + dx, cell.1 + dy))
                     });
                 }
@@ -276,7 +277,7 @@ impl GridAstar {
                 }
                 let next = (current as isize + straight[ew].0 + straight[ns].0) as usize;
                 if self.free[next] {
-                    self.relax(next, current, g + DIAGONAL_COST, generation, || {
+                    self.relax(next, current, g + DIAGONAL_COST, open, || {
                         heuristic((cell.0 + dx, cell.1 + dy))
                     });
                 }
@@ -285,28 +286,25 @@ impl GridAstar {
         None
     }
 
-    /// Offers `next` the cost `g` through `from`.
+    /// Offers `next` the cost `g` through `from`; `open` is this search's open stamp.
     #[inline]
     fn relax(
         &mut self,
         next: usize,
         from: usize,
         g: u64,
-        generation: u32,
+        open: u32,
         heuristic: impl FnOnce() -> u64,
     ) {
-        let node = &mut self.nodes[next];
-        if node.seen == generation && g >= u64::from(node.g) {
+        let word = self.state[next];
+        // Open or closed in this search (the stamps differ in the lowest bit only).
+        if (word >> 33) as u32 == open >> 1 && g >= word & 0xFFFF_FFFF {
             return;
         }
         // Reopens a closed cell reached more cheaply (only with an inconsistent heuristic).
-        *node = Node {
-            // Below 2^32: see `set_grid`.
-            g: g as u32,
-            parent: from as u32,
-            seen: generation,
-            closed: 0,
-        };
+        // `g` is below 2^32: see `set_grid`.
+        self.state[next] = state_word(open, g);
+        self.parent[next] = from as u32;
         self.open
             .push(open_key(g.saturating_add(heuristic()), g, next as u32));
     }
@@ -314,8 +312,8 @@ impl GridAstar {
     fn trace(&self, goal: usize) -> Vec<Cell> {
         let mut cells = vec![self.cell(goal)];
         let mut at = goal;
-        while self.nodes[at].parent as usize != at {
-            at = self.nodes[at].parent as usize;
+        while self.parent[at] as usize != at {
+            at = self.parent[at] as usize;
             cells.push(self.cell(at));
         }
         cells.reverse();
@@ -374,7 +372,7 @@ mod tests {
             assert_eq!(astar.path((0, 0), (29, 0)).as_ref(), Some(&first));
         }
         // Force the stamp wrap-around.
-        astar.generation = u32::MAX;
+        astar.generation = MAX_GENERATION;
         assert_eq!(astar.path((0, 0), (29, 0)).as_ref(), Some(&first));
     }
 }
