@@ -14,7 +14,7 @@ use std::time::Duration;
 
 use sg_dataset::TumSequence;
 use sg_detect::{AnnotationDetector, ClassTable, Detector, WorkerConfig};
-use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajectory};
+use sg_geometry::trajectory::Trajectory;
 use sg_geometry::{RejectionMode, RgbdCameraSettings};
 use sg_sim::augment::{augment, AugmentOptions};
 use sg_tracking::rejection::{
@@ -22,16 +22,7 @@ use sg_tracking::rejection::{
 };
 
 fn ate(groundtruth: &Trajectory, output: &RunOutput) -> f64 {
-    let estimate = Trajectory::new(
-        output
-            .trajectory
-            .iter()
-            .map(|(t, p)| StampedPose::new(*t, *p))
-            .collect(),
-    );
-    evaluate(groundtruth, &estimate, &EvaluationOptions::default())
-        .map(|e| e.ape_translation.rmse)
-        .unwrap_or(f64::NAN)
+    output.ate(groundtruth).unwrap_or(f64::NAN)
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

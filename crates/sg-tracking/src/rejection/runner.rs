@@ -258,6 +258,26 @@ pub struct RunOutput {
     pub stats: SequenceStats,
 }
 
+impl RunOutput {
+    /// ATE RMSE (metres, SE(3)-aligned, `sg_geometry::trajectory::evaluate` with default
+    /// options) of the run's trajectory against `groundtruth`; the evaluator's error (no
+    /// associated poses, degenerate alignment) when it cannot be computed.
+    pub fn ate(
+        &self,
+        groundtruth: &sg_geometry::trajectory::Trajectory,
+    ) -> sg_geometry::Result<f64> {
+        use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajectory};
+        let estimate = Trajectory::new(
+            self.trajectory
+                .iter()
+                .map(|(t, p)| StampedPose::new(*t, *p))
+                .collect(),
+        );
+        evaluate(groundtruth, &estimate, &EvaluationOptions::default())
+            .map(|e| e.ape_translation.rmse)
+    }
+}
+
 fn median(mut values: Vec<Duration>) -> Duration {
     if values.is_empty() {
         return Duration::ZERO;

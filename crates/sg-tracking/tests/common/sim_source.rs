@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use sg_dataset::Annotations;
 use sg_detect::{AnnotationDetector, ClassTable, Detector};
-use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajectory};
+use sg_geometry::trajectory::Trajectory;
 use sg_geometry::RgbdCameraSettings;
 use sg_sim::{Preset, SimOptions, Simulation};
 use sg_tracking::rejection::{
@@ -87,17 +87,7 @@ impl SimSource {
 
     /// ATE RMSE of a run against the ground truth.
     pub fn ate(&self, output: &RunOutput) -> f64 {
-        let estimate = Trajectory::new(
-            output
-                .trajectory
-                .iter()
-                .map(|(t, p)| StampedPose::new(*t, *p))
-                .collect(),
-        );
-        evaluate(&self.groundtruth, &estimate, &EvaluationOptions::default())
-            .expect("evaluation")
-            .ape_translation
-            .rmse
+        output.ate(&self.groundtruth).expect("evaluation")
     }
 }
 
