@@ -702,6 +702,7 @@ impl DynamicFeatureRejector {
 }
 
 /// Bilinear grey value at `(x, y)`, `None` outside the image.
+#[cfg(test)]
 fn bilinear(image: &GrayImage, x: f64, y: f64) -> Option<f64> {
     let w = image.width() as usize;
     let h = image.height() as usize;
@@ -732,24 +733,88 @@ fn patch_mad(
     r: i32,
 ) -> Option<f64> {
     let side = (2 * r + 1) as usize;
-    let mut pa = Vec::with_capacity(side * side);
-    let mut pb = Vec::with_capacity(side * side);
-    for dy in -r..=r {
-        for dx in -r..=r {
-            pa.push(bilinear(image_a, a.x + f64::from(dx), a.y + f64::from(dy))?);
-            pb.push(bilinear(image_b, b.x + f64::from(dx), b.y + f64::from(dy))?);
+    let mut pa = [0.0f64; 81];
+    let mut pb = [0.0f64; 81];
+    let (pa, pb) = if side * side <= 81 {
+        (&mut pa[..side * side], &mut pb[..side * side])
+    } else {
+        return patch_mad_general(image_a, a, image_b, b, r);
+    };
+    sample_patch(image_a, a, r, pa)?;
+    sample_patch(image_b, b, r, pb)?;
+    Some(mad_of(pa, pb))
+}
+
+/// [`patch_mad`] for patches larger than 9x9.
+fn patch_mad_general(
+    image_a: &GrayImage,
+    a: &Point2<f64>,
+    image_b: &GrayImage,
+    b: &Point2<f64>,
+    r: i32,
+) -> Option<f64> {
+    let side = (2 * r + 1) as usize;
+    let mut pa = vec![0.0; side * side];
+    let mut pb = vec![0.0; side * side];
+    sample_patch(image_a, a, r, &mut pa)?;
+    sample_patch(image_b, b, r, &mut pb)?;
+    Some(mad_of(&pa, &pb))
+}
+
+/// Bilinear samples of the `(2r+1)^2` patch around `centre` into `out` (row-major). All
+/// samples share the centre's sub-pixel offset, so the weights are computed once; the result
+/// equals a per-sample bilinear lookup (tested). `None` when the patch leaves the image.
+fn sample_patch(image: &GrayImage, centre: &Point2<f64>, r: i32, out: &mut [f64]) -> Option<()> {
+    let w = image.width() as i64;
+    let h = image.height() as i64;
+    let (x, y) = (centre.x, centre.y);
+    let r64 = i64::from(r);
+    if !(x.is_finite() && y.is_finite()) {
+        return None;
+    }
+    let (x_lo, x_hi) = (x - f64::from(r), x + f64::from(r));
+    let (y_lo, y_hi) = (y - f64::from(r), y + f64::from(r));
+    if !(x_lo >= 0.0 && y_lo >= 0.0 && x_hi <= (w - 1) as f64 && y_hi <= (h - 1) as f64) {
+        return None;
+    }
+    if w < 2 || h < 2 {
+        return None;
+    }
+    let x0 = x.floor() as i64;
+    let y0 = y.floor() as i64;
+    let fx = x - x0 as f64;
+    let fy = y - y0 as f64;
+    let d = image.data();
+    let at = |xx: i64, yy: i64| f64::from(d[(yy * w + xx) as usize]);
+    let mut k = 0;
+    for dy in -r64..=r64 {
+        for dx in -r64..=r64 {
+            // Same clamping as `bilinear` at the last row/column.
+            let xs = (x0 + dx).min(w - 2);
+            let ys = (y0 + dy).min(h - 2);
+            let (gx, gy) = if x0 + dx > w - 2 || y0 + dy > h - 2 {
+                (x + dx as f64 - xs as f64, y + dy as f64 - ys as f64)
+            } else {
+                (fx, fy)
+            };
+            out[k] = (1.0 - gy) * ((1.0 - gx) * at(xs, ys) + gx * at(xs + 1, ys))
+                + gy * ((1.0 - gx) * at(xs, ys + 1) + gx * at(xs + 1, ys + 1));
+            k += 1;
         }
     }
+    Some(())
+}
+
+/// Mean absolute difference of two mean-removed sample sets of equal length.
+fn mad_of(pa: &[f64], pb: &[f64]) -> f64 {
     let count = pa.len() as f64;
     let mean_a = pa.iter().sum::<f64>() / count;
     let mean_b = pb.iter().sum::<f64>() / count;
-    Some(
-        pa.iter()
-            .zip(&pb)
-            .map(|(x, y)| ((x - mean_a) - (y - mean_b)).abs())
-            .sum::<f64>()
-            / count,
-    )
+    pa.iter()
+        .zip(pb)
+        .map(|(x, y)| ((x - mean_a) - (y - mean_b)).abs())
+        .sum::<f64>()
+        / count
 }
 
 /// The bounding rectangle of the undistorted corners and edge midpoints of a raw-pixel box.
@@ -826,4 +891,42 @@ pub fn draw_rejection(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn patch_sampling_equals_per_sample_bilinear() {
+        let (w, h) = (40u32, 30u32);
+        let data: Vec<u8> = (0..w * h).map(|i| ((i * 37 + i / 7) % 251) as u8).collect();
+        let image = GrayImage::new(w, h, data).unwrap();
+        let r = 3;
+        let mut out = [0.0; 49];
+        for &(x, y) in &[
+            (3.0, 3.0),
+            (10.25, 7.75),
+            (36.0, 26.0),
+            (35.5, 26.0),
+            (20.123, 15.987),
+        ] {
+            sample_patch(&image, &Point2::new(x, y), r, &mut out).unwrap();
+            let mut k = 0;
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    let expected = bilinear(&image, x + f64::from(dx), y + f64::from(dy)).unwrap();
+                    assert!(
+                        (out[k] - expected).abs() < 1e-9,
+                        "({x}, {y}) + ({dx}, {dy})"
+                    );
+                    k += 1;
+                }
+            }
+        }
+        // Leaving the image: no patch.
+        assert!(sample_patch(&image, &Point2::new(2.9, 10.0), r, &mut out).is_none());
+        assert!(sample_patch(&image, &Point2::new(36.1, 10.0), r, &mut out).is_none());
+        assert!(sample_patch(&image, &Point2::new(f64::NAN, 10.0), r, &mut out).is_none());
+    }
 }
