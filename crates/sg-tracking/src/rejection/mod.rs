@@ -227,6 +227,19 @@ pub struct RejectionOutcome {
     pub stats: RejectionStats,
 }
 
+impl RejectionOutcome {
+    /// Every one of `n` keypoints kept, nothing computed (mode off, first frame).
+    fn keep_all(n: usize) -> Self {
+        Self {
+            keep: vec![true; n],
+            labels: vec![FeatureLabel::Static; n],
+            distances: vec![None; n],
+            previous_points: vec![None; n],
+            ..Self::default()
+        }
+    }
+}
+
 /// The SG-SLAM rejection stage with its state (see the [module docs](self)).
 #[derive(Debug)]
 pub struct DynamicFeatureRejector {
@@ -358,35 +371,17 @@ impl DynamicFeatureRejector {
             .as_ref()
             .is_some_and(|p| p.width() == grey.width() && p.height() == grey.height());
         let mut outcome = if mode == RejectionMode::Off || n == 0 {
-            RejectionOutcome {
-                keep: vec![true; n],
-                labels: vec![FeatureLabel::Static; n],
-                distances: vec![None; n],
-                previous_points: vec![None; n],
-                layers: Vec::new(),
-                regions: Vec::new(),
-                stats: RejectionStats::default(),
-            }
+            RejectionOutcome::keep_all(n)
         } else if !same_size {
             stats.no_previous_frame = true;
-            RejectionOutcome {
-                keep: vec![true; n],
-                labels: vec![FeatureLabel::Static; n],
-                distances: vec![None; n],
-                previous_points: vec![None; n],
-                layers: Vec::new(),
-                regions: Vec::new(),
-                stats: RejectionStats::default(),
-            }
+            RejectionOutcome::keep_all(n)
         } else {
             let flow_start = Instant::now();
             let previous = self.previous_grey.as_ref().map(|p| p as &GrayImage);
             let (mut pairs, previous_points) = match previous {
                 Some(previous) => self.flow_pairs(grey, previous, keypoints, &mut stats)?,
-                None => (Vec::new(), Vec::new()),
+                None => (Vec::new(), vec![None; n]),
             };
-            let mut previous_points = previous_points;
-            previous_points.resize(n, None);
             let undistorted_regions: Vec<WeightedRegion> = regions
                 .iter()
                 .map(|r| WeightedRegion {
