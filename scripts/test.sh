@@ -12,6 +12,13 @@ export SG_SHARED_DIR="${SG_SHARED_DIR:-$(cd .. && pwd)/shared}"
 if [ ! -d "$SG_SHARED_DIR" ]; then
   echo "warning: shared data folder $SG_SHARED_DIR not found; tests that need it will fail" >&2
 fi
+# Incremental caches add gigabytes to a test build of this size and buy nothing on a clean
+# clone; set CARGO_INCREMENTAL=1 to keep them for edit-compile loops.
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
+avail_kb=$(df -Pk . | awk 'NR==2 {print $4}')
+if [ -n "$avail_kb" ] && [ "$avail_kb" -lt 8000000 ]; then
+  echo "warning: only $((avail_kb / 1024)) MB free here; a clean test build needs about 6 GB" >&2
+fi
 if [ "$#" -gt 0 ]; then
   exec cargo test "$@"
 fi
