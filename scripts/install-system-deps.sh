@@ -22,6 +22,11 @@ packages=(
   libpcl-dev
   liboctomap-dev octomap-tools
   python3-opencv
+  # sg-ros tests: Debian's ROS 1 (rosbag writes test bags; roscore / rostopic / rospy are
+  # the real peers) with the message packages they decode.
+  python3-rosbag python3-sensor-msgs python3-geometry-msgs python3-nav-msgs
+  python3-visualization-msgs python3-tf2-msgs
+  python3-pip
 )
 
 missing=()
@@ -31,7 +36,17 @@ for p in "${packages[@]}"; do
   fi
 done
 
+# sg-ros tests: Python's `mcap` + `mcap-ros2-support` (PyPI) decode the MCAP files we write.
+install_python_mcap() {
+  if ! python3 -c "import mcap_ros2.decoder" >/dev/null 2>&1; then
+    echo "install-system-deps: pip installing mcap mcap-ros2-support" >&2
+    python3 -m pip install -q mcap mcap-ros2-support 2>/dev/null ||
+      python3 -m pip install -q --break-system-packages mcap mcap-ros2-support
+  fi
+}
+
 if [ "${#missing[@]}" -eq 0 ]; then
+  install_python_mcap
   exit 0
 fi
 
@@ -43,4 +58,5 @@ fi
 export DEBIAN_FRONTEND=noninteractive
 $SUDO apt-get update -qq
 $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+install_python_mcap
 echo "install-system-deps: done" >&2

@@ -1,0 +1,13 @@
+#![doc = include_str!("../README.md")]
+
+pub mod bag;
+pub mod convert;
+pub mod error;
+#[cfg(feature = "mcap")]
+pub mod mcap_out;
+pub mod msg;
+pub mod wire;
+
+pub use convert::{map_from_world, Frames};
+pub use error::{Result, RosError};
+pub use msg::{Decode, Message};
