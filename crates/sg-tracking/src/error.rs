@@ -28,6 +28,14 @@ pub enum TrackingError {
         /// What is wrong with it.
         reason: String,
     },
+    /// A vocabulary file (or byte buffer) could not be read or is malformed.
+    #[error("vocabulary {origin}: {reason}")]
+    Vocabulary {
+        /// The file or buffer name.
+        origin: String,
+        /// What is wrong.
+        reason: String,
+    },
 }
 
 /// Short alias for results of this crate.

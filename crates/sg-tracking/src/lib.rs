@@ -8,6 +8,7 @@ pub mod mapping;
 pub mod matching;
 pub mod module;
 pub mod optimize;
+pub mod place;
 pub mod rejection;
 
 pub use data::{

@@ -44,6 +44,9 @@ use crate::matching::{
 use crate::optimize::{
     optimize_pose, renormalized, PoseObservation, PoseOptimizerSettings, StereoIntrinsics,
 };
+use crate::place::{
+    relocalise, KeyFrameDatabase, PlaceEntry, Relocalisation, RelocalisationSettings, Vocabulary,
+};
 
 /// Tracking state of a frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -185,6 +188,8 @@ pub struct FrameReport {
     pub keyframe_id: Option<KeyFrameId>,
     /// True when this frame started a new map segment (initialisation or re-initialisation).
     pub new_segment: bool,
+    /// The relocalisation that recovered this lost frame, if any.
+    pub relocalised: Option<Relocalisation>,
     /// Estimated `T_wc` when tracked.
     pub world_from_camera: Option<Isometry3<f64>>,
     /// Stage timings.
@@ -228,6 +233,16 @@ pub struct Tracker {
     /// Visibility statistics not yet written (the map was locked by local mapping).
     pending_visible: Vec<MapPointId>,
     pending_found: Vec<MapPointId>,
+    /// Place recognition (keyframe database and relocalisation), when enabled.
+    place: Option<PlaceRecognition>,
+}
+
+/// The tracker's place-recognition state.
+struct PlaceRecognition {
+    database: Arc<parking_lot::Mutex<KeyFrameDatabase>>,
+    settings: RelocalisationSettings,
+    /// Consecutive failed relocalisations of frames with enough depth to re-initialise.
+    failed: u64,
 }
 
 impl std::fmt::Debug for Tracker {
@@ -295,7 +310,88 @@ impl Tracker {
             records: Vec::new(),
             pending_visible: Vec::new(),
             pending_found: Vec::new(),
+            place: None,
         })
+    }
+
+    /// Enables place recognition: every keyframe (those already in the map too) enters a
+    /// [`KeyFrameDatabase`] over `vocabulary`, and a lost frame is relocalised against the map
+    /// ([`relocalise`]) before a new map segment is considered; a new segment is then only
+    /// started after [`TrackerSettings::reinit_after_lost`] consecutive failed relocalisations
+    /// of frames with enough depth.
+    pub fn enable_relocalisation(
+        &mut self,
+        vocabulary: Arc<Vocabulary>,
+        settings: RelocalisationSettings,
+    ) {
+        let mut database = KeyFrameDatabase::new(vocabulary);
+        for kf in self.map.read().keyframes() {
+            database.add(kf.id, &kf.descriptors);
+        }
+        self.place = Some(PlaceRecognition {
+            database: Arc::new(parking_lot::Mutex::new(database)),
+            settings,
+            failed: 0,
+        });
+    }
+
+    /// The keyframe database, when place recognition is enabled (shared, e.g. with a loop
+    /// closer).
+    pub fn keyframe_database(&self) -> Option<Arc<parking_lot::Mutex<KeyFrameDatabase>>> {
+        self.place.as_ref().map(|p| p.database.clone())
+    }
+
+    /// Adds a new keyframe to the keyframe database (no-op without place recognition).
+    fn index_keyframe(&self, id: KeyFrameId, frame: &Frame) {
+        if let Some(place) = &self.place {
+            let vocabulary = place.database.lock().vocabulary().clone();
+            let (bow, features) = vocabulary.transform(&frame.descriptors);
+            place
+                .database
+                .lock()
+                .add_entry(id, PlaceEntry { bow, features });
+        }
+    }
+
+    /// Relocalises a lost frame; true on success (the frame's pose and matches are set).
+    fn relocalise_frame(&mut self, frame: &mut Frame, report: &mut FrameReport) -> bool {
+        let Some(place) = &mut self.place else {
+            return false;
+        };
+        let outcome = {
+            let map = self.map.read();
+            let mut database = place.database.lock();
+            database.prune(&map);
+            relocalise(frame, &database, &map, &place.settings, &self.settings.pose)
+        };
+        match outcome {
+            Some(r) => {
+                place.failed = 0;
+                report.relocalised = Some(r);
+                self.reference_keyframe = Some(r.keyframe);
+                // As after a re-initialisation: a wider local-map window for two frames and
+                // the stricter inlier count for a while.
+                self.last_reinit_frame = Some(frame.id);
+                true
+            }
+            None => {
+                if frame.depth_count() >= self.settings.min_init_features {
+                    place.failed += 1;
+                }
+                false
+            }
+        }
+    }
+
+    /// True when a lost tracker should start a new map segment with this frame.
+    fn reinit_due(&self, frame: &Frame) -> bool {
+        if frame.depth_count() < self.settings.min_init_features {
+            return false;
+        }
+        match &self.place {
+            Some(place) => place.failed >= self.settings.reinit_after_lost,
+            None => self.lost_frames >= self.settings.reinit_after_lost,
+        }
     }
 
     /// The shared map.
@@ -448,6 +544,7 @@ impl Tracker {
             keyframe: false,
             keyframe_id: None,
             new_segment: false,
+            relocalised: None,
             world_from_camera: None,
             times,
         };
@@ -480,6 +577,9 @@ impl Tracker {
                     2.0 * self.settings.reference_window,
                     &mut times,
                 );
+                if !ok {
+                    ok = self.relocalise_frame(&mut frame, &mut report);
+                }
             }
             times.matching = t0.elapsed().saturating_sub(times.pose);
             if ok {
@@ -502,9 +602,7 @@ impl Tracker {
                 self.state = TrackingState::Lost;
                 self.lost_frames += 1;
                 self.velocity = None;
-                if self.lost_frames >= self.settings.reinit_after_lost
-                    && frame.depth_count() >= self.settings.min_init_features
-                {
+                if self.reinit_due(&frame) {
                     let pose = self.last_good_pose.unwrap_or_else(Isometry3::identity);
                     self.start_segment(&mut frame, pose);
                     self.last_reinit_frame = Some(frame.id);
@@ -573,6 +671,7 @@ impl Tracker {
             }
         }
         drop(map);
+        self.index_keyframe(kf_id, frame);
         self.hand_to_mapping(kf_id);
         self.reference_keyframe = Some(kf_id);
         self.last_keyframe_frame = frame.id;
@@ -899,6 +998,7 @@ impl Tracker {
             map.cull_recent_points(kf_id, 3);
         }
         drop(map);
+        self.index_keyframe(kf_id, frame);
         self.hand_to_mapping(kf_id);
         self.reference_keyframe = Some(kf_id);
         self.last_keyframe_frame = frame.id;
