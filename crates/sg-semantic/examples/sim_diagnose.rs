@@ -83,6 +83,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         + (o.centre.z - c[2]).powi(2))
                     .sqrt();
                     let gs = gt.size();
+                    // Purity: the chosen points whose pixel shows this instance (the others
+                    // by instance id, 0 = room and clutter).
+                    let camera_from_world = frame.world_from_camera.inverse();
+                    let mut others: std::collections::BTreeMap<u16, usize> = Default::default();
+                    for p in &o.points {
+                        let q = camera_from_world * p;
+                        let u = (sim.camera().fx * q.x / q.z + sim.camera().cx).round() as usize;
+                        let v = (sim.camera().fy * q.y / q.z + sim.camera().cy).round() as usize;
+                        let id = frame
+                            .instance_ids
+                            .get(v * w as usize + u)
+                            .copied()
+                            .unwrap_or(0);
+                        *others.entry(id).or_default() += 1;
+                    }
+                    let own = others.remove(&(gt.instance_id as u16)).unwrap_or(0);
+                    println!(
+                        "      partial {} purity {:.3} others {:?}",
+                        o.partial,
+                        own as f64 / o.points.len().max(1) as f64,
+                        others
+                    );
                     println!(
                         "{index:>4} {:>12}#{} {:>5.1} ms s{} vis {:.2}: err {:.3} size [{:.2} {:.2} {:.2}] gt [{:.2} {:.2} {:.2}] n {} sim {:.0}/{:.0}",
                         d.class,

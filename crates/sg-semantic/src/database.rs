@@ -1,13 +1,16 @@
 //! [`ObjectDatabase`]: the semantic objects of the map, association of new observations,
 //! fusion, confirmation and the `objects.json` file.
 
+use std::collections::HashMap;
 use std::path::Path;
 
+use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
 use crate::association::{assign, Assignment, CostModel, Gates};
 use crate::error::{Result, SemanticError};
-use crate::extract::ObjectObservation;
+use crate::extent::{ExtentConfig, ObjectExtent, Surface, ViewClassifier};
+use crate::extract::{MeasuredObservation, ObjectObservation, ObservationView};
 use crate::object::SemanticObject;
 
 /// Settings of an [`ObjectDatabase`].
@@ -29,6 +32,14 @@ pub struct DatabaseConfig {
     /// observations (0.25; `None` never): a few misclassified detections of a well-observed
     /// object. The merged object keeps the class of the one with more observations.
     pub merge_other_class_ratio: Option<f64>,
+    /// Multi-view extent fusion of measured observations ([`crate::extent`]; default on):
+    /// an object's box is the robust bounds of the surfaces of all its observations. `None`
+    /// fuses measured observations by the running mean of their boxes, like box-only ones.
+    pub extent: Option<ExtentConfig>,
+    /// Partial views (boxes cut by the image border) may create objects (true; false: they
+    /// only extend objects they are associated with). The sofa of the simulator's room is
+    /// never fully in view.
+    pub partial_views_create: bool,
 }
 
 impl Default for DatabaseConfig {
@@ -39,6 +50,8 @@ impl Default for DatabaseConfig {
             confirmation_observations: 2,
             merge_overlap: Some(0.5),
             merge_other_class_ratio: Some(0.25),
+            extent: Some(ExtentConfig::default()),
+            partial_views_create: true,
         }
     }
 }
@@ -50,6 +63,8 @@ pub struct IntegrationReport {
     pub fused: Vec<(usize, u64)>,
     /// `(observation index, new object id)` of the observations that became objects.
     pub created: Vec<(usize, u64)>,
+    /// Unmatched partial views that did not create an object (`partial_views_create` false).
+    pub dropped_partial: Vec<usize>,
     /// `(kept id, merged id)` of the objects merged after the keyframe.
     pub merged: Vec<(u64, u64)>,
     /// Total association cost of the fused pairs.
@@ -60,8 +75,30 @@ pub struct IntegrationReport {
 #[derive(Debug, Default)]
 pub struct ObjectDatabase {
     objects: Vec<SemanticObject>,
+    /// The fused surfaces of the objects that have one, by object id (not in `objects.json`).
+    extents: HashMap<u64, ObjectExtent>,
     next_id: u64,
     config: DatabaseConfig,
+}
+
+/// One observation to integrate: box, optional surface points, partial view or not.
+#[derive(Debug, Clone, Copy)]
+struct Input<'a> {
+    observation: &'a ObjectObservation,
+    points: Option<&'a [Point3<f64>]>,
+    view: Option<&'a ObservationView>,
+    partial: bool,
+}
+
+/// The gap between two axis-aligned boxes (0 when they overlap).
+fn box_gap(a_centre: &[f64; 3], a_size: &[f64; 3], b_centre: &[f64; 3], b_size: &[f64; 3]) -> f64 {
+    (0..3)
+        .map(|k| {
+            let d = (a_centre[k] - b_centre[k]).abs() - 0.5 * (a_size[k].abs() + b_size[k].abs());
+            d.max(0.0).powi(2)
+        })
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// The `objects.json` file.
@@ -101,6 +138,17 @@ fn overlaps(a: &SemanticObject, b: &SemanticObject) -> (f64, f64) {
     )
 }
 
+/// Sets an object's centre and size to the bounds `(min, max)` of its extent (unchanged
+/// for `None`: no cell qualifies).
+fn set_box(object: &mut SemanticObject, bounds: Option<([f64; 3], [f64; 3])>) {
+    if let Some((lo, hi)) = bounds {
+        for k in 0..3 {
+            object.centre[k] = 0.5 * (lo[k] + hi[k]);
+            object.size[k] = hi[k] - lo[k];
+        }
+    }
+}
+
 const FORMAT_NAME: &str = "sg-slam semantic objects";
 const FORMAT_VERSION: u32 = 1;
 
@@ -109,6 +157,7 @@ impl ObjectDatabase {
     pub fn new(config: DatabaseConfig) -> Self {
         Self {
             objects: Vec::new(),
+            extents: HashMap::new(),
             next_id: 0,
             config,
         }
@@ -152,30 +201,97 @@ impl ObjectDatabase {
     /// The cost matrix of the observations (rows) against the objects (columns, in
     /// [`objects`](Self::objects) order): `None` outside the gates.
     pub fn cost_matrix(&self, observations: &[ObjectObservation]) -> Vec<Vec<Option<f64>>> {
-        observations
+        let inputs: Vec<Input<'_>> = observations
             .iter()
-            .map(|o| {
+            .map(|observation| Input {
+                observation,
+                points: None,
+                view: None,
+                partial: false,
+            })
+            .collect();
+        self.cost_matrix_of(&inputs)
+    }
+
+    /// The cost matrix; a partial view's gate is the gap between its box and the object's
+    /// (its centre is that of the part in view, not of the object), the cost the same.
+    fn cost_matrix_of(&self, inputs: &[Input<'_>]) -> Vec<Vec<Option<f64>>> {
+        let gates = &self.config.gates;
+        inputs
+            .iter()
+            .map(|input| {
+                let o = input.observation;
                 self.objects
                     .iter()
                     .map(|obj| {
-                        self.config
-                            .gates
-                            .admits(o, obj)
-                            .then(|| self.config.costs.cost(o, obj))
+                        let admitted = if input.partial {
+                            (!gates.same_class || o.class == obj.class)
+                                && box_gap(
+                                    &o.centre.coords.into(),
+                                    &o.size.into(),
+                                    &obj.centre,
+                                    &obj.size,
+                                ) < gates.distance_for(&o.class)
+                        } else {
+                            gates.admits(o, obj)
+                        };
+                        admitted.then(|| self.config.costs.cost(o, obj))
                     })
                     .collect()
             })
             .collect()
     }
 
+    /// The fused surface of an object (`None` for objects fused from boxes only, or loaded
+    /// from `objects.json`).
+    pub fn extent(&self, id: u64) -> Option<&ObjectExtent> {
+        self.extents.get(&id)
+    }
+
     /// Associates the observations of one keyframe (at most one per object, by
-    /// [`assign`]), fuses the matched ones and adds the others as new objects.
+    /// [`assign`]), fuses the matched ones by the running mean of their boxes (into the
+    /// object's extent instead when it has one) and adds the others as new objects.
     pub fn integrate(
         &mut self,
         keyframe: u64,
         observations: &[ObjectObservation],
     ) -> IntegrationReport {
-        let costs = self.cost_matrix(observations);
+        let inputs: Vec<Input<'_>> = observations
+            .iter()
+            .map(|observation| Input {
+                observation,
+                points: None,
+                view: None,
+                partial: false,
+            })
+            .collect();
+        self.integrate_inputs(keyframe, &inputs)
+    }
+
+    /// [`integrate`](Self::integrate) for observations with their surfaces (what the
+    /// [`ObjectMapper`](crate::ObjectMapper) measures): with
+    /// [`extent`](DatabaseConfig::extent) fusion, a matched object's box becomes the robust
+    /// bounds of all its surfaces; partial views are gated by box overlap and create objects
+    /// only with [`partial_views_create`](DatabaseConfig::partial_views_create).
+    pub fn integrate_measured(
+        &mut self,
+        keyframe: u64,
+        observations: &[MeasuredObservation],
+    ) -> IntegrationReport {
+        let inputs: Vec<Input<'_>> = observations
+            .iter()
+            .map(|m| Input {
+                observation: &m.observation,
+                points: Some(&m.points),
+                view: Some(&m.view),
+                partial: m.partial,
+            })
+            .collect();
+        self.integrate_inputs(keyframe, &inputs)
+    }
+
+    fn integrate_inputs(&mut self, keyframe: u64, inputs: &[Input<'_>]) -> IntegrationReport {
+        let costs = self.cost_matrix_of(inputs);
         let Assignment {
             matches,
             unmatched_rows,
@@ -186,24 +302,94 @@ impl ObjectDatabase {
             ..IntegrationReport::default()
         };
         for (row, column) in matches {
-            let object = &mut self.objects[column];
-            object.fuse(&observations[row], keyframe);
-            report.fused.push((row, object.id));
+            let id = self.objects[column].id;
+            self.fuse_into(column, &inputs[row], keyframe);
+            report.fused.push((row, id));
         }
         for row in unmatched_rows {
+            let input = &inputs[row];
+            if input.partial && !self.config.partial_views_create {
+                report.dropped_partial.push(row);
+                continue;
+            }
             let id = self.next_id;
             self.next_id += 1;
             self.objects.push(SemanticObject::from_observation(
                 id,
-                &observations[row],
+                input.observation,
                 keyframe,
             ));
+            if let (Some(cfg), Some(points)) = (&self.config.extent, input.points) {
+                let mut extent = ObjectExtent::new(cfg.voxel_size);
+                extent.add(
+                    &Surface::from_points(points.iter().copied(), cfg.voxel_size),
+                    None,
+                    1,
+                    cfg.max_voxels,
+                );
+                let index = self.objects.len() - 1;
+                set_box(&mut self.objects[index], extent.bounds(cfg));
+                self.extents.insert(id, extent);
+            }
             report.created.push((row, id));
         }
         if let Some(fraction) = self.config.merge_overlap {
             report.merged = self.merge_overlapping(fraction);
         }
         report
+    }
+
+    /// The extent of object `index`, created from its box (the 8 corners, supported by its
+    /// observations) when it has none.
+    fn extent_of(&mut self, index: usize, cfg: &ExtentConfig) -> &mut ObjectExtent {
+        let o = &self.objects[index];
+        self.extents.entry(o.id).or_insert_with(|| {
+            let mut e = ObjectExtent::new(cfg.voxel_size);
+            e.add(
+                &Surface::from_box(&o.centre, &o.size, cfg.voxel_size),
+                None,
+                o.observations.max(1),
+                cfg.max_voxels,
+            );
+            e
+        })
+    }
+
+    /// Fuses one observation into object `index`.
+    fn fuse_into(&mut self, index: usize, input: &Input<'_>, keyframe: u64) {
+        let Some(cfg) = self.config.extent.clone() else {
+            self.objects[index].fuse(input.observation, keyframe);
+            return;
+        };
+        let id = self.objects[index].id;
+        let surface = match input.points {
+            Some(points) => Surface::from_points(points.iter().copied(), cfg.voxel_size),
+            // A box-only observation: the running mean, unless the object has an extent.
+            None if !self.extents.contains_key(&id) => {
+                self.objects[index].fuse(input.observation, keyframe);
+                return;
+            }
+            None => Surface::from_box(
+                &input.observation.centre.coords.into(),
+                &input.observation.size.into(),
+                cfg.voxel_size,
+            ),
+        };
+        let tolerance = cfg.view_tolerance;
+        let classify = input
+            .view
+            .map(|v| move |p: &[f64; 3]| v.classify(p, tolerance));
+        let extent = self.extent_of(index, &cfg);
+        extent.add(
+            &surface,
+            classify.as_ref().map(|f| f as ViewClassifier<'_>),
+            1,
+            cfg.max_voxels,
+        );
+        let bounds = extent.bounds(&cfg);
+        let object = &mut self.objects[index];
+        object.fuse(input.observation, keyframe);
+        set_box(object, bounds);
     }
 
     /// Merges objects whose boxes overlap by at least `fraction` of the smaller box: of one
@@ -237,7 +423,18 @@ impl ObjectDatabase {
                 }
             }
             let Some((i, j)) = pair else { break };
+            let extents = self.config.extent.clone().filter(|_| {
+                self.extents.contains_key(&self.objects[i].id)
+                    || self.extents.contains_key(&self.objects[j].id)
+            });
+            let merged_extent = extents.map(|cfg| {
+                let b = self.extent_of(j, &cfg).clone();
+                let a = self.extent_of(i, &cfg);
+                a.merge(&b, cfg.max_voxels);
+                a.bounds(&cfg)
+            });
             let b = self.objects.remove(j);
+            self.extents.remove(&b.id);
             let a = &mut self.objects[i];
             if b.observations > a.observations {
                 // The better-observed object's class wins (equal for one class).
@@ -253,6 +450,9 @@ impl ObjectDatabase {
             a.observations = a.observations.saturating_add(b.observations);
             a.first_keyframe = a.first_keyframe.min(b.first_keyframe);
             a.last_keyframe = a.last_keyframe.max(b.last_keyframe);
+            if let Some(bounds) = merged_extent {
+                set_box(a, bounds);
+            }
             merged.push((a.id, b.id));
         }
         merged
@@ -328,6 +528,7 @@ impl ObjectDatabase {
         let next_id = objects.last().map_or(0, |o| o.id + 1);
         Ok(Self {
             objects,
+            extents: HashMap::new(),
             next_id,
             config,
         })

@@ -168,11 +168,13 @@ pub struct ExtractorConfig {
     /// spacing of a surface facing the camera (6: surfaces seen down to 9.6° from grazing,
     /// a table top from a camera above it, stay one cluster; 0 disables).
     pub grazing_factor: f64,
-    /// Boxes reaching within this many pixels of the image border are rejected as partial
-    /// views ([`Rejection::AtImageBorder`]; 2 px; `None` keeps them): the part of the object
-    /// outside the image is not measured, and the running mean of the database cannot undo
-    /// the cut.
+    /// Boxes reaching within this many pixels of the image border are *partial views* (2 px;
+    /// `None`: no box is): the part of the object outside the image is not measured.
     pub border_margin_px: Option<f64>,
+    /// Partial views are measured and flagged ([`MeasuredObservation::partial`]; the database
+    /// lets them extend an object's fused extent, see [`crate::extent`]) when true (default),
+    /// rejected ([`Rejection::AtImageBorder`]) when false.
+    pub measure_partial_views: bool,
     /// Seed of the RANSAC sampling.
     pub seed: u64,
 }
@@ -209,6 +211,7 @@ impl Default for ExtractorConfig {
             occlusion_max_gap: 1.0,
             grazing_factor: 6.0,
             border_margin_px: Some(2.0),
+            measure_partial_views: true,
             seed: 0,
         }
     }
@@ -343,6 +346,77 @@ impl ObjectObservation {
     }
 }
 
+/// An observation with what it measured: the world points of the chosen cluster (the
+/// object's surface in this keyframe) and whether the box was cut by the image border. It
+/// dereferences to its [`ObjectObservation`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeasuredObservation {
+    /// Class, score, centre and size of this view.
+    pub observation: ObjectObservation,
+    /// The chosen cluster's points, world frame (the samples of the pixel grid).
+    pub points: Vec<Point3<f64>>,
+    /// What the detection box showed: its depth samples and which of them the chosen cluster
+    /// holds ([`ObservationView::classify`]).
+    pub view: ObservationView,
+    /// The box reaches the image border ([`ExtractorConfig::border_margin_px`]): the object
+    /// may go on outside the image.
+    pub partial: bool,
+}
+
+/// The depth samples of one detection box on the extraction's pixel grid, each marked as part
+/// of the chosen cluster or not, with the camera: whether a world point was in view in the box
+/// and part of the object there.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObservationView {
+    camera: PinholeCamera,
+    camera_from_world: Isometry3<f64>,
+    /// The detection box (clipped to the image).
+    bbox: BoundingBox,
+    stride: u32,
+    u0: u32,
+    v0: u32,
+    cols: usize,
+    rows: usize,
+    /// Sample depth per grid cell (metres; 0: no sample: invalid, out of range, masked).
+    depth: Vec<f32>,
+    /// The sample belongs to the chosen cluster.
+    chosen: Vec<bool>,
+}
+
+impl ObservationView {
+    /// What this view says about the world point `p`: `None` without evidence (outside the
+    /// box, no sample at its pixel, or something nearer than `p - tolerance` in front of it);
+    /// `Some(true)` when the sample at its pixel is within `tolerance` (metres, along the
+    /// ray) of `p` and part of the chosen cluster; `Some(false)` when it is another surface
+    /// within `tolerance`, or farther than `p + tolerance` (the view sees through `p`).
+    pub fn classify(&self, p: &[f64; 3], tolerance: f64) -> Option<bool> {
+        let q = self.camera_from_world * Point3::from(*p);
+        let px = self.camera.project(&q)?;
+        if !self.bbox.contains(&px) {
+            return None;
+        }
+        let s = f64::from(self.stride);
+        let c = ((px.x - f64::from(self.u0)) / s).round();
+        let r = ((px.y - f64::from(self.v0)) / s).round();
+        if c < 0.0 || r < 0.0 || c as usize >= self.cols || r as usize >= self.rows {
+            return None;
+        }
+        let k = r as usize * self.cols + c as usize;
+        let z = f64::from(self.depth[k]);
+        if z <= 0.0 || z < q.z - tolerance {
+            return None;
+        }
+        Some(self.chosen[k] && z <= q.z + tolerance)
+    }
+}
+
+impl std::ops::Deref for MeasuredObservation {
+    type Target = ObjectObservation;
+    fn deref(&self) -> &ObjectObservation {
+        &self.observation
+    }
+}
+
 /// Why a detection gave no object.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Rejection {
@@ -351,8 +425,8 @@ pub enum Rejection {
     /// Nothing of the box is inside the image, or what is left is thinner than
     /// `min_box_side_px`.
     DegenerateBox,
-    /// The box reaches the image border (within `border_margin_px`): the object may go on
-    /// outside the image, so the box does not bound it and its extent would be cut.
+    /// The box reaches the image border (within `border_margin_px`) and partial views are
+    /// not measured (`measure_partial_views` false): the object may go on outside the image.
     AtImageBorder,
     /// The crop has too few valid depth samples for outlier removal (`<= sor_mean_k`).
     TooFewPoints {
@@ -374,7 +448,7 @@ pub enum Rejection {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Extraction {
     /// An object was measured.
-    Object(ObjectObservation),
+    Object(Box<MeasuredObservation>),
     /// The detection was rejected, and why.
     Rejected(Rejection),
 }
@@ -515,16 +589,16 @@ impl ObjectExtractor {
         if full.width() < cfg.min_box_side_px || full.height() < cfg.min_box_side_px {
             return Ok(Extraction::Rejected(Rejection::DegenerateBox));
         }
-        if let Some(margin) = cfg.border_margin_px {
+        let partial = cfg.border_margin_px.is_some_and(|margin| {
             let (w, h) = (f64::from(camera.width), f64::from(camera.height));
             // Pixel edges of the image are -0.5 and w - 0.5 (pixel centres at integers).
-            if full.x_min < margin - 0.5
+            full.x_min < margin - 0.5
                 || full.y_min < margin - 0.5
                 || full.x_max > w - 0.5 - margin
                 || full.y_max > h - 0.5 - margin
-            {
-                return Ok(Extraction::Rejected(Rejection::AtImageBorder));
-            }
+        });
+        if partial && !cfg.measure_partial_views {
+            return Ok(Extraction::Rejected(Rejection::AtImageBorder));
         }
         let crop = full.scaled_about_centre(cfg.crop_fraction);
         let stride = self.choose_stride(depth, &crop);
@@ -699,24 +773,51 @@ impl ObjectExtractor {
             ExtentSource::Crop => members.iter().copied().filter(|&i| in_crop[i]).collect(),
             ExtentSource::FullBox => members.clone(),
         };
-        let world: Vec<Point3<f64>> = chosen
-            .iter()
-            .map(|&i| {
-                let p = grid.points[i];
-                world_from_camera * Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
-            })
-            .collect();
+        let to_world = |i: usize| {
+            let p = grid.points[i];
+            world_from_camera * Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
+        };
+        let world: Vec<Point3<f64>> = chosen.iter().map(|&i| to_world(i)).collect();
+        let view = {
+            let (u0, v0) = (grid.u0, grid.v0);
+            let mut depth = vec![0.0f32; grid.cols * grid.rows];
+            let mut is_chosen = vec![false; grid.cols * grid.rows];
+            for i in (0..n).filter(|&i| in_box[i]) {
+                let k = grid.cell_of[i] as usize;
+                depth[k] = grid.points[i][2];
+            }
+            for &i in &chosen {
+                is_chosen[grid.cell_of[i] as usize] = true;
+            }
+            ObservationView {
+                camera: *camera,
+                camera_from_world: world_from_camera.inverse(),
+                bbox: full,
+                stride,
+                u0,
+                v0,
+                cols: grid.cols,
+                rows: grid.rows,
+                depth,
+                chosen: is_chosen,
+            }
+        };
         let aabb = ParryAabb::from_points(world.iter().copied());
-        Ok(Extraction::Object(ObjectObservation {
-            class: class.to_string(),
-            score,
-            centre: aabb.center(),
-            size: aabb.extents(),
-            n_points: chosen.len(),
-            similarity: best,
-            second_similarity: second,
-            stride,
-        }))
+        Ok(Extraction::Object(Box::new(MeasuredObservation {
+            observation: ObjectObservation {
+                class: class.to_string(),
+                score,
+                centre: aabb.center(),
+                size: aabb.extents(),
+                n_points: chosen.len(),
+                similarity: best,
+                second_similarity: second,
+                stride,
+            },
+            points: world,
+            view,
+            partial,
+        })))
     }
 
     /// The plane inlier distance coefficients `(a, b)` of `a + b z^2`.
@@ -1061,18 +1162,26 @@ mod tests {
             ),
             Extraction::Rejected(Rejection::NonFiniteBox)
         );
-        // A box half outside the top-left corner is a partial view (rejected by default); a
-        // box 2 px or more inside the border is not. Without the border rule the box is
-        // clipped to the object's visible part.
+        // A box half outside the top-left corner is a partial view (measured and flagged by
+        // default, rejected without partial views); a box 2 px or more inside the border is
+        // not. Without the border rule the box is clipped to the object's visible part.
         let corner = BoundingBox::new(-40.0, -40.0, 40.0, 40.0);
+        let Extraction::Object(o) = run(&ex, &depth, corner, &[]) else {
+            panic!("a partial view is measured");
+        };
+        assert!(o.partial && (o.centre.z - 1.0).abs() < 1e-6);
+        let ex_whole_only = extractor(ExtractorConfig {
+            measure_partial_views: false,
+            ..ExtractorConfig::default()
+        });
         assert_eq!(
-            run(&ex, &depth, corner, &[]),
+            run(&ex_whole_only, &depth, corner, &[]),
             Extraction::Rejected(Rejection::AtImageBorder)
         );
-        assert!(matches!(
-            run(&ex, &depth, BoundingBox::new(1.5, 1.5, 40.0, 40.0), &[]),
-            Extraction::Object(_)
-        ));
+        let inside = BoundingBox::new(1.5, 1.5, 40.0, 40.0);
+        for e in [&ex, &ex_whole_only] {
+            assert!(matches!(run(e, &depth, inside, &[]), Extraction::Object(o) if !o.partial));
+        }
         let ex_clipping = extractor(ExtractorConfig {
             border_margin_px: None,
             ..ExtractorConfig::default()

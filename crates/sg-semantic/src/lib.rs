@@ -3,6 +3,7 @@
 pub mod association;
 pub mod database;
 pub mod error;
+pub mod extent;
 pub mod extract;
 pub mod mapper;
 pub mod object;
@@ -14,9 +15,10 @@ pub use association::{
 };
 pub use database::{DatabaseConfig, IntegrationReport, ObjectDatabase};
 pub use error::{Result, SemanticError};
+pub use extent::{ExtentConfig, ObjectExtent, Surface};
 pub use extract::{
     best_and_second, passes_ratio_test, score_cluster, ClusterScore, ExtentSource, Extraction,
-    ExtractorConfig, ObjectExtractor, ObjectObservation, Rejection, Stride,
+    ExtractorConfig, MeasuredObservation, ObjectExtractor, ObjectObservation, Rejection, Stride,
 };
 pub use mapper::{Keyframe, KeyframeReport, MapperConfig, MapperStats, ObjectMapper};
 pub use object::SemanticObject;

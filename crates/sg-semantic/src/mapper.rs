@@ -7,7 +7,9 @@ use sg_pointcloud::{DepthImage, RgbImage};
 
 use crate::database::{DatabaseConfig, IntegrationReport, ObjectDatabase};
 use crate::error::{Result, SemanticError};
-use crate::extract::{Extraction, ExtractorConfig, ObjectExtractor, ObjectObservation, Rejection};
+use crate::extract::{
+    Extraction, ExtractorConfig, MeasuredObservation, ObjectExtractor, Rejection,
+};
 
 /// One keyframe as the semantic-mapping thread receives it.
 #[derive(Debug, Clone, Copy)]
@@ -48,9 +50,12 @@ pub struct MapperStats {
     pub ignored_detections: u64,
     /// Static detections that gave an object observation.
     pub observations: u64,
+    /// Of those, partial views (boxes at the image border).
+    pub partial_observations: u64,
     /// Rejected: box outside the image, degenerate or non-finite.
     pub rejected_box: u64,
-    /// Rejected: the box reaches the image border (a partial view).
+    /// Rejected: the box reaches the image border (a partial view, when partial views are
+    /// not measured).
     pub rejected_border: u64,
     /// Rejected: too few valid depth samples in the crop.
     pub rejected_depth: u64,
@@ -65,7 +70,7 @@ pub struct MapperStats {
 pub struct KeyframeReport {
     /// The observations of the keyframe's static detections, with the index of their
     /// detection.
-    pub observations: Vec<(usize, ObjectObservation)>,
+    pub observations: Vec<(usize, MeasuredObservation)>,
     /// `(detection index, rejection)` of the static detections that gave no object.
     pub rejections: Vec<(usize, Rejection)>,
     /// The association (indices into `observations`).
@@ -182,7 +187,8 @@ impl ObjectMapper {
             )? {
                 Extraction::Object(o) => {
                     self.stats.observations += 1;
-                    report.observations.push((k, o));
+                    self.stats.partial_observations += u64::from(o.partial);
+                    report.observations.push((k, *o));
                 }
                 Extraction::Rejected(r) => {
                     match r {
@@ -198,9 +204,9 @@ impl ObjectMapper {
                 }
             }
         }
-        let observations: Vec<ObjectObservation> =
+        let observations: Vec<MeasuredObservation> =
             report.observations.iter().map(|(_, o)| o.clone()).collect();
-        report.integration = self.database.integrate(keyframe.id, &observations);
+        report.integration = self.database.integrate_measured(keyframe.id, &observations);
         Ok(report)
     }
 }

@@ -130,6 +130,24 @@ fn mapper_config() -> MapperConfig {
     if std::env::var("SG_SEMANTIC_EXTENT").as_deref() == Ok("crop") {
         config.extractor.extent = sg_semantic::ExtentSource::Crop;
     }
+    let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
+    if let Some(e) = config.database.extent.as_mut() {
+        if let Some(v) = env("SG_VOXEL") {
+            e.voxel_size = v;
+        }
+        if let Some(v) = env("SG_MIN_SUPPORT") {
+            e.min_support = v as u32;
+        }
+        if let Some(v) = env("SG_HIT_RATIO") {
+            e.min_hit_ratio = v;
+        }
+        if let Some(v) = env("SG_OBS_FRACTION") {
+            e.min_observation_fraction = v;
+        }
+    }
+    if std::env::var("SG_NO_EXTENT").is_ok() {
+        config.database.extent = None;
+    }
     config
 }
 
@@ -150,14 +168,78 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
+/// The *visible-surface* truth of each object: the world-frame bounds of every pixel of the
+/// keyframes where the object is the nearest surface (instance render, exact depth). What no
+/// keyframe shows (the legs under a desk, the pot behind a sofa) is not in it.
+fn visible_bounds(sim: &Simulation, frames: &[SimFrame]) -> Vec<Option<ObjectBounds>> {
+    let camera = sim.camera();
+    sim.world_object_bounds()
+        .iter()
+        .map(|o| {
+            let Ok(label) = u16::try_from(o.instance_id) else {
+                return None;
+            };
+            let mut lo = [f64::MAX; 3];
+            let mut hi = [f64::MIN; 3];
+            let mut any = false;
+            for f in frames {
+                let w = f.depth.width() as usize;
+                for (i, &id) in f.instance_ids.iter().enumerate() {
+                    let z = f64::from(f.depth_metres[i]);
+                    if id != label || !(z > 0.0 && z.is_finite()) {
+                        continue;
+                    }
+                    let (u, v) = ((i % w) as f64, (i / w) as f64);
+                    let p =
+                        f.world_from_camera * camera.back_project(&nalgebra::Point2::new(u, v), z);
+                    any = true;
+                    for k in 0..3 {
+                        lo[k] = lo[k].min(p[k]);
+                        hi[k] = hi[k].max(p[k]);
+                    }
+                }
+            }
+            any.then(|| ObjectBounds {
+                min: lo,
+                max: hi,
+                ..o.clone()
+            })
+        })
+        .collect()
+}
+
+/// Which truth the mapped objects are compared with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Truth {
+    /// The exact world-frame bounds of each object's geometry.
+    Geometry,
+    /// The bounds of the object's surface visible in the keyframes ([`visible_bounds`]).
+    Visible,
+}
+
 struct Evaluation {
-    /// (gt object, keyframes annotated, mapped objects related to it)
+    /// (truth of the object, keyframes annotated, mapped objects related to it)
     per_gt: Vec<(ObjectBounds, usize, Vec<SemanticObject>)>,
     false_objects: Vec<SemanticObject>,
 }
 
-fn evaluate(sim: &Simulation, frames: &[SimFrame], mapped: &[SemanticObject]) -> Evaluation {
-    let gt = sim.world_object_bounds();
+/// Relates the mapped objects to the objects of the same class by nearest centre of `truth`
+/// (within [`MATCH_RADIUS`]; farther ones are false objects).
+fn evaluate(
+    sim: &Simulation,
+    frames: &[SimFrame],
+    mapped: &[SemanticObject],
+    truth: Truth,
+) -> Evaluation {
+    let gt: Vec<ObjectBounds> = match truth {
+        Truth::Geometry => sim.world_object_bounds(),
+        // Objects never visible keep their geometry (they are never seen: never mapped).
+        Truth::Visible => visible_bounds(sim, frames)
+            .into_iter()
+            .zip(sim.world_object_bounds())
+            .map(|(v, g)| v.unwrap_or(g))
+            .collect(),
+    };
     let mut per_gt: Vec<(ObjectBounds, usize, Vec<SemanticObject>)> = gt
         .iter()
         .map(|o| {
@@ -172,16 +254,6 @@ fn evaluate(sim: &Simulation, frames: &[SimFrame], mapped: &[SemanticObject]) ->
             (o.clone(), seen, Vec::new())
         })
         .collect();
-    for (g, o) in gt.iter().zip(sim.world_objects()) {
-        eprintln!(
-            "{:>12} #{:<3} geometry bounds centre {:?} size {:?}; box centre {:.3} m away",
-            g.class,
-            g.instance_id,
-            g.centre().map(|s| (s * 1000.0).round() / 1000.0),
-            g.size().map(|s| (s * 1000.0).round() / 1000.0),
-            dist(&g.centre(), &o.centre)
-        );
-    }
     let mut false_objects = Vec::new();
     for m in mapped {
         let nearest = per_gt
@@ -194,31 +266,40 @@ fn evaluate(sim: &Simulation, frames: &[SimFrame], mapped: &[SemanticObject]) ->
             _ => false_objects.push(m.clone()),
         }
     }
+    let r2 = |v: [f64; 3]| v.map(|s| (s * 100.0).round() / 100.0);
+    eprintln!("against the {truth:?} truth:");
     for (g, seen, ms) in &per_gt {
         for m in ms {
-            let e = g.size();
             eprintln!(
-                "{:>12} #{:<3} gt {:?} seen {seen:>2}: centre err {:.3} m, size {:?} vs gt {:?} (obs {})",
+                "{:>12} #{:<3} centre {:?} size {:?}, seen {seen:>2}: centre err {:.3} m, \
+                 size {:?} err {:.3} m, obs {}",
                 g.class,
                 g.instance_id,
-                g.centre().map(|s| (s * 100.0).round() / 100.0),
+                r2(g.centre()),
+                r2(g.size()),
                 dist(&g.centre(), &m.centre),
-                m.size.map(|s| (s * 100.0).round() / 100.0),
-                e.map(|s| (s * 100.0).round() / 100.0),
+                r2(m.size),
+                dist(&g.size(), &m.size),
                 m.observations
             );
         }
         if ms.is_empty() {
             eprintln!(
-                "{:>12} #{:<3} seen {seen:>2}: not mapped",
-                g.class, g.instance_id
+                "{:>12} #{:<3} centre {:?} size {:?}, seen {seen:>2}: not mapped",
+                g.class,
+                g.instance_id,
+                r2(g.centre()),
+                r2(g.size())
             );
         }
     }
     for f in &false_objects {
         eprintln!(
-            "false object: {} at {:?} (obs {})",
-            f.class, f.centre, f.observations
+            "false object: {} at {:?} size {:?} (obs {})",
+            f.class,
+            r2(f.centre),
+            r2(f.size),
+            f.observations
         );
     }
     Evaluation {
@@ -227,20 +308,58 @@ fn evaluate(sim: &Simulation, frames: &[SimFrame], mapped: &[SemanticObject]) ->
     }
 }
 
-/// The accuracy checks of the issue on one undegraded sequence.
-fn check_accuracy(preset: Preset) {
-    let (sim, frames) = render(preset, FRAMES);
-    let (mapped, mapper) = map(&sim, &frames, None);
-    eprintln!("{preset:?}: {:?}", mapper.stats());
-    let eval = evaluate(&sim, &frames, &mapped);
-    assert!(
-        mapped.iter().all(|o| o.class != "person"),
-        "a person became an object"
-    );
+/// Diagnosis (`SG_CELLS=1`): the cells of each mapped object's extent outside its truth
+/// (by more than 5 cm), grouped by `(hits, seen)`.
+fn dump_cells(db: &sg_semantic::ObjectDatabase, eval: &Evaluation) {
+    if std::env::var_os("SG_CELLS").is_none() {
+        return;
+    }
+    for (g, _, ms) in &eval.per_gt {
+        for m in ms {
+            let Some(e) = db.extent(m.id) else { continue };
+            // (hits, seen) -> (cells, min, max)
+            type Groups = std::collections::BTreeMap<(u32, u32), (usize, [f64; 3], [f64; 3])>;
+            let mut out = Groups::new();
+            for (_, hits, seen, b) in e.cells() {
+                if (0..3).any(|k| b.min[k] > g.max[k] + 0.05 || b.max[k] < g.min[k] - 0.05) {
+                    let entry =
+                        out.entry((hits, seen))
+                            .or_insert((0, [f64::MAX; 3], [f64::MIN; 3]));
+                    entry.0 += 1;
+                    for k in 0..3 {
+                        entry.1[k] = entry.1[k].min(b.min[k]);
+                        entry.2[k] = entry.2[k].max(b.max[k]);
+                    }
+                }
+            }
+            eprintln!(
+                "{} #{}: {} cells; outside by (hits, seen):",
+                g.class,
+                g.instance_id,
+                e.len()
+            );
+            for ((h, sn), (c, lo, hi)) in out {
+                eprintln!("   ({h},{sn}) x{c} {lo:.2?}..{hi:.2?}");
+            }
+        }
+    }
+}
+
+/// The accuracy statistics of one evaluation.
+#[derive(Debug)]
+struct Accuracy {
+    /// Objects seen in 3+ keyframes not mapped exactly once.
+    not_once: Vec<String>,
+    median_centre: f64,
+    max_centre: f64,
+    median_size: f64,
+    mapped_once: usize,
+    false_objects: usize,
+}
+
+fn accuracy(eval: &Evaluation) -> Accuracy {
     let mut centre_errors = Vec::new();
     let mut size_errors = Vec::new();
-    // Objects seen in 3+ keyframes that are not mapped exactly once (reported after the
-    // error statistics of the others).
     let mut not_once = Vec::new();
     for (g, seen, ms) in &eval.per_gt {
         if *seen < 3 {
@@ -255,34 +374,66 @@ fn check_accuracy(preset: Preset) {
             ));
             continue;
         }
-        let e = g.size();
         centre_errors.push(dist(&g.centre(), &ms[0].centre));
-        size_errors.push(dist(&e, &ms[0].size));
+        size_errors.push(dist(&g.size(), &ms[0].size));
     }
+    Accuracy {
+        not_once,
+        max_centre: centre_errors.iter().copied().fold(f64::NAN, f64::max),
+        median_centre: median(&mut centre_errors),
+        median_size: median(&mut size_errors),
+        mapped_once: size_errors.len(),
+        false_objects: eval.false_objects.len(),
+    }
+}
+
+/// The accuracy checks of the issue on one undegraded sequence.
+fn check_accuracy(preset: Preset) {
+    let (sim, frames) = render(preset, FRAMES);
+    let (mapped, mapper) = map(&sim, &frames, None);
+    eprintln!("{preset:?}: {:?}", mapper.stats());
     assert!(
-        !centre_errors.is_empty(),
-        "no object visible in 3 keyframes is mapped once"
+        mapped.iter().all(|o| o.class != "person"),
+        "a person became an object"
     );
-    let max_centre = centre_errors.iter().copied().fold(0.0, f64::max);
-    let median_centre = median(&mut centre_errors);
-    let median_size = median(&mut size_errors);
-    eprintln!(
-        "{preset:?}: {} objects mapped once; centre error median {median_centre:.3} m, max \
-         {max_centre:.3} m; size error median {median_size:.3} m; false objects {}; {not_once:?}",
-        size_errors.len(),
-        eval.false_objects.len()
-    );
-    assert!(not_once.is_empty(), "{not_once:?}");
-    assert!(
-        median_centre <= 0.05,
-        "median centre error {median_centre:.3} m"
-    );
-    assert!(max_centre <= 0.10, "max centre error {max_centre:.3} m");
-    assert!(median_size <= 0.10, "median size error {median_size:.3} m");
-    assert!(
-        eval.false_objects.is_empty(),
-        "false objects on exact input"
-    );
+    let mut results = Vec::new();
+    for truth in [Truth::Geometry, Truth::Visible] {
+        let eval = evaluate(&sim, &frames, &mapped, truth);
+        if truth == Truth::Visible {
+            dump_cells(mapper.database(), &eval);
+        }
+        let a = accuracy(&eval);
+        results.push((truth, a));
+    }
+    for (truth, a) in &results {
+        eprintln!("{preset:?} against the {truth:?} truth: {a:?}");
+    }
+    for (truth, a) in &results {
+        assert!(a.not_once.is_empty(), "{truth:?}: {:?}", a.not_once);
+        assert!(
+            a.mapped_once > 0,
+            "no object visible in 3 keyframes is mapped once"
+        );
+        assert!(
+            a.median_centre <= 0.05,
+            "{truth:?}: median centre error {:.3} m",
+            a.median_centre
+        );
+        assert!(
+            a.max_centre <= 0.10,
+            "{truth:?}: max centre error {:.3} m",
+            a.max_centre
+        );
+        assert!(
+            a.median_size <= 0.10,
+            "{truth:?}: median size error {:.3} m",
+            a.median_size
+        );
+        assert_eq!(
+            a.false_objects, 0,
+            "{truth:?}: false objects on exact input"
+        );
+    }
 }
 
 fn check_degraded(preset: Preset) {
@@ -295,7 +446,7 @@ fn check_degraded(preset: Preset) {
     };
     let (mapped, mapper) = map(&sim, &frames, Some(&degradation));
     eprintln!("{preset:?} degraded: {:?}", mapper.stats());
-    let eval = evaluate(&sim, &frames, &mapped);
+    let eval = evaluate(&sim, &frames, &mapped, Truth::Visible);
     assert!(
         mapped.iter().all(|o| o.class != "person"),
         "a person became an object"
