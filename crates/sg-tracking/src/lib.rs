@@ -4,6 +4,7 @@ pub mod data;
 pub mod error;
 pub mod feature;
 pub mod image;
+pub mod loop_closing;
 pub mod mapping;
 pub mod matching;
 pub mod module;

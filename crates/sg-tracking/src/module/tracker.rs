@@ -34,6 +34,7 @@ use crate::data::{
 use crate::error::{Result, TrackingError};
 use crate::feature::{FeatureExtractor, Features, OrbExtractor, OrbSettings};
 use crate::image::{DepthImage, GrayImage};
+use crate::loop_closing::{LoopCloser, LoopClosingSettings, LoopClosure};
 use crate::mapping::{
     KeyFrameMappingReport, LocalMapper, LocalMapping, LocalMappingMode, LocalMappingSettings,
 };
@@ -243,6 +244,12 @@ struct PlaceRecognition {
     settings: RelocalisationSettings,
     /// Consecutive failed relocalisations of frames with enough depth to re-initialise.
     failed: u64,
+    /// Loop closing, when enabled.
+    loop_closer: Option<LoopCloser>,
+    /// Keyframes waiting for loop detection (until local mapping has processed them).
+    pending_loop: Vec<KeyFrameId>,
+    /// Loops closed so far.
+    closures: Vec<LoopClosure>,
 }
 
 impl std::fmt::Debug for Tracker {
@@ -332,6 +339,9 @@ impl Tracker {
             database: Arc::new(parking_lot::Mutex::new(database)),
             settings,
             failed: 0,
+            loop_closer: None,
+            pending_loop: Vec::new(),
+            closures: Vec::new(),
         });
     }
 
@@ -342,14 +352,109 @@ impl Tracker {
     }
 
     /// Adds a new keyframe to the keyframe database (no-op without place recognition).
-    fn index_keyframe(&self, id: KeyFrameId, frame: &Frame) {
-        if let Some(place) = &self.place {
+    fn index_keyframe(&mut self, id: KeyFrameId, frame: &Frame) {
+        if let Some(place) = &mut self.place {
+            if place.loop_closer.is_some() {
+                place.pending_loop.push(id);
+            }
             let vocabulary = place.database.lock().vocabulary().clone();
             let (bow, features) = vocabulary.transform(&frame.descriptors);
             place
                 .database
                 .lock()
                 .add_entry(id, PlaceEntry { bow, features });
+        }
+    }
+
+    /// Enables loop closing ([`crate::loop_closing`]) on top of place recognition: every
+    /// keyframe, once local mapping has processed it, is checked for a loop; a closed loop
+    /// corrects the map and is reported by [`loop_closures`](Self::loop_closures).
+    ///
+    /// # Errors
+    /// [`TrackingError::InvalidParameter`] when relocalisation (the keyframe database) is not
+    /// enabled.
+    pub fn enable_loop_closing(&mut self, settings: LoopClosingSettings) -> Result<()> {
+        let pose = self.settings.pose;
+        let Some(place) = &mut self.place else {
+            return Err(TrackingError::InvalidParameter {
+                name: "loop_closing",
+                reason: "needs the keyframe database: call enable_relocalisation first".into(),
+            });
+        };
+        place.loop_closer = Some(LoopCloser::new(settings, pose));
+        Ok(())
+    }
+
+    /// The loops closed so far, in order (each with every keyframe's pose correction).
+    pub fn loop_closures(&self) -> &[LoopClosure] {
+        self.place.as_ref().map_or(&[], |p| p.closures.as_slice())
+    }
+
+    /// Runs loop closing on the keyframes local mapping has finished (only while it is idle,
+    /// so nothing else writes the map), and moves the tracker's current pose with a correction.
+    fn close_loops(&mut self, frame: &mut Frame) {
+        let idle = match &self.mapping {
+            MappingBackend::Thread(mapper) => mapper.is_idle() && mapper.queued() == 0,
+            _ => true,
+        };
+        let Some(place) = &mut self.place else {
+            return;
+        };
+        let Some(closer) = &mut place.loop_closer else {
+            return;
+        };
+        if !idle || place.pending_loop.is_empty() {
+            return;
+        }
+        let pending = std::mem::take(&mut place.pending_loop);
+        for kf in pending {
+            let closure = {
+                let mut map = self.map.write();
+                let mut database = place.database.lock();
+                database.prune(&map);
+                closer.process_keyframe(&mut map, &database, kf)
+            };
+            let Some(closure) = closure else {
+                continue;
+            };
+            // The current frame (next frame's "last frame") moves with its reference keyframe.
+            let map = self.map.read();
+            let moved = self.reference_keyframe.and_then(|r| {
+                let r = map.resolve_keyframe(r)?;
+                closure.corrections.iter().find(|c| c.keyframe == r)
+            });
+            if let (Some(c), Some(tcw)) = (moved, frame.camera_from_world) {
+                let corrected = renormalized(
+                    &(tcw * c.world_from_camera_before * c.world_from_camera_after.inverse()),
+                );
+                frame.camera_from_world = Some(corrected);
+                if self.last_good_pose.is_some() {
+                    self.last_good_pose = Some(corrected);
+                }
+            }
+            for m in frame.map_points.iter_mut() {
+                if let Some(matched) = m {
+                    match map
+                        .resolve_map_point(matched.id)
+                        .and_then(|id| map.map_point(id))
+                    {
+                        Some(p) => {
+                            matched.id = p.id;
+                            matched.position = p.position;
+                        }
+                        None => *m = None,
+                    }
+                }
+            }
+            drop(map);
+            tracing::info!(
+                "loop closed: {} <-> {} ({} matches, {} points fused)",
+                closure.current,
+                closure.loop_keyframe,
+                closure.matches,
+                closure.fused_points
+            );
+            place.closures.push(closure);
         }
     }
 
@@ -647,6 +752,7 @@ impl Tracker {
         if self.state != TrackingState::Ok {
             frame.camera_from_world = None;
         }
+        self.close_loops(&mut frame);
         self.last_frame = Some(frame);
         times.total = start.elapsed();
         report.times = times;

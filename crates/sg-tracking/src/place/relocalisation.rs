@@ -188,7 +188,7 @@ fn intrinsics(frame: &Frame) -> StereoIntrinsics {
 }
 
 /// Optimises the frame pose from its matches, drops outliers, returns the inlier count.
-fn optimise_and_discard(frame: &mut Frame, settings: &PoseOptimizerSettings) -> usize {
+pub(crate) fn optimise_and_discard(frame: &mut Frame, settings: &PoseOptimizerSettings) -> usize {
     let Some(initial) = frame.camera_from_world else {
         return 0;
     };
@@ -241,7 +241,7 @@ fn reprojects(frame: &Frame, index: usize, point: &Point3<f64>, pose: &Isometry3
 }
 
 /// Rigid 3-point RANSAC using the frame's depth. Returns `T_cw` and its inlier flags.
-fn ransac_rigid(
+pub(crate) fn ransac_rigid(
     frame: &Frame,
     matches: &[(usize, MatchedPoint)],
     settings: &RelocalisationSettings,

@@ -1,0 +1,241 @@
+//! Loop closing on an sg-sim loop trajectory with exact ground truth: the camera circles the
+//! furnished room (radius 1.59 m, a 10 m path in 10 s, looking at the circle's centre, pitched
+//! 10° down, Kinect-v1 depth noise), returns to its start and goes on for 5% of a lap. The
+//! trajectory is an ordinary TUM ground-truth file that sg-sim replays (`static` preset: no
+//! people; the file's first pose is the preset's start, so the replay is exact).
+//!
+//! Checked: a loop is closed, its verified relative pose agrees with the ground truth, and the
+//! end-point drift (the pose error of the frame back at the start, no alignment: both
+//! trajectories start at the identity) is at least halved compared with the same run without
+//! loop closing. Local mapping runs synchronously (deterministic).
+
+use std::f64::consts::TAU;
+use std::io::Write;
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use sg_geometry::RgbdCameraSettings;
+use sg_sim::{DepthNoise, Preset, SimOptions, Simulation};
+use sg_tracking::loop_closing::LoopClosingSettings;
+use sg_tracking::place::{RelocalisationSettings, Vocabulary};
+use sg_tracking::{DepthImage, GrayImage, LocalMappingMode, Tracker, TrackerSettings};
+
+const LAP_SECONDS: f64 = 10.0;
+const RADIUS: f64 = 1.59;
+const EXTRA: f64 = 0.05;
+const STEP: usize = 2;
+
+fn vocabulary() -> Arc<Vocabulary> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/orb_k10_l4.sgvoc");
+    Arc::new(Vocabulary::load(&path).expect("the project's vocabulary loads"))
+}
+
+/// Scene-frame `T_wc` on the circle at angle `theta` (the first pose is sg-sim's start
+/// (0, -1) looking along +y, so the replay maps it onto itself).
+fn circle_pose(theta: f64) -> Isometry3<f64> {
+    let centre = Vector3::new(0.0, -1.0 + RADIUS, 1.4);
+    let position = centre + RADIUS * Vector3::new(theta.sin(), -theta.cos(), 0.0);
+    let look = Vector3::new(-theta.sin(), theta.cos(), 0.0);
+    let pitch = 10f64.to_radians();
+    let forward = look * pitch.cos() - Vector3::z() * pitch.sin();
+    let right = look.cross(&Vector3::z()).normalize();
+    let down = forward.cross(&right);
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[right, down, forward]));
+    Isometry3::from_parts(
+        Translation3::from(position),
+        UnitQuaternion::from_rotation_matrix(&rotation),
+    )
+}
+
+/// Writes the loop as `fr3_walking_xyz.txt` (the file the `static` preset replays) at 100 Hz.
+fn write_loop(dir: &std::path::Path) {
+    let mut file = std::fs::File::create(dir.join("fr3_walking_xyz.txt")).expect("gt file");
+    let samples = (100.0 * LAP_SECONDS * (1.0 + EXTRA)) as usize;
+    for k in 0..=samples {
+        let t = k as f64 / 100.0;
+        let pose = circle_pose(TAU * t / LAP_SECONDS);
+        let q = pose.rotation.quaternion();
+        let p = pose.translation.vector;
+        writeln!(
+            file,
+            "{:.4} {:.6} {:.6} {:.6} {:.8} {:.8} {:.8} {:.8}",
+            1000.0 + t,
+            p.x,
+            p.y,
+            p.z,
+            q.i,
+            q.j,
+            q.k,
+            q.w
+        )
+        .expect("write");
+    }
+}
+
+struct Rendered {
+    frames: Vec<(GrayImage, DepthImage, f64)>,
+    groundtruth: Vec<Isometry3<f64>>,
+    camera: RgbdCameraSettings,
+}
+
+fn render() -> Rendered {
+    let dir = sg_testdata::scratch_dir("loop_sim");
+    write_loop(&dir);
+    let frames = (30.0 * LAP_SECONDS * (1.0 + EXTRA)) as usize;
+    let mut options = SimOptions {
+        frames: Some(frames),
+        seed: 5,
+        depth_noise: Some(DepthNoise::kinect(5)),
+        ..SimOptions::new(Preset::Static)
+    }
+    .with_shared_dir(&sg_testdata::shared_dir());
+    options.groundtruth_dir = Some(dir.clone());
+    let sim = Simulation::new(options).expect("simulation");
+    assert!(matches!(
+        sim.trajectory_source(),
+        sg_sim::TrajectorySource::Replayed(_)
+    ));
+    let camera = RgbdCameraSettings {
+        camera: *sim.camera(),
+        ..RgbdCameraSettings::tum_freiburg3()
+    };
+    let mut out = Vec::new();
+    let mut groundtruth = Vec::new();
+    // Every second frame of the 30 fps replay: 15 fps, 6.7 cm and 2.4 degrees between frames.
+    for index in (0..sim.len()).step_by(STEP) {
+        let frame = sim.frame(index);
+        let grey = GrayImage::from_interleaved_rgb(
+            frame.rgb.width(),
+            frame.rgb.height(),
+            frame.rgb.as_raw(),
+            true,
+        )
+        .expect("grey");
+        let depth = DepthImage::new(
+            frame.depth.width(),
+            frame.depth.height(),
+            frame.depth.into_raw(),
+        )
+        .expect("depth");
+        out.push((grey, depth, frame.timestamp));
+        groundtruth.push(frame.world_from_camera);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Rendered {
+        frames: out,
+        groundtruth,
+        camera,
+    }
+}
+
+struct Run {
+    trajectory: Vec<(f64, Isometry3<f64>)>,
+    closures: Vec<sg_tracking::loop_closing::LoopClosure>,
+    /// Per closure: the loop keyframe's pose right after it, and the frame times of the two
+    /// keyframes.
+    loop_keyframes: Vec<(Isometry3<f64>, f64, f64)>,
+}
+
+fn run(rendered: &Rendered, loop_closing: bool) -> Run {
+    let settings = TrackerSettings {
+        local_mapping: LocalMappingMode::Synchronous,
+        ..TrackerSettings::default()
+    };
+    let mut tracker = Tracker::new(settings, &rendered.camera).expect("tracker");
+    tracker.enable_relocalisation(vocabulary(), RelocalisationSettings::default());
+    if loop_closing {
+        tracker
+            .enable_loop_closing(LoopClosingSettings::default())
+            .expect("loop closing");
+    }
+    let mut loop_keyframes = Vec::new();
+    let mut seen = 0;
+    for (grey, depth, t) in &rendered.frames {
+        tracker.track_rgbd(grey, depth, *t).expect("tracking runs");
+        // The loop keyframe's pose right after a closure (it is the fixed vertex).
+        while seen < tracker.loop_closures().len() {
+            let closure = &tracker.loop_closures()[seen];
+            let map = tracker.map();
+            let map = map.read();
+            let current = map.keyframe(closure.current).expect("current keyframe");
+            let other = map.keyframe(closure.loop_keyframe).expect("loop keyframe");
+            loop_keyframes.push((other.camera_from_world, current.timestamp, other.timestamp));
+            seen += 1;
+        }
+    }
+    Run {
+        trajectory: tracker.camera_trajectory(),
+        closures: tracker.loop_closures().to_vec(),
+        loop_keyframes,
+    }
+}
+
+fn pose_at(run: &Run, t: f64) -> Option<Isometry3<f64>> {
+    run.trajectory
+        .iter()
+        .find(|(s, _)| (s - t).abs() < 1e-6)
+        .map(|(_, p)| *p)
+}
+
+#[test]
+fn loop_closing_halves_end_point_drift_on_a_sim_loop() {
+    let start = std::time::Instant::now();
+    let rendered = render();
+    println!(
+        "rendered {} frames in {:.1} s",
+        rendered.frames.len(),
+        start.elapsed().as_secs_f64()
+    );
+    let end = (30.0 * LAP_SECONDS) as usize / STEP;
+    let t_end = rendered.frames[end].2;
+    let truth_end = rendered.groundtruth[end];
+    // The replay maps the file onto the scene exactly: back at the start after one lap.
+    assert!(truth_end.translation.vector.norm() < 1e-3);
+
+    let open = run(&rendered, false);
+    let t = std::time::Instant::now();
+    let closed = run(&rendered, true);
+    println!(
+        "tracked with loop closing in {:.1} s",
+        t.elapsed().as_secs_f64()
+    );
+    assert!(open.closures.is_empty());
+    let drift = |r: &Run| {
+        let p = pose_at(r, t_end).expect("end frame tracked");
+        (p.translation.vector - truth_end.translation.vector).norm()
+    };
+    let (before, after) = (drift(&open), drift(&closed));
+    let frame_of = |t: f64| {
+        rendered
+            .frames
+            .iter()
+            .position(|f| (f.2 - t).abs() < 1e-6)
+            .expect("keyframe time")
+    };
+    for (closure, (loop_pose, t_current, t_loop)) in
+        closed.closures.iter().zip(&closed.loop_keyframes)
+    {
+        let (i, j) = (frame_of(*t_current), frame_of(*t_loop));
+        let truth = rendered.groundtruth[i].inverse() * rendered.groundtruth[j];
+        let estimated = closure.current_camera_from_world * loop_pose.inverse();
+        let error = truth.inverse() * estimated;
+        println!(
+            "loop {} (frame {i}) <-> {} (frame {j}): {} matches, {} fused; relative pose error {:.3} m {:.2} deg",
+            closure.current,
+            closure.loop_keyframe,
+            closure.matches,
+            closure.fused_points,
+            error.translation.vector.norm(),
+            error.rotation.angle().to_degrees()
+        );
+        assert!(error.translation.vector.norm() < 0.05);
+        assert!(error.rotation.angle() < 2f64.to_radians());
+    }
+    println!(
+        "sim loop ({} frames): end-point drift without loop closing {before:.4} m, with {after:.4} m ({} loop(s))",
+        rendered.frames.len(),
+        closed.closures.len()
+    );
+    assert!(!closed.closures.is_empty(), "a loop is closed");
+    assert!(after <= 0.5 * before, "drift {after} vs {before}");
+}
