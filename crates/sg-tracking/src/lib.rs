@@ -10,6 +10,7 @@ pub mod matching;
 pub mod module;
 pub mod optimize;
 pub mod place;
+pub mod persist;
 pub mod rejection;
 
 pub use data::{

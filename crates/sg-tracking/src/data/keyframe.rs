@@ -10,7 +10,7 @@ use crate::feature::{Descriptor, KeyPoint};
 
 /// A keyframe: the frame data kept in the map, its map-point associations and its place in the
 /// covisibility graph and spanning tree.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct KeyFrame {
     /// Identifier.
     pub id: KeyFrameId,

@@ -22,22 +22,22 @@ pub type SharedMap = Arc<RwLock<Map>>;
 pub const COVISIBILITY_THRESHOLD: usize = 15;
 
 /// Keyframes and map points, indexed by id (ordered maps, so iteration is deterministic).
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Map {
-    keyframes: BTreeMap<KeyFrameId, KeyFrame>,
-    map_points: BTreeMap<MapPointId, MapPoint>,
-    next_keyframe: u64,
-    next_map_point: u64,
+    pub(crate) keyframes: BTreeMap<KeyFrameId, KeyFrame>,
+    pub(crate) map_points: BTreeMap<MapPointId, MapPoint>,
+    pub(crate) next_keyframe: u64,
+    pub(crate) next_map_point: u64,
     /// First keyframe of each map segment (a new segment starts after re-initialisation).
-    origins: Vec<KeyFrameId>,
+    pub(crate) origins: Vec<KeyFrameId>,
     /// Points created recently, with the keyframe that created them (checked by
     /// [`cull_recent_points`](Map::cull_recent_points)).
-    recent_points: Vec<(MapPointId, KeyFrameId)>,
+    pub(crate) recent_points: Vec<(MapPointId, KeyFrameId)>,
     /// Erased keyframes: their spanning-tree parent at erasure and their pose relative to it
     /// (`T_c,parent`), so frame poses stored against them still resolve.
-    erased_keyframes: BTreeMap<KeyFrameId, (KeyFrameId, Isometry3<f64>)>,
+    pub(crate) erased_keyframes: BTreeMap<KeyFrameId, (KeyFrameId, Isometry3<f64>)>,
     /// Map points fused into another one: erased id -> surviving id.
-    replaced_points: BTreeMap<MapPointId, MapPointId>,
+    pub(crate) replaced_points: BTreeMap<MapPointId, MapPointId>,
 }
 
 impl Map {

@@ -234,6 +234,10 @@ pub struct Tracker {
     /// Visibility statistics not yet written (the map was locked by local mapping).
     pending_visible: Vec<MapPointId>,
     pending_found: Vec<MapPointId>,
+    /// Localisation-only mode: track against the map without changing it.
+    localization_only: bool,
+    /// Localisation in the map without a pose (see [`crate::persist::localize_frame`]).
+    localizer: crate::persist::MapLocalizerSettings,
     /// Place recognition (keyframe database and relocalisation), when enabled.
     place: Option<PlaceRecognition>,
 }
@@ -317,6 +321,8 @@ impl Tracker {
             records: Vec::new(),
             pending_visible: Vec::new(),
             pending_found: Vec::new(),
+            localization_only: false,
+            localizer: crate::persist::MapLocalizerSettings::default(),
             place: None,
         })
     }
@@ -497,6 +503,86 @@ impl Tracker {
             Some(place) => place.failed >= self.settings.reinit_after_lost,
             None => self.lost_frames >= self.settings.reinit_after_lost,
         }
+    }
+
+    /// Replaces the (still empty) map with a loaded one, e.g. from
+    /// [`persist::load`](crate::persist::load). Only before the first frame. Every keyframe
+    /// must have this tracker's calibration (camera, depth factor, bf, pyramid); the keyframes
+    /// then share the tracker's calibration. The tracker starts `Lost` and localises its
+    /// first frame in the map ([`crate::persist::localize_frame`]).
+    pub fn load_map(&mut self, mut map: Map) -> Result<()> {
+        if self.next_frame_id > 0 {
+            return Err(TrackingError::InvalidParameter {
+                name: "map",
+                reason: "a map can only be loaded before the first frame".into(),
+            });
+        }
+        for kf in map.keyframes.values_mut() {
+            if *kf.calibration != *self.calibration {
+                return Err(TrackingError::InvalidParameter {
+                    name: "map",
+                    reason: format!(
+                        "keyframe {} of the loaded map has another calibration than the tracker \
+                         (camera, depth factor, bf or ORB pyramid differ)",
+                        kf.id.0
+                    ),
+                });
+            }
+            kf.calibration = self.calibration.clone();
+        }
+        let empty = map.keyframe_count() == 0;
+        *self.map.write() = map;
+        self.state = if empty {
+            TrackingState::NotInitialized
+        } else {
+            TrackingState::Lost
+        };
+        Ok(())
+    }
+
+    /// Localisation-only mode: frames are tracked against the map (and localised in it when
+    /// lost) but no keyframe or map point is made, no statistics are written and local mapping
+    /// gets nothing, so the map stays bit-identical.
+    pub fn set_localization_only(&mut self, on: bool) {
+        if on {
+            self.wait_for_mapping();
+            self.pending_visible.clear();
+            self.pending_found.clear();
+        }
+        self.localization_only = on;
+    }
+
+    /// True in localisation-only mode.
+    pub fn is_localization_only(&self) -> bool {
+        self.localization_only
+    }
+
+    /// Localises a frame in the map without a pose prior, then optimises its pose.
+    fn localize_in_map(&mut self, frame: &mut Frame, times: &mut StageTimes) -> bool {
+        let found = {
+            let map = self.map.read();
+            crate::persist::localize_frame(&map, frame, &self.localizer)
+        };
+        let Some(found) = found else {
+            return false;
+        };
+        frame.map_points.iter_mut().for_each(|m| *m = None);
+        for (i, id, position) in &found.matches {
+            frame.map_points[*i] = Some(MatchedPoint {
+                id: *id,
+                position: *position,
+            });
+        }
+        frame.camera_from_world = Some(found.camera_from_world);
+        let t = Instant::now();
+        let inliers = self.optimise_frame(frame);
+        times.pose += t.elapsed();
+        frame.discard_outliers();
+        if inliers < self.settings.min_local_inliers {
+            return false;
+        }
+        self.reference_keyframe = Some(found.keyframe);
+        true
     }
 
     /// The shared map.
@@ -682,6 +768,10 @@ impl Tracker {
                     2.0 * self.settings.reference_window,
                     &mut times,
                 );
+                // A loaded map (no pose yet) or localisation-only mode: localise in the map.
+                if !ok && (self.localization_only || self.last_good_pose.is_none()) {
+                    ok = self.localize_in_map(&mut frame, &mut times);
+                }
                 if !ok {
                     ok = self.relocalise_frame(&mut frame, &mut report);
                 }
@@ -696,7 +786,7 @@ impl Tracker {
                 self.state = TrackingState::Ok;
                 self.lost_frames = 0;
                 let t2 = Instant::now();
-                if self.need_new_keyframe(&frame) {
+                if !self.localization_only && self.need_new_keyframe(&frame) {
                     self.insert_keyframe(&mut frame);
                     report.keyframe = true;
                     report.keyframe_id = self.reference_keyframe;
@@ -707,7 +797,7 @@ impl Tracker {
                 self.state = TrackingState::Lost;
                 self.lost_frames += 1;
                 self.velocity = None;
-                if self.reinit_due(&frame) {
+                if !self.localization_only && self.reinit_due(&frame) {
                     let pose = self.last_good_pose.unwrap_or_else(Isometry3::identity);
                     self.start_segment(&mut frame, pose);
                     self.last_reinit_frame = Some(frame.id);
@@ -988,13 +1078,16 @@ impl Tracker {
             .filter_map(|(m, _)| m.map(|m| m.id))
             .collect();
         // Statistics only feed point culling: never wait for the mapper's lock for them.
-        self.pending_visible.extend(visible);
-        self.pending_found.extend(found);
-        if let Some(mut map) = self.map.try_write() {
-            map.add_statistics(&self.pending_visible, &self.pending_found);
-            drop(map);
-            self.pending_visible.clear();
-            self.pending_found.clear();
+        // Localisation-only mode leaves the map untouched.
+        if !self.localization_only {
+            self.pending_visible.extend(visible);
+            self.pending_found.extend(found);
+            if let Some(mut map) = self.map.try_write() {
+                map.add_statistics(&self.pending_visible, &self.pending_found);
+                drop(map);
+                self.pending_visible.clear();
+                self.pending_found.clear();
+            }
         }
         frame.discard_outliers();
         let needed = if self
