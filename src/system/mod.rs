@@ -565,9 +565,11 @@ impl System {
                 .with_context(|| format!("frame {frame_id}"))?;
         let depth_image =
             DepthImage::new(w, h, depth.clone()).with_context(|| format!("frame {frame_id}"))?;
-        let mut features = self
-            .tracker
-            .extract(&grey)
+        // LK of the keypoints into the previous image runs on a second thread while they are
+        // described (same outcome as flow after extraction).
+        let (mut features, flow) = self
+            .rejector
+            .extract_with_flow(&mut self.tracker, &grey)
             .with_context(|| format!("frame {frame_id}"))?;
         let orb = start.elapsed();
         let wait_start = Instant::now();
@@ -583,13 +585,14 @@ impl System {
         let detection_wait = wait_start.elapsed();
         let outcome = self
             .rejector
-            .reject_rgbd(
+            .reject_rgbd_with_flow(
                 &grey,
                 &depth_image,
                 self.settings.camera.depth_map_factor,
                 &features.keypoints,
                 &found.detections,
                 &self.classes,
+                flow,
             )
             .with_context(|| format!("dynamic-feature rejection of frame {frame_id}"))?;
         if let Some(dir) = &self.settings.output.debug_images {
@@ -607,7 +610,8 @@ impl System {
             .tracker
             .track_features(features, &depth_image, timestamp)
             .with_context(|| format!("tracking frame {frame_id} (t = {timestamp})"))?;
-        report.times.orb = orb;
+        // The wait for the overlapped flow is the rejection stage's (in its `time`).
+        report.times.orb = orb.saturating_sub(outcome.stats.lk_wait);
         report.times.total = start.elapsed();
         if let (Some(a), Some(b)) = (cpu_start, thread_cpu_seconds()) {
             self.tracking_cpu_s += (b - a).max(0.0);
@@ -750,6 +754,7 @@ impl System {
             ("detection wait", stage(&|r| r.detection_wait)),
             ("rejection", stage(&|r| r.rejection.time)),
             ("rejection: lk", stage(&|r| r.rejection.lk_time)),
+            ("rejection: lk wait", stage(&|r| r.rejection.lk_wait)),
             ("rejection: classify", stage(&|r| r.rejection.classify_time)),
             ("matching", stage(&|r| r.report.times.matching)),
             ("pose", stage(&|r| r.report.times.pose)),
@@ -892,8 +897,8 @@ fn frames_csv(records: &[FrameRecord]) -> String {
         "index,timestamp,state,keypoints_before,keypoints_after,dynamic,lk_failed,border_rejected,\
          appearance_rejected,regions,f_inliers,no_previous_frame,fit_fallback,survivor_fallback,\
          detections,detection_status,keypoints_with_depth,inliers,keyframe,new_segment,\
-         load_wait_ms,orb_ms,detection_wait_ms,detector_ms,rejection_ms,lk_ms,classify_ms,\
-         matching_ms,pose_ms,local_map_ms,keyframe_ms,tracking_ms\n",
+         load_wait_ms,orb_ms,detection_wait_ms,detector_ms,rejection_ms,lk_ms,lk_wait_ms,\
+         classify_ms,matching_ms,pose_ms,local_map_ms,keyframe_ms,tracking_ms\n",
     );
     for r in records {
         let (t, j) = (&r.report.times, &r.rejection);
@@ -908,7 +913,7 @@ fn frames_csv(records: &[FrameRecord]) -> String {
         };
         let _ = writeln!(
             csv,
-            "{},{},{:?},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3}",
+            "{},{},{:?},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3}",
             r.frame_id,
             r.report.timestamp,
             r.report.state,
@@ -935,6 +940,7 @@ fn frames_csv(records: &[FrameRecord]) -> String {
             ms(r.detector_time),
             ms(j.time),
             ms(j.lk_time),
+            ms(j.lk_wait),
             ms(j.classify_time),
             ms(t.matching),
             ms(t.pose),

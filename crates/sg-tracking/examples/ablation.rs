@@ -5,8 +5,12 @@
 //!
 //! ```text
 //! CARGO_TARGET_DIR=... cargo run --release -p sg-tracking --example ablation -- \
-//!     [--frames 300 (0 = full length)] [--seed 3] [--modes off,s,g,sg] [--runs 1] [--presets walking_xyz,walking_static,...]
+//!     [--frames 300 (0 = full length)] [--seed 3] [--modes off,s,g,sg] [--runs 1] [--presets walking_xyz,walking_static,...] [--oracle]
 //! ```
+//!
+//! `--oracle` adds a column where the ground-truth masks decide which keypoints are removed
+//! (on a person or within FAST's radius of one): the ATE a perfect rejection reaches, the floor
+//! under every mode on the same sequence and tracker.
 
 use std::time::Duration;
 
@@ -54,6 +58,13 @@ fn main() {
             RejectionMode::Fused,
         ],
     };
+    let oracle = args.iter().any(|a| a == "--oracle");
+    // (label, mode, oracle): the oracle column runs `sg` with the masks deciding.
+    let mut columns: Vec<(String, RejectionMode, bool)> =
+        modes.iter().map(|m| (m.to_string(), *m, false)).collect();
+    if oracle {
+        columns.push(("oracle".to_string(), RejectionMode::Fused, true));
+    }
     let runs: usize = value("--runs")
         .and_then(|v| v.parse().ok())
         .unwrap_or(1)
@@ -75,13 +86,16 @@ fn main() {
             ..WorkerConfig::default()
         };
         let mut row = Vec::new();
-        for (run, mode) in (0..runs).flat_map(|r| modes.iter().map(move |m| (r, *m))) {
+        for (run, (label, mode, oracle)) in
+            (0..runs).flat_map(|r| columns.iter().map(move |c| (r, c.clone())))
+        {
+            settings.oracle = oracle;
             let detector = source.detector(seed);
             let output =
                 match run_sequence_with_rejection(&mut source, &settings, Some(detector), mode) {
                     Ok(o) => o,
                     Err(e) => {
-                        println!("{} {mode}: error {e}", preset.name());
+                        println!("{} {label}: error {e}", preset.name());
                         continue;
                     }
                 };
@@ -115,8 +129,8 @@ fn main() {
                     .collect(),
             );
             println!(
-                "{:<19} {:<3} run {run} ATE {:.4} m  tracked {}/{}  kept {}/{}  precision {:.3} recall {:.3} (silhouette {}/{} rejected; precision counting them {:.3})  fallbacks fit {} survivors {}  det-fail {}  median: rejection {:.2} ms (flow {:.2}, classify {:.2}), frame {:.2} ms",
-                preset.name(), mode.to_string(), ate, output.stats.tracked, output.stats.frames,
+                "{:<19} {:<6} run {run} ATE {:.4} m  tracked {}/{}  kept {}/{}  precision {:.3} recall {:.3} (silhouette {}/{} rejected; precision counting them {:.3})  fallbacks fit {} survivors {}  det-fail {}  median: rejection {:.2} ms (flow {:.2}, classify {:.2}), frame {:.2} ms",
+                preset.name(), label, ate, output.stats.tracked, output.stats.frames,
                 output.stats.keypoints_after, output.stats.keypoints_before,
                 mask.precision(), mask.recall(), mask.silhouette_rejected, mask.silhouette,
                 mask.precision_counting_silhouettes(), output.stats.fit_fallbacks, output.stats.survivor_fallbacks,
@@ -125,20 +139,20 @@ fn main() {
                 flow.as_secs_f64() * 1e3, classify.as_secs_f64() * 1e3,
                 output.stats.median_frame_time.as_secs_f64() * 1e3
             );
-            row.push((mode, ate));
+            row.push((label, ate));
         }
         table.push((preset, row));
     }
-    let names: Vec<String> = modes.iter().map(|m| m.to_string()).collect();
+    let names: Vec<String> = columns.iter().map(|c| c.0.clone()).collect();
     println!(
         "\nATE RMSE (m), sg-sim, {frames} frames, median of {runs} run(s) [worst/median]\n| preset | {} |\n|---|{}",
         names.join(" | "),
-        "---|".repeat(modes.len())
+        "---|".repeat(columns.len())
     );
     for (preset, row) in table {
-        let cells: Vec<String> = modes
+        let cells: Vec<String> = columns
             .iter()
-            .map(|m| {
+            .map(|(m, _, _)| {
                 let mut ates: Vec<f64> = row
                     .iter()
                     .filter(|(mm, _)| mm == m)

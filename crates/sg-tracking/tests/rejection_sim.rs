@@ -117,3 +117,49 @@ fn sg_keypoints_match_person_masks() {
 fn source_detector(source: &SimSource) -> Box<dyn Detector> {
     source.detector(11)
 }
+
+/// The LK flow computed alongside ORB extraction (`RunSettings::overlap_flow`, what the System
+/// does) gives exactly the rejection of the flow computed after it: same pyramids, same
+/// per-point LK, only the batches and the thread differ.
+#[test]
+fn overlapped_flow_rejects_exactly_as_serial_flow() {
+    let mut source = SimSource::render(Preset::WalkingXyz, 30, 5);
+    let mut run = |overlap: bool| {
+        let mut run_settings = settings(&source);
+        run_settings.overlap_flow = overlap;
+        let detector = source_detector(&source);
+        run_sequence_with_rejection(
+            &mut source,
+            &run_settings,
+            Some(detector),
+            RejectionMode::Fused,
+        )
+        .expect("sg runs")
+    };
+    let serial = run(false);
+    let overlapped = run(true);
+    assert_eq!(serial.frames.len(), overlapped.frames.len());
+    let mut overlapped_frames = 0;
+    for (i, (a, b)) in serial.frames.iter().zip(&overlapped.frames).enumerate() {
+        let (a, b) = (&a.rejection, &b.rejection);
+        assert!(!a.lk_overlapped, "frame {i}: serial run overlapped");
+        overlapped_frames += usize::from(b.lk_overlapped);
+        let key = |s: &sg_tracking::RejectionStats| {
+            (
+                s.keypoints_before,
+                s.keypoints_after,
+                s.dynamic,
+                s.lk_failed,
+                s.border_rejected,
+                s.appearance_rejected,
+                s.window_overlap,
+                s.on_object,
+                s.fundamental_inliers,
+                s.no_previous_frame,
+            )
+        };
+        assert_eq!(key(a), key(b), "frame {i}");
+    }
+    // Every frame but the first has a previous image, so its flow ran on the flow thread.
+    assert_eq!(overlapped_frames, serial.frames.len() - 1);
+}

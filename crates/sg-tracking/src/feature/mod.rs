@@ -141,6 +141,26 @@ pub trait FeatureExtractor: Send {
     /// Detects and describes features. Keypoints are in raw pixel coordinates of `image`.
     fn extract(&mut self, image: &GrayImage) -> Result<Features>;
 
+    /// [`extract`](Self::extract), handing each batch of keypoint positions to `on_keypoints`
+    /// as soon as it is known, before the batch is described, so that work that only needs
+    /// positions (optical flow) can run meanwhile on another thread. The batches, concatenated,
+    /// are the result's keypoints in order. The default calls `on_keypoints` once, after
+    /// extraction.
+    fn extract_streaming(
+        &mut self,
+        image: &GrayImage,
+        on_keypoints: &mut dyn FnMut(&[nalgebra::Point2<f64>]),
+    ) -> Result<Features> {
+        let features = self.extract(image)?;
+        let positions: Vec<nalgebra::Point2<f64>> = features
+            .keypoints
+            .iter()
+            .map(|k| nalgebra::Point2::new(k.x, k.y))
+            .collect();
+        on_keypoints(&positions);
+        Ok(features)
+    }
+
     /// The scale pyramid the keypoints' `octave` fields refer to.
     fn scale_pyramid(&self) -> &ScalePyramid;
 }
@@ -148,6 +168,14 @@ pub trait FeatureExtractor: Send {
 impl<T: FeatureExtractor + ?Sized> FeatureExtractor for Box<T> {
     fn extract(&mut self, image: &GrayImage) -> Result<Features> {
         (**self).extract(image)
+    }
+
+    fn extract_streaming(
+        &mut self,
+        image: &GrayImage,
+        on_keypoints: &mut dyn FnMut(&[nalgebra::Point2<f64>]),
+    ) -> Result<Features> {
+        (**self).extract_streaming(image, on_keypoints)
     }
 
     fn scale_pyramid(&self) -> &ScalePyramid {

@@ -514,8 +514,19 @@ fn distribute_quadtree(
 
 impl FeatureExtractor for OrbExtractor {
     fn extract(&mut self, image: &GrayImage) -> Result<Features> {
+        self.extract_streaming(image, &mut |_| {})
+    }
+
+    /// Hands over each pyramid level's keypoints (after FAST and the quadtree distribution,
+    /// before orientation and descriptors).
+    fn extract_streaming(
+        &mut self,
+        image: &GrayImage,
+        on_keypoints: &mut dyn FnMut(&[nalgebra::Point2<f64>]),
+    ) -> Result<Features> {
         self.build_pyramid(image)?;
         let mut features = Features::default();
+        let mut positions = Vec::new();
         for level in 0..self.settings.levels {
             let level_image = self.levels[level].clone();
             if level_image.empty() {
@@ -532,6 +543,16 @@ impl FeatureExtractor for OrbExtractor {
             if kept.is_empty() {
                 continue;
             }
+            let scale = self.pyramid.scale_factors[level];
+            positions.clear();
+            positions.extend(kept.iter().map(|&i| {
+                let c = corners[i];
+                nalgebra::Point2::new(
+                    (f64::from(c.x) + 0.5) * scale - 0.5,
+                    (f64::from(c.y) + 0.5) * scale - 0.5,
+                )
+            }));
+            on_keypoints(&positions);
             opencv::imgproc::gaussian_blur(
                 &level_image,
                 &mut self.blurred,
@@ -543,15 +564,14 @@ impl FeatureExtractor for OrbExtractor {
             let step = level_image.cols() as usize;
             let raw = level_image.data_bytes()?;
             let blurred = self.blurred.data_bytes()?;
-            let scale = self.pyramid.scale_factors[level];
-            for i in kept {
+            for (&i, position) in kept.iter().zip(&positions) {
                 let c = corners[i];
                 let (x, y) = (c.x.round() as i32, c.y.round() as i32);
                 let angle = self.orientation(raw, step, x, y);
                 let descriptor = self.describe(blurred, step, x, y, angle);
                 features.keypoints.push(KeyPoint {
-                    x: (f64::from(c.x) + 0.5) * scale - 0.5,
-                    y: (f64::from(c.y) + 0.5) * scale - 0.5,
+                    x: position.x,
+                    y: position.y,
                     angle,
                     octave: level,
                     response: c.response,

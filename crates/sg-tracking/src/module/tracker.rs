@@ -677,6 +677,21 @@ impl Tracker {
         self.extractor.extract(grey)
     }
 
+    /// [`extract`](Self::extract) with each batch of keypoint positions handed to
+    /// `on_keypoints` before it is described
+    /// ([`FeatureExtractor::extract_streaming`](crate::FeatureExtractor::extract_streaming)).
+    pub fn extract_streaming(
+        &mut self,
+        grey: &GrayImage,
+        on_keypoints: &mut dyn FnMut(&[nalgebra::Point2<f64>]),
+    ) -> Result<Features> {
+        let camera = &self.calibration.camera;
+        if grey.width() != camera.width || grey.height() != camera.height {
+            return self.extract(grey);
+        }
+        self.extractor.extract_streaming(grey, on_keypoints)
+    }
+
     /// Tracks one RGB-D frame: extraction, then [`track_features`](Self::track_features).
     pub fn track_rgbd(
         &mut self,

@@ -62,7 +62,7 @@ use sg_geometry::{
 };
 use thiserror::Error;
 
-use crate::{DepthImage, GrayImage, KeyPoint, TrackingError};
+use crate::{DepthImage, Features, GrayImage, KeyPoint, Tracker, TrackingError};
 
 use segment::{dilate, iou, ForegroundModel};
 
@@ -106,6 +106,42 @@ pub enum RejectionError {
 
 /// Where each keypoint was tracked to in the previous image (raw pixels), `None` when failed.
 type TrackedPoints = Vec<Option<Point2<f64>>>;
+
+/// OpenCV's LK output for the current keypoints: position in the previous image and status.
+#[derive(Debug, Default, Clone)]
+struct RawFlow {
+    tracked: Vec<Point2f>,
+    status: Vec<u8>,
+}
+
+/// The LK pyramid of a grey image (image and Scharr derivatives per level, with borders, as
+/// OpenCV's `buildOpticalFlowPyramid` lays it out) and the image size.
+struct FlowPyramid {
+    levels: Vector<Mat>,
+    width: u32,
+    height: u32,
+}
+
+impl std::fmt::Debug for FlowPyramid {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FlowPyramid")
+            .field("entries", &self.levels.len())
+            .field("width", &self.width)
+            .field("height", &self.height)
+            .finish()
+    }
+}
+
+/// The optical flow of one frame computed while its features were extracted
+/// ([`DynamicFeatureRejector::extract_with_flow`]); hand it to
+/// [`DynamicFeatureRejector::reject_rgbd_with_flow`] with the same frame.
+#[derive(Debug)]
+pub struct FrameFlow {
+    pyramid: FlowPyramid,
+    raw: Option<RawFlow>,
+    lk_time: Duration,
+    lk_wait: Duration,
+}
 
 /// Short alias for results of this module.
 pub type RejectionResult<T> = std::result::Result<T, RejectionError>;
@@ -189,12 +225,20 @@ pub struct RejectionStats {
     pub survivor_fallback: bool,
     /// The classifier's own counters (default when the classifier did not run).
     pub classifier: ClassifierStats,
-    /// Time of the stage (flow, checks, classification).
+    /// Time of the stage on the calling thread (flow, checks, classification; with
+    /// [`DynamicFeatureRejector::extract_with_flow`] the wait for the overlapped flow instead
+    /// of the flow itself).
     pub time: Duration,
     /// Of which: LK flow and the border/appearance checks.
     pub flow_time: Duration,
-    /// Of which: the OpenCV LK call alone.
+    /// The LK pyramid and the OpenCV LK calls (on the flow thread when overlapped with
+    /// extraction: then not part of [`time`](Self::time)).
     pub lk_time: Duration,
+    /// Time the caller of [`DynamicFeatureRejector::extract_with_flow`] waited for the flow
+    /// thread after extraction had finished (what the overlapped LK added to the frame).
+    pub lk_wait: Duration,
+    /// The flow was computed alongside extraction ([`DynamicFeatureRejector::extract_with_flow`]).
+    pub lk_overlapped: bool,
     /// Of which: the classifier (F by RANSAC, labels).
     pub classify_time: Duration,
 }
@@ -246,6 +290,8 @@ pub struct DynamicFeatureRejector {
     settings: RejectorSettings,
     camera: PinholeCamera,
     previous_grey: Option<GrayImage>,
+    /// LK pyramid of `previous_grey` (built when it was the current frame).
+    previous_pyramid: Option<FlowPyramid>,
     previous_dynamic_boxes: Vec<BoundingBox>,
     /// Dynamic regions of recent frames with the frames since they were last detected.
     held_dynamic: Vec<(WeightedRegion, u32)>,
@@ -291,6 +337,7 @@ impl DynamicFeatureRejector {
             settings,
             camera,
             previous_grey: None,
+            previous_pyramid: None,
             previous_dynamic_boxes: Vec::new(),
             held_dynamic: Vec::new(),
         })
@@ -309,6 +356,7 @@ impl DynamicFeatureRejector {
     /// Forgets the previous frame (e.g. after a sequence cut).
     pub fn reset(&mut self) {
         self.previous_grey = None;
+        self.previous_pyramid = None;
         self.previous_dynamic_boxes.clear();
         self.held_dynamic.clear();
     }
@@ -323,7 +371,7 @@ impl DynamicFeatureRejector {
         detections: &[Detection],
         classes: &ClassTable,
     ) -> RejectionResult<RejectionOutcome> {
-        self.reject_impl(grey, None, keypoints, detections, classes)
+        self.reject_impl(grey, None, keypoints, detections, classes, None)
     }
 
     /// [`reject`](Self::reject) with the frame's depth image (raw units, `metres = raw /
@@ -346,7 +394,113 @@ impl DynamicFeatureRejector {
             && depth_factor.is_finite()
             && depth_factor > 0.0)
             .then_some((depth, depth_factor));
-        self.reject_impl(grey, depth, keypoints, detections, classes)
+        self.reject_impl(grey, depth, keypoints, detections, classes, None)
+    }
+
+    /// [`reject_rgbd`](Self::reject_rgbd) with the flow that
+    /// [`extract_with_flow`](Self::extract_with_flow) computed for the same `grey` and
+    /// `keypoints` (a flow of another size or for another number of keypoints is recomputed,
+    /// so the outcome is always that of `reject_rgbd`). Never panics.
+    #[allow(clippy::too_many_arguments)]
+    pub fn reject_rgbd_with_flow(
+        &mut self,
+        grey: &GrayImage,
+        depth: &DepthImage,
+        depth_factor: f64,
+        keypoints: &[KeyPoint],
+        detections: &[Detection],
+        classes: &ClassTable,
+        flow: Option<FrameFlow>,
+    ) -> RejectionResult<RejectionOutcome> {
+        let depth = (depth.width() == grey.width()
+            && depth.height() == grey.height()
+            && depth_factor.is_finite()
+            && depth_factor > 0.0)
+            .then_some((depth, depth_factor));
+        self.reject_impl(grey, depth, keypoints, detections, classes, flow)
+    }
+
+    /// Extracts `grey`'s features with `tracker` while a second thread builds the LK pyramid
+    /// and tracks each batch of keypoints into the previous image as soon as the extractor
+    /// hands it over ([`Tracker::extract_streaming`]: ORB gives one batch per pyramid level,
+    /// before describing it). The LK work is the same as in [`reject`](Self::reject) (same
+    /// pyramids, per-point results do not depend on the batch), so
+    /// [`reject_rgbd_with_flow`](Self::reject_rgbd_with_flow) with the returned flow gives
+    /// exactly the outcome of [`reject_rgbd`](Self::reject_rgbd); only the frame's wall time
+    /// changes. Mode `off` extracts alone and returns no flow. If the flow thread fails, the
+    /// flow is `None` (logged) and the rejection computes it itself.
+    pub fn extract_with_flow(
+        &mut self,
+        tracker: &mut Tracker,
+        grey: &GrayImage,
+    ) -> RejectionResult<(Features, Option<FrameFlow>)> {
+        if self.mode() == RejectionMode::Off {
+            return Ok((tracker.extract(grey)?, None));
+        }
+        let previous = self
+            .previous_pyramid
+            .take()
+            .filter(|p| p.width == grey.width() && p.height == grey.height());
+        let settings = self.settings;
+        let (extracted, joined, lk_wait) = std::thread::scope(|scope| {
+            let (sender, receiver) = crossbeam_channel::unbounded::<Vec<Point2f>>();
+            let worker = scope.spawn(move || {
+                let start = Instant::now();
+                let result = flow_pyramid(&settings, grey).and_then(|pyramid| {
+                    let raw = match &previous {
+                        Some(prev) => {
+                            let mut raw = RawFlow::default();
+                            for batch in receiver.iter() {
+                                lk_batch(&settings, &pyramid, prev, &batch, &mut raw)?;
+                            }
+                            Some(raw)
+                        }
+                        None => None,
+                    };
+                    Ok((pyramid, raw))
+                });
+                (result, start.elapsed(), previous)
+            });
+            let extracted = tracker.extract_streaming(grey, &mut |positions| {
+                // A send fails only when the flow thread gave up (its error is reported).
+                let _ = sender.send(
+                    positions
+                        .iter()
+                        .map(|p| Point2f::new(p.x as f32, p.y as f32))
+                        .collect(),
+                );
+            });
+            drop(sender);
+            let wait = Instant::now();
+            let joined = worker.join();
+            (extracted, joined, wait.elapsed())
+        });
+        let features = extracted?;
+        let flow = match joined {
+            Ok((Ok((pyramid, raw)), lk_time, previous)) => {
+                self.previous_pyramid = previous;
+                Some(FrameFlow {
+                    pyramid,
+                    raw,
+                    lk_time,
+                    lk_wait,
+                })
+            }
+            Ok((Err(e), _, previous)) => {
+                self.previous_pyramid = previous;
+                tracing::warn!(
+                    "optical flow alongside extraction failed ({e}); computing it after"
+                );
+                None
+            }
+            Err(_) => {
+                tracing::warn!(
+                    "the optical-flow thread panicked; computing the flow after extraction"
+                );
+                None
+            }
+        };
+        Ok((features, flow))
     }
 
     fn reject_impl(
@@ -356,6 +510,7 @@ impl DynamicFeatureRejector {
         keypoints: &[KeyPoint],
         detections: &[Detection],
         classes: &ClassTable,
+        flow: Option<FrameFlow>,
     ) -> RejectionResult<RejectionOutcome> {
         let start = Instant::now();
         let n = keypoints.len();
@@ -369,7 +524,35 @@ impl DynamicFeatureRejector {
         let same_size = self
             .previous_grey
             .as_ref()
-            .is_some_and(|p| p.width() == grey.width() && p.height() == grey.height());
+            .is_some_and(|p| p.width() == grey.width() && p.height() == grey.height())
+            && self
+                .previous_pyramid
+                .as_ref()
+                .is_some_and(|p| p.width == grey.width() && p.height == grey.height());
+        // The current frame's pyramid: from the overlapped flow, else built here (it is the
+        // next frame's previous pyramid).
+        let (flow_pyramid_given, mut raw_given) = match flow {
+            Some(f) if f.pyramid.width == grey.width() && f.pyramid.height == grey.height() => {
+                stats.lk_time = f.lk_time;
+                stats.lk_wait = f.lk_wait;
+                let raw = f
+                    .raw
+                    .filter(|r| r.tracked.len() == n && r.status.len() == n);
+                stats.lk_overlapped = raw.is_some();
+                (Some(f.pyramid), raw)
+            }
+            _ => (None, None),
+        };
+        let current_pyramid = match (mode, flow_pyramid_given) {
+            (RejectionMode::Off, _) => None,
+            (_, Some(p)) => Some(p),
+            (_, None) => {
+                let lk_start = Instant::now();
+                let p = flow_pyramid(&self.settings, grey)?;
+                stats.lk_time += lk_start.elapsed();
+                Some(p)
+            }
+        };
         let mut outcome = if mode == RejectionMode::Off || n == 0 {
             RejectionOutcome::keep_all(n)
         } else if !same_size {
@@ -377,10 +560,27 @@ impl DynamicFeatureRejector {
             RejectionOutcome::keep_all(n)
         } else {
             let flow_start = Instant::now();
+            let raw = match (raw_given.take(), &current_pyramid, &self.previous_pyramid) {
+                (Some(raw), _, _) => Some(raw),
+                (None, Some(current), Some(previous)) => {
+                    let lk_start = Instant::now();
+                    let mut raw = RawFlow::default();
+                    let positions: Vec<Point2f> = keypoints
+                        .iter()
+                        .map(|k| Point2f::new(k.x as f32, k.y as f32))
+                        .collect();
+                    lk_batch(&self.settings, current, previous, &positions, &mut raw)?;
+                    stats.lk_time += lk_start.elapsed();
+                    Some(raw)
+                }
+                _ => None,
+            };
             let previous = self.previous_grey.as_ref().map(|p| p as &GrayImage);
-            let (mut pairs, previous_points) = match previous {
-                Some(previous) => self.flow_pairs(grey, previous, keypoints, &mut stats)?,
-                None => (Vec::new(), vec![None; n]),
+            let (mut pairs, previous_points) = match (previous, raw) {
+                (Some(previous), Some(raw)) => {
+                    self.flow_pairs(grey, previous, keypoints, &raw, &mut stats)
+                }
+                _ => (Vec::new(), vec![None; n]),
             };
             let undistorted_regions: Vec<WeightedRegion> = regions
                 .iter()
@@ -456,9 +656,10 @@ impl DynamicFeatureRejector {
         stats.dynamic = n - stats.keypoints_after;
         if mode != RejectionMode::Off {
             self.previous_grey = Some(grey.clone());
+            self.previous_pyramid = current_pyramid;
         }
         self.previous_dynamic_boxes = dynamic_boxes;
-        stats.time = start.elapsed();
+        stats.time = start.elapsed() + stats.lk_wait;
         outcome.stats = stats;
         Ok(outcome)
     }
@@ -610,46 +811,18 @@ impl DynamicFeatureRejector {
         (regions, dynamic_flags, dynamic_boxes)
     }
 
-    /// LK from the current keypoints into the previous image, with status, border and
-    /// appearance checks; pairs in undistorted pixels.
+    /// The LK result of the current keypoints into the previous image, with status, border
+    /// and appearance checks; pairs in undistorted pixels.
     fn flow_pairs(
         &self,
         grey: &GrayImage,
         previous: &GrayImage,
         keypoints: &[KeyPoint],
+        raw: &RawFlow,
         stats: &mut RejectionStats,
-    ) -> RejectionResult<(Vec<FlowPair>, TrackedPoints)> {
-        let rows = grey.height() as i32;
-        let cols = grey.width() as i32;
-        let current_mat = Mat::new_rows_cols_with_data(rows, cols, grey.data())?;
-        let previous_mat = Mat::new_rows_cols_with_data(rows, cols, previous.data())?;
-        let current_points: Vector<Point2f> = keypoints
-            .iter()
-            .map(|k| Point2f::new(k.x as f32, k.y as f32))
-            .collect();
-        let mut tracked: Vector<Point2f> = Vector::new();
-        let mut status: Vector<u8> = Vector::new();
-        let mut errors: Vector<f32> = Vector::new();
-        let criteria = TermCriteria::new(
-            TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-            self.settings.lk_iterations,
-            self.settings.lk_epsilon,
-        )?;
-        let lk_start = Instant::now();
-        opencv::video::calc_optical_flow_pyr_lk(
-            &current_mat,
-            &previous_mat,
-            &current_points,
-            &mut tracked,
-            &mut status,
-            &mut errors,
-            Size::new(self.settings.lk_window, self.settings.lk_window),
-            self.settings.lk_max_level,
-            criteria,
-            0,
-            1e-4,
-        )?;
-        stats.lk_time = lk_start.elapsed();
+    ) -> (Vec<FlowPair>, TrackedPoints) {
+        let tracked = &raw.tracked;
+        let status = &raw.status;
         let width = f64::from(grey.width());
         let height = f64::from(grey.height());
         let border = self.settings.border;
@@ -658,7 +831,7 @@ impl DynamicFeatureRejector {
         for (i, k) in keypoints.iter().enumerate() {
             let current = Point2::new(k.x, k.y);
             let (prev, ok) = match (tracked.get(i), status.get(i)) {
-                (Ok(p), Ok(s)) => (Point2::new(f64::from(p.x), f64::from(p.y)), s != 0),
+                (Some(p), Some(s)) => (Point2::new(f64::from(p.x), f64::from(p.y)), *s != 0),
                 _ => (Point2::new(f64::NAN, f64::NAN), false),
             };
             let mut valid = ok && prev.x.is_finite() && prev.y.is_finite();
@@ -692,8 +865,73 @@ impl DynamicFeatureRejector {
                 valid,
             });
         }
-        Ok((pairs, previous_points))
+        (pairs, previous_points)
     }
+}
+
+/// The LK pyramid of `grey` with derivatives (window and levels of `settings`; the borders
+/// OpenCV's own `calcOpticalFlowPyrLK` uses: reflect-101 for images, constant for derivatives).
+fn flow_pyramid(settings: &RejectorSettings, grey: &GrayImage) -> RejectionResult<FlowPyramid> {
+    let image =
+        Mat::new_rows_cols_with_data(grey.height() as i32, grey.width() as i32, grey.data())?;
+    let mut levels = Vector::<Mat>::new();
+    opencv::video::build_optical_flow_pyramid(
+        &image,
+        &mut levels,
+        Size::new(settings.lk_window, settings.lk_window),
+        settings.lk_max_level,
+        true,
+        opencv::core::BORDER_REFLECT_101,
+        opencv::core::BORDER_CONSTANT,
+        false,
+    )?;
+    Ok(FlowPyramid {
+        levels,
+        width: grey.width(),
+        height: grey.height(),
+    })
+}
+
+/// Pyramidal LK of `points` (current image, raw pixels) into the previous image; appends the
+/// results to `out`.
+fn lk_batch(
+    settings: &RejectorSettings,
+    current: &FlowPyramid,
+    previous: &FlowPyramid,
+    points: &[Point2f],
+    out: &mut RawFlow,
+) -> RejectionResult<()> {
+    if points.is_empty() {
+        return Ok(());
+    }
+    let current_points: Vector<Point2f> = points.iter().copied().collect();
+    let mut tracked: Vector<Point2f> = Vector::new();
+    let mut status: Vector<u8> = Vector::new();
+    let mut errors: Vector<f32> = Vector::new();
+    let criteria = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        settings.lk_iterations,
+        settings.lk_epsilon,
+    )?;
+    opencv::video::calc_optical_flow_pyr_lk(
+        &current.levels,
+        &previous.levels,
+        &current_points,
+        &mut tracked,
+        &mut status,
+        &mut errors,
+        Size::new(settings.lk_window, settings.lk_window),
+        settings.lk_max_level,
+        criteria,
+        0,
+        1e-4,
+    )?;
+    let nan = Point2f::new(f32::NAN, f32::NAN);
+    for i in 0..points.len() {
+        out.tracked.push(tracked.get(i).unwrap_or(nan));
+        out.status.push(status.get(i).unwrap_or(0));
+    }
+    Ok(())
 }
 
 /// Bilinear grey value at `(x, y)`, `None` outside the image.

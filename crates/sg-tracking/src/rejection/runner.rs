@@ -86,6 +86,15 @@ pub struct RunSettings {
     pub rejector: RejectorSettings,
     /// Detection worker settings.
     pub worker: WorkerConfig,
+    /// Diagnosis only: the ground-truth dynamic mask decides instead of the rejector (keypoints
+    /// on the mask or within [`SILHOUETTE_RADIUS`] of it are removed, every other one kept), so
+    /// the run shows the ATE a perfect rejection would reach on the sequence. The rejector still
+    /// runs (its time is reported); frames without a mask keep the rejector's decision.
+    pub oracle: bool,
+    /// Compute the LK flow alongside feature extraction
+    /// ([`DynamicFeatureRejector::extract_with_flow`], the default) instead of after it: same
+    /// outcome, less wall time per frame on a multi-core machine.
+    pub overlap_flow: bool,
 }
 
 impl RunSettings {
@@ -96,6 +105,8 @@ impl RunSettings {
             camera,
             rejector: RejectorSettings::default(),
             worker: WorkerConfig::default(),
+            oracle: false,
+            overlap_flow: true,
         }
     }
 }
@@ -104,6 +115,29 @@ impl RunSettings {
 /// a mask pixel is a silhouette corner (its FAST test, and so the corner itself, involves the
 /// moving object's outline); [`MaskScore`] counts such keypoints apart.
 pub const SILHOUETTE_RADIUS: i64 = 3;
+
+/// Where the pixel `(x, y)` (rounded) lies against `mask` (`> 127` = dynamic): `(on, near)`,
+/// `near` = off the mask but within [`SILHOUETTE_RADIUS`] of a mask pixel. Non-finite
+/// coordinates are neither.
+pub fn mask_membership(mask: &image::GrayImage, x: f64, y: f64) -> (bool, bool) {
+    if !(x.is_finite() && y.is_finite()) {
+        return (false, false);
+    }
+    let on = |x: i64, y: i64| {
+        x >= 0
+            && y >= 0
+            && mask
+                .get_pixel_checked(x as u32, y as u32)
+                .is_some_and(|p| p.0[0] > 127)
+    };
+    let (cx, cy) = (x.round() as i64, y.round() as i64);
+    let r = SILHOUETTE_RADIUS;
+    let on_mask = on(cx, cy);
+    let near_mask = !on_mask
+        && (-r..=r)
+            .any(|dy| (-r..=r).any(|dx| dx * dx + dy * dy <= r * r + 1 && on(cx + dx, cy + dy)));
+    (on_mask, near_mask)
+}
 
 /// Dynamic-keypoint precision and recall against ground-truth masks.
 ///
@@ -160,23 +194,10 @@ impl MaskScore {
         kept: bool,
         label: FeatureLabel,
     ) {
-        let on = |x: i64, y: i64| {
-            x >= 0
-                && y >= 0
-                && mask
-                    .get_pixel_checked(x as u32, y as u32)
-                    .is_some_and(|p| p.0[0] > 127)
-        };
         if !(x.is_finite() && y.is_finite()) {
             return;
         }
-        let (cx, cy) = (x.round() as i64, y.round() as i64);
-        let r = SILHOUETTE_RADIUS;
-        let on_mask = on(cx, cy);
-        let near_mask = !on_mask
-            && (-r..=r).any(|dy| {
-                (-r..=r).any(|dx| dx * dx + dy * dy <= r * r + 1 && on(cx + dx, cy + dy))
-            });
+        let (on_mask, near_mask) = mask_membership(mask, x, y);
         match (on_mask, near_mask, kept) {
             (true, _, false) => self.true_positives += 1,
             (true, _, true) => {
@@ -327,7 +348,11 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
         let start = Instant::now();
         let (width, height) = frame.rgb.dimensions();
         let grey = GrayImage::from_interleaved_rgb(width, height, frame.rgb.as_raw(), true)?;
-        let mut features = tracker.extract(&grey)?;
+        let (mut features, flow) = if settings.overlap_flow {
+            rejector.extract_with_flow(&mut tracker, &grey)?
+        } else {
+            (tracker.extract(&grey)?, None)
+        };
         let found = match worker.as_mut() {
             Some(w) => w.detections_for(frame_id),
             None => sg_detect::FrameDetections {
@@ -340,14 +365,23 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
         if worker.is_some() && !found.is_ok() {
             stats.detector_failures += 1;
         }
-        let outcome = rejector.reject_rgbd(
+        let mut outcome = rejector.reject_rgbd_with_flow(
             &grey,
             &frame.depth,
             settings.camera.depth_map_factor,
             &features.keypoints,
             &found.detections,
             &classes,
+            flow,
         )?;
+        if let (true, Some(mask)) = (settings.oracle, &frame.dynamic_mask) {
+            for (k, keep) in features.keypoints.iter().zip(outcome.keep.iter_mut()) {
+                let (on, near) = mask_membership(mask, k.x, k.y);
+                *keep = !(on || near);
+            }
+            outcome.stats.keypoints_after = outcome.keep.iter().filter(|k| **k).count();
+            outcome.stats.dynamic = outcome.stats.keypoints_before - outcome.stats.keypoints_after;
+        }
         if let (Some(mask), false) = (&frame.dynamic_mask, outcome.stats.no_previous_frame) {
             if mode != RejectionMode::Off || index > 0 {
                 scored = true;
