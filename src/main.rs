@@ -30,6 +30,10 @@ enum Command {
     Sim(cli::sim::SimArgs),
     /// Plans a path to a semantic object ("chair" or an id) on a run's maps; `--sim` drives it.
     Goto(cli::goto::GotoArgs),
+    /// ROS 1: runs on a `.bag` file, lists a bag's topics.
+    Ros1(cli::ros1::Ros1Args),
+    /// ROS 2: writes a run's outputs as an MCAP file with ROS 2 encodings.
+    Ros2(cli::ros2::Ros2Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -49,5 +53,7 @@ fn main() -> anyhow::Result<()> {
         Command::Detect(args) => cli::detect::run(args),
         Command::Sim(args) => cli::sim::run(args),
         Command::Goto(args) => cli::goto::run(args),
+        Command::Ros1(args) => cli::ros1::run(args),
+        Command::Ros2(args) => cli::ros2::run(args),
     }
 }

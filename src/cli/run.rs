@@ -130,6 +130,13 @@ pub fn settings_for(args: &RunArgs) -> anyhow::Result<SystemSettings> {
 
 /// Runs `sg-slam run`; `stop` is the flag a Ctrl-C handler sets.
 pub fn run_with_stop(args: RunArgs, stop: Arc<AtomicBool>) -> anyhow::Result<RunSummary> {
+    // A ROS 1 bag (TUM topic names) instead of a folder: see `sg-slam ros1 run-bag`.
+    if super::ros1::is_bag(&args.dataset) {
+        let out = args.out.clone();
+        let summary = super::ros1::run_bag(args, &Default::default(), stop)?;
+        print_summary(&summary, &out);
+        return Ok(summary);
+    }
     if !args.dataset.is_dir() {
         anyhow::bail!("sequence folder {} does not exist", args.dataset.display());
     }

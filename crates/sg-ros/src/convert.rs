@@ -455,6 +455,23 @@ pub fn camera_info(camera: &PinholeCamera, stamp: Time, frames: &Frames) -> Came
     }
 }
 
+/// An ORB-SLAM2-style settings file (`%YAML:1.0`, the keys `sg_geometry::RgbdCameraSettings`
+/// reads) for `camera`, with `DepthMapFactor` and `Camera.fps`; `Camera.bf` and `ThDepth`
+/// take the TUM values (40, 40), `Camera.RGB` 1 (images are converted to RGB).
+pub fn orb_settings_yaml(camera: &PinholeCamera, depth_map_factor: f64, fps: f64) -> String {
+    let c = camera;
+    let d = c.distortion;
+    format!(
+        "%YAML:1.0\n# Camera of a sensor_msgs/CameraInfo (written by sg-ros)\n\
+         Camera.fx: {}\nCamera.fy: {}\nCamera.cx: {}\nCamera.cy: {}\n\
+         Camera.k1: {}\nCamera.k2: {}\nCamera.p1: {}\nCamera.p2: {}\nCamera.k3: {}\n\
+         Camera.width: {}\nCamera.height: {}\nCamera.fps: {}\nCamera.bf: 40.0\n\
+         Camera.RGB: 1\nThDepth: 40.0\nDepthMapFactor: {}\n",
+        c.fx, c.fy, c.cx, c.cy, d.k1, d.k2, d.p1, d.p2, d.k3, c.width, c.height, fps,
+        depth_map_factor
+    )
+}
+
 fn check_image(image: &Image, bytes_per_pixel: usize) -> Result<usize> {
     let (w, h) = (image.width as usize, image.height as usize);
     let step = image.step as usize;
@@ -743,6 +760,18 @@ mod tests {
         let mm = [1500u16.to_le_bytes(), 0u16.to_le_bytes()].concat();
         let (depth, invalid) = depth_from_image(&image("16UC1", 4, mm), 5000.0).expect("16UC1");
         assert_eq!((depth, invalid), (vec![7500, 0], 0));
+    }
+
+    #[test]
+    fn settings_yaml_reads_back_as_the_same_camera() {
+        let camera = PinholeCamera::tum_freiburg1();
+        let dir = sg_testdata::scratch_dir("sg-ros-settings-yaml");
+        let path = dir.join("camera.yaml");
+        std::fs::write(&path, orb_settings_yaml(&camera, 5000.0, 29.5)).expect("write");
+        let s = sg_geometry::RgbdCameraSettings::from_file(&path).expect("reads");
+        assert_eq!(s.camera, camera);
+        assert_eq!((s.depth_map_factor, s.fps, s.rgb_order), (5000.0, 29.5, true));
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]
