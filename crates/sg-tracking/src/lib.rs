@@ -9,8 +9,8 @@ pub mod mapping;
 pub mod matching;
 pub mod module;
 pub mod optimize;
-pub mod place;
 pub mod persist;
+pub mod place;
 pub mod rejection;
 
 pub use data::{

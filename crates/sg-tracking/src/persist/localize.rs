@@ -66,7 +66,10 @@ pub struct MapLocalization {
 /// χ² 3-dof gate of the pose optimiser.
 const CHI2_STEREO: f64 = 7.815;
 
-fn best_two(d: &Descriptor, candidates: &[(MapPointId, Descriptor, Point3<f64>)]) -> (u32, u32, usize) {
+fn best_two(
+    d: &Descriptor,
+    candidates: &[(MapPointId, Descriptor, Point3<f64>)],
+) -> (u32, u32, usize) {
     let (mut best, mut second, mut index) = (u32::MAX, u32::MAX, 0);
     for (k, (_, c, _)) in candidates.iter().enumerate() {
         let dist = d.distance(c);
@@ -92,7 +95,9 @@ pub fn localize_frame(
     frame: &Frame,
     settings: &MapLocalizerSettings,
 ) -> Option<MapLocalization> {
-    let with_depth: Vec<usize> = (0..frame.len()).filter(|&i| frame.depths[i] > 0.0).collect();
+    let with_depth: Vec<usize> = (0..frame.len())
+        .filter(|&i| frame.depths[i] > 0.0)
+        .collect();
     if with_depth.len() < 3 {
         return None;
     }
@@ -168,9 +173,8 @@ pub fn localize_frame(
                     let v = camera.fy * p.y / p.z + camera.cy;
                     let ur = u - bf / p.z;
                     let kp = &frame.keypoints_undistorted[i];
-                    let e2 = (u - kp.x).powi(2)
-                        + (v - kp.y).powi(2)
-                        + (ur - frame.right_u[i]).powi(2);
+                    let e2 =
+                        (u - kp.x).powi(2) + (v - kp.y).powi(2) + (ur - frame.right_u[i]).powi(2);
                     let w = inv_sigma2.get(kp.octave).copied().unwrap_or(1.0);
                     e2 * w <= CHI2_STEREO
                 })
@@ -211,7 +215,9 @@ pub fn localize_frame(
         };
         let inliers = inliers_of(&pose);
         if inliers.len() < settings.min_inliers
-            || best.as_ref().is_some_and(|b| b.matches.len() >= inliers.len())
+            || best
+                .as_ref()
+                .is_some_and(|b| b.matches.len() >= inliers.len())
         {
             continue;
         }

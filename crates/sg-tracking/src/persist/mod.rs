@@ -80,7 +80,9 @@ pub enum PersistError {
         expected: u64,
     },
     /// The file does not start with [`MAGIC`].
-    #[error("{source_name} is not an sg-slam map file (magic {found:02x?}, expected \"SGSLAMAP\")")]
+    #[error(
+        "{source_name} is not an sg-slam map file (magic {found:02x?}, expected \"SGSLAMAP\")"
+    )]
     BadMagic {
         /// File name.
         source_name: String,

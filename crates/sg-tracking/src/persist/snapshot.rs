@@ -323,10 +323,7 @@ impl MapSnapshot {
     /// inside the pyramid, finite poses and positions, observations that agree in both
     /// directions, edges, parents, children, origins and erased-keyframe parents that name
     /// known keyframes.
-    pub fn into_map(
-        self,
-        calibration: Option<Arc<RgbdCalibration>>,
-    ) -> Result<Map, PersistError> {
+    pub fn into_map(self, calibration: Option<Arc<RgbdCalibration>>) -> Result<Map, PersistError> {
         let mut keyframes: BTreeMap<KeyFrameId, KeyFrame> = BTreeMap::new();
         for (k, kf) in self.keyframes.iter().enumerate() {
             let what = format!("keyframe {k} (id {})", kf.id);
@@ -368,7 +365,11 @@ impl MapSnapshot {
                     "{what}: non-finite timestamp, keypoint or NaN depth"
                 )));
             }
-            if let Some(p) = kf.keypoints.iter().position(|p| p.octave as usize >= levels) {
+            if let Some(p) = kf
+                .keypoints
+                .iter()
+                .position(|p| p.octave as usize >= levels)
+            {
                 return Err(PersistError::invalid(format!(
                     "{what}: keypoint {p} on octave {} but the pyramid has {levels} levels",
                     kf.keypoints[p].octave
@@ -538,16 +539,17 @@ impl MapSnapshot {
             .iter()
             .map(|(a, b)| (MapPointId(*a), MapPointId(*b)))
             .collect();
-        // Field by field, so that state added to `Map` later starts at its default.
-        let mut map = Map::default();
-        map.keyframes = keyframes;
-        map.map_points = map_points;
-        map.next_keyframe = self.next_keyframe;
-        map.next_map_point = self.next_map_point;
-        map.origins = origins;
-        map.recent_points = recent_points;
-        map.erased_keyframes = erased_keyframes;
-        map.replaced_points = replaced_points;
-        Ok(map)
+        // Every field spelled out: state added to `Map` later must be added to the format
+        // (and the format version raised), or this stops compiling.
+        Ok(Map {
+            keyframes,
+            map_points,
+            next_keyframe: self.next_keyframe,
+            next_map_point: self.next_map_point,
+            origins,
+            recent_points,
+            erased_keyframes,
+            replaced_points,
+        })
     }
 }
