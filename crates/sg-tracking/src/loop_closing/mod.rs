@@ -7,7 +7,7 @@
 //! For a new keyframe `K` (after local mapping):
 //! 1. *Detection*: `s_min` = the lowest bag-of-words score between `K` and its covisible
 //!    keyframes; candidates are the database's loop candidates of `K` scoring at least `s_min`
-//!    (not connected to `K`). Each candidate's group (itself and its connected keyframes) is
+//!    (not connected to `K`, at least 10 keyframes older or newer). Each candidate's group (itself and its connected keyframes) is
 //!    compared with the groups kept from the previous keyframe: sharing a keyframe with a group
 //!    of consistency `c` makes it `c + 1`; a candidate whose group reaches
 //!    [`LoopClosingSettings::consistency`] is accepted for verification.
@@ -16,6 +16,8 @@
 //!    `T_Kw` in the candidate's frame; pose optimisation; the map points of the candidate and
 //!    its covisibles are projected into `K` and matched; at least
 //!    [`LoopClosingSettings::min_total_matches`] inliers after a final optimisation make a loop.
+//!    A loop whose correction of `K`'s pose is larger than odometry can drift over the path
+//!    between the two keyframes (5 cm + 5% of the path, 2° + 1°/m) is rejected.
 //! 3. *Correction*: `K` and its connected keyframes move rigidly with `K`'s corrected pose, as
 //!    do the map points they observe; `K`'s matched points are fused into the loop's points
 //!    (duplicates replaced); connections are recomputed, the new ones across the loop become
@@ -50,6 +52,9 @@ pub struct LoopClosingSettings {
     pub keyframes_between_loops: u64,
     /// Consecutive consistent detections a candidate group needs (3).
     pub consistency: usize,
+    /// Candidates closer than this many keyframes (in creation order) to the current one are
+    /// not loops, even when not covisible (10).
+    pub min_keyframe_gap: u64,
     /// Bag-of-words matches a candidate needs before RANSAC (20).
     pub min_bow_matches: usize,
     /// Inliers of the verified pose before projection (20).
@@ -60,6 +65,17 @@ pub struct LoopClosingSettings {
     pub essential_min_weight: usize,
     /// Pose-graph iterations (20).
     pub pose_graph_iterations: usize,
+    /// Drift plausibility: the correction of the current keyframe's position may be at most
+    /// this (m) plus [`max_correction_ratio`](Self::max_correction_ratio) times the path
+    /// travelled between the two keyframes (0.05 m) ...
+    pub max_correction_base: f64,
+    /// ... (0.05: odometry drifting 5% of the path is far beyond this tracker's).
+    pub max_correction_ratio: f64,
+    /// The rotation correction may be at most this (degrees) plus
+    /// [`max_rotation_per_metre`](Self::max_rotation_per_metre) per metre of path (2°) ...
+    pub max_rotation_base_deg: f64,
+    /// ... (1°/m).
+    pub max_rotation_per_metre: f64,
     /// RANSAC parameters (iterations, seed) shared with relocalisation.
     pub ransac: RelocalisationSettings,
 }
@@ -70,11 +86,16 @@ impl Default for LoopClosingSettings {
             min_keyframes: 10,
             keyframes_between_loops: 10,
             consistency: 3,
+            min_keyframe_gap: 10,
             min_bow_matches: 20,
             min_inliers: 20,
             min_total_matches: 40,
             essential_min_weight: 100,
             pose_graph_iterations: 20,
+            max_correction_base: 0.05,
+            max_correction_ratio: 0.05,
+            max_rotation_base_deg: 2.0,
+            max_rotation_per_metre: 1.0,
             ransac: RelocalisationSettings::default(),
         }
     }
@@ -207,6 +228,9 @@ impl LoopCloser {
         let mut new_groups: Vec<(BTreeSet<KeyFrameId>, usize)> = Vec::new();
         let mut previous_used = vec![false; self.groups.len()];
         for candidate in &candidates {
+            if candidate.keyframe.0.abs_diff(current.0) < self.settings.min_keyframe_gap {
+                continue;
+            }
             let Some(ckf) = map.keyframe(candidate.keyframe) else {
                 continue;
             };
@@ -304,6 +328,29 @@ impl LoopCloser {
         search_by_projection(&mut frame, &projections, None, &search);
         let good = optimise_and_discard(&mut frame, &self.pose);
         if good < self.settings.min_total_matches {
+            return None;
+        }
+        // Drift plausibility: odometry cannot have drifted more than a fraction of the path
+        // between the two keyframes (ids count keyframes in creation order).
+        let corrected = frame.camera_from_world?;
+        let (low, high) = (candidate.min(current), candidate.max(current));
+        let centres: Vec<Point3<f64>> = map
+            .keyframes()
+            .filter(|k| k.id >= low && k.id <= high)
+            .map(|k| k.camera_centre())
+            .collect();
+        let path: f64 = centres.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+        let change = kf.camera_from_world.inverse() * corrected;
+        let translation = (kf.camera_centre() - corrected.inverse() * Point3::origin()).norm();
+        let rotation = change.rotation.angle().to_degrees();
+        let s = &self.settings;
+        if translation > s.max_correction_base + s.max_correction_ratio * path
+            || rotation > s.max_rotation_base_deg + s.max_rotation_per_metre * path
+        {
+            tracing::debug!(
+                "loop {current} <-> {candidate} rejected: correction {translation:.3} m \
+                 {rotation:.2} deg over a {path:.2} m path"
+            );
             return None;
         }
         let matches = frame
