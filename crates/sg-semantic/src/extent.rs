@@ -45,6 +45,11 @@ pub struct ExtentConfig {
     /// ...and when at least this fraction of the object's observations had it in their chosen
     /// cluster (0).
     pub min_observation_fraction: f64,
+    /// Of the cells that qualify, a connected part (cells touching by a face, edge or corner)
+    /// counts only when it holds at least this fraction of their hits (0.01): a few cells of a
+    /// neighbouring object that two views attached, apart from the object, do not stretch its
+    /// box; parts of the object seen apart (legs below a desk) hold far more.
+    pub min_component_fraction: f64,
     /// A known cell is compared with the depth sample at its pixel within this distance along
     /// the ray (metres; 0.05).
     pub view_tolerance: f64,
@@ -61,6 +66,7 @@ impl Default for ExtentConfig {
             min_hit_ratio: 0.7,
             min_observation_fraction: 0.0,
             view_tolerance: 0.05,
+            min_component_fraction: 0.01,
             max_voxels: 100_000,
         }
     }
@@ -342,20 +348,61 @@ impl ObjectExtent {
 
     /// `(min, max)` of the points of the cells with `hits >= min_support`,
     /// `hits >= min_hit_ratio * seen` and `hits >= min_observation_fraction * observations`
-    /// of the config (`None` when no cell qualifies).
+    /// of the config, in connected parts holding at least `min_component_fraction` of their
+    /// hits (`None` when no cell qualifies).
     pub fn bounds(&self, config: &ExtentConfig) -> Option<([f64; 3], [f64; 3])> {
         let by_observations = config.min_observation_fraction * f64::from(self.observations);
-        bounds_of(
-            self.cells
-                .values()
-                .filter(|c| {
-                    let hits = f64::from(c.hits);
-                    c.hits >= config.min_support.max(1)
-                        && hits >= config.min_hit_ratio * f64::from(c.seen)
-                        && hits >= by_observations
-                })
-                .map(|c| &c.bounds),
-        )
+        let qualifying: HashMap<[i32; 3], &Cell> = self
+            .cells
+            .iter()
+            .filter(|(_, c)| {
+                let hits = f64::from(c.hits);
+                c.hits >= config.min_support.max(1)
+                    && hits >= config.min_hit_ratio * f64::from(c.seen)
+                    && hits >= by_observations
+            })
+            .map(|(k, c)| (*k, c))
+            .collect();
+        if config.min_component_fraction <= 0.0 {
+            return bounds_of(qualifying.values().map(|c| &c.bounds));
+        }
+        // Connected parts (26-neighbourhood), each with its hits and bounds.
+        let total: f64 = qualifying.values().map(|c| f64::from(c.hits)).sum();
+        let mut visited: std::collections::HashSet<[i32; 3]> = Default::default();
+        let mut keys: Vec<[i32; 3]> = qualifying.keys().copied().collect();
+        keys.sort_unstable();
+        let mut kept: Vec<CellBounds> = Vec::new();
+        let mut stack = Vec::new();
+        for start in keys {
+            if !visited.insert(start) {
+                continue;
+            }
+            stack.push(start);
+            let mut hits = 0.0;
+            let mut bounds: Option<CellBounds> = None;
+            while let Some(k) = stack.pop() {
+                let c = qualifying[&k];
+                hits += f64::from(c.hits);
+                match &mut bounds {
+                    None => bounds = Some(c.bounds),
+                    Some(b) => b.extend(&c.bounds),
+                }
+                for dx in -1..=1 {
+                    for dy in -1..=1 {
+                        for dz in -1..=1 {
+                            let n = [k[0] + dx, k[1] + dy, k[2] + dz];
+                            if qualifying.contains_key(&n) && visited.insert(n) {
+                                stack.push(n);
+                            }
+                        }
+                    }
+                }
+            }
+            if hits >= config.min_component_fraction * total {
+                kept.extend(bounds);
+            }
+        }
+        bounds_of(kept.iter())
     }
 }
 
@@ -376,6 +423,7 @@ mod tests {
         ExtentConfig {
             min_support,
             min_hit_ratio,
+            min_component_fraction: 0.0,
             ..ExtentConfig::default()
         }
     }
@@ -462,6 +510,29 @@ mod tests {
         let (lo, hi) = extent.bounds(&cfg(2, 0.0)).expect("cells");
         assert_eq!(lo, [-0.5, -0.5, -0.5]);
         assert!(hi[2] <= -0.46, "{hi:?}");
+        // Connected parts: a speck apart from a big part holds a tiny share of the hits.
+        let mut parts = ObjectExtent::new(0.02);
+        let mut big = face(&|a, b| p(a, b, 0.0));
+        big.push(p(2.0, 0.0, 0.0));
+        for _ in 0..2 {
+            parts.add(&surface(&big), None, 1, usize::MAX);
+        }
+        let keep_all = ExtentConfig {
+            min_component_fraction: 0.0,
+            ..cfg(1, 0.5)
+        };
+        assert_eq!(
+            parts.bounds(&keep_all),
+            Some(([-0.5, -0.5, 0.0], [2.0, 0.5, 0.0]))
+        );
+        let by_parts = ExtentConfig {
+            min_component_fraction: 0.01,
+            ..cfg(1, 0.5)
+        };
+        assert_eq!(
+            parts.bounds(&by_parts),
+            Some(([-0.5, -0.5, 0.0], [0.5, 0.5, 0.0]))
+        );
         // A bounded extent drops new cells and keeps counting known ones.
         let mut small = ObjectExtent::new(0.02);
         small.add(&surface(&[p(0.0, 0.0, 0.0)]), None, 1, 1);

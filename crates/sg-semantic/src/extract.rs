@@ -51,7 +51,13 @@
 //! 7. **Extent.** The chosen cluster's samples (the whole component in `B` for
 //!    [`ExtentSource::FullBox`], its crop part for [`ExtentSource::Crop`]) go to the world
 //!    frame with `world_from_camera`; the centre and axis-aligned size (along world x, y, z)
-//!    are their bounding volume ([`parry3d_f64::bounding_volume::Aabb`]).
+//!    are their bounding volume ([`parry3d_f64::bounding_volume::Aabb`]). The points and an
+//!    [`ObservationView`] of the box go with the observation ([`MeasuredObservation`]) for the
+//!    database's multi-view extent fusion ([`crate::extent`]).
+//!
+//! A box reaching the image border (`border_margin_px`) is a *partial view*: measured the same
+//! way and flagged ([`MeasuredObservation::partial`]), or rejected when
+//! `measure_partial_views` is false.
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::bounding_volume::Aabb as ParryAabb;
@@ -384,11 +390,11 @@ pub struct ObservationView {
 }
 
 impl ObservationView {
-    /// What this view says about the world point `p`: `None` without evidence (outside the
-    /// box, no sample at its pixel, or something nearer than `p - tolerance` in front of it);
-    /// `Some(true)` when the sample at its pixel is within `tolerance` (metres, along the
-    /// ray) of `p` and part of the chosen cluster; `Some(false)` when it is another surface
-    /// within `tolerance`, or farther than `p + tolerance` (the view sees through `p`).
+    /// What this view says about the world point `p`: `Some(true)` when the sample at its
+    /// pixel is within `tolerance` (metres, along the ray) of `p` and part of the chosen
+    /// cluster, `Some(false)` when it is another surface within `tolerance`; `None` without
+    /// evidence (outside the box, no sample at its pixel, something nearer than
+    /// `p - tolerance` in front of it, or a sample farther than `p + tolerance`).
     pub fn classify(&self, p: &[f64; 3], tolerance: f64) -> Option<bool> {
         let q = self.camera_from_world * Point3::from(*p);
         let px = self.camera.project(&q)?;
@@ -406,7 +412,9 @@ impl ObservationView {
         if z <= 0.0 || z < q.z - tolerance {
             return None;
         }
-        Some(self.chosen[k] && z <= q.z + tolerance)
+        // A sample farther than the point is no evidence either: at grazing angles the sample
+        // next to a surface point's projection is often far behind it.
+        (z <= q.z + tolerance).then_some(self.chosen[k])
     }
 }
 

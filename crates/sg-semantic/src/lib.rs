@@ -15,10 +15,11 @@ pub use association::{
 };
 pub use database::{DatabaseConfig, IntegrationReport, ObjectDatabase};
 pub use error::{Result, SemanticError};
-pub use extent::{ExtentConfig, ObjectExtent, Surface};
+pub use extent::{CellBounds, ExtentConfig, ObjectExtent, Surface, ViewClassifier};
 pub use extract::{
     best_and_second, passes_ratio_test, score_cluster, ClusterScore, ExtentSource, Extraction,
-    ExtractorConfig, MeasuredObservation, ObjectExtractor, ObjectObservation, Rejection, Stride,
+    ExtractorConfig, MeasuredObservation, ObjectExtractor, ObjectObservation, ObservationView,
+    Rejection, Stride,
 };
 pub use mapper::{Keyframe, KeyframeReport, MapperConfig, MapperStats, ObjectMapper};
 pub use object::SemanticObject;

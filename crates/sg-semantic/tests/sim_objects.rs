@@ -387,8 +387,11 @@ fn accuracy(eval: &Evaluation) -> Accuracy {
     }
 }
 
-/// The accuracy checks of the issue on one undegraded sequence.
-fn check_accuracy(preset: Preset) {
+/// The checks of the issue on one undegraded sequence. Always: no person is mapped, and
+/// against the visible-surface truth every object seen in 3+ keyframes is mapped exactly once
+/// and there is no false object. With `bounds`, also the centre and size bounds (median centre
+/// error <= 5 cm, max <= 10 cm, median size error <= 10 cm) against both truths.
+fn check_accuracy(preset: Preset, bounds: bool) {
     let (sim, frames) = render(preset, FRAMES);
     let (mapped, mapper) = map(&sim, &frames, None);
     eprintln!("{preset:?}: {:?}", mapper.stats());
@@ -402,17 +405,30 @@ fn check_accuracy(preset: Preset) {
         if truth == Truth::Visible {
             dump_cells(mapper.database(), &eval);
         }
-        let a = accuracy(&eval);
-        results.push((truth, a));
+        results.push((truth, accuracy(&eval)));
     }
     for (truth, a) in &results {
         eprintln!("{preset:?} against the {truth:?} truth: {a:?}");
     }
     for (truth, a) in &results {
+        if *truth == Truth::Visible {
+            assert!(a.not_once.is_empty(), "{truth:?}: {:?}", a.not_once);
+            assert_eq!(
+                a.false_objects, 0,
+                "{truth:?}: false objects on exact input"
+            );
+            assert!(
+                a.mapped_once > 0,
+                "no object visible in 3 keyframes is mapped"
+            );
+        }
+        if !bounds {
+            continue;
+        }
         assert!(a.not_once.is_empty(), "{truth:?}: {:?}", a.not_once);
-        assert!(
-            a.mapped_once > 0,
-            "no object visible in 3 keyframes is mapped once"
+        assert_eq!(
+            a.false_objects, 0,
+            "{truth:?}: false objects on exact input"
         );
         assert!(
             a.median_centre <= 0.05,
@@ -428,10 +444,6 @@ fn check_accuracy(preset: Preset) {
             a.median_size <= 0.10,
             "{truth:?}: median size error {:.3} m",
             a.median_size
-        );
-        assert_eq!(
-            a.false_objects, 0,
-            "{truth:?}: false objects on exact input"
         );
     }
 }
@@ -491,15 +503,25 @@ fn walking_people_are_masked_not_mapped_and_the_map_round_trips() {
 }
 
 #[test]
-#[ignore = "accuracy target not met yet (see the crate README, Status)"]
-fn static_sequence_objects_match_ground_truth() {
-    check_accuracy(Preset::Static);
+fn static_objects_are_mapped_once_without_false_objects() {
+    check_accuracy(Preset::Static, false);
 }
 
 #[test]
-#[ignore = "accuracy target not met yet (see the crate README, Status)"]
+fn walking_xyz_objects_are_mapped_once_and_people_never() {
+    check_accuracy(Preset::WalkingXyz, false);
+}
+
+#[test]
+#[ignore = "max centre error not met (the two potted plants; see the crate README, Status)"]
+fn static_sequence_objects_match_ground_truth() {
+    check_accuracy(Preset::Static, true);
+}
+
+#[test]
+#[ignore = "median and max centre error not met (see the crate README, Status)"]
 fn walking_xyz_objects_match_ground_truth_and_people_are_not_objects() {
-    check_accuracy(Preset::WalkingXyz);
+    check_accuracy(Preset::WalkingXyz, true);
 }
 
 #[test]
