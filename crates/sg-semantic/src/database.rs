@@ -682,6 +682,143 @@ mod tests {
         assert!((iou - 0.0625 / 1.0625).abs() < 1e-12);
     }
 
+    /// A measured observation of the given world points (a view without evidence).
+    fn measured(class: &str, points: Vec<Point3<f64>>, partial: bool) -> MeasuredObservation {
+        let aabb = parry3d_f64::bounding_volume::Aabb::from_points(points.iter().copied());
+        let camera =
+            sg_geometry::PinholeCamera::new(100.0, 100.0, 50.0, 50.0, 100, 100).expect("camera");
+        MeasuredObservation {
+            observation: ObjectObservation {
+                centre: aabb.center(),
+                size: aabb.extents(),
+                n_points: points.len(),
+                ..obs(class, [0.0; 3], [0.0; 3], 0.9)
+            },
+            points,
+            view: ObservationView::blind(camera),
+            partial,
+        }
+    }
+
+    /// The points of faces of the 0.4 m cube centred at (0, 0, 2) (1 cm grid): 0 front
+    /// (z = 1.8), 1 top (y = -0.2), 2 right (x = 0.2).
+    fn cube_faces(faces: &[usize]) -> Vec<Point3<f64>> {
+        let mut pts = Vec::new();
+        for &f in faces {
+            for i in 0..=40 {
+                for j in 0..=40 {
+                    let (a, b) = (-0.2 + f64::from(i) * 0.01, -0.2 + f64::from(j) * 0.01);
+                    pts.push(match f {
+                        0 => Point3::new(a, b, 1.8),
+                        1 => Point3::new(a, -0.2, 2.0 + b),
+                        _ => Point3::new(0.2, a, 2.0 + b),
+                    });
+                }
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn measured_views_of_different_faces_fuse_to_the_whole_object() {
+        // Six views, each of one face (the box of a view is flat); every face is shown by
+        // two views.
+        let views = [[0], [0], [1], [1], [2], [2]];
+        let mut db = ObjectDatabase::new(DatabaseConfig::default());
+        for (k, faces) in views.iter().enumerate() {
+            let r =
+                db.integrate_measured(k as u64, &[measured("tvmonitor", cube_faces(faces), false)]);
+            assert_eq!(r.created.len(), usize::from(k == 0), "{r:?}");
+        }
+        assert_eq!(db.len(), 1);
+        let o = &db.objects()[0];
+        assert_eq!(o.observations, 6);
+        for k in 0..3 {
+            assert!((o.centre[k] - [0.0, 0.0, 2.0][k]).abs() < 1e-9, "{o:?}");
+            assert!((o.size[k] - 0.4).abs() < 1e-9, "{o:?}");
+        }
+        // The running mean of the views' boxes is short by a third in every direction.
+        let mut mean = ObjectDatabase::new(DatabaseConfig {
+            extent: None,
+            ..DatabaseConfig::default()
+        });
+        for (k, faces) in views.iter().enumerate() {
+            mean.integrate_measured(k as u64, &[measured("tvmonitor", cube_faces(faces), false)]);
+        }
+        let m = &mean.objects()[0];
+        assert!(
+            m.size.iter().all(|&s| (s - 0.4 * 2.0 / 3.0).abs() < 1e-9),
+            "{m:?}"
+        );
+    }
+
+    #[test]
+    fn partial_views_are_gated_by_box_overlap_and_may_be_kept_from_creating() {
+        let mut db = ObjectDatabase::new(DatabaseConfig::default());
+        // A 2 m long sofa along x seen whole twice.
+        let sofa: Vec<Point3<f64>> = (0..=200)
+            .flat_map(|i| {
+                (0..=40).map(move |j| {
+                    Point3::new(-1.0 + f64::from(i) * 0.01, -0.2 + f64::from(j) * 0.01, 3.0)
+                })
+            })
+            .collect();
+        db.integrate_measured(0, &[measured("sofa", sofa.clone(), false)]);
+        db.integrate_measured(1, &[measured("sofa", sofa.clone(), false)]);
+        // Its right end cut by the image border, and beyond it a part never seen before: the
+        // centre of that view is 0.8 m from the sofa's (beyond the 0.6 m gate), but the
+        // boxes overlap.
+        let end: Vec<Point3<f64>> = sofa
+            .iter()
+            .filter(|p| p.x > 0.6)
+            .copied()
+            .chain((0..=20).map(|i| Point3::new(1.0 + f64::from(i) * 0.01, 0.0, 3.0)))
+            .collect();
+        let r = db.integrate_measured(2, &[measured("sofa", end.clone(), true)]);
+        assert_eq!((r.fused.len(), r.created.len()), (1, 0), "{r:?}");
+        // Not partial, the same view is beyond the gate: a second sofa.
+        let r = db.integrate_measured(3, &[measured("sofa", end, false)]);
+        assert_eq!((r.fused.len(), r.created.len()), (0, 1), "{r:?}");
+        // A partial view far from every object creates one, unless partial views may not.
+        let far = vec![Point3::new(5.0, 0.0, 3.0), Point3::new(5.3, 0.2, 3.1)];
+        let r = db.integrate_measured(4, &[measured("sofa", far.clone(), true)]);
+        assert_eq!(r.created.len(), 1);
+        let mut strict = ObjectDatabase::new(DatabaseConfig {
+            partial_views_create: false,
+            ..DatabaseConfig::default()
+        });
+        let r = strict.integrate_measured(0, &[measured("sofa", far, true)]);
+        assert_eq!((r.created.len(), r.dropped_partial.clone()), (0, vec![0]));
+        assert!(strict.is_empty());
+    }
+
+    #[test]
+    fn a_loaded_box_only_object_enters_fusion_with_its_box() {
+        let mut db = ObjectDatabase::new(DatabaseConfig::default());
+        db.integrate(
+            0,
+            &[obs("tvmonitor", [0.0, 0.0, 2.0], [0.4, 0.4, 0.4], 0.9)],
+        );
+        db.integrate(
+            1,
+            &[obs("tvmonitor", [0.0, 0.0, 2.0], [0.4, 0.4, 0.4], 0.9)],
+        );
+        let back =
+            ObjectDatabase::from_json(&db.to_json(), DatabaseConfig::default(), Path::new("m"))
+                .expect("reads");
+        let mut back = back;
+        assert!(back.extent(0).is_none());
+        // A view of the front face only: the box stays the loaded one (its corners carry the
+        // two observations), it does not shrink to the face.
+        back.integrate_measured(2, &[measured("tvmonitor", cube_faces(&[0]), false)]);
+        let o = &back.objects()[0];
+        assert_eq!(o.observations, 3);
+        assert!(back.extent(0).is_some());
+        for k in 0..3 {
+            assert!((o.size[k] - 0.4).abs() < 1e-9, "{o:?}");
+        }
+    }
+
     #[test]
     fn json_round_trip_and_bad_files() {
         let mut db = ObjectDatabase::new(DatabaseConfig::default());

@@ -390,6 +390,22 @@ pub struct ObservationView {
 }
 
 impl ObservationView {
+    /// A view without samples: no evidence about any point (for observations made by hand).
+    pub fn blind(camera: PinholeCamera) -> Self {
+        Self {
+            camera,
+            camera_from_world: Isometry3::identity(),
+            bbox: BoundingBox::new(0.0, 0.0, 0.0, 0.0),
+            stride: 1,
+            u0: 0,
+            v0: 0,
+            cols: 0,
+            rows: 0,
+            depth: Vec::new(),
+            chosen: Vec::new(),
+        }
+    }
+
     /// What this view says about the world point `p`: `Some(true)` when the sample at its
     /// pixel is within `tolerance` (metres, along the ray) of `p` and part of the chosen
     /// cluster, `Some(false)` when it is another surface within `tolerance`; `None` without
@@ -1072,6 +1088,22 @@ mod tests {
         assert!((o.size.y - expect).abs() < 1e-4);
         assert!(o.size.z.abs() < 1e-4);
         assert!(o.centre.coords.xy().norm() < 1e-4 && (o.centre.z - 1.5).abs() < 1e-4);
+        // The view of the box: the face is the object, the wall around it in the box is
+        // something else, the wall behind the face is hidden, outside the box nothing is
+        // known, and a point in front of the face (empty space) is no evidence either.
+        let v = &o.view;
+        assert_eq!(v.classify(&[0.0, 0.0, 1.5], 0.05), Some(true));
+        assert_eq!(v.classify(&[0.0, 0.0, 1.53], 0.05), Some(true));
+        let wall_in_box = [(52.0 - 79.5) * 3.0 / 150.0, 0.0, 3.0];
+        assert_eq!(v.classify(&wall_in_box, 0.05), Some(false));
+        assert_eq!(v.classify(&[0.0, 0.0, 3.0], 0.05), None);
+        let wall_outside = [(20.0 - 79.5) * 3.0 / 150.0, 0.0, 3.0];
+        assert_eq!(v.classify(&wall_outside, 0.05), None);
+        assert_eq!(v.classify(&[0.0, 0.0, 1.0], 0.05), None);
+        assert_eq!(
+            ObservationView::blind(camera()).classify(&[0.0, 0.0, 1.5], 0.05),
+            None
+        );
         // 1600 face pixels, less the crop's border samples that outlier removal does not count
         // (std_mul 1 trims a few rows of the 36 x 36 crop's border: their neighbours are
         // farther); the extent still reaches the face's edges through them.
