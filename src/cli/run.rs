@@ -1,5 +1,6 @@
 //! `sg-slam run --dataset DIR --out DIR [--config FILE] [--mode off|s|g|sg]
-//! [--detector model|annotations|none|auto] [--frames N] [--debug-images DIR --debug-every N]`:
+//! [--detector model|annotations|none|auto] [--frames N] [--debug-images DIR --debug-every N]
+//! [--save-map FILE] [--load-map FILE [--localization-only]]`:
 //! runs the whole SG-SLAM system ([`sg_slam::system`]: tracking with dynamic-feature rejection,
 //! the detection thread, the mapping thread) on a TUM-layout RGB-D sequence and writes every
 //! output into `--out` (see [`OUTPUT_FILES`]: trajectories, `objects.json`, `octomap.bt`,
@@ -70,6 +71,17 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     pub no_progress: bool,
+    /// At the end, write the whole map (keyframes, map points, covisibility, octree, objects,
+    /// dense cloud) to FILE (the versioned binary format of `sg_tracking::persist`).
+    #[arg(long, value_name = "FILE")]
+    pub save_map: Option<PathBuf>,
+    /// Start from a map FILE written by `--save-map` (the first frame is localised in it).
+    #[arg(long, value_name = "FILE")]
+    pub load_map: Option<PathBuf>,
+    /// Track against the loaded map without changing it: no keyframes, no map points, no local
+    /// mapping (needs --load-map).
+    #[arg(long, requires = "load_map")]
+    pub localization_only: bool,
 }
 
 /// The settings of a run: `--config`, else the sequence's `camera.yaml`, else the camera of
@@ -175,6 +187,9 @@ pub fn run_with_stop(args: RunArgs, stop: Arc<AtomicBool>) -> anyhow::Result<Run
             frames: args.frames,
             stop: Some(stop),
             progress: Some(&progress),
+            load_map: args.load_map.clone(),
+            save_map: args.save_map.clone(),
+            localization_only: args.localization_only,
             ..RunOptions::default()
         },
     )?;
@@ -184,6 +199,18 @@ pub fn run_with_stop(args: RunArgs, stop: Arc<AtomicBool>) -> anyhow::Result<Run
 }
 
 fn print_summary(s: &RunSummary, out: &Path) {
+    let m = &s.map_file;
+    if let (Some(path), Some(bytes), Some(ms)) = (&m.loaded, m.loaded_bytes, m.load_ms) {
+        println!(
+            "map loaded from {} ({bytes} bytes, {ms:.1} ms){}",
+            path.display(),
+            if m.localization_only {
+                "; localisation only: the map is unchanged"
+            } else {
+                ""
+            }
+        );
+    }
     if s.stopped_early {
         println!("stopped early (Ctrl-C) after {} frames", s.frames);
     }
@@ -266,6 +293,12 @@ fn print_summary(s: &RunSummary, out: &Path) {
     println!("outputs in {}:", out.display());
     for name in OUTPUT_FILES {
         println!("  {}", out.join(name).display());
+    }
+    if let (Some(path), Some(bytes), Some(ms)) = (&m.saved, m.saved_bytes, m.save_ms) {
+        println!(
+            "map saved to {} ({bytes} bytes, {ms:.1} ms)",
+            path.display()
+        );
     }
 }
 
@@ -394,6 +427,9 @@ mod tests {
             debug_images: None,
             debug_every: None,
             no_progress: true,
+            save_map: None,
+            load_map: None,
+            localization_only: false,
         }
     }
 

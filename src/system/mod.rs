@@ -27,6 +27,7 @@
 //! [`run_sequence`] stops reading frames as soon as [`RunOptions::stop`] is set (Ctrl-C in
 //! `sg-slam run`) and still writes every output.
 
+pub mod map_file;
 mod report;
 mod settings;
 
@@ -59,6 +60,7 @@ use sg_tracking::{
     TrackerSettings, TrackingState,
 };
 
+pub use map_file::SystemMap;
 pub use report::write_report;
 pub use settings::{
     orb_settings_from_file, DetectionSettings, DetectorChoice, MappingSettings, OutputSettings,
@@ -292,6 +294,27 @@ pub struct RunSummary {
     pub unknown_settings_keys: Vec<String>,
     /// Where the outputs are.
     pub out_dir: PathBuf,
+    /// Map file loaded and saved, localisation-only mode.
+    pub map_file: MapFileSummary,
+}
+
+/// The map file side of a run (`--load-map`, `--save-map`, `--localization-only`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct MapFileSummary {
+    /// True when tracking ran in localisation-only mode (the loaded map unchanged).
+    pub localization_only: bool,
+    /// The map file loaded.
+    pub loaded: Option<PathBuf>,
+    /// Its size, bytes.
+    pub loaded_bytes: Option<u64>,
+    /// Time to read and decode it, ms.
+    pub load_ms: Option<f64>,
+    /// The map file written at shutdown.
+    pub saved: Option<PathBuf>,
+    /// Its size, bytes.
+    pub saved_bytes: Option<u64>,
+    /// Time to encode and write it, ms.
+    pub save_ms: Option<f64>,
 }
 
 /// `VmRSS` and `VmHWM` of this process in MiB (Linux `/proc/self/status`; `None` elsewhere).
@@ -451,13 +474,26 @@ pub struct System {
     last_tracked: Option<Instant>,
     stopped_early: bool,
     unreadable_frames: usize,
+    save_map: Option<PathBuf>,
+    map_file: MapFileSummary,
 }
 
 impl System {
     /// Starts the detection thread (when `detector` is given) and the mapping thread.
     pub fn new(
+        settings: SystemSettings,
+        detector: Option<Box<dyn Detector>>,
+    ) -> anyhow::Result<Self> {
+        Self::with_map(settings, detector, None)
+    }
+
+    /// [`System::new`] continuing from a loaded map ([`map_file::load`]): the tracker starts
+    /// on its keyframes and map points (and localises its first frame in it), the mapping
+    /// thread on its octree, object database and cloud.
+    pub fn with_map(
         mut settings: SystemSettings,
         detector: Option<Box<dyn Detector>>,
+        map: Option<SystemMap>,
     ) -> anyhow::Result<Self> {
         let classes = detector
             .as_ref()
@@ -467,8 +503,24 @@ impl System {
             max_frames_between_keyframes: settings.camera.fps.round().max(1.0) as u64,
             ..TrackerSettings::default()
         };
-        let tracker =
+        let mut tracker =
             Tracker::new(tracker_settings, &settings.camera).context("creating the tracker")?;
+        let mut map_summary = MapFileSummary::default();
+        let initial = match map {
+            Some(loaded) => {
+                map_summary.loaded_bytes = Some(loaded.file_bytes);
+                map_summary.load_ms = Some(loaded.load_time.as_secs_f64() * 1e3);
+                tracker
+                    .load_map(loaded.map)
+                    .context("the loaded map does not fit this run's camera and ORB settings")?;
+                Some(InitialMapping {
+                    octree: loaded.octree,
+                    objects: loaded.objects,
+                    cloud: loaded.cloud,
+                })
+            }
+            None => None,
+        };
         settings.rejection.classifier.feature_budget = settings.orb.features;
         let rejector =
             DynamicFeatureRejector::new(settings.rejection, tracker.calibration().camera)
@@ -497,7 +549,7 @@ impl System {
         let mapping_classes = classes.clone();
         let mapping = std::thread::Builder::new()
             .name("sg-mapping".into())
-            .spawn(move || mapping_thread(receiver, mapping_settings, mapping_classes))
+            .spawn(move || mapping_thread(receiver, mapping_settings, mapping_classes, initial))
             .context("starting the mapping thread")?;
         Ok(Self {
             settings,
@@ -517,7 +569,26 @@ impl System {
             last_tracked: None,
             stopped_early: false,
             unreadable_frames: 0,
+            save_map: None,
+            map_file: map_summary,
         })
+    }
+
+    /// Localisation-only mode (see [`Tracker::set_localization_only`]): no keyframes, so the
+    /// tracking map, octree, objects and cloud stay as loaded.
+    pub fn set_localization_only(&mut self, on: bool) {
+        self.tracker.set_localization_only(on);
+        self.map_file.localization_only = on;
+    }
+
+    /// Writes the whole map ([`map_file`]) to `path` at [`System::shutdown`].
+    pub fn set_save_map(&mut self, path: Option<PathBuf>) {
+        self.save_map = path;
+    }
+
+    /// Records the file a loaded map came from (for the summary).
+    pub fn set_loaded_map_path(&mut self, path: &Path) {
+        self.map_file.loaded = Some(path.to_path_buf());
     }
 
     /// The settings in use.
@@ -711,6 +782,19 @@ impl System {
         };
         let camera_trajectory = to_trajectory(self.tracker.camera_trajectory());
         let keyframe_trajectory = to_trajectory(self.tracker.keyframe_trajectory());
+        if let Some(map_path) = self.save_map.clone() {
+            let t = Instant::now();
+            let bytes = map_file::save(
+                &map_path,
+                &self.tracker.map().read(),
+                &output.tree,
+                &output.objects_json,
+                &output.cloud,
+            )?;
+            self.map_file.saved = Some(map_path);
+            self.map_file.saved_bytes = Some(bytes);
+            self.map_file.save_ms = Some(t.elapsed().as_secs_f64() * 1e3);
+        }
         let path = |name: &str| out_dir.join(name);
         write_tum_trajectory(path("CameraTrajectory.txt"), &camera_trajectory, None)
             .context("writing CameraTrajectory.txt")?;
@@ -861,6 +945,7 @@ impl System {
             memory: self.memory.clone(),
             unknown_settings_keys: self.settings.unknown_keys.clone(),
             out_dir: out_dir.to_path_buf(),
+            map_file: self.map_file.clone(),
         };
         summary.wall_s = self.started.map_or(0.0, |s| s.elapsed().as_secs_f64());
         write_report(
@@ -952,11 +1037,23 @@ fn frames_csv(records: &[FrameRecord]) -> String {
     csv
 }
 
+/// What the mapping thread continues from (a loaded map).
+struct InitialMapping {
+    octree: Option<OcTree>,
+    objects: Option<sg_semantic::ObjectDatabase>,
+    cloud: Option<PointCloud>,
+}
+
 fn mapping_thread(
     receiver: Receiver<KeyframeMessage>,
     settings: SystemSettings,
     classes: ClassTable,
+    initial: Option<InitialMapping>,
 ) -> anyhow::Result<MappingOutput> {
+    let (initial_octree, initial_objects, initial_cloud) = match initial {
+        Some(i) => (i.octree, i.objects, i.cloud),
+        None => (None, None, None),
+    };
     let m = &settings.mapping;
     let camera = settings.camera.camera;
     let depth_factor = settings.camera.depth_map_factor;
@@ -965,14 +1062,20 @@ fn mapping_thread(
         .with_depth_range(m.min_depth, m.max_depth)?;
     let voxel = VoxelGrid::new(m.voxel_leaf)?;
     let sor = StatisticalOutlierRemoval::new(m.sor_mean_k, m.sor_std_mul)?;
-    let mut tree = OcTree::new(m.octree_resolution)?;
+    let mut tree = match initial_octree {
+        Some(tree) => tree,
+        None => OcTree::new(m.octree_resolution)?,
+    };
     let mut mapper = ObjectMapper::new(
         camera,
         depth_factor,
         classes.clone(),
         MapperConfig::default(),
     )?;
-    let mut cloud = PointCloud::new_colored();
+    if let Some(objects) = initial_objects {
+        mapper = mapper.with_database(objects);
+    }
+    let mut cloud = initial_cloud.unwrap_or_else(PointCloud::new_colored);
     let mut times = MappingTimes::default();
     let mut per_keyframe_ms = Vec::new();
     let mut keyframes = 0u64;
@@ -1042,7 +1145,12 @@ fn mapping_thread(
         keyframes += 1;
         per_keyframe_ms.push(start.elapsed().as_secs_f64() * 1e3);
     }
-    let cloud = voxel.filter(&cloud)?;
+    // A run without keyframes (localisation only) keeps a loaded cloud as it is.
+    let cloud = if keyframes > 0 {
+        voxel.filter(&cloud)?
+    } else {
+        cloud
+    };
     let objects = mapper.database().confirmed().cloned().collect();
     Ok(MappingOutput {
         cloud,
@@ -1172,6 +1280,12 @@ pub struct RunOptions<'a> {
     pub stop: Option<Arc<AtomicBool>>,
     /// Called with (frames done, frames to do) after every frame.
     pub progress: Option<&'a dyn Fn(usize, usize)>,
+    /// Start from this map file ([`map_file`]).
+    pub load_map: Option<PathBuf>,
+    /// Write the whole map to this file at the end.
+    pub save_map: Option<PathBuf>,
+    /// Track against the loaded map without changing it (needs `load_map`).
+    pub localization_only: bool,
 }
 
 struct LoadedFrame {
@@ -1223,7 +1337,23 @@ pub fn run_sequence(
     let stop = options
         .stop
         .unwrap_or_else(|| Arc::new(AtomicBool::new(false)));
-    let mut system = System::new(settings, detector)?;
+    if options.localization_only && options.load_map.is_none() {
+        anyhow::bail!("localisation-only mode needs a map to localise in (--load-map FILE)");
+    }
+    let loaded = match &options.load_map {
+        Some(path) => Some(map_file::load(
+            path,
+            sg_octree::OccupancyParams::default(),
+            sg_semantic::MapperConfig::default().database,
+        )?),
+        None => None,
+    };
+    let mut system = System::with_map(settings, detector, loaded)?;
+    if let Some(path) = &options.load_map {
+        system.set_loaded_map_path(path);
+    }
+    system.set_localization_only(options.localization_only);
+    system.set_save_map(options.save_map.clone());
 
     let (frame_sender, frames) = bounded::<Result<LoadedFrame, String>>(lookahead + 2);
     let loader_sequence = sequence.clone();
