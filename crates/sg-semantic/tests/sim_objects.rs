@@ -1,16 +1,23 @@
-//! The semantic object map on sg-sim sequences, against the simulator's exact geometry.
+//! The semantic object map on sg-sim sequences, against the simulator's ground truth.
 //!
 //! Keyframes (every 10th frame of the first 300) are fed with their ground-truth poses and the
 //! simulator's ground-truth *visible* boxes ([`SimFrame::visible_detections`]: the extent of
 //! each object's pixels in the instance render, what a detector reports; the boxes of
 //! `annotations.json` are amodal and cover occluded parts too), optionally degraded on a
 //! seeded schedule. Mapped objects (confirmed: seen in 2+ keyframes) are related to the
-//! ground-truth objects of the same class by nearest centre (within 0.5 m; farther ones are
-//! false objects). The truth of a mapped object is the exact world-frame axis-aligned bounds
-//! of the object's geometry ([`sg_sim::Simulation::world_object_bounds`]): its centre and
-//! size are what an axis-aligned map object of the world frame measures (the axis-aligned hull
-//! of the rotated `objects.json` box is larger where the object does not fill its box's
-//! corners; the centres differ by at most 4.4 cm, printed by each test).
+//! truth objects of the same class by nearest centre (within 0.5 m; farther ones are false
+//! objects). Two truths ([`Truth`]): the exact world-frame axis-aligned bounds of each
+//! object's geometry ([`sg_sim::Simulation::world_object_bounds`]: what an axis-aligned map
+//! object of the world frame measures), and the bounds of the object's surface visible in the
+//! keyframes ([`visible_bounds`]: what a map can measure at all). Each check says which it
+//! uses: exactly-once, false objects and the degraded checks use the visible truth (the sofa
+//! is never fully in view: its mapped centre is that of its visible part, 0.53 m from its
+//! solid's); the bounds checks (ignored, not met) both.
+//!
+//! `SG_VOXEL`, `SG_MIN_SUPPORT`, `SG_HIT_RATIO`, `SG_OBS_FRACTION`, `SG_COMPONENT` override
+//! the extent-fusion defaults, `SG_NO_EXTENT=1` disables it and `SG_SEMANTIC_EXTENT=crop`
+//! measures the crop only: for measuring other settings (the assertions are for the defaults);
+//! `SG_CELLS=1` prints the extent cells outside the visible truth.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
