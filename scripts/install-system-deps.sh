@@ -27,6 +27,10 @@ packages=(
   python3-rosbag python3-sensor-msgs python3-geometry-msgs python3-nav-msgs
   python3-visualization-msgs python3-tf2-msgs
   python3-pip
+  # sg-ros feature `ros1`: rosmaster (the test's peer) and the .msg files rosrust_msg builds
+  # from (ROSRUST_MSG_PATH=/usr/share).
+  ros-core ros-std-msgs ros-geometry-msgs ros-sensor-msgs ros-visualization-msgs ros-nav-msgs
+  ros-tf2-msgs
 )
 
 missing=()

@@ -467,7 +467,18 @@ pub fn orb_settings_yaml(camera: &PinholeCamera, depth_map_factor: f64, fps: f64
          Camera.k1: {}\nCamera.k2: {}\nCamera.p1: {}\nCamera.p2: {}\nCamera.k3: {}\n\
          Camera.width: {}\nCamera.height: {}\nCamera.fps: {}\nCamera.bf: 40.0\n\
          Camera.RGB: 1\nThDepth: 40.0\nDepthMapFactor: {}\n",
-        c.fx, c.fy, c.cx, c.cy, d.k1, d.k2, d.p1, d.p2, d.k3, c.width, c.height, fps,
+        c.fx,
+        c.fy,
+        c.cx,
+        c.cy,
+        d.k1,
+        d.k2,
+        d.p1,
+        d.p2,
+        d.k3,
+        c.width,
+        c.height,
+        fps,
         depth_map_factor
     )
 }
@@ -770,7 +781,10 @@ mod tests {
         std::fs::write(&path, orb_settings_yaml(&camera, 5000.0, 29.5)).expect("write");
         let s = sg_geometry::RgbdCameraSettings::from_file(&path).expect("reads");
         assert_eq!(s.camera, camera);
-        assert_eq!((s.depth_map_factor, s.fps, s.rgb_order), (5000.0, 29.5, true));
+        assert_eq!(
+            (s.depth_map_factor, s.fps, s.rgb_order),
+            (5000.0, 29.5, true)
+        );
         std::fs::remove_dir_all(&dir).ok();
     }
 

@@ -6,6 +6,8 @@ pub mod error;
 #[cfg(feature = "mcap")]
 pub mod mcap_out;
 pub mod msg;
+#[cfg(feature = "ros1")]
+pub mod ros1_node;
 pub mod wire;
 
 pub use convert::{map_from_world, Frames};
