@@ -5,8 +5,9 @@
 //! `.msg` files: `ROSRUST_MSG_PATH=/usr/share`), so the one mapping of [`crate::convert`]
 //! serves ROS 1, ROS 2 and MCAP alike.
 //!
-//! The master is found through `ROS_MASTER_URI` (rosrust's rules). rosrust re-registers with
-//! a restarted master on its own; a publish error is returned, never a panic.
+//! The master is found through `ROS_MASTER_URI` (rosrust's rules). A master that goes away
+//! is survived (publishing neither panics nor blocks; errors are returned), but rosrust 0.9
+//! does not re-register with a *restarted* master: the node must then be restarted.
 
 use rosrust::{Publisher, RawMessage, RawMessageDescription};
 

@@ -153,5 +153,20 @@ fn rospy_receives_pose_cloud_and_markers() {
     let m = get("objects");
     assert_eq!(m["markers"][2]["text"], "chair #7 (2.00, -1.00, -0.50)");
     assert_eq!(m["markers"][1]["type"], 1);
+
+    // The master goes away: publishing goes on without a panic (errors are returned).
+    drop(_master);
+    let before = Instant::now();
+    for _ in 0..5 {
+        let _ = node.pose(&pose);
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(
+        before.elapsed() < Duration::from_secs(5),
+        "publishing blocked without a master"
+    );
+    // Not covered: a *restarted* master. rosrust 0.9 does not re-register its publishers
+    // with a new master (measured: a new rospy subscriber got nothing in 15 s), so sg-slam's
+    // ROS 1 node must be restarted after a master restart (see the sg-ros README).
     std::fs::remove_dir_all(&home).ok();
 }
