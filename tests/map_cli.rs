@@ -208,3 +208,49 @@ fn bad_map_files_are_refused_clearly() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--load-map"));
 }
+
+/// Without `--localization-only` a loaded map is continued: its first frame is localised in
+/// it, every frame is tracked and the extended map is saved and loads again.
+#[test]
+fn a_loaded_map_can_be_extended() {
+    let (_, map) = mapping_run();
+    let dir = sg_testdata::scratch_dir("map-cli-continue");
+    let run = dir.join("run");
+    let extended = dir.join("extended.sgmap");
+    let out = sg_slam_run(
+        &run,
+        &[
+            "--load-map".as_ref(),
+            map.as_os_str(),
+            "--save-map".as_ref(),
+            extended.as_os_str(),
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&run);
+    assert_eq!(
+        s["tracked"].as_u64(),
+        Some(FRAMES as u64),
+        "every frame tracked"
+    );
+    assert_eq!(s["map_file"]["localization_only"], false);
+    let loaded = map_file::load(
+        &extended,
+        sg_octree::OccupancyParams::default(),
+        sg_semantic::DatabaseConfig::default(),
+    )
+    .expect("the extended map loads");
+    let original = map_file::load(
+        map,
+        sg_octree::OccupancyParams::default(),
+        sg_semantic::DatabaseConfig::default(),
+    )
+    .expect("the map loads");
+    // Ids continue from the loaded map's counters.
+    assert!(loaded.map.next_keyframe_id() >= original.map.next_keyframe_id());
+    assert!(loaded.octree.is_some() && loaded.objects.is_some() && loaded.cloud.is_some());
+}
