@@ -46,7 +46,7 @@ enum Ros1Command {
     /// Runs SG-SLAM on a `.bag` (`--dataset FILE.bag`).
     RunBag {
         #[command(flatten)]
-        run: RunArgs,
+        run: Box<RunArgs>,
         #[command(flatten)]
         topics: TopicArgs,
         /// Also write the outputs as an MCAP file (ROS 2 encodings).
@@ -241,7 +241,7 @@ pub fn run(args: Ros1Args) -> anyhow::Result<()> {
         Ros1Command::RunBag { run, topics, mcap } => {
             let out = run.out.clone();
             let stop = Arc::new(AtomicBool::new(false));
-            let summary = run_bag(run, &topics.topics(), stop)?;
+            let summary = run_bag(*run, &topics.topics(), stop)?;
             println!(
                 "frames tracked: {} / {}, keyframes {}; outputs in {}",
                 summary.tracked,
