@@ -55,6 +55,7 @@ use sg_pointcloud::{
     VoxelGrid,
 };
 use sg_semantic::{Keyframe, MapperConfig, ObjectMapper, SemanticObject};
+use sg_tracking::place::{RelocalisationSettings, Vocabulary};
 use sg_tracking::{
     DepthImage, DynamicFeatureRejector, FrameReport, GrayImage, RejectionStats, Tracker,
     TrackerSettings, TrackingState,
@@ -521,6 +522,10 @@ impl System {
             }
             None => None,
         };
+        // A lost frame is relocalised against the map (keyframe database over the project's
+        // bundled ORB vocabulary) before a new map segment is considered.
+        let vocabulary = Vocabulary::bundled().context("loading the bundled ORB vocabulary")?;
+        tracker.enable_relocalisation(Arc::new(vocabulary), RelocalisationSettings::default());
         settings.rejection.classifier.feature_budget = settings.orb.features;
         let rejector =
             DynamicFeatureRejector::new(settings.rejection, tracker.calibration().camera)

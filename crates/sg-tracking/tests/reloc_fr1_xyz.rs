@@ -172,3 +172,13 @@ fn opencv_epnp_peer_relocalises_too() {
     assert!(resumed.is_some_and(|k| k < 5), "{:?}", blanked.states);
     assert_eq!(blanked.segments, 1);
 }
+
+/// The vocabulary compiled into the crate is the committed file, byte for byte.
+#[test]
+fn bundled_vocabulary_is_the_committed_file() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/orb_k10_l4.sgvoc");
+    let file = std::fs::read(&path).expect("the vocabulary file reads");
+    let bundled = Vocabulary::bundled().expect("the bundled vocabulary parses");
+    assert_eq!(bundled.to_bytes(), file);
+    assert_eq!((bundled.k(), bundled.levels()), (10, 4));
+}

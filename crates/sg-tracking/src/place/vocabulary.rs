@@ -387,6 +387,19 @@ impl Vocabulary {
         out
     }
 
+    /// The project's vocabulary (`data/orb_k10_l4.sgvoc`, k 10, L 4, rebuilt byte for byte by
+    /// `examples/train_vocabulary.rs`), compiled into the crate so that relocalisation needs no
+    /// file at run time.
+    ///
+    /// # Errors
+    /// As [`from_bytes`](Self::from_bytes) (only if the bundled file were damaged).
+    pub fn bundled() -> Result<Self> {
+        Self::from_bytes(
+            include_bytes!("../../data/orb_k10_l4.sgvoc"),
+            "bundled data/orb_k10_l4.sgvoc",
+        )
+    }
+
     /// Parses [`to_bytes`](Self::to_bytes) output; `source` names the data in errors.
     ///
     /// # Errors
