@@ -11,47 +11,13 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use sg_dataset::TumSequence;
-use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajectory};
 use sg_geometry::RgbdCameraSettings;
 use sg_tracking::persist;
-use sg_tracking::{
-    DepthImage, GrayImage, LocalMappingMode, Tracker, TrackerSettings, TrackingState,
-};
+use sg_tracking::{LocalMappingMode, Tracker, TrackerSettings, TrackingState};
 
-fn images(sequence: &TumSequence, index: usize) -> (GrayImage, DepthImage, f64) {
-    let frame = sequence.load_frame(index).expect("frame loads");
-    let grey = GrayImage::from_interleaved_rgb(
-        frame.rgb.width(),
-        frame.rgb.height(),
-        frame.rgb.as_raw(),
-        true,
-    )
-    .expect("grey");
-    let depth = DepthImage::new(
-        frame.depth.width(),
-        frame.depth.height(),
-        frame.depth.raw.as_raw().clone(),
-    )
-    .expect("depth");
-    (grey, depth, frame.timestamp)
-}
-
-fn ate(sequence: &TumSequence, trajectory: Vec<(f64, nalgebra::Isometry3<f64>)>) -> f64 {
-    let estimate = Trajectory::new(
-        trajectory
-            .into_iter()
-            .map(|(t, p)| StampedPose::new(t, p))
-            .collect(),
-    );
-    evaluate(
-        sequence.groundtruth().expect("ground truth"),
-        &estimate,
-        &EvaluationOptions::default(),
-    )
-    .expect("evaluates")
-    .ape_translation
-    .rmse
-}
+#[path = "../tests/common/fr1.rs"]
+mod fr1;
+use fr1::{ate, images};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

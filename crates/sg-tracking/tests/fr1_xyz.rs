@@ -2,36 +2,15 @@
 //! motion-capture ground truth with the project's evo-exact evaluator, plus robustness cases
 //! built from the same frames (black frames, wrong settings).
 
-use sg_dataset::TumSequence;
 use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajectory};
 use sg_geometry::RgbdCameraSettings;
 use sg_tracking::{
     DepthImage, GrayImage, LocalMappingMode, Tracker, TrackerSettings, TrackingError, TrackingState,
 };
 
-fn open() -> TumSequence {
-    let dir = sg_testdata::require("data/tum/fr1_xyz");
-    TumSequence::open_with_settings(dir, &RgbdCameraSettings::tum_freiburg1())
-        .expect("fr1_xyz opens")
-}
-
-fn images(sequence: &TumSequence, index: usize) -> (GrayImage, DepthImage, f64) {
-    let frame = sequence.load_frame(index).expect("frame loads");
-    let grey = GrayImage::from_interleaved_rgb(
-        frame.rgb.width(),
-        frame.rgb.height(),
-        frame.rgb.as_raw(),
-        true,
-    )
-    .expect("grey");
-    let depth = DepthImage::new(
-        frame.depth.width(),
-        frame.depth.height(),
-        frame.depth.raw.as_raw().clone(),
-    )
-    .expect("depth");
-    (grey, depth, frame.timestamp)
-}
+#[path = "common/fr1.rs"]
+mod fr1;
+use fr1::{images, open};
 
 /// The whole sequence with the default settings (local mapping on its own thread): every
 /// frame tracked and ATE RMSE at most 0.012 m (the local-mapping issue's bound; ORB-SLAM2-class

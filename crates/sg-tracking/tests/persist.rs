@@ -7,50 +7,13 @@ use std::collections::BTreeMap;
 use std::sync::OnceLock;
 
 use sg_dataset::TumSequence;
-use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajectory};
 use sg_geometry::RgbdCameraSettings;
 use sg_tracking::persist::{self, PersistError, FORMAT_VERSION, HEADER_LEN, MAGIC};
-use sg_tracking::{
-    DepthImage, GrayImage, LocalMappingMode, Map, Tracker, TrackerSettings, TrackingState,
-};
+use sg_tracking::{LocalMappingMode, Map, Tracker, TrackerSettings, TrackingState};
 
-fn open() -> TumSequence {
-    let dir = sg_testdata::require("data/tum/fr1_xyz");
-    TumSequence::open_with_settings(dir, &RgbdCameraSettings::tum_freiburg1())
-        .expect("fr1_xyz opens")
-}
-
-fn images(sequence: &TumSequence, index: usize) -> (GrayImage, DepthImage, f64) {
-    let frame = sequence.load_frame(index).expect("frame loads");
-    let grey = GrayImage::from_interleaved_rgb(
-        frame.rgb.width(),
-        frame.rgb.height(),
-        frame.rgb.as_raw(),
-        true,
-    )
-    .expect("grey");
-    let depth = DepthImage::new(
-        frame.depth.width(),
-        frame.depth.height(),
-        frame.depth.raw.as_raw().clone(),
-    )
-    .expect("depth");
-    (grey, depth, frame.timestamp)
-}
-
-fn ate(sequence: &TumSequence, trajectory: Vec<(f64, nalgebra::Isometry3<f64>)>) -> f64 {
-    let estimate = Trajectory::new(
-        trajectory
-            .into_iter()
-            .map(|(t, p)| StampedPose::new(t, p))
-            .collect(),
-    );
-    let groundtruth = sequence.groundtruth().expect("fr1_xyz has ground truth");
-    evaluate(groundtruth, &estimate, &EvaluationOptions::default())
-        .expect("evaluates")
-        .ape_translation
-        .rmse
-}
+#[path = "common/fr1.rs"]
+mod fr1;
+use fr1::{ate, images, open};
 
 /// Frames of the localisation test: the whole sequence in release builds
 /// (`cargo test --release`), the first 300 in the test profile so the test stays under a

@@ -16,30 +16,16 @@ use sg_tracking::{
     DepthImage, GrayImage, LocalMappingMode, Tracker, TrackerSettings, TrackingState,
 };
 
+#[path = "common/fr1.rs"]
+mod fr1;
+use fr1::images;
+
 const FRAMES: usize = 300;
 const BLANK: std::ops::Range<usize> = 150..180;
 
 fn vocabulary() -> Arc<Vocabulary> {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/orb_k10_l4.sgvoc");
     Arc::new(Vocabulary::load(&path).expect("the project's vocabulary loads"))
-}
-
-fn images(sequence: &TumSequence, index: usize) -> (GrayImage, DepthImage, f64) {
-    let frame = sequence.load_frame(index).expect("frame loads");
-    let grey = GrayImage::from_interleaved_rgb(
-        frame.rgb.width(),
-        frame.rgb.height(),
-        frame.rgb.as_raw(),
-        true,
-    )
-    .expect("grey");
-    let depth = DepthImage::new(
-        frame.depth.width(),
-        frame.depth.height(),
-        frame.depth.raw.as_raw().clone(),
-    )
-    .expect("depth");
-    (grey, depth, frame.timestamp)
 }
 
 struct Run {

@@ -42,9 +42,8 @@ use crate::matching::{
     project_in_frustum, search_by_projection, search_last_frame, MapPointView, ProjectionSearch,
     TH_LOW,
 };
-use crate::optimize::{
-    optimize_pose, renormalized, PoseObservation, PoseOptimizerSettings, StereoIntrinsics,
-};
+use crate::optimize::pose::optimise_frame_pose;
+use crate::optimize::{renormalized, PoseOptimizerSettings};
 use crate::place::{
     relocalise, KeyFrameDatabase, PlaceEntry, Relocalisation, RelocalisationSettings, Vocabulary,
 };
@@ -891,49 +890,9 @@ impl Tracker {
         self.velocity = None;
     }
 
-    fn intrinsics(&self) -> StereoIntrinsics {
-        let c = &self.calibration.camera;
-        StereoIntrinsics {
-            fx: c.fx,
-            fy: c.fy,
-            cx: c.cx,
-            cy: c.cy,
-            bf: self.calibration.bf,
-        }
-    }
-
     /// Optimises the frame pose from its matches; flags outliers; returns the inlier count.
     fn optimise_frame(&self, frame: &mut Frame) -> usize {
-        let Some(initial) = frame.camera_from_world else {
-            return 0;
-        };
-        let inv_sigma2 = &self.calibration.pyramid.inv_level_sigma2;
-        let mut indices = Vec::new();
-        let mut observations = Vec::new();
-        for (i, m) in frame.map_points.iter().enumerate() {
-            let Some(m) = m else { continue };
-            let kp = &frame.keypoints_undistorted[i];
-            let ur = frame.right_u[i];
-            observations.push(PoseObservation {
-                point: m.position,
-                u: kp.x,
-                v: kp.y,
-                right_u: (ur >= 0.0).then_some(ur),
-                inv_sigma2: inv_sigma2.get(kp.octave).copied().unwrap_or(1.0),
-            });
-            indices.push(i);
-        }
-        let result = optimize_pose(
-            &initial,
-            &observations,
-            &self.intrinsics(),
-            &self.settings.pose,
-        );
-        frame.camera_from_world = Some(result.camera_from_world);
-        for (k, &i) in indices.iter().enumerate() {
-            frame.outliers[i] = !result.inliers[k];
-        }
-        result.inlier_count
+        optimise_frame_pose(frame, &self.settings.pose)
     }
 
     fn track_motion_model(&mut self, frame: &mut Frame, times: &mut StageTimes) -> bool {

@@ -311,6 +311,49 @@ pub fn optimize_pose(
     }
 }
 
+/// Optimises `frame`'s pose from its matched map points (undistorted keypoints, the virtual
+/// right coordinate where there is depth, the level's inverse variance) starting from its
+/// current pose; flags the matches the optimiser found to be outliers in `frame.outliers`.
+/// Returns the inlier count (0 when the frame has no pose).
+pub(crate) fn optimise_frame_pose(
+    frame: &mut crate::data::Frame,
+    settings: &PoseOptimizerSettings,
+) -> usize {
+    let Some(initial) = frame.camera_from_world else {
+        return 0;
+    };
+    let inv_sigma2 = &frame.calibration.pyramid.inv_level_sigma2;
+    let mut indices = Vec::new();
+    let mut observations = Vec::new();
+    for (i, m) in frame.map_points.iter().enumerate() {
+        let Some(m) = m else { continue };
+        let kp = &frame.keypoints_undistorted[i];
+        let ur = frame.right_u[i];
+        observations.push(PoseObservation {
+            point: m.position,
+            u: kp.x,
+            v: kp.y,
+            right_u: (ur >= 0.0).then_some(ur),
+            inv_sigma2: inv_sigma2.get(kp.octave).copied().unwrap_or(1.0),
+        });
+        indices.push(i);
+    }
+    let c = &frame.calibration.camera;
+    let intrinsics = StereoIntrinsics {
+        fx: c.fx,
+        fy: c.fy,
+        cx: c.cx,
+        cy: c.cy,
+        bf: frame.calibration.bf,
+    };
+    let result = optimize_pose(&initial, &observations, &intrinsics, settings);
+    frame.camera_from_world = Some(result.camera_from_world);
+    for (k, &i) in indices.iter().enumerate() {
+        frame.outliers[i] = !result.inliers[k];
+    }
+    result.inlier_count
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

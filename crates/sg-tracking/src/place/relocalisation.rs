@@ -27,7 +27,8 @@ use crate::matching::{
     project_in_frustum, search_by_projection, MapPointView, ProjectionSearch, RotationHistogram,
     TH_LOW,
 };
-use crate::optimize::{optimize_pose, PoseObservation, PoseOptimizerSettings, StereoIntrinsics};
+use crate::optimize::pose::optimise_frame_pose;
+use crate::optimize::PoseOptimizerSettings;
 
 /// Which absolute-pose solver runs inside RANSAC.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -176,47 +177,19 @@ pub fn search_by_bow(
         .collect()
 }
 
-fn intrinsics(frame: &Frame) -> StereoIntrinsics {
-    let c = &frame.calibration.camera;
-    StereoIntrinsics {
-        fx: c.fx,
-        fy: c.fy,
-        cx: c.cx,
-        cy: c.cy,
-        bf: frame.calibration.bf,
-    }
-}
-
-/// Optimises the frame pose from its matches, drops outliers, returns the inlier count.
+/// Optimises the frame pose from its matches and drops the outlier matches (the frame keeps
+/// only inliers, none flagged); returns the inlier count.
 pub(crate) fn optimise_and_discard(frame: &mut Frame, settings: &PoseOptimizerSettings) -> usize {
-    let Some(initial) = frame.camera_from_world else {
-        return 0;
-    };
-    let inv_sigma2 = &frame.calibration.pyramid.inv_level_sigma2;
-    let mut indices = Vec::new();
-    let mut observations = Vec::new();
-    for (i, m) in frame.map_points.iter().enumerate() {
-        let Some(m) = m else { continue };
-        let kp = &frame.keypoints_undistorted[i];
-        let ur = frame.right_u[i];
-        observations.push(PoseObservation {
-            point: m.position,
-            u: kp.x,
-            v: kp.y,
-            right_u: (ur >= 0.0).then_some(ur),
-            inv_sigma2: inv_sigma2.get(kp.octave).copied().unwrap_or(1.0),
-        });
-        indices.push(i);
-    }
-    let result = optimize_pose(&initial, &observations, &intrinsics(frame), settings);
-    frame.camera_from_world = Some(result.camera_from_world);
-    for (k, &i) in indices.iter().enumerate() {
-        if !result.inliers[k] {
-            frame.map_points[i] = None;
+    let inliers = optimise_frame_pose(frame, settings);
+    for (point, outlier) in frame.map_points.iter_mut().zip(frame.outliers.iter_mut()) {
+        if point.is_some() {
+            if *outlier {
+                *point = None;
+            }
+            *outlier = false;
         }
-        frame.outliers[i] = false;
     }
-    result.inlier_count
+    inliers
 }
 
 /// Squared reprojection error of a match under `pose` against its χ² gate: true if inside.
