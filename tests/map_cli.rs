@@ -9,27 +9,17 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
-use sg_sim::{Preset, SimOptions, Simulation};
+use sg_sim::Preset;
 use sg_slam::system::map_file;
 
 const FRAMES: usize = 60;
 
+#[path = "common/sim_sequence.rs"]
+mod sim_sequence;
+
+/// One short walking_xyz sequence shared by the tests of this file.
 fn sequence() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let dir = sg_testdata::scratch_dir("map-cli").join("sequence");
-        let options = SimOptions {
-            frames: Some(FRAMES),
-            seed: 11,
-            ..SimOptions::new(Preset::WalkingXyz)
-        }
-        .with_shared_dir(&sg_testdata::shared_dir());
-        Simulation::new(options)
-            .expect("simulation")
-            .write(&dir)
-            .expect("sequence written");
-        dir
-    })
+    sim_sequence::sim_sequence("map-cli", Preset::WalkingXyz, FRAMES, 11)
 }
 
 fn sg_slam_run(out: &Path, extra: &[&std::ffi::OsStr]) -> Output {

@@ -3,34 +3,23 @@
 //! the outputs describe exactly the frames that were tracked.
 
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, OnceLock};
+use std::sync::Arc;
 
 use sg_detect::AnnotationDetector;
-use sg_sim::{Preset, SimOptions, Simulation};
+use sg_sim::Preset;
 use sg_slam::system::{self, OUTPUT_FILES};
 
 const FRAMES: usize = 60;
 
+#[path = "common/sim_sequence.rs"]
+mod sim_sequence;
+
 /// One short walking_xyz sequence shared by the tests of this file.
 fn sequence() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let dir = sg_testdata::scratch_dir("system-stop").join("sequence");
-        let options = SimOptions {
-            frames: Some(FRAMES),
-            seed: 5,
-            ..SimOptions::new(Preset::WalkingXyz)
-        }
-        .with_shared_dir(&sg_testdata::shared_dir());
-        Simulation::new(options)
-            .expect("simulation")
-            .write(&dir)
-            .expect("sequence written");
-        dir
-    })
+    sim_sequence::sim_sequence("system-stop", Preset::WalkingXyz, FRAMES, 5)
 }
 
 /// Every output exists, is non-empty and is read back by its reader; the trajectory and
