@@ -3,6 +3,7 @@
 pub mod annotate;
 pub mod augment;
 pub mod error;
+pub mod loops;
 pub mod noise;
 pub mod output;
 pub mod people;
@@ -16,6 +17,7 @@ pub mod trajectory;
 
 pub use augment::{augment, AugmentOptions};
 pub use error::{Result, SimError};
+pub use loops::RoomLoop;
 pub use noise::DepthNoise;
 pub use preset::Preset;
 pub use render::{Mapping, Material, MaterialLibrary, RenderedFrame, Renderer};

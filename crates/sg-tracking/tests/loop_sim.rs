@@ -9,13 +9,11 @@
 //! trajectories start at the identity) is at least halved compared with the same run without
 //! loop closing. Local mapping runs synchronously (deterministic).
 
-use std::f64::consts::TAU;
-use std::io::Write;
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::Isometry3;
 use sg_geometry::RgbdCameraSettings;
-use sg_sim::{DepthNoise, Preset, SimOptions, Simulation};
+use sg_sim::{DepthNoise, Preset, RoomLoop, SimOptions, Simulation};
 use sg_tracking::loop_closing::LoopClosingSettings;
 use sg_tracking::place::{RelocalisationSettings, Vocabulary};
 use sg_tracking::{DepthImage, GrayImage, LocalMappingMode, Tracker, TrackerSettings};
@@ -30,48 +28,6 @@ fn vocabulary() -> Arc<Vocabulary> {
     Arc::new(Vocabulary::load(&path).expect("the project's vocabulary loads"))
 }
 
-/// Scene-frame `T_wc` on the circle at angle `theta` (the first pose is sg-sim's start
-/// (0, -1) looking along +y, so the replay maps it onto itself).
-fn circle_pose(theta: f64) -> Isometry3<f64> {
-    let centre = Vector3::new(0.0, -1.0 + RADIUS, 1.4);
-    let position = centre + RADIUS * Vector3::new(theta.sin(), -theta.cos(), 0.0);
-    let look = Vector3::new(-theta.sin(), theta.cos(), 0.0);
-    let pitch = 10f64.to_radians();
-    let forward = look * pitch.cos() - Vector3::z() * pitch.sin();
-    let right = look.cross(&Vector3::z()).normalize();
-    let down = forward.cross(&right);
-    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[right, down, forward]));
-    Isometry3::from_parts(
-        Translation3::from(position),
-        UnitQuaternion::from_rotation_matrix(&rotation),
-    )
-}
-
-/// Writes the loop as `fr3_walking_xyz.txt` (the file the `static` preset replays) at 100 Hz.
-fn write_loop(dir: &std::path::Path) {
-    let mut file = std::fs::File::create(dir.join("fr3_walking_xyz.txt")).expect("gt file");
-    let samples = (100.0 * LAP_SECONDS * (1.0 + EXTRA)) as usize;
-    for k in 0..=samples {
-        let t = k as f64 / 100.0;
-        let pose = circle_pose(TAU * t / LAP_SECONDS);
-        let q = pose.rotation.quaternion();
-        let p = pose.translation.vector;
-        writeln!(
-            file,
-            "{:.4} {:.6} {:.6} {:.6} {:.8} {:.8} {:.8} {:.8}",
-            1000.0 + t,
-            p.x,
-            p.y,
-            p.z,
-            q.i,
-            q.j,
-            q.k,
-            q.w
-        )
-        .expect("write");
-    }
-}
-
 struct Rendered {
     frames: Vec<(GrayImage, DepthImage, f64)>,
     groundtruth: Vec<Isometry3<f64>>,
@@ -80,7 +36,14 @@ struct Rendered {
 
 fn render() -> Rendered {
     let dir = sg_testdata::scratch_dir("loop_sim");
-    write_loop(&dir);
+    RoomLoop {
+        radius: RADIUS,
+        lap_seconds: LAP_SECONDS,
+        extra_laps: EXTRA,
+        ..RoomLoop::default()
+    }
+    .write_groundtruth(&dir, Preset::Static)
+    .expect("loop ground truth written");
     let frames = (30.0 * LAP_SECONDS * (1.0 + EXTRA)) as usize;
     let mut options = SimOptions {
         frames: Some(frames),
