@@ -55,7 +55,9 @@ use sg_pointcloud::{
     VoxelGrid,
 };
 use sg_semantic::{Keyframe, MapperConfig, ObjectMapper, SemanticObject};
+use sg_tracking::loop_closing::{LoopClosingSettings, LoopClosure};
 use sg_tracking::place::{RelocalisationSettings, Vocabulary};
+use sg_tracking::KeyFrameId;
 use sg_tracking::{
     DepthImage, DynamicFeatureRejector, FrameReport, GrayImage, RejectionStats, Tracker,
     TrackerSettings, TrackingState,
@@ -95,6 +97,17 @@ pub struct KeyframeMessage {
     pub world_from_camera: Isometry3<f64>,
     /// Detections of the frame.
     pub detections: Vec<Detection>,
+    /// The tracker's id of the keyframe (what loop corrections refer to).
+    pub keyframe_id: Option<KeyFrameId>,
+}
+
+/// What the mapping thread receives.
+#[derive(Debug, Clone)]
+enum MappingMessage {
+    /// A new keyframe.
+    Keyframe(Box<KeyframeMessage>),
+    /// A closed loop: keyframe clouds, octree and objects move with their keyframes.
+    Loop(Arc<LoopClosure>),
 }
 
 /// Per-frame record kept by the tracking loop (one line of `frames.csv`).
@@ -137,6 +150,9 @@ pub struct MappingTimes {
     pub octree: Duration,
     /// Semantic mapper.
     pub semantic: Duration,
+    /// Loop corrections (re-placing the keyframe clouds, rebuilding the octree, moving the
+    /// objects).
+    pub loop_correction: Duration,
 }
 
 struct MappingOutput {
@@ -148,6 +164,7 @@ struct MappingOutput {
     times: MappingTimes,
     per_keyframe_ms: Vec<f64>,
     cpu_s: Option<f64>,
+    loop_corrections: usize,
 }
 
 /// Median and 90th percentile (nearest rank) of a stage, milliseconds.
@@ -266,6 +283,11 @@ pub struct RunSummary {
     pub cloud_points: usize,
     /// Leaves of the octree.
     pub octree_leaves: usize,
+    /// Loops closed by the tracker (each also corrected the cloud, the octree and the
+    /// objects).
+    pub loops_closed: usize,
+    /// Total time of the mapping thread's loop corrections, ms.
+    pub loop_correction_ms: f64,
     /// Median time of [`System::track`] per frame (ORB, detection wait, rejection, tracking), ms.
     pub tracking_median_ms: f64,
     /// Per-stage time per frame, ms (tracking thread).
@@ -465,7 +487,9 @@ pub struct System {
     detector_name: String,
     classes: ClassTable,
     last_submitted: Option<u64>,
-    sender: Option<Sender<KeyframeMessage>>,
+    sender: Option<Sender<MappingMessage>>,
+    /// Loop closures forwarded to the mapping thread so far.
+    loops_forwarded: usize,
     mapping: Option<JoinHandle<anyhow::Result<MappingOutput>>>,
     records: Vec<FrameRecord>,
     memory: Vec<MemorySample>,
@@ -526,6 +550,11 @@ impl System {
         // bundled ORB vocabulary) before a new map segment is considered.
         let vocabulary = Vocabulary::bundled().context("loading the bundled ORB vocabulary")?;
         tracker.enable_relocalisation(Arc::new(vocabulary), RelocalisationSettings::default());
+        if settings.mapping.loop_closing {
+            tracker
+                .enable_loop_closing(LoopClosingSettings::default())
+                .context("enabling loop closing")?;
+        }
         settings.rejection.classifier.feature_budget = settings.orb.features;
         let rejector =
             DynamicFeatureRejector::new(settings.rejection, tracker.calibration().camera)
@@ -565,6 +594,7 @@ impl System {
             classes,
             last_submitted: None,
             sender: Some(sender),
+            loops_forwarded: 0,
             mapping: Some(mapping),
             records: Vec::new(),
             memory: Vec::new(),
@@ -701,14 +731,27 @@ impl System {
                     depth,
                     world_from_camera,
                     detections: found.detections,
+                    keyframe_id: report.keyframe_id,
                 };
                 if let Some(sender) = &self.sender {
                     // Blocks when the mapping thread is `queue` keyframes behind (back-pressure).
                     sender
-                        .send(message)
+                        .send(MappingMessage::Keyframe(Box::new(message)))
                         .map_err(|_| anyhow!("the mapping thread stopped"))?;
                 }
             }
+        }
+        // Loops closed while tracking this frame: after the keyframes they correct.
+        let closures = self.tracker.loop_closures();
+        if closures.len() > self.loops_forwarded {
+            if let Some(sender) = &self.sender {
+                for closure in &closures[self.loops_forwarded..] {
+                    sender
+                        .send(MappingMessage::Loop(Arc::new(closure.clone())))
+                        .map_err(|_| anyhow!("the mapping thread stopped"))?;
+                }
+            }
+            self.loops_forwarded = closures.len();
         }
         self.records.push(FrameRecord {
             frame_id,
@@ -930,6 +973,8 @@ impl System {
             objects: output.objects.len(),
             cloud_points: output.cloud.len(),
             octree_leaves: output.tree.num_leaves(),
+            loops_closed: output.loop_corrections,
+            loop_correction_ms: output.times.loop_correction.as_secs_f64() * 1e3,
             tracking_median_ms: stage_ms
                 .get("tracking total")
                 .map_or(f64::NAN, |p| p.median),
@@ -1050,7 +1095,7 @@ struct InitialMapping {
 }
 
 fn mapping_thread(
-    receiver: Receiver<KeyframeMessage>,
+    receiver: Receiver<MappingMessage>,
     settings: SystemSettings,
     classes: ClassTable,
     initial: Option<InitialMapping>,
@@ -1085,7 +1130,38 @@ fn mapping_thread(
     let mut per_keyframe_ms = Vec::new();
     let mut keyframes = 0u64;
     let mut since_compaction = 0usize;
+    // With loop closing, every keyframe's filtered cloud is kept in its camera frame so that a
+    // loop can re-place it; what a loaded map brought is the base the rebuild starts from.
+    let mut placed: Vec<PlacedKeyframe> = Vec::new();
+    let base = m.loop_closing.then(|| (tree.clone(), cloud.clone()));
+    let mut loop_corrections = 0usize;
     for message in receiver {
+        let message = match message {
+            MappingMessage::Keyframe(message) => message,
+            MappingMessage::Loop(closure) => {
+                let Some((base_tree, base_cloud)) = &base else {
+                    continue;
+                };
+                let t = Instant::now();
+                let moved = replace_keyframes(&mut placed, &closure);
+                let (new_tree, new_cloud) =
+                    rebuild_maps(&placed, base_tree, base_cloud, &voxel, m.octree_max_range)?;
+                tree = new_tree;
+                cloud = new_cloud;
+                since_compaction = 0;
+                times.loop_correction += t.elapsed();
+                loop_corrections += 1;
+                tracing::info!(
+                    "loop {} <-> {}: {moved} of {} keyframe clouds moved, octree and cloud \
+                     rebuilt in {:.0} ms",
+                    closure.current,
+                    closure.loop_keyframe,
+                    placed.len(),
+                    t.elapsed().as_secs_f64() * 1e3
+                );
+                continue;
+            }
+        };
         let start = Instant::now();
         let (w, h) = message.rgb.dimensions();
         let depth = sg_pointcloud::DepthImage {
@@ -1114,6 +1190,13 @@ fn mapping_thread(
         let mut local = voxel.filter(&local)?;
         if local.len() > m.sor_mean_k {
             local = sor.filter(&local)?;
+        }
+        if base.is_some() {
+            placed.push(PlacedKeyframe {
+                keyframe_id: message.keyframe_id,
+                world_from_camera: message.world_from_camera,
+                camera_cloud: local.clone(),
+            });
         }
         local.transform(&message.world_from_camera);
         times.filter += t.elapsed();
@@ -1166,7 +1249,89 @@ fn mapping_thread(
         times,
         per_keyframe_ms,
         cpu_s: thread_cpu_seconds(),
+        loop_corrections,
     })
+}
+
+/// A keyframe's filtered cloud in its camera frame and where it is placed in the world.
+struct PlacedKeyframe {
+    keyframe_id: Option<KeyFrameId>,
+    world_from_camera: Isometry3<f64>,
+    camera_cloud: PointCloud,
+}
+
+/// Re-places every keyframe after a loop: a keyframe still in the tracker's map takes its
+/// corrected pose (which also carries every bundle-adjustment refinement since it was
+/// created); one the tracker culled since moves with the nearest corrected keyframe (in
+/// creation order). Returns how many moved.
+fn replace_keyframes(placed: &mut [PlacedKeyframe], closure: &LoopClosure) -> usize {
+    let corrections: BTreeMap<KeyFrameId, _> = closure
+        .corrections
+        .iter()
+        .map(|c| (c.keyframe, c))
+        .collect();
+    let mut moved = 0;
+    for keyframe in placed.iter_mut() {
+        let Some(id) = keyframe.keyframe_id else {
+            continue;
+        };
+        let new_pose = match corrections.get(&id) {
+            Some(c) => c.world_from_camera_after,
+            None => {
+                let before = corrections
+                    .range(..id)
+                    .next_back()
+                    .map(|(k, c)| (id.0 - k.0, c));
+                let after = corrections.range(id..).next().map(|(k, c)| (k.0 - id.0, c));
+                let nearest = match (before, after) {
+                    (Some(b), Some(a)) => Some(if b.0 <= a.0 { b.1 } else { a.1 }),
+                    (b, a) => b.or(a).map(|x| x.1),
+                };
+                let Some(c) = nearest else { continue };
+                c.world_from_camera_after
+                    * c.world_from_camera_before.inverse()
+                    * keyframe.world_from_camera
+            }
+        };
+        if (new_pose.translation.vector - keyframe.world_from_camera.translation.vector).norm()
+            > 1e-9
+            || new_pose
+                .rotation
+                .angle_to(&keyframe.world_from_camera.rotation)
+                > 1e-12
+        {
+            moved += 1;
+        }
+        keyframe.world_from_camera = new_pose;
+    }
+    moved
+}
+
+/// The octree and the global cloud rebuilt from the keyframe clouds at their current places
+/// (on top of what a loaded map brought).
+fn rebuild_maps(
+    placed: &[PlacedKeyframe],
+    base_tree: &OcTree,
+    base_cloud: &PointCloud,
+    voxel: &VoxelGrid,
+    max_range: Option<f64>,
+) -> anyhow::Result<(OcTree, PointCloud)> {
+    let mut tree = base_tree.clone();
+    let mut cloud = base_cloud.clone();
+    for keyframe in placed {
+        let world = keyframe
+            .camera_cloud
+            .transformed(&keyframe.world_from_camera);
+        let points: Vec<Point3<f32>> = world
+            .points()
+            .iter()
+            .map(|p| Point3::new(p[0], p[1], p[2]))
+            .collect();
+        let origin = keyframe.world_from_camera.translation.vector.cast::<f32>();
+        tree.insert_scan(&points, Point3::from(origin), max_range);
+        cloud.extend_from(&world);
+    }
+    Ok((tree, voxel.filter(&cloud)?))
 }
 
 /// The 2D grid: up is the first camera's -y; the floor height is the 2nd percentile of the

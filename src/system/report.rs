@@ -378,6 +378,10 @@ pub fn write_report(path: &Path, input: &ReportInput<'_>) -> anyhow::Result<()> 
             ("map: voxel+SOR".into(), mt.filter.as_secs_f64() * 1e3 / kf),
             ("map: octree".into(), mt.octree.as_secs_f64() * 1e3 / kf),
             ("map: semantic".into(), mt.semantic.as_secs_f64() * 1e3 / kf),
+            (
+                "map: loop correction".into(),
+                mt.loop_correction.as_secs_f64() * 1e3 / kf,
+            ),
         ],
     ));
     html.push_str("<h2>Features kept and rejected</h2>");

@@ -24,6 +24,7 @@
 //! | `Octree.maxRange` | 5.0 | scan insertion max range, metres (<= 0: none) |
 //! | `Grid.minHeight` / `Grid.maxHeight` | 0.1 / 1.8 | obstacle band above the floor, metres |
 //! | `Semantic.enabled` | 1 | run the semantic object mapper on keyframes |
+//! | `LoopClosing.enabled` | 1 | close loops (ORB-SLAM2's loop thread for RGB-D); a closed loop also corrects the dense cloud, the octree and the objects |
 //! | `Output.debugImages` | (none) | folder for rejection debug images (relative: inside the run folder) |
 //! | `Output.debugEvery` | 10 | write a debug image every N frames |
 //!
@@ -65,6 +66,9 @@ pub struct MappingSettings {
     pub grid_max_height: f64,
     /// Run the semantic mapper.
     pub semantic: bool,
+    /// Close loops; each closure re-places every keyframe's cloud, rebuilds the octree and
+    /// moves the objects with their keyframes' corrections.
+    pub loop_closing: bool,
 }
 
 impl Default for MappingSettings {
@@ -82,6 +86,7 @@ impl Default for MappingSettings {
             grid_min_height: 0.1,
             grid_max_height: 1.8,
             semantic: true,
+            loop_closing: true,
         }
     }
 }
@@ -253,7 +258,7 @@ fn non_negative(path: &Path, key: &str, v: f64) -> anyhow::Result<f64> {
 }
 
 /// The sg-slam keys [`SystemSettings::from_file`] reads.
-pub const SG_SLAM_KEYS: [&str; 28] = [
+pub const SG_SLAM_KEYS: [&str; 29] = [
     "Rejection.mode",
     "Rejection.epsStd",
     "Rejection.lkWindow",
@@ -278,6 +283,7 @@ pub const SG_SLAM_KEYS: [&str; 28] = [
     "Grid.minHeight",
     "Grid.maxHeight",
     "Semantic.enabled",
+    "LoopClosing.enabled",
     "Output.debugImages",
     "Output.debugEvery",
     // Camera and depth keys that ORB-SLAM2 reads without a section.
@@ -285,7 +291,8 @@ pub const SG_SLAM_KEYS: [&str; 28] = [
     "ThDepth",
 ];
 
-const SG_SLAM_SECTIONS: [&str; 7] = [
+const SG_SLAM_SECTIONS: [&str; 8] = [
+    "LoopClosing.",
     "Rejection.",
     "Detection.",
     "Mapping.",
@@ -427,6 +434,9 @@ impl SystemSettings {
         }
         if let Some(v) = get("Semantic.enabled")? {
             m.semantic = v != 0.0;
+        }
+        if let Some(v) = get("LoopClosing.enabled")? {
+            m.loop_closing = v != 0.0;
         }
 
         let o = &mut settings.output;
