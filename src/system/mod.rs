@@ -626,6 +626,11 @@ impl System {
         self.map_file.loaded = Some(path.to_path_buf());
     }
 
+    /// The tracker (its map, loop closures, trajectory so far).
+    pub fn tracker(&self) -> &Tracker {
+        &self.tracker
+    }
+
     /// The settings in use.
     pub fn settings(&self) -> &SystemSettings {
         &self.settings
