@@ -13,9 +13,11 @@
 //!    dynamic boxes.
 //! 2. **Background planes** (addition). Up to `background_planes` RANSAC planes of the samples
 //!    (seeded, inliers within `plane_distance + plane_distance_per_z2 z²`). A plane is
-//!    *background* (floor, wall, the table an object stands on) when most of its inliers on
-//!    the border of `B` continue outward into the ring: it goes on beyond the detection,
-//!    which a face of the detected object does not (the box is the object's visible extent).
+//!    *background* (floor, wall, the table an object stands on) when on some side of `B` most
+//!    of its inliers on that side's border continue outward into the ring (and at least 3):
+//!    it goes on beyond the detection, which a face of the detected object does not (the box
+//!    is the object's visible extent). Sides count separately: a wall behind an object in a
+//!    corner goes on upward, but not sideways into the other wall nor down into the floor.
 //!    Background inliers are removed from `B`.
 //! 3. **Statistical outlier removal** of the samples of `C` (`k = 50`, `std_mul = 1.0`):
 //!    outliers do not count for the scores or the extent.
@@ -43,12 +45,28 @@
 //!    as it will be measured, against the box it has to explain; the clutter in front of an
 //!    occluded chair fills its crop but not its box). The floor `min_deviate_px` (1 px)
 //!    guards `deviate = 0`.
-//! 6. **Ratio test.** The best and the second-best similarity are tracked (a new best demotes
-//!    the old best, the reference's bug fixed); the best is kept only when
+//! 6. **Occluded parts** (addition, [`ExtractorConfig::join_occluded_parts`], full-box extent
+//!    only). One part of an object can hide the part behind it where they meet in the image
+//!    (a plant's foliage over its pot, a desk's top over its far legs), so that 2 cm splits
+//!    them into clusters of which the similarity keeps one. The best cluster is joined, in
+//!    rounds, by every other cluster of `B` that is seen only *behind* the union where they
+//!    meet (consecutive samples of a grid row or column with only background, invalid or
+//!    masked cells between them; farther by more than `occlusion_margin` at two or more such
+//!    contacts, nearer at none; the nearest contact within `occlusion_max_gap` in 3D), that
+//!    does not go on beyond `B` (its border samples do not continue, off the background,
+//!    into the ring on most of some side: a surface behind the object that is larger than
+//!    it) and that is not mostly inside a smaller box of another detection of the keyframe
+//!    (a chair's legs seen under a desk: [`ObjectExtractor::extract_among`]). Clutter in
+//!    front of the object is never joined (it is in front where they meet). The union is
+//!    scored as one cluster.
+//! 7. **Ratio test.** The best and the second-best similarity are tracked (a new best demotes
+//!    the old best, the reference's bug fixed); the best (with its occluded parts: the
+//!    runner-up is then the best cluster outside them) is kept only when
 //!    `best * ratio > second` (thesis `ratio = 0.1`: the best must be 10x the runner-up). No
 //!    cluster, or a best similarity of 0, rejects the detection (the reference added an empty
 //!    object).
-//! 7. **Extent.** The chosen cluster's samples (the whole component in `B` for
+//! 8. **Extent.** The chosen cluster's samples (the whole component in `B`, with its occluded
+//!    parts, for
 //!    [`ExtentSource::FullBox`], its crop part for [`ExtentSource::Crop`]) go to the world
 //!    frame with `world_from_camera`; the centre and axis-aligned size (along world x, y, z)
 //!    are their bounding volume ([`parry3d_f64::bounding_volume::Aabb`]). The points and an
@@ -70,7 +88,7 @@ use sg_pointcloud::{
 use crate::error::{Result, SemanticError};
 use crate::segment::{
     border_continuation, cell_range, link_euclidean, link_grid_neighbours, link_occlusion_bridges,
-    link_smooth_continuations, plane_threshold, ransac_planes, DisjointSets, Plane, SampleGrid,
+    link_smooth_continuations, plane_threshold, ransac_planes, DisjointSets, SampleGrid,
 };
 
 /// Fewest inliers of a plane (inside the box and in the ring).
@@ -82,7 +100,7 @@ const SMOOTH_MAX_STEP_TOLERANCES: f32 = 10.0;
 /// Fewest border cells through which a background plane continues beyond the box.
 const MIN_CONTINUING_CELLS: usize = 3;
 
-/// Where the object's centre and size are measured (see the [module docs](self), step 6).
+/// Where the object's centre and size are measured (see the [module docs](self), step 8).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub enum ExtentSource {
     /// The chosen crop cluster grown over the whole detection box (default).
@@ -181,8 +199,20 @@ pub struct ExtractorConfig {
     /// lets them extend an object's fused extent, see [`crate::extent`]) when true (default),
     /// rejected ([`Rejection::AtImageBorder`]) when false.
     pub measure_partial_views: bool,
+    /// Occluded parts (with [`ExtentSource::FullBox`]): the chosen cluster is joined by the
+    /// other clusters of the box seen only behind it where they meet it in the image (an
+    /// object's own part hidden in part by another part of it: a plant's pot below its
+    /// foliage, a desk's far legs below its top), that do not go on beyond the box, are not
+    /// mostly inside a smaller box of another detection and come within
+    /// `occlusion_max_gap` of it in 3D; see the [module docs](self), step 6.
+    #[serde(default = "default_true")]
+    pub join_occluded_parts: bool,
     /// Seed of the RANSAC sampling.
     pub seed: u64,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 impl Default for ExtractorConfig {
@@ -218,6 +248,7 @@ impl Default for ExtractorConfig {
             grazing_factor: 6.0,
             border_margin_px: Some(2.0),
             measure_partial_views: true,
+            join_occluded_parts: true,
             seed: 0,
         }
     }
@@ -337,7 +368,7 @@ pub struct ObjectObservation {
     pub size: Vector3<f64>,
     /// Points of the chosen cluster (after the extent step).
     pub n_points: usize,
-    /// Similarity of the chosen cluster (step 4).
+    /// Similarity of the chosen cluster (step 5).
     pub similarity: f64,
     /// Similarity of the runner-up (0 when there was one cluster).
     pub second_similarity: f64,
@@ -477,7 +508,7 @@ pub enum Extraction {
     Rejected(Rejection),
 }
 
-/// The similarity score of one candidate cluster (step 4 of the [module docs](self)).
+/// The similarity score of one candidate cluster (step 5 of the [module docs](self)).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ClusterScore {
     /// `IoU(crop, r3)`.
@@ -591,6 +622,34 @@ impl ObjectExtractor {
         bbox: &BoundingBox,
         dynamic_boxes: &[BoundingBox],
     ) -> Result<Extraction> {
+        self.extract_among(
+            depth,
+            world_from_camera,
+            class,
+            score,
+            bbox,
+            dynamic_boxes,
+            &[],
+        )
+    }
+
+    /// [`extract`](Self::extract) knowing the boxes of the keyframe's other static detections
+    /// (`other_boxes`): a cluster mostly inside a smaller one of them is that object's, not an
+    /// occluded part of this one ([`ExtractorConfig::join_occluded_parts`]).
+    ///
+    /// # Errors
+    /// As [`extract`](Self::extract).
+    #[allow(clippy::too_many_arguments)]
+    pub fn extract_among(
+        &self,
+        depth: DepthImage<'_>,
+        world_from_camera: &Isometry3<f64>,
+        class: &str,
+        score: f32,
+        bbox: &BoundingBox,
+        dynamic_boxes: &[BoundingBox],
+        other_boxes: &[BoundingBox],
+    ) -> Result<Extraction> {
         let camera = self.projector.camera();
         let cfg = &self.config;
         let (w, h) = (camera.width as usize, camera.height as usize);
@@ -668,17 +727,10 @@ impl ObjectExtractor {
         let in_crop: Vec<bool> = (0..n).map(|i| inside(&crop_px, i)).collect();
         // Background planes: planes of the box and its ring that continue beyond the box.
         let mut active = in_box.clone();
-        let background = self.background_planes(&grid, &full);
-        if !background.is_empty() {
-            let (a, b) = self.plane_distance();
-            for (i, p) in grid.points.iter().enumerate() {
-                if active[i]
-                    && background
-                        .iter()
-                        .any(|plane| plane.distance(p) < plane_threshold(a, b, p[2]))
-                {
-                    active[i] = false;
-                }
+        let on_background = self.background(&grid, &full);
+        for (a, &bg) in active.iter_mut().zip(&on_background) {
+            if bg {
+                *a = false;
             }
         }
         // Statistical outlier removal of the crop's samples (thesis step 2).
@@ -786,16 +838,58 @@ impl ObjectExtractor {
             candidates.push((c, score.similarity));
         }
         let similarities: Vec<f64> = candidates.iter().map(|c| c.1).collect();
-        let Some((best_index, best, second)) = best_and_second(&similarities) else {
+        let Some((best_index, mut best, mut second)) = best_and_second(&similarities) else {
             return Ok(Extraction::Rejected(Rejection::NoCluster));
         };
+        let mut parts = vec![candidates[best_index].0];
+        if cfg.join_occluded_parts && cfg.extent == ExtentSource::FullBox {
+            let context = JoinContext {
+                grid: &grid,
+                components: &components,
+                pixels: &pixels,
+                full: &full,
+                other_boxes,
+                frame: self.border_frame(&grid, &full),
+                on_background: &on_background,
+                margin: cfg.occlusion_margin.unwrap_or(0.0) as f32,
+                max_gap: cfg.occlusion_max_gap as f32,
+                grazing_factor: cfg.grazing_factor as f32,
+                focal: camera.fx.min(camera.fy) as f32,
+                fraction: cfg.background_continuation,
+            };
+            // The best cluster with its occluded parts; the runner-up is the best candidate
+            // outside them.
+            let union = context.with_occluded_parts(candidates[best_index].0);
+            let n_union: usize = union.iter().map(|&c| components[c].len()).sum();
+            let r3 = pixel_bounds(
+                union
+                    .iter()
+                    .flat_map(|&c| components[c].iter().map(|&i| pixels[i])),
+                half,
+            );
+            let score = score_cluster(&full, &r3, n_union, cfg.min_deviate_px).similarity;
+            second = candidates
+                .iter()
+                .filter(|(c, _)| !union.contains(c))
+                .map(|c| c.1)
+                .fold(0.0, f64::max);
+            best = score;
+            parts = union;
+        }
         if !passes_ratio_test(best, second, cfg.ratio) {
             return Ok(Extraction::Rejected(Rejection::Ambiguous { best, second }));
         }
-        let members = &components[candidates[best_index].0];
+        let members: Vec<usize> = {
+            let mut m: Vec<usize> = parts
+                .iter()
+                .flat_map(|&c| components[c].iter().copied())
+                .collect();
+            m.sort_unstable();
+            m
+        };
         let chosen: Vec<usize> = match cfg.extent {
             ExtentSource::Crop => members.iter().copied().filter(|&i| in_crop[i]).collect(),
-            ExtentSource::FullBox => members.clone(),
+            ExtentSource::FullBox => members,
         };
         let to_world = |i: usize| {
             let p = grid.points[i];
@@ -852,13 +946,14 @@ impl ObjectExtractor {
         )
     }
 
-    /// The background planes of a box: RANSAC planes of the box-and-ring samples that go on
-    /// beyond the box (at least `background_continuation` of their inliers on the box's border
-    /// continue into the ring outward, see [`border_continuation`]).
-    fn background_planes(&self, grid: &SampleGrid, full: &BoundingBox) -> Vec<Plane> {
+    /// The samples (box and ring) on the background planes of a box: RANSAC planes of the
+    /// box-and-ring samples that go on beyond the box on some side ([`goes_beyond`]: at least
+    /// `background_continuation` of their inliers on that side's border continue into the
+    /// ring outward, see [`border_continuation`]).
+    fn background(&self, grid: &SampleGrid, full: &BoundingBox) -> Vec<bool> {
         let cfg = &self.config;
         if cfg.background_planes == 0 || grid.points.is_empty() {
-            return Vec::new();
+            return vec![false; grid.points.len()];
         }
         let (a, b) = self.plane_distance();
         let points = &grid.points;
@@ -875,34 +970,46 @@ impl ObjectExtractor {
             (a, b),
             seed,
         );
+        let frame = self.border_frame(grid, full);
+        let mut on_background = vec![false; points.len()];
+        for plane in planes {
+            let inlier: Vec<bool> = points
+                .iter()
+                .map(|p| plane.distance(p) < plane_threshold(a, b, p[2]))
+                .collect();
+            let is_inlier = |i: usize| inlier[i];
+            // The band goes on with the plane when at least half of its samples are inliers.
+            let continues = |_: usize, band: &[usize]| {
+                !band.is_empty() && 2 * band.iter().filter(|&&j| inlier[j]).count() >= band.len()
+            };
+            let sides = frame.continuation(grid, &is_inlier, &continues);
+            if !goes_beyond(&sides, cfg.background_continuation) {
+                continue;
+            }
+            for (bg, &is) in on_background.iter_mut().zip(&inlier) {
+                *bg |= is;
+            }
+        }
+        on_background
+    }
+
+    /// The box's border cells and the ring's bands on `grid` (see [`border_continuation`]).
+    fn border_frame(&self, grid: &SampleGrid, full: &BoundingBox) -> BorderFrame {
+        let cfg = &self.config;
         let (s, m, w) = (grid.stride, cfg.ring_margin_px, cfg.ring_width_px);
         let cols = |lo: f64, hi: f64| cell_range(lo, hi, grid.u0, s, grid.cols);
         let rows = |lo: f64, hi: f64| cell_range(lo, hi, grid.v0, s, grid.rows);
-        let box_cells = (cols(full.x_min, full.x_max), rows(full.y_min, full.y_max));
-        let bands = [
-            cols(full.x_min - m - w, full.x_min - m),
-            cols(full.x_max + m, full.x_max + m + w),
-            rows(full.y_min - m - w, full.y_min - m),
-            rows(full.y_max + m, full.y_max + m + w),
-        ];
-        // Two cells of border, at least 3 px.
-        let border_cells = (3u32.div_ceil(s) as usize).max(2);
-        planes
-            .into_iter()
-            .filter(|plane| {
-                let is_inlier =
-                    |i: usize| plane.distance(&points[i]) < plane_threshold(a, b, points[i][2]);
-                let (border, continuing) = border_continuation(
-                    grid,
-                    &is_inlier,
-                    box_cells.clone(),
-                    border_cells,
-                    bands.clone(),
-                );
-                continuing >= MIN_CONTINUING_CELLS
-                    && continuing as f64 >= cfg.background_continuation * border as f64
-            })
-            .collect()
+        BorderFrame {
+            box_cells: (cols(full.x_min, full.x_max), rows(full.y_min, full.y_max)),
+            bands: [
+                cols(full.x_min - m - w, full.x_min - m),
+                cols(full.x_max + m, full.x_max + m + w),
+                rows(full.y_min - m - w, full.y_min - m),
+                rows(full.y_max + m, full.y_max + m + w),
+            ],
+            // Two cells of border, at least 3 px.
+            border_cells: (3u32.div_ceil(s) as usize).max(2),
+        }
     }
 
     /// The stride for a crop (see [`Stride`]).
@@ -927,6 +1034,195 @@ impl ObjectExtractor {
             }
         }
     }
+}
+
+/// What joining occluded parts to a chosen cluster needs (see
+/// [`ExtractorConfig::join_occluded_parts`]).
+struct JoinContext<'a> {
+    grid: &'a SampleGrid,
+    /// The box's clusters (counted samples).
+    components: &'a [Vec<usize>],
+    pixels: &'a [[u32; 2]],
+    full: &'a BoundingBox,
+    other_boxes: &'a [BoundingBox],
+    frame: BorderFrame,
+    /// Samples on a background surface (box and ring).
+    on_background: &'a [bool],
+    margin: f32,
+    max_gap: f32,
+    grazing_factor: f32,
+    focal: f32,
+    fraction: f64,
+}
+
+/// Rounds of joining (a part seen behind a part joined in the previous round).
+const JOIN_ROUNDS: usize = 4;
+
+impl JoinContext<'_> {
+    /// The cluster `start` and the clusters joined to it as its occluded parts, in rounds:
+    /// a cluster joins when, where it meets the union in the image (consecutive counted
+    /// samples of a grid row or column, only uncounted cells between them), it is behind it
+    /// by more than `margin` at two contacts or more and never in front of it, the nearest of those contacts is within `max_gap` in 3D,
+    /// it does not go on beyond the box (its border samples continue into the ring, off the
+    /// background planes, on a surface no steeper than `grazing_factor` sample spacings:
+    /// [`goes_beyond`]) and it is not mostly (more than half of its samples) inside a smaller
+    /// box of another detection.
+    fn with_occluded_parts(&self, start: usize) -> Vec<usize> {
+        let grid = self.grid;
+        let n = grid.points.len();
+        let mut comp_of = vec![u32::MAX; n];
+        for (c, members) in self.components.iter().enumerate() {
+            for &i in members {
+                comp_of[i] = c as u32;
+            }
+        }
+        let mut joined = vec![false; self.components.len()];
+        joined[start] = true;
+        let mut union = vec![start];
+        let mut eligible: Vec<Option<bool>> = vec![None; self.components.len()];
+        for _ in 0..JOIN_ROUNDS {
+            // Per cluster: (behind, in front, nearest 3D distance squared) at its contacts
+            // with the union: consecutive counted samples of a grid row or column (only
+            // uncounted cells between them: background, invalid or masked depth) of which
+            // one is in the union and the other is not.
+            let mut contact: std::collections::HashMap<u32, (usize, usize, f32)> =
+                Default::default();
+            let mut record = |i: usize, j: usize| {
+                let (ci, cj) = (comp_of[i], comp_of[j]);
+                if ci == cj || joined[ci as usize] == joined[cj as usize] {
+                    return;
+                }
+                let (u, o) = if joined[ci as usize] { (i, j) } else { (j, i) };
+                let (p, q) = (grid.points[u], grid.points[o]);
+                let entry = contact.entry(comp_of[o]).or_insert((0, 0, f32::MAX));
+                if q[2] > p[2] + self.margin {
+                    entry.0 += 1;
+                    let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
+                    entry.2 = entry.2.min(d2);
+                } else if q[2] < p[2] - self.margin {
+                    entry.1 += 1;
+                }
+            };
+            let mut scan = |cells: &mut dyn Iterator<Item = usize>| {
+                let mut last: Option<usize> = None;
+                for k in cells {
+                    let j = grid.cell[k];
+                    if j == crate::segment::EMPTY || comp_of[j as usize] == u32::MAX {
+                        continue;
+                    }
+                    if let Some(i) = last {
+                        record(i, j as usize);
+                    }
+                    last = Some(j as usize);
+                }
+            };
+            for r in 0..grid.rows {
+                scan(&mut (r * grid.cols..(r + 1) * grid.cols));
+            }
+            for c in 0..grid.cols {
+                scan(&mut (0..grid.rows).map(|r| r * grid.cols + c));
+            }
+            let mut added: Vec<usize> = contact
+                .into_iter()
+                .filter(|&(_, (behind, front, d2))| {
+                    behind >= 2 && front == 0 && d2 <= self.max_gap * self.max_gap
+                })
+                .map(|(c, _)| c as usize)
+                .filter(|&c| *eligible[c].get_or_insert_with(|| self.eligible(c, &comp_of)))
+                .collect();
+            if added.is_empty() {
+                break;
+            }
+            added.sort_unstable();
+            for &c in &added {
+                joined[c] = true;
+            }
+            union.extend(&added);
+        }
+        union
+    }
+
+    /// Whether cluster `c` may be an occluded part: not going on beyond the box and not mostly
+    /// inside a smaller box of another detection.
+    fn eligible(&self, c: usize, comp_of: &[u32]) -> bool {
+        let members = &self.components[c];
+        let area = self.full.area();
+        for b in self.other_boxes {
+            if b.area() >= area {
+                continue;
+            }
+            let inside = members
+                .iter()
+                .filter(|&&i| {
+                    let [u, v] = self.pixels[i];
+                    b.contains(&nalgebra::Point2::new(f64::from(u), f64::from(v)))
+                })
+                .count();
+            if 2 * inside > members.len() {
+                return false;
+            }
+        }
+        let grid = self.grid;
+        let is_member = |i: usize| comp_of[i] == c as u32;
+        // The nearest ring sample continues the surface when it is off the background and
+        // within `grazing_factor` sample spacings of the border sample.
+        let continues = |i: usize, band: &[usize]| {
+            let Some(&j) = band.first() else {
+                return false;
+            };
+            if self.on_background[j] {
+                return false;
+            }
+            let (p, q) = (grid.points[i], grid.points[j]);
+            let (pi, pj) = (self.pixels[i], self.pixels[j]);
+            let px = ((f64::from(pi[0]) - f64::from(pj[0])).powi(2)
+                + (f64::from(pi[1]) - f64::from(pj[1])).powi(2))
+            .sqrt() as f32;
+            let spacing = px * p[2].max(q[2]) / self.focal;
+            let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
+            d2 < (self.grazing_factor * spacing).powi(2)
+        };
+        let sides = self.frame.continuation(grid, &is_member, &continues);
+        !goes_beyond(&sides, self.fraction)
+    }
+}
+
+/// The border cells of a detection box on its sample grid and the ring's bands outward of
+/// each side.
+struct BorderFrame {
+    box_cells: (std::ops::Range<usize>, std::ops::Range<usize>),
+    bands: [std::ops::Range<usize>; 4],
+    border_cells: usize,
+}
+
+impl BorderFrame {
+    /// Per side `(border, continuing)` of the samples `is_member` (see [`border_continuation`]).
+    fn continuation(
+        &self,
+        grid: &SampleGrid,
+        is_member: &dyn Fn(usize) -> bool,
+        continues: &dyn Fn(usize, &[usize]) -> bool,
+    ) -> [(usize, usize); 4] {
+        border_continuation(
+            grid,
+            is_member,
+            continues,
+            self.box_cells.clone(),
+            self.border_cells,
+            self.bands.clone(),
+        )
+    }
+}
+
+/// A surface goes on beyond the box when on some side at least [`MIN_CONTINUING_CELLS`] and
+/// at least `fraction` of its samples on that side's border continue outward: the box bounds
+/// the detected object on every side, so a surface crossing a side of it, along most of where
+/// it meets that side, is something else (a wall behind an object in a corner continues
+/// upward but not sideways into the other wall or down into the floor).
+fn goes_beyond(sides: &[(usize, usize); 4], fraction: f64) -> bool {
+    sides.iter().any(|&(border, continuing)| {
+        continuing >= MIN_CONTINUING_CELLS && continuing as f64 >= fraction * border as f64
+    })
 }
 
 /// Median valid depth (metres) of a box on a coarse grid; `None` without valid depth.
@@ -1141,6 +1437,129 @@ mod tests {
             panic!("expected an object");
         };
         assert!((m.centre - c.centre - nalgebra::Vector3::new(1.0, 2.0, 3.0)).norm() < 1e-9);
+    }
+
+    /// Depth from a function of the pixel.
+    fn depth_from(f: impl Fn(usize, usize) -> f64) -> Vec<u16> {
+        let mut d = vec![0u16; (W * H) as usize];
+        for v in 0..H as usize {
+            for u in 0..W as usize {
+                d[v * W as usize + u] = (f(u, v) * 5000.0).round() as u16;
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn occluded_parts_join_the_object_and_clutter_in_front_does_not() {
+        // A wall at 3 m; "foliage": u 60..100, v 30..60 at 1.5 m; "pot" below it, narrower and
+        // 12 cm farther: u 70..90, v 64..85 at 1.62 m, the wall showing between them; a
+        // "book" in front of the foliage: u 76..84, v 40..48 at 1.3 m. The box is the
+        // object's (foliage and pot).
+        let depth = depth_from(|u, v| {
+            if (76..84).contains(&u) && (40..48).contains(&v) {
+                1.3
+            } else if (60..100).contains(&u) && (30..60).contains(&v) {
+                1.5
+            } else if (70..90).contains(&u) && (64..85).contains(&v) {
+                1.62
+            } else {
+                3.0
+            }
+        });
+        let bbox = BoundingBox::new(60.0, 30.0, 100.0, 85.0);
+        let config = ExtractorConfig {
+            stride: Stride::Fixed(1),
+            ..ExtractorConfig::default()
+        };
+        let ex = extractor(config.clone());
+        let Extraction::Object(o) = run(&ex, &depth, bbox, &[]) else {
+            panic!("expected an object");
+        };
+        let (lo, hi) = (o.centre - o.size / 2.0, o.centre + o.size / 2.0);
+        // Rows 30..=84: from the foliage's top at 1.5 m to the pot's bottom at 1.62 m.
+        let (top, bottom) = ((30.0 - 59.5) * 1.5 / 150.0, (84.0 - 59.5) * 1.62 / 150.0);
+        assert!(
+            (lo.y - top).abs() < 1e-4 && (hi.y - bottom).abs() < 1e-4,
+            "{lo} {hi}"
+        );
+        // The book in front is not part of it: depth from the foliage to the pot.
+        assert!(
+            (lo.z - 1.5).abs() < 1e-4 && (hi.z - 1.62).abs() < 1e-4,
+            "{lo} {hi}"
+        );
+        // Without joining, the foliage alone.
+        let alone = extractor(ExtractorConfig {
+            join_occluded_parts: false,
+            ..config
+        });
+        let Extraction::Object(f) = run(&alone, &depth, bbox, &[]) else {
+            panic!("expected an object");
+        };
+        assert!(
+            (f.size.z).abs() < 1e-4 && (f.centre.z - 1.5).abs() < 1e-4,
+            "{f:?}"
+        );
+        // A smaller box of another detection around the pot: the pot is that object's.
+        let pot_box = BoundingBox::new(68.0, 62.0, 92.0, 87.0);
+        let Extraction::Object(g) = ex
+            .extract_among(
+                DepthImage {
+                    data: &depth,
+                    width: W,
+                    height: H,
+                },
+                &Isometry3::identity(),
+                "pottedplant",
+                0.9,
+                &bbox,
+                &[],
+                &[pot_box],
+            )
+            .expect("sizes fit")
+        else {
+            panic!("expected an object");
+        };
+        assert!((g.size.z).abs() < 1e-4, "{g:?}");
+    }
+
+    #[test]
+    fn a_wall_going_on_beyond_one_side_of_the_box_is_background() {
+        // An object (u 50..110, v 40..100 at 1.5 m) in front of a wall at 3 m seen above it
+        // and beside it in the box (u 40..120, v 20..100). Outside the box the wall goes on
+        // only upward: left and right of the box is another surface (2 m), below it the
+        // floor's (1 m). On the box's border the wall's inliers continue on the top side only
+        // (a third of them): the wall is still background, and the object is measured.
+        let depth = depth_from(|u, v| {
+            if (50..110).contains(&u) && (40..100).contains(&v) {
+                1.5
+            } else if v < 20 {
+                3.0
+            } else if v >= 100 {
+                1.0
+            } else if !(40..120).contains(&u) {
+                2.0
+            } else {
+                3.0
+            }
+        });
+        let bbox = BoundingBox::new(40.0, 20.0, 120.0, 100.0);
+        let ex = extractor(ExtractorConfig {
+            stride: Stride::Fixed(1),
+            ..ExtractorConfig::default()
+        });
+        let Extraction::Object(o) = run(&ex, &depth, bbox, &[]) else {
+            panic!("expected an object");
+        };
+        assert!(
+            (o.centre.z - 1.5).abs() < 1e-6 && o.size.z.abs() < 1e-6,
+            "{o:?}"
+        );
+        assert!((o.size.x - 59.0 * 1.5 / 150.0).abs() < 1e-4, "{:?}", o.size);
+        // Per side: the top side alone continues; three cells are needed.
+        assert!(goes_beyond(&[(240, 0), (240, 0), (240, 240), (0, 0)], 0.5));
+        assert!(!goes_beyond(&[(240, 100), (240, 0), (2, 2), (0, 0)], 0.5));
+        assert!(!goes_beyond(&[(0, 0); 4], 0.5));
     }
 
     #[test]

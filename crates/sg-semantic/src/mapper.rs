@@ -170,20 +170,28 @@ impl ObjectMapper {
             }
         }
         let mut report = KeyframeReport::default();
-        for (k, bbox) in static_detections {
+        let static_boxes: Vec<BoundingBox> = static_detections.iter().map(|d| d.1).collect();
+        for (index, &(k, bbox)) in static_detections.iter().enumerate() {
+            let others: Vec<BoundingBox> = static_boxes
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != index)
+                .map(|(_, b)| *b)
+                .collect();
             let d = &keyframe.detections[k];
             let class = self
                 .classes
                 .get(d.class_id)
                 .filter(|c| c.name == d.label || c.model_name == d.label)
                 .map_or(d.label.as_str(), |c| c.name.as_str());
-            match self.extractor.extract(
+            match self.extractor.extract_among(
                 keyframe.depth,
                 &keyframe.world_from_camera,
                 class,
                 d.score,
                 &bbox,
                 &dynamic_boxes,
+                &others,
             )? {
                 Extraction::Object(o) => {
                     self.stats.observations += 1;

@@ -460,39 +460,28 @@ pub(crate) fn cell_range(lo: f64, hi: f64, o: u32, s: u32, n: usize) -> std::ops
     to_cell(lo)..to_cell(hi)
 }
 
-/// How a plane meets the border of a box: `(border, continuing)` where `border` counts the
-/// plane's inlier samples in the outermost `border_cells` cells of the box on each side and
-/// `continuing` those of them whose row (left and right sides) or column (top and bottom)
-/// has, in the band `band` of cells outward of that side, valid samples of which at least
-/// half are inliers too: the plane goes on beyond the box there.
+/// How a set of samples meets the border of a box, per side (left, right, top, bottom):
+/// `(border, continuing)` where `border` counts the set's samples (`is_member`) in the
+/// outermost `border_cells` cells of the box on that side and `continuing` those of them for
+/// which `continues(sample, band)` holds, `band` being the valid samples of the sample's row
+/// (left and right sides) or column (top and bottom) in the band of cells outward of that
+/// side, nearest to the box first: the set goes on beyond the box there.
 ///
 /// `box_cells` are the box's `(columns, rows)`; `bands` are the outward bands' cell ranges
-/// `(left, right, top, bottom)` (empty where the image ends).
+/// `(left, right, top, bottom)` (empty where the image ends: that side is not counted).
 pub(crate) fn border_continuation(
     grid: &SampleGrid,
-    is_inlier: &dyn Fn(usize) -> bool,
+    is_member: &dyn Fn(usize) -> bool,
+    continues: &dyn Fn(usize, &[usize]) -> bool,
     (box_cols, box_rows): (std::ops::Range<usize>, std::ops::Range<usize>),
     border_cells: usize,
     bands: [std::ops::Range<usize>; 4],
-) -> (usize, usize) {
+) -> [(usize, usize); 4] {
     let sample_at = |r: usize, c: usize| {
         let j = grid.cell[r * grid.cols + c];
         (j != EMPTY).then_some(j as usize)
     };
-    // Fraction test of a band of cells.
-    let band_continues = |cells: &mut dyn Iterator<Item = (usize, usize)>| {
-        let (mut valid, mut on) = (0usize, 0usize);
-        for (r, c) in cells {
-            if let Some(j) = sample_at(r, c) {
-                valid += 1;
-                if is_inlier(j) {
-                    on += 1;
-                }
-            }
-        }
-        valid > 0 && 2 * on >= valid
-    };
-    let (mut border, mut continuing) = (0usize, 0usize);
+    let mut out = [(0usize, 0usize); 4];
     let [left, right, top, bottom] = bands;
     let near = |range: &std::ops::Range<usize>, x: usize, low_side: bool| {
         if low_side {
@@ -501,29 +490,39 @@ pub(crate) fn border_continuation(
             x + border_cells >= range.end
         }
     };
+    let mut band: Vec<usize> = Vec::new();
     for r in box_rows.clone() {
         for c in box_cols.clone() {
             let Some(j) = sample_at(r, c) else { continue };
+            if !is_member(j) {
+                continue;
+            }
             let sides = [
                 near(&box_cols, c, true) && !left.is_empty(),
                 near(&box_cols, c, false) && !right.is_empty(),
                 near(&box_rows, r, true) && !top.is_empty(),
                 near(&box_rows, r, false) && !bottom.is_empty(),
             ];
-            if !sides.iter().any(|&x| x) || !is_inlier(j) {
-                continue;
-            }
-            border += 1;
-            let goes_on = (sides[0] && band_continues(&mut left.clone().map(|cc| (r, cc))))
-                || (sides[1] && band_continues(&mut right.clone().map(|cc| (r, cc))))
-                || (sides[2] && band_continues(&mut top.clone().map(|rr| (rr, c))))
-                || (sides[3] && band_continues(&mut bottom.clone().map(|rr| (rr, c))));
-            if goes_on {
-                continuing += 1;
+            for (side, &on_side) in sides.iter().enumerate() {
+                if !on_side {
+                    continue;
+                }
+                band.clear();
+                // Outward order: the left and top bands run toward lower indices.
+                match side {
+                    0 => band.extend(left.clone().rev().filter_map(|cc| sample_at(r, cc))),
+                    1 => band.extend(right.clone().filter_map(|cc| sample_at(r, cc))),
+                    2 => band.extend(top.clone().rev().filter_map(|rr| sample_at(rr, c))),
+                    _ => band.extend(bottom.clone().filter_map(|rr| sample_at(rr, c))),
+                }
+                out[side].0 += 1;
+                if continues(j, &band) {
+                    out[side].1 += 1;
+                }
             }
         }
     }
-    (border, continuing)
+    out
 }
 
 #[cfg(test)]
