@@ -6,6 +6,8 @@
 //!   [every flag of sg-slam run]`: tracks a bag as `sg-slam run` tracks a folder (also
 //!   reached by `sg-slam run --dataset FILE.bag` with the TUM topic names), optionally writing
 //!   the outputs as an MCAP file.
+//! - `sg-slam ros1 node --out DIR [topic flags] [...]` (feature `ros1`): a live ROS 1 node,
+//!   see [`live`].
 //!
 //! Frames: each colour image (`rgb8`/`bgr8`/...) is paired with the depth image
 //! (`32FC1` metres or `16UC1` millimetres) closest in header stamp within 0.02 s, as TUM's
@@ -43,6 +45,10 @@ enum Ros1Command {
         #[command(flatten)]
         topics: TopicArgs,
     },
+    /// A live ROS 1 node: RGB-D images in, poses, TF, path, clouds, objects, grid and
+    /// OctoMap out (feature `ros1`; the master from ROS_MASTER_URI).
+    #[cfg(feature = "ros1")]
+    Node(Box<live::NodeArgs>),
     /// Runs SG-SLAM on a `.bag` (`--dataset FILE.bag`).
     RunBag {
         #[command(flatten)]
@@ -237,6 +243,13 @@ fn bag_info(path: &Path, topics: &RgbdTopics) -> anyhow::Result<()> {
 /// Runs `sg-slam ros1`.
 pub fn run(args: Ros1Args) -> anyhow::Result<()> {
     match args.command {
+        #[cfg(feature = "ros1")]
+        Ros1Command::Node(node) => {
+            let stop = live::ctrl_c_stop()?;
+            let summary = live::run_ros1_node(&node, stop)?;
+            println!("{}", summary.describe());
+            Ok(())
+        }
         Ros1Command::BagInfo { bag, topics } => bag_info(&bag, &topics.topics()),
         Ros1Command::RunBag { run, topics, mcap } => {
             let out = run.out.clone();
@@ -255,6 +268,666 @@ pub fn run(args: Ros1Args) -> anyhow::Result<()> {
             }
             Ok(())
         }
+    }
+}
+
+/// The live node loop shared by `sg-slam ros1 node` and `sg-slam ros2 node`: raw RGB-D
+/// messages in (from a channel the middleware fills), the [`System`] on each synchronised
+/// pair, the outputs out through an [`OutputSink`].
+///
+/// - Input: colour `rgb8`/`bgr8` (also `rgba8`/`bgra8`/`mono8`) and depth `32FC1` (metres) /
+///   `16UC1` (millimetres), paired by header stamp within `--max-difference` s
+///   ([`ApproximateSync`]); `sensor_msgs/CameraInfo` gives the camera unless `--config` does.
+///   Until a camera is known, pairs are dropped, counted and "waiting for camera info on ..."
+///   is reported every 5 s. A message that does not decode, an unsupported encoding or an
+///   image whose size differs from the camera's is reported, counted and skipped.
+/// - Output per frame: `PoseStamped` and TF `map -> camera` (tracked frames only); per
+///   keyframe: the keyframe's cloud (its depth projected, voxel-filtered, in `map`), the
+///   trajectory as `Path`, and every `--cloud-every` keyframes the global cloud accumulated
+///   from the keyframe clouds. At the end (`--frames`, `--idle-timeout`, Ctrl-C) the system
+///   writes its outputs into `--out`, and the node publishes the system's global cloud,
+///   object markers, 2D grid and OctoMap (latched), then serves them for `--linger` s.
+///   The System's mapping thread keeps its cloud, objects and octree to itself while it
+///   runs, which is why markers, grid and OctoMap come at the end.
+/// - Peer: the sink's [`OutputSink::maintain`] runs every `--peer-poll-ms`; a lost master
+///   is reported and the loop goes on (frames already connected keep flowing peer to
+///   peer); a restarted master gets every registration anew.
+// Without a middleware feature only the tests drive the loop.
+#[cfg_attr(not(any(feature = "ros1", feature = "ros2")), allow(dead_code))]
+pub mod live {
+    use std::path::{Path, PathBuf};
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::mpsc::{Receiver, RecvTimeoutError};
+    use std::sync::Arc;
+    use std::time::{Duration, Instant};
+
+    use anyhow::Context;
+    use clap::Args;
+    use sg_geometry::trajectory::Trajectory;
+    use sg_pointcloud::{
+        DepthProjector, FrameOptions, PointCloud, StatisticalOutlierRemoval, VoxelGrid,
+    };
+    use sg_ros::convert::{self, Frames};
+    use sg_ros::mcap_out::system_grid_projection;
+    use sg_ros::msg::{TfMessage, Time};
+    use sg_ros::node::{InputKind, InputMessage, Output, OutputSink, PeerEvent};
+    use sg_ros::sync::{ApproximateSync, SyncStats};
+    use sg_slam::system::{self, RunSummary, System};
+
+    use super::super::ros2::NameArgs;
+    use super::super::run::RunArgs;
+    use super::TopicArgs;
+
+    /// Arguments of a live node (`sg-slam ros1 node`, `sg-slam ros2 node`).
+    #[derive(Debug, Clone, Args)]
+    pub struct NodeArgs {
+        /// Directory for the outputs the system writes at the end (as `sg-slam run`).
+        #[arg(long)]
+        pub out: PathBuf,
+        /// ORB-SLAM2 settings file; without it the camera comes from the camera info topic
+        /// (DepthMapFactor 5000, `--fps`).
+        #[arg(long)]
+        pub config: Option<PathBuf>,
+        /// Frame rate assumed for settings made from camera info.
+        #[arg(long, default_value_t = 30.0)]
+        pub fps: f64,
+        /// Rejection mode (off, s, g, sg).
+        #[arg(long, value_name = "off|s|g|sg")]
+        pub mode: Option<sg_geometry::RejectionMode>,
+        /// Object detector (model needs --model; annotations have no meaning live).
+        #[arg(long, value_name = "model|none")]
+        pub detector: Option<system::DetectorChoice>,
+        /// Detector model folder.
+        #[arg(long, value_name = "DIR")]
+        pub model: Option<PathBuf>,
+        /// Folder with an `annotations.json` (sg-sim) for `--detector annotations`: boxes
+        /// found by the frames' stamps.
+        #[arg(long, value_name = "DIR")]
+        pub annotations: Option<PathBuf>,
+        /// Node name.
+        #[arg(long, default_value = "sg_slam")]
+        pub node_name: String,
+        #[command(flatten)]
+        pub inputs: TopicArgs,
+        #[command(flatten)]
+        pub names: NameArgs,
+        /// Robot command topic (geometry_msgs/Twist).
+        #[arg(long, default_value = "/cmd_vel")]
+        pub cmd_vel_topic: String,
+        /// Largest colour-depth stamp difference of a pair (s).
+        #[arg(long, default_value_t = 0.02)]
+        pub max_difference: f64,
+        /// Images kept per input topic while waiting (subscriber queues and the pairing).
+        #[arg(long, default_value_t = 100)]
+        pub queue: usize,
+        /// Stop after this many tracked frames.
+        #[arg(long)]
+        pub frames: Option<usize>,
+        /// Stop when no frame came for this many seconds after the first (0: never).
+        #[arg(long, default_value_t = 0.0)]
+        pub idle_timeout: f64,
+        /// After the end, keep serving the latched outputs this many seconds (until Ctrl-C
+        /// when not given).
+        #[arg(long)]
+        pub linger: Option<f64>,
+        /// Publish the accumulated global cloud every this many keyframes.
+        #[arg(long, default_value_t = 5)]
+        pub cloud_every: u64,
+        /// How often the peer (ROS 1 master) is looked at, ms.
+        #[arg(long, default_value_t = 1000)]
+        pub peer_poll_ms: u64,
+    }
+
+    /// What a live node did.
+    #[derive(Debug, Clone, Default)]
+    pub struct NodeSummary {
+        /// The system's run summary (None when no frame came).
+        pub run: Option<RunSummary>,
+        /// Colour / depth / camera info messages received.
+        pub received: [usize; 3],
+        /// Messages that did not decode.
+        pub malformed: usize,
+        /// Images with an unsupported encoding or a size other than the camera's.
+        pub rejected_images: usize,
+        /// Pairs dropped while no camera was known.
+        pub waiting_for_camera_info: usize,
+        /// Camera infos that were unusable (no calibration, bad numbers).
+        pub bad_camera_info: usize,
+        /// The pairing's counts.
+        pub sync: SyncStats,
+        /// Frames given to the system.
+        pub frames: usize,
+        /// Poses published.
+        pub poses_published: usize,
+        /// Keyframe clouds published.
+        pub keyframe_clouds: usize,
+        /// Publishing errors (reported, survived).
+        pub publish_errors: usize,
+        /// Times the peer stopped answering.
+        pub peer_lost: usize,
+        /// Times the peer came back restarted (everything re-registered).
+        pub peer_restarts: usize,
+        /// Global cloud points / objects / grid cells / OctoMap bytes published at the end.
+        pub final_outputs: [usize; 4],
+    }
+
+    impl NodeSummary {
+        /// One line for the console.
+        pub fn describe(&self) -> String {
+            let (tracked, keyframes) = self
+                .run
+                .as_ref()
+                .map_or((0, 0), |r| (r.tracked, r.keyframes));
+            format!(
+                "frames {} (tracked {tracked}, keyframes {keyframes}); received colour {} depth {} \
+                 camera info {}; malformed {}, rejected images {}, waiting for camera info {}, \
+                 unpaired colour {} depth {}; publish errors {}, peer lost {} restarted {}; final \
+                 cloud {} points, {} objects, {} grid cells, {} OctoMap bytes",
+                self.frames,
+                self.received[0],
+                self.received[1],
+                self.received[2],
+                self.malformed,
+                self.rejected_images,
+                self.waiting_for_camera_info,
+                self.sync.unpaired_rgb,
+                self.sync.unpaired_depth,
+                self.publish_errors,
+                self.peer_lost,
+                self.peer_restarts,
+                self.final_outputs[0],
+                self.final_outputs[1],
+                self.final_outputs[2],
+                self.final_outputs[3],
+            )
+        }
+    }
+
+    /// A Ctrl-C handler setting the returned flag (a second Ctrl-C exits at once).
+    pub fn ctrl_c_stop() -> anyhow::Result<Arc<AtomicBool>> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let handler_stop = Arc::clone(&stop);
+        ctrlc::set_handler(move || {
+            if handler_stop.swap(true, Ordering::SeqCst) {
+                std::process::exit(130);
+            }
+            eprintln!("Ctrl-C: stopping, writing and publishing the outputs");
+        })
+        .context("installing the Ctrl-C handler")?;
+        Ok(stop)
+    }
+
+    /// Starts the ROS 1 node (master from ROS_MASTER_URI) and runs [`run_node`] on it.
+    #[cfg(feature = "ros1")]
+    pub fn run_ros1_node(args: &NodeArgs, stop: Arc<AtomicBool>) -> anyhow::Result<NodeSummary> {
+        let (sender, receiver) = std::sync::mpsc::channel();
+        let mut node = sg_ros::ros1_node::Ros1Node::start(
+            &args.node_name,
+            &args.names.topics(),
+            &args.cmd_vel_topic,
+            &args.inputs.topics(),
+            args.queue,
+            sender,
+        )
+        .with_context(|| {
+            format!(
+                "starting the ROS 1 node (master {})",
+                sg_ros::ros1_node::master_uri()
+            )
+        })?;
+        run_node(args, &mut node, &receiver, stop)
+    }
+
+    fn run_args(args: &NodeArgs, config: PathBuf) -> RunArgs {
+        RunArgs {
+            dataset: args.out.clone(),
+            out: args.out.clone(),
+            config: Some(config),
+            mode: args.mode,
+            detector: Some(
+                args.detector
+                    .clone()
+                    .unwrap_or(system::DetectorChoice::None),
+            ),
+            model: args.model.clone(),
+            detect_timeout_ms: None,
+            frames: None,
+            debug_images: None,
+            debug_every: None,
+            no_progress: true,
+            save_map: None,
+            load_map: None,
+            localization_only: false,
+        }
+    }
+
+    struct Mapper {
+        projector: DepthProjector,
+        voxel: VoxelGrid,
+        sor: StatisticalOutlierRemoval,
+        sor_k: usize,
+        global: PointCloud,
+    }
+
+    impl Mapper {
+        fn new(settings: &system::SystemSettings) -> anyhow::Result<Self> {
+            let m = &settings.mapping;
+            Ok(Self {
+                projector: DepthProjector::new(
+                    settings.camera.camera,
+                    settings.camera.depth_map_factor,
+                )?
+                .with_stride(m.stride)?
+                .with_depth_range(m.min_depth, m.max_depth)?,
+                voxel: VoxelGrid::new(m.voxel_leaf)?,
+                sor: StatisticalOutlierRemoval::new(m.sor_mean_k, m.sor_std_mul)?,
+                sor_k: m.sor_mean_k,
+                global: PointCloud::new_colored(),
+            })
+        }
+
+        /// The keyframe's cloud in sg-slam's world frame, as the mapping thread makes it
+        /// (without dynamic-box masking: the node does not see the detections).
+        fn keyframe_cloud(
+            &mut self,
+            rgb: &sg_detect::RgbImage,
+            depth: &[u16],
+            world_from_camera: &nalgebra::Isometry3<f64>,
+        ) -> anyhow::Result<PointCloud> {
+            let (w, h) = rgb.dimensions();
+            let local = self.projector.project(
+                sg_pointcloud::DepthImage {
+                    data: depth,
+                    width: w,
+                    height: h,
+                },
+                Some(sg_pointcloud::RgbImage {
+                    data: rgb.as_raw(),
+                    width: w,
+                    height: h,
+                }),
+                &FrameOptions::new(),
+            )?;
+            let mut local = self.voxel.filter(&local)?;
+            if local.len() > self.sor_k {
+                local = self.sor.filter(&local)?;
+            }
+            local.transform(world_from_camera);
+            self.global.extend_from(&local);
+            if self.global.len() > 400_000 {
+                self.global = self.voxel.filter(&self.global)?;
+            }
+            Ok(local)
+        }
+    }
+
+    fn publish(sink: &mut dyn OutputSink, summary: &mut NodeSummary, output: Output<'_>) {
+        if let Err(e) = sink.publish(output) {
+            summary.publish_errors += 1;
+            if summary.publish_errors.is_power_of_two() {
+                tracing::warn!("publishing failed ({} so far): {e}", summary.publish_errors);
+            }
+        }
+    }
+
+    fn maintain(sink: &mut dyn OutputSink, summary: &mut NodeSummary) {
+        for event in sink.maintain() {
+            match event {
+                PeerEvent::Lost(why) => {
+                    summary.peer_lost += 1;
+                    tracing::warn!("the master stopped answering ({why}); going on without it");
+                }
+                PeerEvent::Restarted => {
+                    summary.peer_restarts += 1;
+                    tracing::warn!(
+                        "the master was restarted: publishers and subscribers registered anew"
+                    );
+                }
+                PeerEvent::Back => tracing::info!("the master answers again"),
+            }
+        }
+    }
+
+    /// Everything the loop holds once the camera is known.
+    struct Running {
+        system: System,
+        mapper: Mapper,
+        width: u32,
+        height: u32,
+        depth_map_factor: f64,
+        trajectory: Trajectory,
+        keyframes: u64,
+    }
+
+    fn start_system(args: &NodeArgs, config: PathBuf) -> anyhow::Result<Running> {
+        let settings = super::super::run::settings_for(&run_args(args, config))?;
+        let detector = system::open_detector(
+            &settings.detection,
+            args.annotations.as_deref().unwrap_or(&args.out),
+        )?;
+        let mapper = Mapper::new(&settings)?;
+        let (width, height) = (settings.camera.camera.width, settings.camera.camera.height);
+        let depth_map_factor = settings.camera.depth_map_factor;
+        Ok(Running {
+            system: System::new(settings, detector)?,
+            mapper,
+            width,
+            height,
+            depth_map_factor,
+            trajectory: Trajectory::new(Vec::new()),
+            keyframes: 0,
+        })
+    }
+
+    /// Runs the node loop on `sink` with input from `receiver` until `args.frames`,
+    /// `args.idle_timeout` or `stop`; then shuts the system down (outputs into `args.out`),
+    /// publishes the final outputs and serves them for `args.linger` s (or until `stop`).
+    pub fn run_node(
+        args: &NodeArgs,
+        sink: &mut dyn OutputSink,
+        receiver: &Receiver<InputMessage>,
+        stop: Arc<AtomicBool>,
+    ) -> anyhow::Result<NodeSummary> {
+        let frames_names = args.names.frames();
+        frames_names.validate()?;
+        std::fs::create_dir_all(&args.out)
+            .with_context(|| format!("creating {}", args.out.display()))?;
+        let mut summary = NodeSummary::default();
+        let mut running = match &args.config {
+            Some(config) => Some(start_system(args, config.clone())?),
+            None => None,
+        };
+        let mut sync = ApproximateSync::new(args.max_difference, args.queue.max(2));
+        let poll = Duration::from_millis(args.peer_poll_ms.max(10));
+        let mut last_poll = Instant::now();
+        let mut last_frame: Option<Instant> = None;
+        let mut last_wait_report: Option<Instant> = None;
+        let mut first_stamp_sent = false;
+        tracing::info!(
+            "node {}: colour {}, depth {}, camera info {}",
+            args.node_name,
+            args.inputs.rgb_topic,
+            args.inputs.depth_topic,
+            args.inputs.camera_info_topic
+        );
+        let mut ending = false;
+        loop {
+            if stop.load(Ordering::Relaxed) && !ending {
+                if let Some(r) = running.as_mut() {
+                    r.system.mark_stopped_early();
+                }
+                ending = true;
+            }
+            if last_poll.elapsed() >= poll {
+                last_poll = Instant::now();
+                maintain(sink, &mut summary);
+            }
+            let idle = args.idle_timeout > 0.0
+                && last_frame.is_some_and(|t| t.elapsed().as_secs_f64() > args.idle_timeout);
+            let done = args.frames.is_some_and(|n| summary.frames >= n);
+            ending |= idle || done;
+            let message = if ending {
+                None
+            } else {
+                match receiver.recv_timeout(Duration::from_millis(50)) {
+                    Ok(m) => Some(m),
+                    Err(RecvTimeoutError::Timeout) => continue,
+                    Err(RecvTimeoutError::Disconnected) => {
+                        ending = true;
+                        None
+                    }
+                }
+            };
+            let pairs = match message {
+                // The end of the input: what is waiting is paired now.
+                None => sync.flush(),
+                Some(message) => match message.kind {
+                    InputKind::CameraInfo => {
+                        summary.received[2] += 1;
+                        if running.is_none() {
+                            match message
+                                .camera_info()
+                                .and_then(|info| convert::camera_from_info(&info))
+                            {
+                                Ok(camera) => {
+                                    let path = args.out.join("camera_from_topic.yaml");
+                                    std::fs::write(
+                                        &path,
+                                        convert::orb_settings_yaml(&camera, 5000.0, args.fps),
+                                    )
+                                    .with_context(|| format!("writing {}", path.display()))?;
+                                    tracing::info!(
+                                        "camera {}x{} fx {} from {}; settings in {}",
+                                        camera.width,
+                                        camera.height,
+                                        camera.fx,
+                                        args.inputs.camera_info_topic,
+                                        path.display()
+                                    );
+                                    running = Some(start_system(args, path)?);
+                                }
+                                Err(e) => {
+                                    summary.bad_camera_info += 1;
+                                    tracing::warn!(
+                                        "camera info on {}: {e}; ignored",
+                                        args.inputs.camera_info_topic
+                                    );
+                                }
+                            }
+                        }
+                        continue;
+                    }
+                    InputKind::Rgb | InputKind::Depth => {
+                        let is_rgb = message.kind == InputKind::Rgb;
+                        summary.received[usize::from(!is_rgb)] += 1;
+                        let image = match message.image() {
+                            Ok(image) => image,
+                            Err(e) => {
+                                summary.malformed += 1;
+                                tracing::warn!(
+                                    "{} message on {}: {e}; skipped",
+                                    if is_rgb { "colour" } else { "depth" },
+                                    if is_rgb {
+                                        &args.inputs.rgb_topic
+                                    } else {
+                                        &args.inputs.depth_topic
+                                    }
+                                );
+                                continue;
+                            }
+                        };
+                        let stamp = image.header.stamp.as_secs_f64();
+                        if is_rgb {
+                            sync.push_rgb(stamp, image)
+                        } else {
+                            sync.push_depth(stamp, image)
+                        }
+                    }
+                },
+            };
+            for (stamp, rgb, depth) in pairs {
+                if args.frames.is_some_and(|n| summary.frames >= n) {
+                    break;
+                }
+                let Some(r) = running.as_mut() else {
+                    summary.waiting_for_camera_info += 1;
+                    if last_wait_report.is_none_or(|t| t.elapsed() > Duration::from_secs(5)) {
+                        last_wait_report = Some(Instant::now());
+                        tracing::warn!(
+                            "waiting for camera info on {} ({} frames dropped so far)",
+                            args.inputs.camera_info_topic,
+                            summary.waiting_for_camera_info
+                        );
+                    }
+                    continue;
+                };
+                let decoded = convert::rgb_from_image(&rgb).and_then(|c| {
+                    convert::depth_from_image(&depth, r.depth_map_factor).map(|d| (c, d))
+                });
+                let (colour, (raw_depth, _invalid)) = match decoded {
+                    Ok(x) => x,
+                    Err(e) => {
+                        summary.rejected_images += 1;
+                        tracing::warn!("frame at {stamp:.6}: {e}; skipped");
+                        continue;
+                    }
+                };
+                if colour.dimensions() != (r.width, r.height)
+                    || (depth.width, depth.height) != (r.width, r.height)
+                {
+                    summary.rejected_images += 1;
+                    tracing::warn!(
+                        "frame at {stamp:.6}: colour {}x{}, depth {}x{}, camera {}x{}; skipped",
+                        rgb.width,
+                        rgb.height,
+                        depth.width,
+                        depth.height,
+                        r.width,
+                        r.height
+                    );
+                    continue;
+                }
+                let colour = Arc::new(colour);
+                let index = summary.frames as u64;
+                summary.frames += 1;
+                last_frame = Some(Instant::now());
+                let record = r
+                    .system
+                    .track(index, stamp, Arc::clone(&colour), raw_depth.clone())
+                    .with_context(|| format!("tracking the frame at {stamp:.6}"))?;
+                let (pose, keyframe) = (record.report.world_from_camera, record.report.keyframe);
+                let t = Time::from_secs_f64(stamp);
+                if !first_stamp_sent {
+                    first_stamp_sent = true;
+                    let world = TfMessage {
+                        transforms: vec![convert::world_transform(t, &frames_names)],
+                    };
+                    publish(sink, &mut summary, Output::TfStatic(&world));
+                }
+                let Some(pose) = pose else { continue };
+                r.trajectory.push(stamp, pose);
+                publish(
+                    sink,
+                    &mut summary,
+                    Output::Pose(&convert::pose_stamped(&pose, t, &frames_names)),
+                );
+                summary.poses_published += 1;
+                let tf = TfMessage {
+                    transforms: vec![convert::camera_transform(&pose, t, &frames_names)],
+                };
+                publish(sink, &mut summary, Output::Tf(&tf));
+                if keyframe {
+                    r.keyframes += 1;
+                    match r.mapper.keyframe_cloud(&colour, &raw_depth, &pose) {
+                        Ok(cloud) => {
+                            let m = convert::point_cloud2(&cloud, t, &frames_names);
+                            publish(sink, &mut summary, Output::KeyframeCloud(&m));
+                            summary.keyframe_clouds += 1;
+                        }
+                        Err(e) => tracing::warn!("keyframe cloud at {stamp:.6}: {e}"),
+                    }
+                    let path = convert::path(&r.trajectory, &frames_names);
+                    publish(sink, &mut summary, Output::Path(&path));
+                    if args.cloud_every > 0 && r.keyframes % args.cloud_every == 0 {
+                        let m = convert::point_cloud2(&r.mapper.global, t, &frames_names);
+                        publish(sink, &mut summary, Output::Cloud(&m));
+                    }
+                }
+            }
+            if ending {
+                break;
+            }
+        }
+        summary.sync = sync.stats();
+        let Some(r) = running else {
+            tracing::warn!(
+                "no camera info came on {}: nothing tracked, nothing written",
+                args.inputs.camera_info_topic
+            );
+            return Ok(summary);
+        };
+        let last_stamp = r.trajectory.poses.last().map_or(0.0, |p| p.timestamp);
+        let path = convert::path(&r.trajectory, &frames_names);
+        let run = r.system.shutdown(&args.out, None, None)?;
+        summary.run = Some(run);
+        publish(sink, &mut summary, Output::Path(&path));
+        publish_run_outputs(
+            &args.out,
+            Time::from_secs_f64(last_stamp),
+            &frames_names,
+            sink,
+            &mut summary,
+        )?;
+        tracing::info!("{}", summary.describe());
+        let linger_start = Instant::now();
+        while !stop.load(Ordering::Relaxed)
+            && args
+                .linger
+                .is_none_or(|s| linger_start.elapsed().as_secs_f64() < s)
+        {
+            if last_poll.elapsed() >= poll {
+                last_poll = Instant::now();
+                maintain(sink, &mut summary);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        Ok(summary)
+    }
+
+    /// Publishes the system's final outputs of the run directory: global cloud, objects,
+    /// grid (origin as the system built it) and OctoMap.
+    fn publish_run_outputs(
+        run_dir: &Path,
+        t: Time,
+        frames: &Frames,
+        sink: &mut dyn OutputSink,
+        summary: &mut NodeSummary,
+    ) -> anyhow::Result<()> {
+        let cloud_path = run_dir.join("cloud.ply");
+        let cloud = sg_pointcloud::read_ply(&cloud_path)
+            .with_context(|| format!("reading {}", cloud_path.display()))?;
+        publish(
+            sink,
+            summary,
+            Output::Cloud(&convert::point_cloud2(&cloud, t, frames)),
+        );
+        summary.final_outputs[0] = cloud.len();
+        let objects_path = run_dir.join("objects.json");
+        if objects_path.is_file() {
+            let text = std::fs::read_to_string(&objects_path)
+                .with_context(|| format!("reading {}", objects_path.display()))?;
+            let db = sg_semantic::ObjectDatabase::from_json(
+                &text,
+                sg_semantic::DatabaseConfig::default(),
+                &objects_path,
+            )?;
+            let objects: Vec<_> = db.confirmed().cloned().collect();
+            summary.final_outputs[1] = objects.len();
+            publish(
+                sink,
+                summary,
+                Output::Objects(&convert::object_markers(&objects, t, frames)),
+            );
+        }
+        let grid_path = run_dir.join("map.yaml");
+        if grid_path.is_file() && !cloud.is_empty() {
+            let mut grid = sg_octree::OccupancyGrid2D::read_map_server(&grid_path)?;
+            grid.grid_from_world = system_grid_projection(&cloud)?.grid_from_world;
+            summary.final_outputs[2] = grid.cells.len();
+            publish(
+                sink,
+                summary,
+                Output::Grid(&convert::occupancy_grid(&grid, t, frames)),
+            );
+        }
+        let octomap_path = run_dir.join("octomap.bt");
+        if octomap_path.is_file() {
+            let tree = sg_octree::OcTree::read_bt(&octomap_path)?;
+            let m = convert::octomap(&tree, t, frames);
+            summary.final_outputs[3] = m.data.len();
+            publish(sink, summary, Output::Octomap(&m));
+        }
+        Ok(())
     }
 }
 
@@ -441,6 +1114,195 @@ mod tests {
             format!("{err:#}").contains("/camera/rgb/image_color"),
             "{err:#}"
         );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
+
+#[cfg(test)]
+mod live_tests {
+    //! The live node loop on an in-memory sink (no middleware): bad input is reported,
+    //! counted and survived; the frames that are good are all tracked.
+
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Arc;
+
+    use sg_ros::msg::{Header, Image, Message, Octomap, PoseStamped, Time};
+    use sg_ros::node::{Encoding, InputKind, InputMessage, Output, OutputSink};
+
+    use super::live::{run_node, NodeArgs};
+
+    #[derive(Default)]
+    struct Recorder {
+        poses: Vec<PoseStamped>,
+        keyframe_clouds: usize,
+        clouds: Vec<usize>,
+        octomap: Option<Octomap>,
+        grid_cells: Option<usize>,
+    }
+
+    impl OutputSink for Recorder {
+        fn publish(&mut self, output: Output<'_>) -> sg_ros::Result<()> {
+            match output {
+                Output::Pose(m) => self.poses.push(m.clone()),
+                Output::KeyframeCloud(_) => self.keyframe_clouds += 1,
+                Output::Cloud(m) => self.clouds.push((m.width * m.height) as usize),
+                Output::Octomap(m) => self.octomap = Some(m.clone()),
+                Output::Grid(m) => self.grid_cells = Some(m.data.len()),
+                _ => {}
+            }
+            Ok(())
+        }
+    }
+
+    pub(super) fn node_args(out: std::path::PathBuf, extra: &[&str]) -> NodeArgs {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            node: NodeArgs,
+        }
+        let mut argv = vec![
+            "sg-slam-node".to_string(),
+            "--out".into(),
+            out.display().to_string(),
+        ];
+        argv.extend(extra.iter().map(|s| s.to_string()));
+        <Cli as clap::Parser>::try_parse_from(argv)
+            .expect("node arguments parse")
+            .node
+    }
+
+    fn image(t: f64, w: u32, h: u32, encoding: &str, bytes_per_pixel: u32, data: Vec<u8>) -> Image {
+        Image {
+            header: Header::new(Time::from_secs_f64(t), "camera"),
+            height: h,
+            width: w,
+            encoding: encoding.into(),
+            is_bigendian: 0,
+            step: w * bytes_per_pixel,
+            data,
+        }
+    }
+
+    fn input(kind: InputKind, m: &impl Message) -> InputMessage {
+        InputMessage {
+            kind,
+            encoding: Encoding::Ros1,
+            bytes: m.to_ros1(),
+        }
+    }
+
+    #[test]
+    fn bad_input_is_reported_counted_and_survived() {
+        let dir = sg_testdata::scratch_dir("ros1-live-bad-input");
+        let sequence = dir.join("static");
+        let mut options = sg_sim::SimOptions::new(sg_sim::Preset::Static);
+        options.frames = Some(12);
+        sg_sim::Simulation::new(options)
+            .expect("simulation")
+            .write(&sequence)
+            .expect("sequence");
+        let camera = sg_geometry::RgbdCameraSettings::from_file(sequence.join("camera.yaml"))
+            .expect("camera.yaml");
+        let folder = sg_dataset::TumSequence::open_with_settings(&sequence, &camera).expect("open");
+        let (w, h) = (camera.camera.width, camera.camera.height);
+        let frame_images = |i: usize, t: f64| {
+            let f = folder.load_frame(i).expect("frame");
+            let rgb = image(t, w, h, "rgb8", 3, f.rgb.as_raw().clone());
+            // 16UC1 millimetres from the raw depth (DepthMapFactor units).
+            let mm: Vec<u8> = f
+                .depth
+                .raw
+                .as_raw()
+                .iter()
+                .flat_map(|&d| {
+                    ((f64::from(d) / camera.depth_map_factor * 1000.0).round() as u16).to_le_bytes()
+                })
+                .collect();
+            (rgb, image(t, w, h, "16UC1", 2, mm), f.timestamp)
+        };
+        let (sender, receiver) = std::sync::mpsc::channel();
+        let send = |m: InputMessage| sender.send(m).expect("send");
+        // Two good pairs before any camera info: dropped while waiting.
+        for i in 0..2 {
+            let (rgb, depth, _) = frame_images(i, 1.0 + i as f64 * 0.1);
+            send(input(InputKind::Rgb, &rgb));
+            send(input(InputKind::Depth, &depth));
+        }
+        // Camera info bytes cut short, then one without calibration: both unusable.
+        let info = sg_ros::convert::camera_info(
+            &camera.camera,
+            Time::from_secs_f64(2.0),
+            &sg_ros::Frames::default(),
+        );
+        let mut cut = input(InputKind::CameraInfo, &info);
+        cut.bytes.truncate(40);
+        send(cut);
+        let mut uncalibrated = info.clone();
+        uncalibrated.k = [0.0; 9];
+        send(input(InputKind::CameraInfo, &uncalibrated));
+        send(input(InputKind::CameraInfo, &info));
+        // Malformed bytes, an unknown encoding, too little data, a wrong size.
+        let (rgb, depth, _) = frame_images(2, 3.0);
+        let mut truncated = input(InputKind::Rgb, &rgb);
+        truncated.bytes.truncate(1000);
+        send(truncated);
+        let mut yuv = rgb.clone();
+        yuv.encoding = "yuv422".into();
+        send(input(InputKind::Rgb, &yuv));
+        send(input(InputKind::Depth, &depth));
+        let short = image(3.2, w, h, "rgb8", 3, vec![0; 100]);
+        send(input(InputKind::Rgb, &short));
+        send(input(
+            InputKind::Depth,
+            &image(3.2, w, h, "32FC1", 4, vec![0; (w * h * 4) as usize]),
+        ));
+        send(input(
+            InputKind::Rgb,
+            &image(3.4, 4, 2, "rgb8", 3, vec![0; 24]),
+        ));
+        send(input(
+            InputKind::Depth,
+            &image(3.4, 4, 2, "32FC1", 4, vec![0; 32]),
+        ));
+        // Then the whole sequence at its own stamps, after all of that.
+        for i in 0..folder.len() {
+            let t0 = folder.load_frame(0).expect("frame").timestamp;
+            let (_, _, t) = frame_images(i, 0.0);
+            let (rgb, depth, _) = frame_images(i, 10.0 + (t - t0));
+            send(input(InputKind::Rgb, &rgb));
+            send(input(InputKind::Depth, &depth));
+        }
+        drop(sender);
+        let out = dir.join("out");
+        let args = node_args(out.clone(), &["--linger", "0", "--detector", "none"]);
+        let mut sink = Recorder::default();
+        let summary = run_node(
+            &args,
+            &mut sink,
+            &receiver,
+            Arc::new(AtomicBool::new(false)),
+        )
+        .expect("node");
+        eprintln!("{}", summary.describe());
+        assert_eq!(summary.waiting_for_camera_info, 2);
+        assert_eq!(summary.bad_camera_info, 2);
+        assert_eq!(summary.malformed, 1, "the truncated colour message");
+        // yuv422, too little data, and the 4x2 pair of the wrong size.
+        assert_eq!(summary.rejected_images, 3);
+        // The last pair of the sequence, waiting for a later message, is paired when the
+        // input ends (the channel closes).
+        let run = summary.run.as_ref().expect("system ran");
+        assert_eq!(summary.frames, folder.len());
+        assert_eq!(run.frames, summary.frames);
+        assert_eq!(run.tracked, summary.frames, "every good frame is tracked");
+        assert_eq!(sink.poses.len(), summary.frames);
+        assert!(sink.poses.iter().all(|p| p.header.frame_id == "map"));
+        assert!(sink.keyframe_clouds >= 1);
+        let cloud = sg_pointcloud::read_ply(out.join("cloud.ply")).expect("cloud.ply");
+        assert_eq!(sink.clouds.last().copied(), Some(cloud.len()));
+        let octomap = sink.octomap.expect("octomap published");
+        assert!(octomap.binary && !octomap.data.is_empty());
+        assert!(sink.grid_cells.is_some_and(|n| n > 0));
         std::fs::remove_dir_all(&dir).ok();
     }
 }

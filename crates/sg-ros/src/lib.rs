@@ -3,11 +3,14 @@
 pub mod bag;
 pub mod convert;
 pub mod error;
+pub mod master;
 #[cfg(feature = "mcap")]
 pub mod mcap_out;
 pub mod msg;
+pub mod node;
 #[cfg(feature = "ros1")]
 pub mod ros1_node;
+pub mod sync;
 pub mod wire;
 
 pub use convert::{map_from_world, Frames};
