@@ -484,11 +484,7 @@ pub mod live {
             out: args.out.clone(),
             config: Some(config),
             mode: args.mode,
-            detector: Some(
-                args.detector
-                    .clone()
-                    .unwrap_or(system::DetectorChoice::None),
-            ),
+            detector: Some(args.detector.unwrap_or(system::DetectorChoice::None)),
             model: args.model.clone(),
             detect_timeout_ms: None,
             frames: None,
@@ -1303,6 +1299,367 @@ mod live_tests {
         let octomap = sink.octomap.expect("octomap published");
         assert!(octomap.binary && !octomap.data.is_empty());
         assert!(sink.grid_cells.is_some_and(|n| n > 0));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
+
+#[cfg(all(test, feature = "ros1"))]
+mod ros1_node_tests {
+    //! `sg-slam ros1 node` against Debian's real ROS 1: the test starts its own `rosmaster`
+    //! on a free loopback port, plays a bag (written by Python's rosbag from an sg-sim
+    //! sequence) with `rosbag play`, and a rospy subscriber checks the node's outputs; then
+    //! the master is killed and restarted. Run with
+    //! `ROSRUST_MSG_PATH=/usr/share cargo test -p sg-slam --features ros1 ros1_node_tests`.
+
+    use std::io::{BufRead, BufReader, Read};
+    use std::path::Path;
+    use std::process::{Child, Command, Stdio};
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    use std::time::{Duration, Instant};
+
+    use sg_geometry::trajectory::{evaluate, EvaluationOptions};
+
+    use super::live::run_ros1_node;
+    use super::live_tests::node_args;
+
+    /// Ends the child (by its own pid) when dropped.
+    struct Peer(Child);
+
+    impl Drop for Peer {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+
+    fn free_port() -> u16 {
+        std::net::TcpListener::bind("127.0.0.1:0")
+            .expect("bind")
+            .local_addr()
+            .expect("addr")
+            .port()
+    }
+
+    fn start_master(port: u16, home: &Path) -> Peer {
+        let master = Peer(
+            Command::new("rosmaster")
+                .args(["--core", "-p", &port.to_string()])
+                .env("ROS_HOME", home)
+                .env("ROS_IP", "127.0.0.1")
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .expect("rosmaster runs (Debian ros-core, scripts/install-system-deps.sh)"),
+        );
+        let start = Instant::now();
+        while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+            assert!(
+                start.elapsed() < Duration::from_secs(20),
+                "rosmaster did not start"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        master
+    }
+
+    fn ros_command(program: &str, master_uri: &str, home: &Path) -> Command {
+        let mut c = Command::new(program);
+        c.env("ROS_MASTER_URI", master_uri)
+            .env("ROS_IP", "127.0.0.1")
+            .env("ROS_HOME", home);
+        c
+    }
+
+    /// Starts the listener and waits for its "ready" line.
+    fn listen(
+        master_uri: &str,
+        home: &Path,
+        seconds: u32,
+    ) -> (Peer, BufReader<std::process::ChildStdout>) {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("crates/sg-ros/tests/py/ros1_node_listen.py");
+        let mut child = ros_command("/usr/bin/python3", master_uri, home)
+            .arg(&script)
+            .args(["/sg_slam", &seconds.to_string()])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("python3 rospy listener");
+        let mut out = BufReader::new(child.stdout.take().expect("stdout"));
+        let mut line = String::new();
+        out.read_line(&mut line).expect("listener ready line");
+        assert!(line.contains("ready"), "listener: {line}");
+        (Peer(child), out)
+    }
+
+    fn finish(mut listener: (Peer, BufReader<std::process::ChildStdout>)) -> serde_json::Value {
+        let mut text = String::new();
+        listener
+            .1
+            .read_to_string(&mut text)
+            .expect("listener output");
+        let status = listener.0 .0.wait().expect("listener exit");
+        assert!(status.success(), "listener failed: {text}");
+        serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("{e}: {text}"))
+    }
+
+    fn f(v: &serde_json::Value) -> f64 {
+        v.as_f64().expect("number")
+    }
+
+    #[test]
+    fn rospy_receives_the_live_outputs_and_a_master_restart_is_survived() {
+        let dir = sg_testdata::scratch_dir("ros1-live-node");
+        let sequence = dir.join("walking_xyz");
+        let mut options = sg_sim::SimOptions::new(sg_sim::Preset::WalkingXyz);
+        options.frames = Some(60);
+        sg_sim::Simulation::new(options)
+            .expect("simulation")
+            .write(&sequence)
+            .expect("sequence");
+        let bag = dir.join("walking_xyz.bag");
+        let script =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("crates/sg-ros/tests/py/write_bag.py");
+        let written = Command::new("/usr/bin/python3")
+            .arg(&script)
+            .arg(&sequence)
+            .arg(&bag)
+            .arg("--bgr")
+            .output()
+            .expect("python3 rosbag");
+        assert!(
+            written.status.success(),
+            "{}",
+            String::from_utf8_lossy(&written.stderr)
+        );
+
+        // The reference: `sg-slam run` on the folder with the same detector.
+        let folder_out = dir.join("out_folder");
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            run: super::RunArgs,
+        }
+        let folder_args = <Cli as clap::Parser>::try_parse_from([
+            "sg-slam-run",
+            "--dataset",
+            &sequence.display().to_string(),
+            "--out",
+            &folder_out.display().to_string(),
+            "--detector",
+            "annotations",
+            "--no-progress",
+        ])
+        .expect("run arguments")
+        .run;
+        super::super::run::run_with_stop(folder_args, Arc::new(AtomicBool::new(false)))
+            .expect("folder run");
+
+        let port = free_port();
+        let master_uri = format!("http://127.0.0.1:{port}/");
+        let home = dir.join("ros_home");
+        std::fs::create_dir_all(&home).expect("ROS_HOME");
+        let master = start_master(port, &home);
+        // Set before rosrust starts its threads (rosrust reads them at init).
+        std::env::set_var("ROS_MASTER_URI", &master_uri);
+        std::env::set_var("ROS_IP", "127.0.0.1");
+        std::env::set_var("ROS_HOME", &home);
+        let listener = listen(&master_uri, &home, 120);
+
+        let node_out = dir.join("out_node");
+        let args = node_args(
+            node_out.clone(),
+            &[
+                "--detector",
+                "annotations",
+                "--annotations",
+                &sequence.display().to_string(),
+                "--idle-timeout",
+                "4",
+                "--peer-poll-ms",
+                "300",
+                "--rgb-topic",
+                "/camera/rgb/image_color",
+            ],
+        );
+        let stop = Arc::new(AtomicBool::new(false));
+        let node_stop = Arc::clone(&stop);
+        let node = std::thread::spawn(move || run_ros1_node(&args, node_stop));
+        // The node subscribes at start; rosbag play waits 2 s after advertising so the
+        // connections are made before the first message.
+        std::thread::sleep(Duration::from_secs(2));
+        let played = ros_command("rosbag", &master_uri, &home)
+            .args(["play", "-q", "-d", "2", "-r", "0.5"])
+            .arg(&bag)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .output()
+            .expect("rosbag play");
+        assert!(
+            played.status.success(),
+            "{}",
+            String::from_utf8_lossy(&played.stderr)
+        );
+        let got = finish(listener);
+
+        // Poses: one per frame, in `map`, equal (in sg-slam's world) to the node's tracking.
+        let poses = got["poses"].as_array().expect("poses");
+        assert_eq!(poses.len(), 60, "a pose per frame");
+        assert!(poses.iter().all(|p| p["frame_id"] == "map"));
+        let world_from_map = sg_ros::map_from_world().inverse();
+        let received: Vec<sg_geometry::trajectory::StampedPose> = poses
+            .iter()
+            .map(|p| {
+                let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    f(&p["q"][3]),
+                    f(&p["q"][0]),
+                    f(&p["q"][1]),
+                    f(&p["q"][2]),
+                ));
+                let map_from_camera = nalgebra::Isometry3::from_parts(
+                    nalgebra::Translation3::new(f(&p["p"][0]), f(&p["p"][1]), f(&p["p"][2])),
+                    q,
+                );
+                sg_geometry::trajectory::StampedPose::new(
+                    f(&p["stamp"]),
+                    world_from_map * map_from_camera,
+                )
+            })
+            .collect();
+        let received = sg_geometry::trajectory::Trajectory::new(received);
+        let read = |d: &Path| {
+            sg_dataset::read_tum_trajectory(d.join("CameraTrajectory.txt")).expect("trajectory")
+        };
+        let (folder_traj, node_traj) = (read(&folder_out), read(&node_out));
+        assert_eq!(folder_traj.timestamps(), node_traj.timestamps());
+        let largest = |a: &sg_geometry::trajectory::Trajectory,
+                       b: &sg_geometry::trajectory::Trajectory| {
+            a.poses
+                .iter()
+                .zip(&b.poses)
+                .map(|(p, q)| {
+                    assert!((p.timestamp - q.timestamp).abs() < 1e-6);
+                    (p.pose.translation.vector - q.pose.translation.vector).norm()
+                })
+                .fold(0.0f64, f64::max)
+        };
+        let node_vs_folder = largest(&folder_traj, &node_traj);
+        let live_vs_folder = largest(&folder_traj, &received);
+        let truth = sg_dataset::TumSequence::open(&sequence)
+            .expect("sequence")
+            .groundtruth()
+            .expect("ground truth")
+            .clone();
+        let ate = |t| {
+            evaluate(&truth, t, &EvaluationOptions::default())
+                .expect("ATE")
+                .ape_translation
+                .rmse
+        };
+        let (ate_folder, ate_node, ate_live) = (ate(&folder_traj), ate(&node_traj), ate(&received));
+        eprintln!(
+            "node vs folder run: largest position difference {node_vs_folder:.6} m, live poses \
+             vs folder {live_vs_folder:.6} m; ATE folder {ate_folder:.6} node {ate_node:.6} \
+             live {ate_live:.6} m"
+        );
+        // Same input bit for bit (the bag test); the difference is the local-mapping thread's
+        // timing, bounded as in that test.
+        assert!(node_vs_folder < 0.005, "{node_vs_folder}");
+        assert!(
+            (ate_folder - ate_node).abs() < 0.002,
+            "{ate_folder} vs {ate_node}"
+        );
+
+        // Clouds, markers, grid, OctoMap as the node's run directory holds them.
+        let kf = &got["keyframe_cloud"];
+        assert_eq!(kf["frame_id"], "map");
+        assert_eq!(kf["fields"], serde_json::json!(["x", "y", "z", "rgb"]));
+        assert!(kf["n"].as_u64().expect("n") > 100);
+        let cloud = sg_pointcloud::read_ply(node_out.join("cloud.ply")).expect("cloud.ply");
+        assert_eq!(got["cloud"]["n"].as_u64(), Some(cloud.len() as u64));
+        let p = cloud.points()[0];
+        let first = &got["cloud"]["first"];
+        // map = (z, -x, -y) of sg-slam's world.
+        assert!((f(&first[0]) - f64::from(p[2])).abs() < 1e-6);
+        assert!((f(&first[1]) + f64::from(p[0])).abs() < 1e-6);
+        assert!((f(&first[2]) + f64::from(p[1])).abs() < 1e-6);
+        let objects_text = std::fs::read_to_string(node_out.join("objects.json")).expect("objects");
+        let path = node_out.join("objects.json");
+        let db = sg_semantic::ObjectDatabase::from_json(
+            &objects_text,
+            sg_semantic::DatabaseConfig::default(),
+            &path,
+        )
+        .expect("objects.json");
+        let objects: Vec<_> = db.confirmed().cloned().collect();
+        eprintln!("{} confirmed objects", objects.len());
+        assert!(
+            !objects.is_empty(),
+            "walking_xyz has static objects to find"
+        );
+        let markers = got["objects"].as_array().expect("markers");
+        let expected = sg_ros::convert::object_markers(
+            &objects,
+            sg_ros::msg::Time::default(),
+            &sg_ros::Frames::default(),
+        );
+        assert_eq!(markers.len(), expected.markers.len());
+        for (m, e) in markers.iter().zip(&expected.markers) {
+            assert_eq!(m["text"], e.text.as_str());
+            assert_eq!(m["type"], e.marker_type);
+            assert_eq!(m["frame_id"], "map");
+            assert!((f(&m["p"][0]) - e.pose.position.x).abs() < 1e-9);
+        }
+        assert_eq!(got["grid"]["frame_id"], "map");
+        let grid = sg_octree::OccupancyGrid2D::read_map_server(node_out.join("map.yaml"))
+            .expect("map.yaml");
+        assert_eq!(got["grid"]["cells"].as_u64(), Some(grid.cells.len() as u64));
+        let octomap = &got["octomap"];
+        assert_eq!(octomap["type"], "octomap_msgs/Octomap");
+        assert_eq!(octomap["md5sum"], sg_ros::ros1_node::OCTOMAP_MD5);
+        assert_eq!(octomap["id"], "OcTree");
+        assert_eq!(octomap["binary"], 1);
+        assert_eq!(octomap["rest"], 0);
+        let tree = sg_octree::OcTree::read_bt(node_out.join("octomap.bt")).expect("octomap.bt");
+        let expected =
+            sg_ros::convert::octomap(&tree, sg_ros::msg::Time::default(), &Default::default());
+        assert_eq!(octomap["bytes"].as_u64(), Some(expected.data.len() as u64));
+
+        // The master goes away and comes back as a new process on the same port: the node
+        // reports it, goes on, and registers everything with the new master, so a new
+        // subscriber gets the latched outputs and the master lists the node's subscriptions.
+        drop(master);
+        std::thread::sleep(Duration::from_secs(2));
+        let _master = start_master(port, &home);
+        std::thread::sleep(Duration::from_secs(2));
+        let again = finish(listen(&master_uri, &home, 20));
+        assert_eq!(again["cloud"]["n"].as_u64(), Some(cloud.len() as u64));
+        assert_eq!(
+            again["octomap"]["bytes"].as_u64(),
+            Some(expected.data.len() as u64)
+        );
+        let state = ros_command("/usr/bin/python3", &master_uri, &home)
+            .args([
+                "-c",
+                "import sys, xmlrpc.client; s = xmlrpc.client.ServerProxy(sys.argv[1]).getSystemState('/t')[2]; \
+                 print([t for t, nodes in s[1] if '/sg_slam' in nodes])",
+                &master_uri,
+            ])
+            .output()
+            .expect("python3 xmlrpc");
+        let subscribed = String::from_utf8_lossy(&state.stdout).to_string();
+        assert!(
+            subscribed.contains("/camera/rgb/image_color"),
+            "{subscribed}"
+        );
+        assert!(subscribed.contains("/camera/depth/image"), "{subscribed}");
+        stop.store(true, Ordering::Relaxed);
+        let summary = node.join().expect("node thread").expect("node");
+        eprintln!("{}", summary.describe());
+        assert_eq!(summary.frames, 60);
+        assert!(summary.peer_lost >= 1, "the lost master is reported");
+        assert_eq!(summary.peer_restarts, 1);
         std::fs::remove_dir_all(&dir).ok();
     }
 }
