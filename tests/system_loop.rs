@@ -1,7 +1,7 @@
 //! Loop closing in the whole System, against the simulator's exact ground truth: the camera
 //! circles the furnished room ([`RoomLoop`]: a 10 m lap in 10 s, Kinect-v1 depth noise, no
 //! people) and comes back to its start; every second frame is tracked. Run twice, with loop closing on (the default) and off:
-//! - a loop is closed and the end-point drift (the frame back at the start, no alignment: both
+//! - a loop is closed, a global BA follows, and the end-point drift (the frame back at the start, no alignment: both
 //!   trajectories start at the identity) is at least halved;
 //! - the dense cloud and the octree are corrected with the keyframes (the reference code never
 //!   corrected its dense map): the cloud's points lie closer to the true surfaces than those
@@ -195,14 +195,19 @@ fn a_closed_loop_corrects_trajectory_cloud_and_octree() {
     let open = run(&rendered, false, "system-loop-open");
     let closed = run(&rendered, true, "system-loop-closed");
     println!(
-        "open: {} loops; closed: {} loops, {:.0} ms of map correction; {:.1} s",
+        "open: {} loops; closed: {} loops, {} global BAs, {:.0} ms of map correction; {:.1} s",
         open.summary.loops_closed,
         closed.summary.loops_closed,
+        closed.summary.global_bundle_adjustments,
         closed.summary.loop_correction_ms,
         start.elapsed().as_secs_f64()
     );
     assert_eq!(open.summary.loops_closed, 0);
     assert!(closed.summary.loops_closed >= 1, "no loop closed");
+    assert!(
+        closed.summary.global_bundle_adjustments >= 1,
+        "no global BA after the loop"
+    );
     assert!(closed.summary.tracked >= rendered.frames.len() - 2);
 
     // End-point drift: the frame back at the start after one lap.

@@ -279,12 +279,13 @@ fn print_summary(s: &RunSummary, out: &Path) {
         s.detection.dropped,
     );
     println!(
-        "maps: {} objects, {} cloud points, {} octree leaves, {} loops closed \
+        "maps: {} objects, {} cloud points, {} octree leaves, {} loops closed, {} global BAs \
          ({:.0} ms of map correction); peak memory {}",
         s.objects,
         s.cloud_points,
         s.octree_leaves,
         s.loops_closed,
+        s.global_bundle_adjustments,
         s.loop_correction_ms,
         s.peak_rss_mib
             .map_or("n/a".to_string(), |m| format!("{m:.0} MiB"))

@@ -26,6 +26,14 @@
 //! has drained it, and writes every output into the run directory ([`OUTPUT_FILES`]).
 //! [`run_sequence`] stops reading frames as soon as [`RunOptions::stop`] is set (Ctrl-C in
 //! `sg-slam run`) and still writes every output.
+//!
+//! Loop closing (`LoopClosing.enabled`, on by default): the tracker closes loops and then runs
+//! a global BA in the background; each change of keyframe poses ([`MapCorrection`]) is sent
+//! to the mapping thread after the keyframes it concerns. The mapping thread keeps every
+//! keyframe's filtered cloud in its camera frame, re-places them at the corrected poses and,
+//! once the keyframes stop moving (at shutdown, after waiting for a running global BA),
+//! rebuilds the octree and the global cloud from them. Objects are not moved by a correction
+//! (their positions keep the poses they were measured with).
 
 pub mod map_file;
 mod report;
@@ -55,7 +63,9 @@ use sg_pointcloud::{
     VoxelGrid,
 };
 use sg_semantic::{Keyframe, MapperConfig, ObjectMapper, SemanticObject};
-use sg_tracking::loop_closing::{LoopClosingSettings, LoopClosure};
+use sg_tracking::loop_closing::{
+    CorrectionCause, KeyFrameCorrection, LoopClosingSettings, MapCorrection,
+};
 use sg_tracking::place::{RelocalisationSettings, Vocabulary};
 use sg_tracking::KeyFrameId;
 use sg_tracking::{
@@ -106,8 +116,9 @@ pub struct KeyframeMessage {
 enum MappingMessage {
     /// A new keyframe.
     Keyframe(Box<KeyframeMessage>),
-    /// A closed loop: keyframe clouds, octree and objects move with their keyframes.
-    Loop(Arc<LoopClosure>),
+    /// Keyframes moved (a closed loop, a global BA): keyframe clouds, octree and objects
+    /// move with them.
+    Correction(Arc<MapCorrection>),
 }
 
 /// Per-frame record kept by the tracking loop (one line of `frames.csv`).
@@ -165,6 +176,7 @@ struct MappingOutput {
     per_keyframe_ms: Vec<f64>,
     cpu_s: Option<f64>,
     loop_corrections: usize,
+    global_ba_corrections: usize,
 }
 
 /// Median and 90th percentile (nearest rank) of a stage, milliseconds.
@@ -283,10 +295,12 @@ pub struct RunSummary {
     pub cloud_points: usize,
     /// Leaves of the octree.
     pub octree_leaves: usize,
-    /// Loops closed by the tracker (each also corrected the cloud, the octree and the
-    /// objects).
+    /// Loops closed by the tracker (each also corrected the cloud and the octree).
     pub loops_closed: usize,
-    /// Total time of the mapping thread's loop corrections, ms.
+    /// Global bundle adjustments written back (after loops; each also corrected the cloud
+    /// and the octree).
+    pub global_bundle_adjustments: usize,
+    /// Total time of the mapping thread's map corrections (loops and global BAs), ms.
     pub loop_correction_ms: f64,
     /// Median time of [`System::track`] per frame (ORB, detection wait, rejection, tracking), ms.
     pub tracking_median_ms: f64,
@@ -488,8 +502,8 @@ pub struct System {
     classes: ClassTable,
     last_submitted: Option<u64>,
     sender: Option<Sender<MappingMessage>>,
-    /// Loop closures forwarded to the mapping thread so far.
-    loops_forwarded: usize,
+    /// Map corrections forwarded to the mapping thread so far.
+    corrections_forwarded: usize,
     mapping: Option<JoinHandle<anyhow::Result<MappingOutput>>>,
     records: Vec<FrameRecord>,
     memory: Vec<MemorySample>,
@@ -594,7 +608,7 @@ impl System {
             classes,
             last_submitted: None,
             sender: Some(sender),
-            loops_forwarded: 0,
+            corrections_forwarded: 0,
             mapping: Some(mapping),
             records: Vec::new(),
             memory: Vec::new(),
@@ -624,6 +638,22 @@ impl System {
     /// Records the file a loaded map came from (for the summary).
     pub fn set_loaded_map_path(&mut self, path: &Path) {
         self.map_file.loaded = Some(path.to_path_buf());
+    }
+
+    /// Sends the tracker's new map corrections to the mapping thread.
+    fn forward_corrections(&mut self) -> anyhow::Result<()> {
+        let corrections = self.tracker.map_corrections();
+        if corrections.len() > self.corrections_forwarded {
+            if let Some(sender) = &self.sender {
+                for correction in &corrections[self.corrections_forwarded..] {
+                    sender
+                        .send(MappingMessage::Correction(Arc::new(correction.clone())))
+                        .map_err(|_| anyhow!("the mapping thread stopped"))?;
+                }
+            }
+            self.corrections_forwarded = corrections.len();
+        }
+        Ok(())
     }
 
     /// The tracker (its map, loop closures, trajectory so far).
@@ -746,18 +776,9 @@ impl System {
                 }
             }
         }
-        // Loops closed while tracking this frame: after the keyframes they correct.
-        let closures = self.tracker.loop_closures();
-        if closures.len() > self.loops_forwarded {
-            if let Some(sender) = &self.sender {
-                for closure in &closures[self.loops_forwarded..] {
-                    sender
-                        .send(MappingMessage::Loop(Arc::new(closure.clone())))
-                        .map_err(|_| anyhow!("the mapping thread stopped"))?;
-                }
-            }
-            self.loops_forwarded = closures.len();
-        }
+        // Loops closed (or global BAs written back) while tracking this frame: after the
+        // keyframes they correct.
+        self.forward_corrections()?;
         self.records.push(FrameRecord {
             frame_id,
             report,
@@ -794,6 +815,10 @@ impl System {
     ) -> anyhow::Result<RunSummary> {
         std::fs::create_dir_all(out_dir)
             .with_context(|| format!("creating {}", out_dir.display()))?;
+        // A global BA still running after the last loop is waited for, so that the
+        // trajectory and the maps get it.
+        self.tracker.finish_global_bundle_adjustment();
+        self.forward_corrections()?;
         drop(self.sender.take());
         let output = self
             .mapping
@@ -979,6 +1004,7 @@ impl System {
             cloud_points: output.cloud.len(),
             octree_leaves: output.tree.num_leaves(),
             loops_closed: output.loop_corrections,
+            global_bundle_adjustments: output.global_ba_corrections,
             loop_correction_ms: output.times.loop_correction.as_secs_f64() * 1e3,
             tracking_median_ms: stage_ms
                 .get("tracking total")
@@ -1140,29 +1166,30 @@ fn mapping_thread(
     let mut placed: Vec<PlacedKeyframe> = Vec::new();
     let base = m.loop_closing.then(|| (tree.clone(), cloud.clone()));
     let mut loop_corrections = 0usize;
+    // Keyframes moved since the octree and the cloud were built: rebuild at the end.
+    let mut stale = false;
+    let mut global_ba_corrections = 0usize;
     for message in receiver {
         let message = match message {
             MappingMessage::Keyframe(message) => message,
-            MappingMessage::Loop(closure) => {
-                let Some((base_tree, base_cloud)) = &base else {
+            MappingMessage::Correction(correction) => {
+                if base.is_none() {
                     continue;
-                };
+                }
                 let t = Instant::now();
-                let moved = replace_keyframes(&mut placed, &closure);
-                let (new_tree, new_cloud) =
-                    rebuild_maps(&placed, base_tree, base_cloud, &voxel, m.octree_max_range)?;
-                tree = new_tree;
-                cloud = new_cloud;
-                since_compaction = 0;
+                let moved = replace_keyframes(&mut placed, &correction.corrections);
+                // The octree and the global cloud are rebuilt once, when the keyframes stop
+                // moving (at the end of the run): a loop is soon followed by its global BA.
+                stale = true;
                 times.loop_correction += t.elapsed();
-                loop_corrections += 1;
+                match correction.cause {
+                    CorrectionCause::Loop { .. } => loop_corrections += 1,
+                    CorrectionCause::GlobalBundleAdjustment => global_ba_corrections += 1,
+                }
                 tracing::info!(
-                    "loop {} <-> {}: {moved} of {} keyframe clouds moved, octree and cloud \
-                     rebuilt in {:.0} ms",
-                    closure.current,
-                    closure.loop_keyframe,
+                    "{:?}: {moved} of {} keyframe clouds re-placed",
+                    correction.cause,
                     placed.len(),
-                    t.elapsed().as_secs_f64() * 1e3
                 );
                 continue;
             }
@@ -1205,21 +1232,23 @@ fn mapping_thread(
         }
         local.transform(&message.world_from_camera);
         times.filter += t.elapsed();
-        let t = Instant::now();
-        let points: Vec<Point3<f32>> = local
-            .points()
-            .iter()
-            .map(|p| Point3::new(p[0], p[1], p[2]))
-            .collect();
-        let origin = message.world_from_camera.translation.vector.cast::<f32>();
-        tree.insert_scan(&points, Point3::from(origin), m.octree_max_range);
-        times.octree += t.elapsed();
-        cloud.extend_from(&local);
-        since_compaction += local.len();
-        // Keep the global cloud at one point per voxel: compact once it has doubled.
-        if since_compaction > cloud.len() / 2 && cloud.len() > 200_000 {
-            cloud = voxel.filter(&cloud)?;
-            since_compaction = 0;
+        if !stale {
+            let t = Instant::now();
+            let points: Vec<Point3<f32>> = local
+                .points()
+                .iter()
+                .map(|p| Point3::new(p[0], p[1], p[2]))
+                .collect();
+            let origin = message.world_from_camera.translation.vector.cast::<f32>();
+            tree.insert_scan(&points, Point3::from(origin), m.octree_max_range);
+            times.octree += t.elapsed();
+            cloud.extend_from(&local);
+            since_compaction += local.len();
+            // Keep the global cloud at one point per voxel: compact once it has doubled.
+            if since_compaction > cloud.len() / 2 && cloud.len() > 200_000 {
+                cloud = voxel.filter(&cloud)?;
+                since_compaction = 0;
+            }
         }
         if m.semantic {
             let t = Instant::now();
@@ -1238,6 +1267,19 @@ fn mapping_thread(
         keyframes += 1;
         per_keyframe_ms.push(start.elapsed().as_secs_f64() * 1e3);
     }
+    if let (true, Some((base_tree, base_cloud))) = (stale, &base) {
+        let t = Instant::now();
+        let (new_tree, new_cloud) =
+            rebuild_maps(&placed, base_tree, base_cloud, &voxel, m.octree_max_range)?;
+        tree = new_tree;
+        cloud = new_cloud;
+        times.loop_correction += t.elapsed();
+        tracing::info!(
+            "octree and cloud rebuilt from {} corrected keyframe clouds in {:.0} ms",
+            placed.len(),
+            t.elapsed().as_secs_f64() * 1e3
+        );
+    }
     // A run without keyframes (localisation only) keeps a loaded cloud as it is.
     let cloud = if keyframes > 0 {
         voxel.filter(&cloud)?
@@ -1255,6 +1297,7 @@ fn mapping_thread(
         per_keyframe_ms,
         cpu_s: thread_cpu_seconds(),
         loop_corrections,
+        global_ba_corrections,
     })
 }
 
@@ -1265,16 +1308,13 @@ struct PlacedKeyframe {
     camera_cloud: PointCloud,
 }
 
-/// Re-places every keyframe after a loop: a keyframe still in the tracker's map takes its
+/// Re-places every keyframe after a correction: a keyframe still in the tracker's map takes its
 /// corrected pose (which also carries every bundle-adjustment refinement since it was
 /// created); one the tracker culled since moves with the nearest corrected keyframe (in
 /// creation order). Returns how many moved.
-fn replace_keyframes(placed: &mut [PlacedKeyframe], closure: &LoopClosure) -> usize {
-    let corrections: BTreeMap<KeyFrameId, _> = closure
-        .corrections
-        .iter()
-        .map(|c| (c.keyframe, c))
-        .collect();
+fn replace_keyframes(placed: &mut [PlacedKeyframe], corrections: &[KeyFrameCorrection]) -> usize {
+    let corrections: BTreeMap<KeyFrameId, _> =
+        corrections.iter().map(|c| (c.keyframe, c)).collect();
     let mut moved = 0;
     for keyframe in placed.iter_mut() {
         let Some(id) = keyframe.keyframe_id else {

@@ -92,6 +92,7 @@ fn render() -> Rendered {
 }
 
 struct Run {
+    global_bas: usize,
     trajectory: Vec<(f64, Isometry3<f64>)>,
     closures: Vec<sg_tracking::loop_closing::LoopClosure>,
     /// Per closure: the loop keyframe's pose right after it, and the frame times of the two
@@ -99,34 +100,56 @@ struct Run {
     loop_keyframes: Vec<(Isometry3<f64>, f64, f64)>,
 }
 
-fn run(rendered: &Rendered, loop_closing: bool) -> Run {
+/// How a run closes loops.
+#[derive(Clone, Copy, PartialEq)]
+enum Loops {
+    Off,
+    /// Essential graph only.
+    EssentialGraph,
+    /// Essential graph, then the global BA.
+    GlobalBa,
+}
+
+fn run(rendered: &Rendered, loops: Loops) -> Run {
     let settings = TrackerSettings {
         local_mapping: LocalMappingMode::Synchronous,
         ..TrackerSettings::default()
     };
     let mut tracker = Tracker::new(settings, &rendered.camera).expect("tracker");
     tracker.enable_relocalisation(vocabulary(), RelocalisationSettings::default());
-    if loop_closing {
+    if loops != Loops::Off {
         tracker
-            .enable_loop_closing(LoopClosingSettings::default())
+            .enable_loop_closing(LoopClosingSettings {
+                global_bundle_adjustment: loops == Loops::GlobalBa,
+                ..LoopClosingSettings::default()
+            })
             .expect("loop closing");
     }
     let mut loop_keyframes = Vec::new();
     let mut seen = 0;
     for (grey, depth, t) in &rendered.frames {
         tracker.track_rgbd(grey, depth, *t).expect("tracking runs");
-        // The loop keyframe's pose right after a closure (it is the fixed vertex).
+        // The loop keyframe's pose right after a closure (it is the essential graph's fixed
+        // vertex; a global BA may refine it later).
         while seen < tracker.loop_closures().len() {
             let closure = &tracker.loop_closures()[seen];
             let map = tracker.map();
             let map = map.read();
             let current = map.keyframe(closure.current).expect("current keyframe");
             let other = map.keyframe(closure.loop_keyframe).expect("loop keyframe");
-            loop_keyframes.push((other.camera_from_world, current.timestamp, other.timestamp));
+            let loop_pose = closure
+                .corrections
+                .iter()
+                .find(|c| c.keyframe == closure.loop_keyframe)
+                .expect("the loop keyframe's correction")
+                .world_from_camera_after
+                .inverse();
+            loop_keyframes.push((loop_pose, current.timestamp, other.timestamp));
             seen += 1;
         }
     }
     Run {
+        global_bas: tracker.global_bundle_adjustments(),
         trajectory: tracker.camera_trajectory(),
         closures: tracker.loop_closures().to_vec(),
         loop_keyframes,
@@ -155,14 +178,38 @@ fn loop_closing_halves_end_point_drift_on_a_sim_loop() {
     // The replay maps the file onto the scene exactly: back at the start after one lap.
     assert!(truth_end.translation.vector.norm() < 1e-3);
 
-    let open = run(&rendered, false);
+    let open = run(&rendered, Loops::Off);
     let t = std::time::Instant::now();
-    let closed = run(&rendered, true);
+    let closed = run(&rendered, Loops::GlobalBa);
     println!(
         "tracked with loop closing in {:.1} s",
         t.elapsed().as_secs_f64()
     );
     assert!(open.closures.is_empty());
+    let graph_only = run(&rendered, Loops::EssentialGraph);
+    assert_eq!(graph_only.global_bas, 0);
+    assert!(closed.global_bas >= 1, "a global BA ran after the loop");
+    // The whole trajectory against the ground truth (no alignment: both start at the
+    // identity): the global BA refines what the essential graph left.
+    let rmse = |r: &Run| {
+        let errors: Vec<f64> = rendered
+            .frames
+            .iter()
+            .zip(&rendered.groundtruth)
+            .filter_map(|((_, _, t), truth)| {
+                pose_at(r, *t)
+                    .map(|p| (p.translation.vector - truth.translation.vector).norm_squared())
+            })
+            .collect();
+        (errors.iter().sum::<f64>() / errors.len() as f64).sqrt()
+    };
+    let (rmse_open, rmse_graph, rmse_ba) = (rmse(&open), rmse(&graph_only), rmse(&closed));
+    println!(
+        "trajectory error rmse (no alignment): no loop closing {rmse_open:.4} m, essential graph {rmse_graph:.4} m, \
+         + global BA {rmse_ba:.4} m"
+    );
+    assert!(rmse_graph < rmse_open, "{rmse_graph} vs {rmse_open}");
+    assert!(rmse_ba <= rmse_graph, "{rmse_ba} vs {rmse_graph}");
     let drift = |r: &Run| {
         let p = pose_at(r, t_end).expect("end frame tracked");
         (p.translation.vector - truth_end.translation.vector).norm()

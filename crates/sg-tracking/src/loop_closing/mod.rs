@@ -26,8 +26,14 @@
 //!    loop keyframe fixed, relative measurements taken from the poses before correction except
 //!    for the loop edges; every map point then follows its reference keyframe.
 //!
-//! Global bundle adjustment after the loop is not done (future work).
+//! 4. *Global bundle adjustment* ([`global_ba`], when
+//!    [`LoopClosingSettings::global_bundle_adjustment`]): after the essential graph, every
+//!    pose and point is refined on a background thread and written back when ready.
+//!
+//! Every change of keyframe poses (a loop's correction, a global BA's write-back) is reported
+//! as a [`MapCorrection`].
 
+pub mod global_ba;
 pub mod pose_graph;
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -78,6 +84,9 @@ pub struct LoopClosingSettings {
     pub max_rotation_per_metre: f64,
     /// RANSAC parameters (iterations, seed) shared with relocalisation.
     pub ransac: RelocalisationSettings,
+    /// Refine the whole map by a global bundle adjustment in the background after each loop
+    /// (true).
+    pub global_bundle_adjustment: bool,
 }
 
 impl Default for LoopClosingSettings {
@@ -97,8 +106,33 @@ impl Default for LoopClosingSettings {
             max_rotation_base_deg: 2.0,
             max_rotation_per_metre: 1.0,
             ransac: RelocalisationSettings::default(),
+            global_bundle_adjustment: true,
         }
     }
+}
+
+/// What moved the keyframes of a [`MapCorrection`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CorrectionCause {
+    /// A closed loop (the keyframe that closed it and its match across the loop).
+    Loop {
+        /// The keyframe that closed the loop.
+        current: KeyFrameId,
+        /// The matched keyframe across the loop.
+        loop_keyframe: KeyFrameId,
+    },
+    /// A global bundle adjustment's write-back.
+    GlobalBundleAdjustment,
+}
+
+/// A change of keyframe poses: anything attached to keyframe `k` moves by
+/// `world_from_camera_after · world_from_camera_before⁻¹` (world to world).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapCorrection {
+    /// Why.
+    pub cause: CorrectionCause,
+    /// Every keyframe's correction.
+    pub corrections: Vec<KeyFrameCorrection>,
 }
 
 /// The pose change of one keyframe in a loop correction.

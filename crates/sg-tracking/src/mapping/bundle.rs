@@ -55,7 +55,27 @@ pub fn build_local_bundle(
     max_keyframes: usize,
 ) -> Option<LocalBundle> {
     let kf = map.keyframe(current)?;
-    let calibration = kf.calibration.clone();
+    let mut local: Vec<KeyFrameId> = vec![current];
+    local.extend(
+        kf.ordered_connections
+            .iter()
+            .take(max_keyframes.saturating_sub(1))
+            .map(|(k, _)| *k),
+    );
+    bundle_of(map, local)
+}
+
+/// The global BA problem: every keyframe free (except the segment origins, the gauge) and
+/// every map point; `None` for an empty map.
+pub fn build_global_bundle(map: &Map) -> Option<LocalBundle> {
+    bundle_of(map, map.keyframes().map(|k| k.id).collect())
+}
+
+/// The BA problem of the keyframes `local` (free unless a segment origin), every point they
+/// observe and, fixed, the other keyframes observing those points.
+fn bundle_of(map: &Map, mut local: Vec<KeyFrameId>) -> Option<LocalBundle> {
+    local.retain(|k| map.keyframe(*k).is_some());
+    let calibration = map.keyframe(*local.first()?)?.calibration.clone();
     let camera = &calibration.camera;
     let intrinsics = StereoIntrinsics {
         fx: camera.fx,
@@ -64,14 +84,6 @@ pub fn build_local_bundle(
         cy: camera.cy,
         bf: calibration.bf,
     };
-    let mut local: Vec<KeyFrameId> = vec![current];
-    local.extend(
-        kf.ordered_connections
-            .iter()
-            .take(max_keyframes.saturating_sub(1))
-            .map(|(k, _)| *k),
-    );
-    local.retain(|k| map.keyframe(*k).is_some());
     local.sort_unstable();
     local.dedup();
     let mut points: Vec<MapPointId> = local

@@ -31,7 +31,9 @@ use std::time::{Duration, Instant};
 
 use parking_lot::{RwLockUpgradableReadGuard, RwLockWriteGuard};
 
-pub use bundle::{build_local_bundle, write_back, BundleWriteBack, LocalBundle};
+pub use bundle::{
+    build_global_bundle, build_local_bundle, write_back, BundleWriteBack, LocalBundle,
+};
 pub use culling::{cull_keyframes, is_redundant, KeyFrameCullingSettings};
 pub use fusion::{apply_fusion, fuse_matches, fusion_targets, FuseMatch, FusionSettings};
 pub use thread::LocalMapper;

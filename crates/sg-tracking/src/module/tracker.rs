@@ -34,7 +34,11 @@ use crate::data::{
 use crate::error::{Result, TrackingError};
 use crate::feature::{FeatureExtractor, Features, OrbExtractor, OrbSettings};
 use crate::image::{DepthImage, GrayImage};
-use crate::loop_closing::{LoopCloser, LoopClosingSettings, LoopClosure};
+use crate::loop_closing::global_ba::{apply_global_bundle, GlobalBundleJob};
+use crate::loop_closing::{
+    CorrectionCause, KeyFrameCorrection, LoopCloser, LoopClosingSettings, LoopClosure,
+    MapCorrection,
+};
 use crate::mapping::{
     KeyFrameMappingReport, LocalMapper, LocalMapping, LocalMappingMode, LocalMappingSettings,
 };
@@ -253,6 +257,14 @@ struct PlaceRecognition {
     pending_loop: Vec<KeyFrameId>,
     /// Loops closed so far.
     closures: Vec<LoopClosure>,
+    /// Every keyframe-pose change so far (loops and global BA write-backs), in order.
+    corrections: Vec<MapCorrection>,
+    /// Run a global BA after each loop.
+    global_ba: bool,
+    /// The global BA running in the background.
+    global_ba_job: Option<GlobalBundleJob>,
+    /// Global BAs written back so far.
+    global_ba_done: usize,
 }
 
 impl std::fmt::Debug for Tracker {
@@ -347,6 +359,10 @@ impl Tracker {
             loop_closer: None,
             pending_loop: Vec::new(),
             closures: Vec::new(),
+            corrections: Vec::new(),
+            global_ba: false,
+            global_ba_job: None,
+            global_ba_done: 0,
         });
     }
 
@@ -387,7 +403,94 @@ impl Tracker {
             });
         };
         place.loop_closer = Some(LoopCloser::new(settings, pose));
+        place.global_ba = settings.global_bundle_adjustment;
         Ok(())
+    }
+
+    /// Every change of keyframe poses so far (closed loops, global BA write-backs), in order:
+    /// what a caller that built things from keyframes (clouds, octree, objects) follows.
+    pub fn map_corrections(&self) -> &[MapCorrection] {
+        self.place
+            .as_ref()
+            .map_or(&[], |p| p.corrections.as_slice())
+    }
+
+    /// Global bundle adjustments written back so far.
+    pub fn global_bundle_adjustments(&self) -> usize {
+        self.place.as_ref().map_or(0, |p| p.global_ba_done)
+    }
+
+    /// Waits for a global BA still running (after the last loop) and writes it back: call at
+    /// the end of a run so that the trajectory and maps get its refinement.
+    pub fn finish_global_bundle_adjustment(&mut self) {
+        self.wait_for_mapping();
+        let Some(job) = self.place.as_mut().and_then(|p| p.global_ba_job.take()) else {
+            return;
+        };
+        if let Some(corrections) = self.write_back_global_ba(job) {
+            self.follow_correction(None, &corrections);
+        }
+    }
+
+    /// Joins a finished global BA job and writes its solution into the map.
+    fn write_back_global_ba(&mut self, job: GlobalBundleJob) -> Option<Vec<KeyFrameCorrection>> {
+        let t = std::time::Instant::now();
+        let (bundle, result) = job.join()?;
+        let corrections = apply_global_bundle(&mut self.map.write(), &bundle, &result);
+        tracing::info!(
+            "global BA: {} keyframes, {} points, {} iterations, cost {:.1} -> {:.1} (write-back {:.1} ms)",
+            bundle.free_keyframes(),
+            bundle.points.len(),
+            result.iterations,
+            result.initial_cost,
+            result.final_cost,
+            t.elapsed().as_secs_f64() * 1e3
+        );
+        let place = self.place.as_mut()?;
+        place.global_ba_done += 1;
+        place.corrections.push(MapCorrection {
+            cause: CorrectionCause::GlobalBundleAdjustment,
+            corrections: corrections.clone(),
+        });
+        Some(corrections)
+    }
+
+    /// Moves the current frame (next frame's "last frame") with its reference keyframe's
+    /// correction and re-resolves its matched points (fused or erased by the correction).
+    fn follow_correction(&mut self, frame: Option<&mut Frame>, corrections: &[KeyFrameCorrection]) {
+        let map = self.map.read();
+        let moved = self.reference_keyframe.and_then(|r| {
+            let r = map.resolve_keyframe(r)?;
+            corrections.iter().find(|c| c.keyframe == r)
+        });
+        let frame = match frame {
+            Some(f) => Some(f),
+            None => self.last_frame.as_mut(),
+        };
+        let Some(frame) = frame else { return };
+        if let (Some(c), Some(tcw)) = (moved, frame.camera_from_world) {
+            let corrected = renormalized(
+                &(tcw * c.world_from_camera_before * c.world_from_camera_after.inverse()),
+            );
+            frame.camera_from_world = Some(corrected);
+            if self.last_good_pose.is_some() {
+                self.last_good_pose = Some(corrected);
+            }
+        }
+        for m in frame.map_points.iter_mut() {
+            if let Some(matched) = m {
+                match map
+                    .resolve_map_point(matched.id)
+                    .and_then(|id| map.map_point(id))
+                {
+                    Some(p) => {
+                        matched.id = p.id;
+                        matched.position = p.position;
+                    }
+                    None => *m = None,
+                }
+            }
+        }
     }
 
     /// The loops closed so far, in order (each with every keyframe's pose correction).
@@ -402,18 +505,33 @@ impl Tracker {
             MappingBackend::Thread(mapper) => mapper.is_idle() && mapper.queued() == 0,
             _ => true,
         };
+        if !idle {
+            return;
+        }
+        // A finished global BA is written back first.
+        let finished = self
+            .place
+            .as_mut()
+            .filter(|p| p.global_ba_job.as_ref().is_some_and(|j| j.is_finished()))
+            .and_then(|p| p.global_ba_job.take());
+        if let Some(job) = finished {
+            if let Some(corrections) = self.write_back_global_ba(job) {
+                self.follow_correction(Some(frame), &corrections);
+            }
+        }
         let Some(place) = &mut self.place else {
             return;
         };
-        let Some(closer) = &mut place.loop_closer else {
-            return;
-        };
-        if !idle || place.pending_loop.is_empty() {
+        if place.loop_closer.is_none() || place.pending_loop.is_empty() {
             return;
         }
         let pending = std::mem::take(&mut place.pending_loop);
         for kf in pending {
             let closure = {
+                let Some(place) = &mut self.place else { return };
+                let Some(closer) = &mut place.loop_closer else {
+                    return;
+                };
                 let mut map = self.map.write();
                 let mut database = place.database.lock();
                 database.prune(&map);
@@ -422,36 +540,7 @@ impl Tracker {
             let Some(closure) = closure else {
                 continue;
             };
-            // The current frame (next frame's "last frame") moves with its reference keyframe.
-            let map = self.map.read();
-            let moved = self.reference_keyframe.and_then(|r| {
-                let r = map.resolve_keyframe(r)?;
-                closure.corrections.iter().find(|c| c.keyframe == r)
-            });
-            if let (Some(c), Some(tcw)) = (moved, frame.camera_from_world) {
-                let corrected = renormalized(
-                    &(tcw * c.world_from_camera_before * c.world_from_camera_after.inverse()),
-                );
-                frame.camera_from_world = Some(corrected);
-                if self.last_good_pose.is_some() {
-                    self.last_good_pose = Some(corrected);
-                }
-            }
-            for m in frame.map_points.iter_mut() {
-                if let Some(matched) = m {
-                    match map
-                        .resolve_map_point(matched.id)
-                        .and_then(|id| map.map_point(id))
-                    {
-                        Some(p) => {
-                            matched.id = p.id;
-                            matched.position = p.position;
-                        }
-                        None => *m = None,
-                    }
-                }
-            }
-            drop(map);
+            self.follow_correction(Some(frame), &closure.corrections);
             tracing::info!(
                 "loop closed: {} <-> {} ({} matches, {} points fused)",
                 closure.current,
@@ -459,7 +548,33 @@ impl Tracker {
                 closure.matches,
                 closure.fused_points
             );
+            let ba = self.settings.mapping.ba;
+            let map = self.map.clone();
+            let Some(place) = &mut self.place else { return };
+            place.corrections.push(MapCorrection {
+                cause: CorrectionCause::Loop {
+                    current: closure.current,
+                    loop_keyframe: closure.loop_keyframe,
+                },
+                corrections: closure.corrections.clone(),
+            });
             place.closures.push(closure);
+            if place.global_ba {
+                // A running global BA is stale now: stop it and start over on the corrected map.
+                drop(place.global_ba_job.take());
+                match GlobalBundleJob::spawn(map, ba) {
+                    Ok(job) => place.global_ba_job = Some(job),
+                    Err(e) => tracing::warn!("cannot start the global BA thread ({e}); skipped"),
+                }
+                // Without a mapping thread everything is deterministic: the global BA is
+                // waited for and written back at once.
+                if !matches!(self.mapping, MappingBackend::Thread(_)) {
+                    let job = self.place.as_mut().and_then(|p| p.global_ba_job.take());
+                    if let Some(corrections) = job.and_then(|j| self.write_back_global_ba(j)) {
+                        self.follow_correction(Some(frame), &corrections);
+                    }
+                }
+            }
         }
     }
 
