@@ -93,16 +93,21 @@ fn accuracy(
     for (g, ms) in truth.iter().zip(&related) {
         let seen = keyframes_seen(g.instance_id);
         for m in ms {
+            let lo: [f64; 3] = std::array::from_fn(|k| m.centre[k] - m.size[k] / 2.0);
+            let hi: [f64; 3] = std::array::from_fn(|k| m.centre[k] + m.size[k] / 2.0);
             println!(
                 "{label}: {:>12} #{:<2} seen in {seen:>2} keyframes: centre err {:.3} m, size \
-                 {:.2?} vs {:.2?} (err {:.3} m), {} observations",
+                 {:.2?} vs {:.2?} (err {:.3} m), {} observations; bounds {lo:.2?}..{hi:.2?} vs \
+                 {:.2?}..{:.2?}",
                 g.class,
                 g.instance_id,
                 dist(&g.centre(), &m.centre),
                 m.size,
                 g.size(),
                 dist(&g.size(), &m.size),
-                m.observations
+                m.observations,
+                g.min,
+                g.max
             );
         }
         if seen < 3 {
@@ -233,12 +238,15 @@ fn walking_xyz_objects_end_to_end() {
     assert!(by_visible.not_once.is_empty(), "{:?}", by_visible.not_once);
 }
 
-/// The full bounds of the semantic issue, end to end. Not met: a chair detection behind the
-/// desk measured on the desk's front edge in two keyframes gives a false chair, and the potted
-/// plant's centre is off by 0.23 m (its pot and foliage are separate clusters in most views;
-/// see crates/sg-semantic/README.md, Status).
+/// The full bounds of the semantic issue, end to end. Not met, measured 2026-12-12: no false
+/// object, median centre error 0.025 m, median size error 0.047 m against the visible
+/// surfaces (0.045 / 0.087 m against the solids), but chair #5's box reaches the back wall
+/// 0.45 m behind it (max centre error 0.231 m): in the keyframes where people and the desk
+/// hide it, chair #5 is 10-20% visible and the wall seen through it never reaches its box's
+/// border, so no plane test calls it background; it is in the chair's cluster or joined as
+/// an occluded part (see crates/sg-semantic/README.md, Status).
 #[test]
-#[ignore = "false object and max centre error not met (see crates/sg-semantic/README.md)"]
+#[ignore = "max centre error not met: chair #5 reaches the wall behind it (0.231 m; see crates/sg-semantic/README.md)"]
 fn walking_xyz_objects_end_to_end_meet_the_semantic_bounds() {
     let (by_geometry, by_visible) = run_and_evaluate("system-objects-bounds");
     for (truth, a) in [("visible", &by_visible), ("geometry", &by_geometry)] {

@@ -6,7 +6,7 @@
 //!
 //! Environment: `SG_RATIO` (ratio test), `SG_GRAZING` (grazing factor), `SG_BRIDGE`
 //! (occlusion margin in metres, or anything else to disable bridges), `SG_SEMANTIC_DEBUG=1`
-//! (print the measured and true bounds).
+//! (print the measured and true bounds), `SG_STEP` (frames between the keyframes, 10).
 
 use sg_detect::ClassTable;
 use sg_geometry::BoundingBox;
@@ -39,7 +39,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         config.occlusion_margin = m.parse().ok();
     }
     let extractor = ObjectExtractor::new(*sim.camera(), 5000.0, config)?;
-    for index in (0..frames).step_by(10) {
+    let step: usize = std::env::var("SG_STEP")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(10);
+    for index in (0..frames).step_by(step.max(1)) {
         let frame = sim.frame(index);
         let (w, h) = frame.depth.dimensions();
         let depth = DepthImage {
@@ -66,13 +70,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             };
             let bbox = BoundingBox::new(d.x, d.y, d.x + d.w, d.y + d.h);
             let start = std::time::Instant::now();
-            let result = extractor.extract(
+            // The keyframe's other static boxes, as the mapper gives them.
+            let others: Vec<BoundingBox> = visible
+                .iter()
+                .filter(|o| o.class != "person" && o.instance_id != d.instance_id)
+                .map(|o| BoundingBox::new(o.x, o.y, o.x + o.w, o.y + o.h))
+                .collect();
+            let result = extractor.extract_among(
                 depth,
                 &frame.world_from_camera,
                 &d.class,
                 1.0,
                 &bbox,
                 &people,
+                &others,
             )?;
             let ms = start.elapsed().as_secs_f64() * 1e3;
             let c = gt.centre();

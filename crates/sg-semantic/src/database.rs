@@ -4,7 +4,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use nalgebra::Point3;
+use nalgebra::{Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
 use crate::association::{assign, Assignment, CostModel, Gates};
@@ -390,6 +390,32 @@ impl ObjectDatabase {
         let object = &mut self.objects[index];
         object.fuse(input.observation, keyframe);
         set_box(object, bounds);
+    }
+
+    /// Moves objects rigidly after a map correction (a closed loop): `correction` gives each
+    /// object's world-to-world motion (`None`: stays). The centre moves; an object with a
+    /// fused extent moves its cells and takes its box from them again, one without keeps its
+    /// size. Returns how many objects moved.
+    pub fn correct_objects(
+        &mut self,
+        correction: impl Fn(&SemanticObject) -> Option<Isometry3<f64>>,
+    ) -> usize {
+        let mut moved = 0;
+        for object in &mut self.objects {
+            let Some(c) = correction(object) else {
+                continue;
+            };
+            let centre = c * Point3::from(object.centre);
+            object.centre = [centre.x, centre.y, centre.z];
+            if let (Some(cfg), Some(extent)) =
+                (&self.config.extent, self.extents.get_mut(&object.id))
+            {
+                extent.transform(&c);
+                set_box(object, extent.bounds(cfg));
+            }
+            moved += 1;
+        }
+        moved
     }
 
     /// Merges objects whose boxes overlap by at least `fraction` of the smaller box: of one

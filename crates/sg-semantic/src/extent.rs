@@ -21,7 +21,7 @@
 
 use std::collections::HashMap;
 
-use nalgebra::Point3;
+use nalgebra::{Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
 /// What one observation says about a world point: part of the object there (`Some(true)`),
@@ -317,6 +317,26 @@ impl ObjectExtent {
                     },
                 );
             }
+        }
+    }
+
+    /// Moves the extent rigidly by `world_from_world` (a loop correction of the map): each
+    /// cell's point bounds move with their centre and the cells are binned anew (counts of
+    /// cells that land together add up). The rotation of a cell's own bounds is left out: a
+    /// loop turns a map by degrees, which moves the corners of a 4 cm cell by under 2 mm.
+    pub fn transform(&mut self, world_from_world: &Isometry3<f64>) {
+        let old = std::mem::take(&mut self.cells);
+        for (_, cell) in old {
+            let centre: [f64; 3] =
+                std::array::from_fn(|k| 0.5 * (cell.bounds.min[k] + cell.bounds.max[k]));
+            let moved = world_from_world * Point3::from(centre);
+            let shift: [f64; 3] = std::array::from_fn(|k| moved[k] - centre[k]);
+            let bounds = CellBounds {
+                min: std::array::from_fn(|k| cell.bounds.min[k] + shift[k]),
+                max: std::array::from_fn(|k| cell.bounds.max[k] + shift[k]),
+            };
+            let key = cell_of(&[moved.x, moved.y, moved.z], self.voxel_size);
+            self.add_cell(key, cell.hits, cell.seen, &bounds, usize::MAX);
         }
     }
 

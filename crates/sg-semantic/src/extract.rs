@@ -48,17 +48,18 @@
 //! 6. **Occluded parts** (addition, [`ExtractorConfig::join_occluded_parts`], full-box extent
 //!    only). One part of an object can hide the part behind it where they meet in the image
 //!    (a plant's foliage over its pot, a desk's top over its far legs), so that 2 cm splits
-//!    them into clusters of which the similarity keeps one. The best cluster is joined, in
-//!    rounds, by every other cluster of `B` that is seen only *behind* the union where they
-//!    meet (consecutive samples of a grid row or column with only background, invalid or
-//!    masked cells between them; farther by more than `occlusion_margin` at two or more such
-//!    contacts, nearer at none; the nearest contact within `occlusion_max_gap` in 3D), that
-//!    does not go on beyond `B` (its border samples do not continue, off the background,
-//!    into the ring on most of some side: a surface behind the object that is larger than
-//!    it) and that is not mostly inside a smaller box of another detection of the keyframe
-//!    (a chair's legs seen under a desk: [`ObjectExtractor::extract_among`]). Clutter in
-//!    front of the object is never joined (it is in front where they meet). The union is
-//!    scored as one cluster.
+//!    them into clusters of which the similarity keeps one. The best cluster is joined by
+//!    every other cluster of `B` that is seen only *behind* it where they meet (consecutive
+//!    samples of a grid row or column with only background, invalid or masked cells between
+//!    them; farther by more than `occlusion_margin` at two or more such contacts, nearer at
+//!    none; the nearest contact within `occlusion_max_gap` in 3D), that has fewer samples
+//!    than it, that does not go on beyond `B` (its border samples do not continue, off the
+//!    background, into the ring on most of some side: a surface behind the object that is
+//!    larger than it) and that is not mostly inside the smaller boxes of the keyframe's other
+//!    detections (a chair's legs seen under a desk: [`ObjectExtractor::extract_among`]).
+//!    Clutter in front of the object is never joined (it is in front where they meet); a
+//!    cluster behind a joined part is not joined either (one round). The union is scored as
+//!    one cluster.
 //! 7. **Ratio test.** The best and the second-best similarity are tracked (a new best demotes
 //!    the old best, the reference's bug fixed); the best (with its occluded parts: the
 //!    runner-up is then the best cluster outside them) is kept only when
@@ -200,10 +201,10 @@ pub struct ExtractorConfig {
     /// rejected ([`Rejection::AtImageBorder`]) when false.
     pub measure_partial_views: bool,
     /// Occluded parts (with [`ExtentSource::FullBox`]): the chosen cluster is joined by the
-    /// other clusters of the box seen only behind it where they meet it in the image (an
+    /// smaller clusters of the box seen only behind it where they meet it in the image (an
     /// object's own part hidden in part by another part of it: a plant's pot below its
     /// foliage, a desk's far legs below its top), that do not go on beyond the box, are not
-    /// mostly inside a smaller box of another detection and come within
+    /// mostly inside the smaller boxes of other detections and come within
     /// `occlusion_max_gap` of it in 3D; see the [module docs](self), step 6.
     #[serde(default = "default_true")]
     pub join_occluded_parts: bool,
@@ -1055,18 +1056,17 @@ struct JoinContext<'a> {
     fraction: f64,
 }
 
-/// Rounds of joining (a part seen behind a part joined in the previous round).
-const JOIN_ROUNDS: usize = 4;
-
 impl JoinContext<'_> {
-    /// The cluster `start` and the clusters joined to it as its occluded parts, in rounds:
-    /// a cluster joins when, where it meets the union in the image (consecutive counted
-    /// samples of a grid row or column, only uncounted cells between them), it is behind it
-    /// by more than `margin` at two contacts or more and never in front of it, the nearest of those contacts is within `max_gap` in 3D,
-    /// it does not go on beyond the box (its border samples continue into the ring, off the
-    /// background planes, on a surface no steeper than `grazing_factor` sample spacings:
-    /// [`goes_beyond`]) and it is not mostly (more than half of its samples) inside a smaller
-    /// box of another detection.
+    /// The cluster `start` and the clusters joined to it as its occluded parts: a cluster
+    /// joins when, where it meets `start` in the image (consecutive counted samples of a grid
+    /// row or column, only uncounted cells between them), it is behind it by more than
+    /// `margin` at two contacts or more and never in front of it, the nearest of those
+    /// contacts is within `max_gap` in 3D, it has fewer samples than `start` (a part hidden
+    /// behind the object's main visible part; the floor and a wall joined at the image border,
+    /// where their continuation is not seen, are larger) and it is
+    /// [`eligible`](Self::eligible). One round:
+    /// a cluster behind a joined part does not join (a second round let the wall behind a
+    /// desk's far legs in, measured on sg-sim walking_xyz end to end).
     fn with_occluded_parts(&self, start: usize) -> Vec<usize> {
         let grid = self.grid;
         let n = grid.points.len();
@@ -1076,86 +1076,80 @@ impl JoinContext<'_> {
                 comp_of[i] = c as u32;
             }
         }
-        let mut joined = vec![false; self.components.len()];
-        joined[start] = true;
-        let mut union = vec![start];
-        let mut eligible: Vec<Option<bool>> = vec![None; self.components.len()];
-        for _ in 0..JOIN_ROUNDS {
-            // Per cluster: (behind, in front, nearest 3D distance squared) at its contacts
-            // with the union: consecutive counted samples of a grid row or column (only
-            // uncounted cells between them: background, invalid or masked depth) of which
-            // one is in the union and the other is not.
-            let mut contact: std::collections::HashMap<u32, (usize, usize, f32)> =
-                Default::default();
-            let mut record = |i: usize, j: usize| {
-                let (ci, cj) = (comp_of[i], comp_of[j]);
-                if ci == cj || joined[ci as usize] == joined[cj as usize] {
-                    return;
+        let start = start as u32;
+        // Per cluster: (behind, in front, nearest 3D distance squared) at its contacts with
+        // `start`: consecutive counted samples of a grid row or column (only uncounted cells
+        // between them: background, invalid or masked depth) of which one is in `start`.
+        let mut contact: std::collections::HashMap<u32, (usize, usize, f32)> = Default::default();
+        let mut record = |i: usize, j: usize| {
+            let (ci, cj) = (comp_of[i], comp_of[j]);
+            if ci == cj || (ci != start && cj != start) {
+                return;
+            }
+            let (u, o) = if ci == start { (i, j) } else { (j, i) };
+            let (p, q) = (grid.points[u], grid.points[o]);
+            let entry = contact.entry(comp_of[o]).or_insert((0, 0, f32::MAX));
+            if q[2] > p[2] + self.margin {
+                entry.0 += 1;
+                let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
+                entry.2 = entry.2.min(d2);
+            } else if q[2] < p[2] - self.margin {
+                entry.1 += 1;
+            }
+        };
+        let mut scan = |cells: &mut dyn Iterator<Item = usize>| {
+            let mut last: Option<usize> = None;
+            for k in cells {
+                let j = grid.cell[k];
+                if j == crate::segment::EMPTY || comp_of[j as usize] == u32::MAX {
+                    continue;
                 }
-                let (u, o) = if joined[ci as usize] { (i, j) } else { (j, i) };
-                let (p, q) = (grid.points[u], grid.points[o]);
-                let entry = contact.entry(comp_of[o]).or_insert((0, 0, f32::MAX));
-                if q[2] > p[2] + self.margin {
-                    entry.0 += 1;
-                    let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
-                    entry.2 = entry.2.min(d2);
-                } else if q[2] < p[2] - self.margin {
-                    entry.1 += 1;
+                if let Some(i) = last {
+                    record(i, j as usize);
                 }
-            };
-            let mut scan = |cells: &mut dyn Iterator<Item = usize>| {
-                let mut last: Option<usize> = None;
-                for k in cells {
-                    let j = grid.cell[k];
-                    if j == crate::segment::EMPTY || comp_of[j as usize] == u32::MAX {
-                        continue;
-                    }
-                    if let Some(i) = last {
-                        record(i, j as usize);
-                    }
-                    last = Some(j as usize);
-                }
-            };
-            for r in 0..grid.rows {
-                scan(&mut (r * grid.cols..(r + 1) * grid.cols));
+                last = Some(j as usize);
             }
-            for c in 0..grid.cols {
-                scan(&mut (0..grid.rows).map(|r| r * grid.cols + c));
-            }
-            let mut added: Vec<usize> = contact
-                .into_iter()
-                .filter(|&(_, (behind, front, d2))| {
-                    behind >= 2 && front == 0 && d2 <= self.max_gap * self.max_gap
-                })
-                .map(|(c, _)| c as usize)
-                .filter(|&c| *eligible[c].get_or_insert_with(|| self.eligible(c, &comp_of)))
-                .collect();
-            if added.is_empty() {
-                break;
-            }
-            added.sort_unstable();
-            for &c in &added {
-                joined[c] = true;
-            }
-            union.extend(&added);
+        };
+        for r in 0..grid.rows {
+            scan(&mut (r * grid.cols..(r + 1) * grid.cols));
         }
-        union
+        for c in 0..grid.cols {
+            scan(&mut (0..grid.rows).map(|r| r * grid.cols + c));
+        }
+        let mut parts: Vec<usize> = contact
+            .into_iter()
+            .filter(|&(_, (behind, front, d2))| {
+                behind >= 2 && front == 0 && d2 <= self.max_gap * self.max_gap
+            })
+            .map(|(c, _)| c as usize)
+            .filter(|&c| self.components[c].len() < self.components[start as usize].len())
+            .filter(|&c| self.eligible(c, &comp_of))
+            .collect();
+        parts.sort_unstable();
+        parts.insert(0, start as usize);
+        parts
     }
 
-    /// Whether cluster `c` may be an occluded part: not going on beyond the box and not mostly
-    /// inside a smaller box of another detection.
+    /// Whether cluster `c` may be an occluded part: not mostly (more than half of its samples)
+    /// inside the smaller boxes of the keyframe's other detections (their objects' parts: a
+    /// chair's legs under a desk) and not going on beyond the box ([`goes_beyond`]: its border
+    /// samples continue into the ring, off the background planes, on a surface no steeper than
+    /// `grazing_factor` sample spacings, on most of some side).
     fn eligible(&self, c: usize, comp_of: &[u32]) -> bool {
         let members = &self.components[c];
         let area = self.full.area();
-        for b in self.other_boxes {
-            if b.area() >= area {
-                continue;
-            }
+        let smaller: Vec<&BoundingBox> = self
+            .other_boxes
+            .iter()
+            .filter(|b| b.area() < area)
+            .collect();
+        if !smaller.is_empty() {
             let inside = members
                 .iter()
                 .filter(|&&i| {
                     let [u, v] = self.pixels[i];
-                    b.contains(&nalgebra::Point2::new(f64::from(u), f64::from(v)))
+                    let p = nalgebra::Point2::new(f64::from(u), f64::from(v));
+                    smaller.iter().any(|b| b.contains(&p))
                 })
                 .count();
             if 2 * inside > members.len() {
@@ -1182,6 +1176,7 @@ impl JoinContext<'_> {
             let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
             d2 < (self.grazing_factor * spacing).powi(2)
         };
+
         let sides = self.frame.continuation(grid, &is_member, &continues);
         !goes_beyond(&sides, self.fraction)
     }

@@ -122,6 +122,14 @@ impl ObjectMapper {
         &self.database
     }
 
+    /// Moves the objects after a map correction (see [`ObjectDatabase::correct_objects`]).
+    pub fn correct_objects(
+        &mut self,
+        correction: impl Fn(&crate::SemanticObject) -> Option<Isometry3<f64>>,
+    ) -> usize {
+        self.database.correct_objects(correction)
+    }
+
     /// Takes the database out.
     pub fn into_database(self) -> ObjectDatabase {
         self.database

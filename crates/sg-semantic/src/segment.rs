@@ -462,7 +462,9 @@ pub(crate) fn cell_range(lo: f64, hi: f64, o: u32, s: u32, n: usize) -> std::ops
 
 /// How a set of samples meets the border of a box, per side (left, right, top, bottom):
 /// `(border, continuing)` where `border` counts the set's samples (`is_member`) in the
-/// outermost `border_cells` cells of the box on that side and `continuing` those of them for
+/// outermost `border_cells` cells of the box on that side that have valid samples outward
+/// (a sample whose outward band shows nothing, masked or invalid depth, is no evidence either
+/// way) and `continuing` those of them for
 /// which `continues(sample, band)` holds, `band` being the valid samples of the sample's row
 /// (left and right sides) or column (top and bottom) in the band of cells outward of that
 /// side, nearest to the box first: the set goes on beyond the box there.
@@ -514,6 +516,11 @@ pub(crate) fn border_continuation(
                     1 => band.extend(right.clone().filter_map(|cc| sample_at(r, cc))),
                     2 => band.extend(top.clone().rev().filter_map(|rr| sample_at(rr, c))),
                     _ => band.extend(bottom.clone().filter_map(|rr| sample_at(rr, c))),
+                }
+                // Nothing seen outward (masked, invalid or out-of-range depth): no evidence
+                // either way, the sample does not count.
+                if band.is_empty() {
+                    continue;
                 }
                 out[side].0 += 1;
                 if continues(j, &band) {
