@@ -40,12 +40,13 @@ for p in "${packages[@]}"; do
   fi
 done
 
-# sg-ros tests: Python's `mcap` + `mcap-ros2-support` (PyPI) decode the MCAP files we write.
+# sg-ros tests: Python's `mcap` + `mcap-ros2-support` (PyPI) decode the MCAP files we write;
+# `cyclonedds` (PyPI, wheel with the C library) is the ROS 2 DDS peer of feature `ros2`.
 install_python_mcap() {
-  if ! python3 -c "import mcap_ros2.decoder" >/dev/null 2>&1; then
-    echo "install-system-deps: pip installing mcap mcap-ros2-support" >&2
-    python3 -m pip install -q mcap mcap-ros2-support 2>/dev/null ||
-      python3 -m pip install -q --break-system-packages mcap mcap-ros2-support
+  if ! python3 -c "import mcap_ros2.decoder, cyclonedds.domain" >/dev/null 2>&1; then
+    echo "install-system-deps: pip installing mcap mcap-ros2-support cyclonedds" >&2
+    python3 -m pip install -q mcap mcap-ros2-support cyclonedds 2>/dev/null ||
+      python3 -m pip install -q --break-system-packages mcap mcap-ros2-support cyclonedds
   fi
 }
 

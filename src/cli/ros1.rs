@@ -478,6 +478,26 @@ pub mod live {
         run_node(args, &mut node, &receiver, stop)
     }
 
+    /// Joins ROS 2 DDS domain `domain_id` and runs [`run_node`] on it.
+    #[cfg(feature = "ros2")]
+    pub fn run_ros2_node(
+        args: &NodeArgs,
+        domain_id: u16,
+        stop: Arc<AtomicBool>,
+    ) -> anyhow::Result<NodeSummary> {
+        let (sender, receiver) = std::sync::mpsc::channel();
+        let mut node = sg_ros::ros2_node::Ros2Node::start(
+            domain_id,
+            &args.node_name,
+            &args.names.topics(),
+            &args.cmd_vel_topic,
+            &args.inputs.topics(),
+            sender,
+        )
+        .with_context(|| format!("starting the ROS 2 node (domain {domain_id})"))?;
+        run_node(args, &mut node, &receiver, stop)
+    }
+
     fn run_args(args: &NodeArgs, config: PathBuf) -> RunArgs {
         RunArgs {
             dataset: args.out.clone(),

@@ -22,6 +22,16 @@ pub struct Ros2Args {
 
 #[derive(Debug, Subcommand)]
 enum Ros2Command {
+    /// A live ROS 2 node (feature `ros2`, pure-Rust DDS): RGB-D images in on rt/<topic>,
+    /// poses, TF, path, clouds, objects, grid and OctoMap out.
+    #[cfg(feature = "ros2")]
+    Node {
+        #[command(flatten)]
+        node: Box<super::ros1::live::NodeArgs>,
+        /// DDS domain (default: ROS_DOMAIN_ID, else 0).
+        #[arg(long)]
+        domain_id: Option<u16>,
+    },
     /// Writes a run directory's outputs as an MCAP file (ROS 2 encodings).
     Mcap {
         /// Output directory of `sg-slam run`.
@@ -104,6 +114,23 @@ pub fn write_mcap(run_dir: &Path, out: &Path, names: &NameArgs) -> anyhow::Resul
 /// Runs `sg-slam ros2`.
 pub fn run(args: Ros2Args) -> anyhow::Result<()> {
     match args.command {
+        #[cfg(feature = "ros2")]
+        Ros2Command::Node { node, domain_id } => {
+            let domain_id = match domain_id {
+                Some(d) => d,
+                None => match std::env::var("ROS_DOMAIN_ID") {
+                    Ok(v) => v
+                        .trim()
+                        .parse()
+                        .map_err(|_| anyhow::anyhow!("ROS_DOMAIN_ID={v:?} is not a domain id"))?,
+                    Err(_) => 0,
+                },
+            };
+            let stop = super::ros1::live::ctrl_c_stop()?;
+            let summary = super::ros1::live::run_ros2_node(&node, domain_id, stop)?;
+            println!("{}", summary.describe());
+            Ok(())
+        }
         Ros2Command::Mcap { run, out, names } => {
             let s = write_mcap(&run, &out, &names)?;
             println!(
@@ -118,5 +145,242 @@ pub fn run(args: Ros2Args) -> anyhow::Result<()> {
             );
             Ok(())
         }
+    }
+}
+
+#[cfg(all(test, feature = "ros2"))]
+mod ros2_node_tests {
+    //! `sg-slam ros2 node` against a real DDS peer: Python's `cyclonedds` (PyPI, installed by
+    //! scripts/install-system-deps.sh) publishes an sg-sim sequence as sensor_msgs/Image +
+    //! CameraInfo on rt/camera/... and receives our PoseStamped and PointCloud2 on
+    //! rt/sg_slam/... with the ROS 2 type names. Run with
+    //! `cargo test -p sg-slam --features ros2 ros2_node_tests`.
+
+    use std::path::Path;
+    use std::process::{Command, Stdio};
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Arc;
+
+    use super::super::ros1::live::{run_ros2_node, NodeArgs};
+
+    fn node_args(out: &Path) -> NodeArgs {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            node: NodeArgs,
+        }
+        <Cli as clap::Parser>::try_parse_from([
+            "sg-slam-node",
+            "--out",
+            &out.display().to_string(),
+            "--detector",
+            "none",
+            "--idle-timeout",
+            "4",
+            "--linger",
+            "3",
+        ])
+        .expect("node arguments")
+        .node
+    }
+
+    fn f(v: &serde_json::Value) -> f64 {
+        v.as_f64().expect("number")
+    }
+
+    #[test]
+    fn a_cyclonedds_peer_feeds_the_node_and_receives_pose_and_cloud() {
+        let dir = sg_testdata::scratch_dir("ros2-live-node");
+        let sequence = dir.join("walking_xyz");
+        let mut options = sg_sim::SimOptions::new(sg_sim::Preset::WalkingXyz);
+        options.frames = Some(40);
+        sg_sim::Simulation::new(options)
+            .expect("simulation")
+            .write(&sequence)
+            .expect("sequence");
+        let camera = sg_geometry::RgbdCameraSettings::from_file(sequence.join("camera.yaml"))
+            .expect("camera.yaml");
+        let folder = sg_dataset::TumSequence::open_with_settings(&sequence, &camera).expect("open");
+        // Raw frames for the Python peer (rgb8, 32FC1 metres as the TUM bags carry depth).
+        let frames_dir = dir.join("frames");
+        std::fs::create_dir_all(&frames_dir).expect("frames dir");
+        let mut list = Vec::new();
+        for i in 0..folder.len() {
+            let frame = folder.load_frame(i).expect("frame");
+            let name = format!("{i:06}");
+            std::fs::write(frames_dir.join(format!("{name}.rgb")), frame.rgb.as_raw())
+                .expect("rgb");
+            let metres: Vec<u8> = frame
+                .depth
+                .raw
+                .as_raw()
+                .iter()
+                .flat_map(|&d| {
+                    let m = if d == 0 {
+                        f32::NAN
+                    } else {
+                        (f64::from(d) / camera.depth_map_factor) as f32
+                    };
+                    m.to_le_bytes()
+                })
+                .collect();
+            std::fs::write(frames_dir.join(format!("{name}.depth")), metres).expect("depth");
+            list.push(serde_json::json!({"t": frame.timestamp, "name": name}));
+        }
+        let c = &camera.camera;
+        let d = &c.distortion;
+        let meta = serde_json::json!({
+            "width": c.width, "height": c.height, "K": [c.fx, c.fy, c.cx, c.cy],
+            "D": [d.k1, d.k2, d.p1, d.p2, d.k3], "frames": list,
+        });
+        std::fs::write(frames_dir.join("frames.json"), meta.to_string()).expect("frames.json");
+
+        // The reference: the folder run.
+        let folder_out = dir.join("out_folder");
+        #[derive(clap::Parser)]
+        struct RunCli {
+            #[command(flatten)]
+            run: super::super::run::RunArgs,
+        }
+        let run_args = <RunCli as clap::Parser>::try_parse_from([
+            "sg-slam-run",
+            "--dataset",
+            &sequence.display().to_string(),
+            "--out",
+            &folder_out.display().to_string(),
+            "--detector",
+            "none",
+            "--no-progress",
+        ])
+        .expect("run arguments")
+        .run;
+        super::super::run::run_with_stop(run_args, Arc::new(AtomicBool::new(false)))
+            .expect("folder run");
+
+        // A domain of this test process only (not shared with another test run at once).
+        let domain = 100 + (std::process::id() % 100) as u16;
+        let script =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("crates/sg-ros/tests/py/ros2_peer.py");
+        let peer = Command::new("python3")
+            .arg(&script)
+            .args([
+                &domain.to_string(),
+                &frames_dir.display().to_string(),
+                "10",
+                "90",
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("python3 with cyclonedds (scripts/install-system-deps.sh)");
+        let node_out = dir.join("out_node");
+        let summary = run_ros2_node(
+            &node_args(&node_out),
+            domain,
+            Arc::new(AtomicBool::new(false)),
+        )
+        .expect("ROS 2 node");
+        eprintln!("{}", summary.describe());
+        std::fs::write(frames_dir.join("done"), b"").expect("done");
+        let out = peer.wait_with_output().expect("peer");
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "cyclonedds peer failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let got: serde_json::Value =
+            serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+        assert_eq!(got["matched"], true, "the peer discovered the node");
+        assert!(summary.received[2] >= 1, "camera info over DDS");
+        assert_eq!(
+            summary.frames,
+            folder.len(),
+            "every frame came over DDS and was paired"
+        );
+        let run = summary.run.as_ref().expect("run");
+        assert_eq!(run.tracked, folder.len());
+
+        // Poses: one per frame, in `map`, equal to the node's run directory's trajectory up
+        // to the local BA's later refinement, and (through map_from_world) to the folder run.
+        let poses = got["poses"].as_array().expect("poses");
+        assert_eq!(poses.len(), folder.len());
+        let read = |d: &Path| {
+            sg_dataset::read_tum_trajectory(d.join("CameraTrajectory.txt")).expect("trajectory")
+        };
+        let (folder_traj, node_traj) = (read(&folder_out), read(&node_out));
+        let world_from_map = sg_ros::map_from_world().inverse();
+        let mut largest_live = 0.0f64;
+        let mut live = sg_geometry::trajectory::Trajectory::new(Vec::new());
+        for (p, reference) in poses.iter().zip(&folder_traj.poses) {
+            assert_eq!(p["frame_id"], "map");
+            assert!((f(&p["stamp"]) - reference.timestamp).abs() < 1e-6);
+            let map_from_camera = nalgebra::Isometry3::from_parts(
+                nalgebra::Translation3::new(f(&p["p"][0]), f(&p["p"][1]), f(&p["p"][2])),
+                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    f(&p["q"][3]),
+                    f(&p["q"][0]),
+                    f(&p["q"][1]),
+                    f(&p["q"][2]),
+                )),
+            );
+            let world_from_camera = world_from_map * map_from_camera;
+            largest_live = largest_live.max(
+                (world_from_camera.translation.vector - reference.pose.translation.vector).norm(),
+            );
+            live.push(f(&p["stamp"]), world_from_camera);
+        }
+        let truth = folder.groundtruth().expect("ground truth");
+        let ate = |t| {
+            sg_geometry::trajectory::evaluate(
+                truth,
+                t,
+                &sg_geometry::trajectory::EvaluationOptions::default(),
+            )
+            .expect("ATE")
+            .ape_translation
+            .rmse
+        };
+        let (ate_folder, ate_live) = (ate(&folder_traj), ate(&live));
+        eprintln!("ATE folder {ate_folder:.6} m, live poses over DDS {ate_live:.6} m");
+        assert!(
+            (ate_folder - ate_live).abs() < 0.002,
+            "{ate_folder} vs {ate_live}"
+        );
+        let largest_node = folder_traj
+            .poses
+            .iter()
+            .zip(&node_traj.poses)
+            .map(|(a, b)| (a.pose.translation.vector - b.pose.translation.vector).norm())
+            .fold(0.0f64, f64::max);
+        eprintln!(
+            "ROS 2 node vs folder run: largest position difference {largest_node:.6} m, live \
+             poses vs folder {largest_live:.6} m"
+        );
+        // The input is the folder's (32FC1 metres back to DepthMapFactor units exactly); the
+        // run differs by the local-mapping thread's timing, as the ROS 1 bag test bounds it.
+        assert!(largest_node < 0.005, "{largest_node}");
+        // Live poses are tracking poses before the local BA refines them: compared by ATE.
+
+        // Clouds: a keyframe cloud, and last the system's global cloud as in cloud.ply.
+        let kf = &got["keyframe_cloud"];
+        assert_eq!(kf["frame_id"], "map");
+        assert_eq!(kf["fields"], serde_json::json!(["x", "y", "z", "rgb"]));
+        assert_eq!(kf["point_step"], 16);
+        let clouds = got["clouds"].as_array().expect("clouds");
+        let last = clouds.last().expect("a global cloud");
+        let cloud = sg_pointcloud::read_ply(node_out.join("cloud.ply")).expect("cloud.ply");
+        assert_eq!(last["n"].as_u64(), Some(cloud.len() as u64));
+        assert_eq!(last["bytes"].as_u64(), Some(16 * cloud.len() as u64));
+        let p = cloud.points()[0];
+        let colour = cloud.colors().expect("colours")[0];
+        let first = &last["first"];
+        assert!((f(&first[0]) - f64::from(p[2])).abs() < 1e-6);
+        assert!((f(&first[1]) + f64::from(p[0])).abs() < 1e-6);
+        assert!((f(&first[2]) + f64::from(p[1])).abs() < 1e-6);
+        let packed =
+            (u32::from(colour[0]) << 16) | (u32::from(colour[1]) << 8) | u32::from(colour[2]);
+        assert_eq!(first[3].as_u64(), Some(u64::from(packed)));
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

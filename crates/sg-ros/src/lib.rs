@@ -10,6 +10,8 @@ pub mod msg;
 pub mod node;
 #[cfg(feature = "ros1")]
 pub mod ros1_node;
+#[cfg(feature = "ros2")]
+pub mod ros2_node;
 pub mod sync;
 pub mod wire;
 
