@@ -1064,9 +1064,8 @@ impl JoinContext<'_> {
     /// contacts is within `max_gap` in 3D, it has fewer samples than `start` (a part hidden
     /// behind the object's main visible part; the floor and a wall joined at the image border,
     /// where their continuation is not seen, are larger) and it is
-    /// [`eligible`](Self::eligible). One round:
-    /// a cluster behind a joined part does not join (a second round let the wall behind a
-    /// desk's far legs in, measured on sg-sim walking_xyz end to end).
+    /// [`eligible`](Self::eligible). One round: a cluster behind a joined part does not join
+    /// (four rounds measured worse on the sg-sim presets, see the README).
     fn with_occluded_parts(&self, start: usize) -> Vec<usize> {
         let grid = self.grid;
         let n = grid.points.len();

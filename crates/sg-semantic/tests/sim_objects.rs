@@ -601,7 +601,7 @@ fn walking_xyz_objects_are_mapped_once_match_the_surface_two_keyframes_show_and_
 
 #[test]
 #[ignore = "max centre error not met against the surface any one keyframe shows: plant #9's pot \
-            is in view in one keyframe only (0.167 m static, 0.252 m walking_xyz; see the README)"]
+            is in view in one keyframe only (0.191 m static, 0.252 m walking_xyz; see the README)"]
 fn static_sequence_objects_match_the_surface_any_keyframe_shows() {
     check_accuracy(Preset::Static, &[Truth::Visible]);
 }
