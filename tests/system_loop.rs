@@ -7,14 +7,19 @@
 //!   corrected its dense map): the cloud's points lie closer to the true surfaces than those
 //!   of the run without loop closing (distance along the viewing ray to the exact rendered
 //!   depth, seen from ground-truth poses), and the rebuilt octree still agrees with the true
-//!   geometry.
+//!   geometry;
+//! - semantic mapping runs through the corrections (objects moved with their keyframes;
+//!   reported against the simulator's objects).
 
 use std::sync::Arc;
 
 use nalgebra::Isometry3;
+use sg_dataset::Annotations;
+use sg_detect::{AnnotationDetector, ClassTable};
 use sg_geometry::RgbdCameraSettings;
+use sg_semantic::{DatabaseConfig, ObjectDatabase, SemanticObject};
 use sg_sim::{DepthNoise, Preset, RoomLoop, SimFrame, SimOptions, Simulation};
-use sg_slam::system::{RunSummary, System, SystemSettings};
+use sg_slam::system::{match_objects, RunSummary, System, SystemSettings};
 
 /// Every `STEP`-th frame of the 30 fps replay is tracked (15 fps: 6.7 cm and 2.4 degrees
 /// between frames).
@@ -26,6 +31,7 @@ const POINT_EVERY: usize = 4;
 
 struct Rendered {
     frames: Vec<SimFrame>,
+    objects: Vec<(String, [f64; 3])>,
     camera: RgbdCameraSettings,
     lap_seconds: f64,
 }
@@ -54,6 +60,11 @@ fn render() -> Rendered {
         ..RgbdCameraSettings::tum_freiburg3()
     };
     Rendered {
+        objects: sim
+            .world_objects()
+            .into_iter()
+            .map(|o| (o.class, o.centre))
+            .collect(),
         frames: (0..sim.len()).step_by(STEP).map(|i| sim.frame(i)).collect(),
         camera,
         lap_seconds: path.lap_seconds,
@@ -61,6 +72,7 @@ fn render() -> Rendered {
 }
 
 struct Run {
+    objects: Vec<SemanticObject>,
     summary: RunSummary,
     trajectory: Vec<(f64, Isometry3<f64>)>,
     cloud: sg_pointcloud::PointCloud,
@@ -70,8 +82,17 @@ struct Run {
 fn run(rendered: &Rendered, loop_closing: bool, name: &str) -> Run {
     let mut settings = SystemSettings::new(rendered.camera);
     settings.mapping.loop_closing = loop_closing;
-    settings.mapping.semantic = false;
-    let mut system = System::new(settings, None).expect("system starts");
+    let mut annotations =
+        Annotations::new(rendered.camera.camera.width, rendered.camera.camera.height);
+    for frame in &rendered.frames {
+        annotations
+            .insert(frame.timestamp, frame.visible_detections())
+            .expect("annotations");
+    }
+    let detector = AnnotationDetector::new(annotations, ClassTable::voc()).expect("detector");
+    // Objects only where loop closing moves them.
+    settings.mapping.semantic = loop_closing;
+    let mut system = System::new(settings, Some(Box::new(detector))).expect("system starts");
     for frame in &rendered.frames {
         system
             .track(
@@ -90,7 +111,13 @@ fn run(rendered: &Rendered, loop_closing: bool, name: &str) -> Run {
         .iter()
         .map(|p| (p.timestamp, p.pose))
         .collect();
+    let objects = ObjectDatabase::load(&out.join("objects.json"), DatabaseConfig::default())
+        .expect("objects.json reads")
+        .confirmed()
+        .cloned()
+        .collect();
     Run {
+        objects,
         summary,
         trajectory,
         cloud: sg_pointcloud::read_ply(out.join("cloud.ply")).expect("cloud reads"),
@@ -251,5 +278,11 @@ fn a_closed_loop_corrects_trajectory_cloud_and_octree() {
         "octree agreement: open {agree_open:.4} of {seen_open}, closed {agree_closed:.4} of {seen_closed}"
     );
     assert!(seen_closed > 1000);
+    // The objects moved with their keyframes (the motion itself is checked exactly in
+    // sg-semantic's tests/correction.rs; their accuracy is the semantic mapper's, checked in
+    // tests/system_objects.rs): reported here.
+    assert!(open.objects.is_empty());
+    let objects = match_objects(&closed.objects, &rendered.objects, 0.5);
+    println!("objects after the loop: {objects:?}");
     assert!(agree_closed >= 0.95, "{agree_closed}");
 }

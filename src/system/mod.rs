@@ -32,8 +32,8 @@
 //! to the mapping thread after the keyframes it concerns. The mapping thread keeps every
 //! keyframe's filtered cloud in its camera frame, re-places them at the corrected poses and,
 //! once the keyframes stop moving (at shutdown, after waiting for a running global BA),
-//! rebuilds the octree and the global cloud from them. Objects are not moved by a correction
-//! (their positions keep the poses they were measured with).
+//! rebuilds the octree and the global cloud from them. Each object moves half-way between the
+//! motions of the first and the last keyframe that saw it (its extent cells with it).
 
 pub mod map_file;
 mod report;
@@ -1153,6 +1153,7 @@ fn mapping_thread(
         classes.clone(),
         MapperConfig::default(),
     )?;
+    let objects_loaded = initial_objects.is_some();
     if let Some(objects) = initial_objects {
         mapper = mapper.with_database(objects);
     }
@@ -1177,7 +1178,15 @@ fn mapping_thread(
                     continue;
                 }
                 let t = Instant::now();
-                let moved = replace_keyframes(&mut placed, &correction.corrections);
+                let motions = replace_keyframes(&mut placed, &correction.corrections);
+                let moved = motions.iter().filter(|m| m.is_some()).count();
+                // Objects (of this run: a loaded map's objects refer to keyframes of another
+                // run) move with the keyframes that saw them.
+                let objects_moved = if m.semantic && !objects_loaded {
+                    mapper.correct_objects(|o| object_motion(&motions, o))
+                } else {
+                    0
+                };
                 // The octree and the global cloud are rebuilt once, when the keyframes stop
                 // moving (at the end of the run): a loop is soon followed by its global BA.
                 stale = true;
@@ -1187,7 +1196,7 @@ fn mapping_thread(
                     CorrectionCause::GlobalBundleAdjustment => global_ba_corrections += 1,
                 }
                 tracing::info!(
-                    "{:?}: {moved} of {} keyframe clouds re-placed",
+                    "{:?}: {moved} of {} keyframe clouds re-placed, {objects_moved} objects moved",
                     correction.cause,
                     placed.len(),
                 );
@@ -1311,12 +1320,16 @@ struct PlacedKeyframe {
 /// Re-places every keyframe after a correction: a keyframe still in the tracker's map takes its
 /// corrected pose (which also carries every bundle-adjustment refinement since it was
 /// created); one the tracker culled since moves with the nearest corrected keyframe (in
-/// creation order). Returns how many moved.
-fn replace_keyframes(placed: &mut [PlacedKeyframe], corrections: &[KeyFrameCorrection]) -> usize {
+/// creation order). Returns each keyframe's world-to-world motion (`None`: did not move).
+fn replace_keyframes(
+    placed: &mut [PlacedKeyframe],
+    corrections: &[KeyFrameCorrection],
+) -> Vec<Option<Isometry3<f64>>> {
     let corrections: BTreeMap<KeyFrameId, _> =
         corrections.iter().map(|c| (c.keyframe, c)).collect();
-    let mut moved = 0;
+    let mut motions = Vec::with_capacity(placed.len());
     for keyframe in placed.iter_mut() {
+        motions.push(None);
         let Some(id) = keyframe.keyframe_id else {
             continue;
         };
@@ -1345,11 +1358,32 @@ fn replace_keyframes(placed: &mut [PlacedKeyframe], corrections: &[KeyFrameCorre
                 .angle_to(&keyframe.world_from_camera.rotation)
                 > 1e-12
         {
-            moved += 1;
+            if let Some(last) = motions.last_mut() {
+                *last = Some(new_pose * keyframe.world_from_camera.inverse());
+            }
         }
         keyframe.world_from_camera = new_pose;
     }
-    moved
+    motions
+}
+
+/// The motion of an object after a correction: half-way between those of the first and the
+/// last keyframe that saw it (an object fused over many keyframes cannot be split back into
+/// their measurements; one seen over a short stretch moves with it exactly). Keyframe ids of
+/// the semantic mapper are indices into `motions`.
+fn object_motion(
+    motions: &[Option<Isometry3<f64>>],
+    object: &SemanticObject,
+) -> Option<Isometry3<f64>> {
+    let at = |k: u64| {
+        usize::try_from(k)
+            .ok()
+            .and_then(|i| motions.get(i))
+            .map(|m| m.unwrap_or_else(Isometry3::identity))
+    };
+    let (first, last) = (at(object.first_keyframe)?, at(object.last_keyframe)?);
+    let motion = first.lerp_slerp(&last, 0.5);
+    (motion.translation.vector.norm() > 1e-12 || motion.rotation.angle() > 1e-12).then_some(motion)
 }
 
 /// The octree and the global cloud rebuilt from the keyframe clouds at their current places

@@ -24,7 +24,7 @@
 //! | `Octree.maxRange` | 5.0 | scan insertion max range, metres (<= 0: none) |
 //! | `Grid.minHeight` / `Grid.maxHeight` | 0.1 / 1.8 | obstacle band above the floor, metres |
 //! | `Semantic.enabled` | 1 | run the semantic object mapper on keyframes |
-//! | `LoopClosing.enabled` | 1 | close loops (ORB-SLAM2's loop closing for RGB-D, then a global BA in the background); each correction also re-places the dense cloud and rebuilds the octree |
+//! | `LoopClosing.enabled` | 1 | close loops (ORB-SLAM2's loop closing for RGB-D, then a global BA in the background); each correction also re-places the dense cloud, rebuilds the octree and moves the objects |
 //! | `Output.debugImages` | (none) | folder for rejection debug images (relative: inside the run folder) |
 //! | `Output.debugEvery` | 10 | write a debug image every N frames |
 //!
@@ -67,7 +67,7 @@ pub struct MappingSettings {
     /// Run the semantic mapper.
     pub semantic: bool,
     /// Close loops (then a global BA in the background); each correction re-places every
-    /// keyframe's cloud and rebuilds the octree.
+    /// keyframe's cloud, rebuilds the octree and moves the objects.
     pub loop_closing: bool,
 }
 
