@@ -228,32 +228,33 @@ fn run_and_evaluate(name: &str) -> (Accuracy, Accuracy) {
     (by_geometry, by_visible)
 }
 
-/// What holds: no person mapped (asserted in `run_and_evaluate`), ATE within 2 cm, every
-/// object seen in 3+ keyframes mapped exactly once (against the visible-surface truth: the
-/// part of an object never in view cannot be mapped, so its map centre is that of the part
-/// seen).
+/// The checks of the semantic issue, end to end, against the visible-surface truth (the part
+/// of an object never in view cannot be mapped, so its map centre is that of the part seen):
+/// no person mapped (asserted in `run_and_evaluate`), ATE within 2 cm, every object seen in
+/// 3+ keyframes mapped exactly once, no false object, median / max centre error <= 5 / 10 cm,
+/// median size error <= 10 cm.
 #[test]
 fn walking_xyz_objects_end_to_end() {
     let (_, by_visible) = run_and_evaluate("system-objects");
-    assert!(by_visible.not_once.is_empty(), "{:?}", by_visible.not_once);
+    let a = &by_visible;
+    assert!(a.not_once.is_empty(), "{:?}", a.not_once);
+    assert!(a.false_objects.is_empty(), "{:?}", a.false_objects);
+    assert!(a.median_centre <= 0.05, "{a:?}");
+    assert!(a.max_centre <= 0.10, "{a:?}");
+    assert!(a.median_size <= 0.10, "{a:?}");
 }
 
-/// The full bounds of the semantic issue, end to end. Not met, measured 2026-12-12: no false
-/// object, median centre error 0.025 m, median size error 0.047 m against the visible
-/// surfaces (0.045 / 0.087 m against the solids), but chair #5's box reaches the back wall
-/// 0.45 m behind it (max centre error 0.231 m): in the keyframes where people and the desk
-/// hide it, chair #5 is 10-20% visible and the wall seen through it never reaches its box's
-/// border, so no plane test calls it background; it is in the chair's cluster or joined as
-/// an occluded part (see crates/sg-semantic/README.md, Status).
+/// The same bounds against the objects' solids. Not met, measured 2026-12-12: median centre
+/// 0.045 m, median size 0.087 m, but chair #5's legs behind the desk are never in view: its
+/// map centre is 0.107 m from its solid's (0.011 m from its visible surface's).
 #[test]
-#[ignore = "max centre error not met: chair #5 reaches the wall behind it (0.231 m; see crates/sg-semantic/README.md)"]
-fn walking_xyz_objects_end_to_end_meet_the_semantic_bounds() {
-    let (by_geometry, by_visible) = run_and_evaluate("system-objects-bounds");
-    for (truth, a) in [("visible", &by_visible), ("geometry", &by_geometry)] {
-        assert!(a.not_once.is_empty(), "{truth}: {:?}", a.not_once);
-        assert!(a.false_objects.is_empty(), "{truth}: {:?}", a.false_objects);
-        assert!(a.median_centre <= 0.05, "{truth}: {a:?}");
-        assert!(a.max_centre <= 0.10, "{truth}: {a:?}");
-        assert!(a.median_size <= 0.10, "{truth}: {a:?}");
-    }
+#[ignore = "max centre error against the solids not met: chair #5's legs are never in view (0.107 m)"]
+fn walking_xyz_objects_end_to_end_match_the_solids() {
+    let (by_geometry, _) = run_and_evaluate("system-objects-solids");
+    let a = &by_geometry;
+    assert!(a.not_once.is_empty(), "{:?}", a.not_once);
+    assert!(a.false_objects.is_empty(), "{:?}", a.false_objects);
+    assert!(a.median_centre <= 0.05, "{a:?}");
+    assert!(a.max_centre <= 0.10, "{a:?}");
+    assert!(a.median_size <= 0.10, "{a:?}");
 }

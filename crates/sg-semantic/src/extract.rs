@@ -18,7 +18,12 @@
 //!    it goes on beyond the detection, which a face of the detected object does not (the box
 //!    is the object's visible extent). Sides count separately: a wall behind an object in a
 //!    corner goes on upward, but not sideways into the other wall nor down into the floor.
-//!    Background inliers are removed from `B`.
+//!    Background inliers are removed from `B`. A plane with more inliers in the ring than in
+//!    `B` that does not go on across the border (something in front of it hides that) is
+//!    background in `B` where it is seen through holes: its patches there (grown over samples
+//!    within twice the inlier distance) that have only nearer samples, or background, around
+//!    them (a wall seen through the gaps of a chair that people and a desk hide); a patch next
+//!    to a surface at its own depth is that surface crossing the plane and stays.
 //! 3. **Statistical outlier removal** of the samples of `C` (`k = 50`, `std_mul = 1.0`):
 //!    outliers do not count for the scores or the extent.
 //! 4. **Euclidean clustering** (tolerance 0.02 m) of the remaining samples of `B`, computed
@@ -973,6 +978,7 @@ impl ObjectExtractor {
         );
         let frame = self.border_frame(grid, full);
         let mut on_background = vec![false; points.len()];
+        let mut seen_outside = Vec::new();
         for plane in planes {
             let inlier: Vec<bool> = points
                 .iter()
@@ -984,11 +990,54 @@ impl ObjectExtractor {
                 !band.is_empty() && 2 * band.iter().filter(|&&j| inlier[j]).count() >= band.len()
             };
             let sides = frame.continuation(grid, &is_inlier, &continues);
-            if !goes_beyond(&sides, cfg.background_continuation) {
-                continue;
+            // A plane seen mostly outside the box (in the ring) is background too where
+            // something in front of it hides its continuation at the box's border (a wall seen
+            // through the gaps of a chair that people and a desk hide).
+            let (mut inside, mut outside) = (0usize, 0usize);
+            for (i, &is) in inlier.iter().enumerate() {
+                if is {
+                    let k = grid.cell_of[i] as usize;
+                    let (r, c) = (k / grid.cols, k % grid.cols);
+                    if frame.box_cells.0.contains(&c) && frame.box_cells.1.contains(&r) {
+                        inside += 1;
+                    } else {
+                        outside += 1;
+                    }
+                }
             }
-            for (bg, &is) in on_background.iter_mut().zip(&inlier) {
-                *bg |= is;
+            if goes_beyond(&sides, cfg.background_continuation) {
+                for (bg, &is) in on_background.iter_mut().zip(&inlier) {
+                    *bg |= is;
+                }
+            } else if outside > inside {
+                seen_outside.push(plane);
+            }
+        }
+        // Planes seen mostly outside the box but not going on across its border: in the box,
+        // only the patches of them seen through holes (everything around them nearer, or
+        // background) are background; a patch bordering a surface at its own depth is that
+        // surface crossing the plane (an object's side cut by a table top's plane). The
+        // patches grow over the samples within twice the inlier distance: the RANSAC plane
+        // (three samples, not refined) leaves some samples of its own surface just outside.
+        let margin = cfg.occlusion_margin.unwrap_or(0.0) as f32;
+        let known_background = on_background.clone();
+        for plane in seen_outside {
+            let near: Vec<bool> = points
+                .iter()
+                .map(|p| plane.distance(p) < 2.0 * plane_threshold(a, b, p[2]))
+                .collect();
+            for patch in through_holes(grid, &near, &known_background, &frame.box_cells, margin) {
+                for i in patch {
+                    on_background[i] = true;
+                }
+            }
+            for (i, p) in points.iter().enumerate() {
+                let k = grid.cell_of[i] as usize;
+                let (r, c) = (k / grid.cols, k % grid.cols);
+                let in_box = frame.box_cells.0.contains(&c) && frame.box_cells.1.contains(&r);
+                if !in_box && plane.distance(p) < plane_threshold(a, b, p[2]) {
+                    on_background[i] = true;
+                }
             }
         }
         on_background
@@ -1179,6 +1228,75 @@ impl JoinContext<'_> {
         let sides = self.frame.continuation(grid, &is_member, &continues);
         !goes_beyond(&sides, self.fraction)
     }
+}
+
+/// The patches (grid-connected sets, 8-neighbourhood) of the `inlier` samples inside the box
+/// `box_cells` that are seen through holes: every sample next to them (4-neighbourhood, in
+/// the box) that is neither an inlier nor `background` is nearer than its neighbour in the
+/// patch by more than `margin`.
+fn through_holes(
+    grid: &SampleGrid,
+    inlier: &[bool],
+    background: &[bool],
+    (cols, rows): &(std::ops::Range<usize>, std::ops::Range<usize>),
+    margin: f32,
+) -> Vec<Vec<usize>> {
+    let at = |r: usize, c: usize| {
+        let j = grid.cell[r * grid.cols + c];
+        (j != crate::segment::EMPTY).then_some(j as usize)
+    };
+    let mut seen = vec![false; grid.points.len()];
+    let mut patches = Vec::new();
+    for r0 in rows.clone() {
+        for c0 in cols.clone() {
+            let Some(i0) = at(r0, c0) else { continue };
+            if !inlier[i0] || seen[i0] {
+                continue;
+            }
+            seen[i0] = true;
+            let (mut stack, mut patch, mut hole) = (vec![(r0, c0)], Vec::new(), true);
+            while let Some((r, c)) = stack.pop() {
+                let Some(i) = at(r, c) else { continue };
+                patch.push(i);
+                for (dr, dc) in [
+                    (-1isize, -1isize),
+                    (-1, 0),
+                    (-1, 1),
+                    (0, -1),
+                    (0, 1),
+                    (1, -1),
+                    (1, 0),
+                    (1, 1),
+                ] {
+                    let (rr, cc) = (r as isize + dr, c as isize + dc);
+                    if rr < rows.start as isize
+                        || cc < cols.start as isize
+                        || rr >= rows.end as isize
+                        || cc >= cols.end as isize
+                    {
+                        continue;
+                    }
+                    let (rr, cc) = (rr as usize, cc as usize);
+                    let Some(j) = at(rr, cc) else { continue };
+                    if inlier[j] {
+                        if !seen[j] {
+                            seen[j] = true;
+                            stack.push((rr, cc));
+                        }
+                    } else if (dr == 0 || dc == 0)
+                        && !background[j]
+                        && grid.points[j][2] >= grid.points[i][2] - margin
+                    {
+                        hole = false;
+                    }
+                }
+            }
+            if hole {
+                patches.push(patch);
+            }
+        }
+    }
+    patches
 }
 
 /// The border cells of a detection box on its sample grid and the ring's bands outward of
@@ -1554,6 +1672,46 @@ mod tests {
         assert!(goes_beyond(&[(240, 0), (240, 0), (240, 240), (0, 0)], 0.5));
         assert!(!goes_beyond(&[(240, 100), (240, 0), (2, 2), (0, 0)], 0.5));
         assert!(!goes_beyond(&[(0, 0); 4], 0.5));
+    }
+
+    #[test]
+    fn a_wall_seen_through_a_hole_of_the_object_is_background() {
+        // An object (u 40..120, v 20..100 at 2 m) with a 30 x 30 px hole (u 65..95, v 45..75)
+        // showing a wall at 2.6 m. Around the box, something nearer (1 m) hides the wall up to
+        // 16 px out, so the wall does not go on across the box's border; beyond, out to the
+        // ring's end (20 px), the wall again: it is seen mostly outside the box. The patch in
+        // the hole, with the object nearer all around it, is background, not an occluded part
+        // of the object.
+        let depth = depth_from(|u, v| {
+            let (u, v) = (u as i64, v as i64);
+            let outside = |lo: i64, hi: i64, x: i64| {
+                (x < lo) as i64 * (lo - x) + (x >= hi) as i64 * (x - hi + 1)
+            };
+            let gap = outside(40, 120, u).max(outside(20, 100, v));
+            if gap == 0 {
+                if (65..95).contains(&u) && (45..75).contains(&v) {
+                    2.6
+                } else {
+                    2.0
+                }
+            } else if gap <= 16 {
+                1.0
+            } else {
+                2.6
+            }
+        });
+        let bbox = BoundingBox::new(40.0, 20.0, 120.0, 100.0);
+        let ex = extractor(ExtractorConfig {
+            stride: Stride::Fixed(1),
+            ..ExtractorConfig::default()
+        });
+        let Extraction::Object(o) = run(&ex, &depth, bbox, &[]) else {
+            panic!("expected an object");
+        };
+        assert!(
+            (o.centre.z - 2.0).abs() < 1e-6 && o.size.z.abs() < 1e-6,
+            "{o:?}"
+        );
     }
 
     #[test]
