@@ -5,19 +5,30 @@
 //!
 //! ```text
 //! CARGO_TARGET_DIR=... cargo run --release -p sg-tracking --example ablation -- \
-//!     [--frames 300 (0 = full length)] [--seed 3] [--modes off,s,g,sg] [--runs 1] [--presets walking_xyz,walking_static,...] [--oracle]
+//!     [--frames 300 (0 = full length)] [--seed 3] [--modes off,s,g,sg] [--runs 1] [--sg-runs 5]
+//!     [--presets walking_xyz,walking_static,...] [--oracle] [--rejection-only [--dump FRAME]]
 //! ```
 //!
 //! `--oracle` adds a column where the ground-truth masks decide which keypoints are removed
 //! (on a person or within FAST's radius of one): the ATE a perfect rejection reaches, the floor
 //! under every mode on the same sequence and tracker.
+//!
+//! `--rejection-only` runs only extraction and the rejection stage in mode `sg` (no tracking,
+//! the detector called in frame order on this thread) and prints the keypoint precision/recall
+//! with the false positives split by segmentation layer, and the median segmentation time: the
+//! quick loop for work on the segmentation.
 
 use std::time::Duration;
 
-use sg_detect::WorkerConfig;
-use sg_geometry::RejectionMode;
+use sg_detect::{DetectionInput, WorkerConfig};
+use sg_geometry::{PointLayer, RejectionMode};
 use sg_sim::Preset;
-use sg_tracking::rejection::{run_sequence_with_rejection, FrameSource, RunSettings};
+use sg_tracking::rejection::runner::mask_membership;
+use sg_tracking::rejection::{
+    run_sequence_with_rejection, DynamicFeatureRejector, FrameSource, MaskScore, RejectorSettings,
+    RunSettings,
+};
+use sg_tracking::{GrayImage, Tracker, TrackerSettings};
 
 #[path = "../tests/common/sim_source.rs"]
 mod sim_source;
@@ -29,6 +40,182 @@ fn median(mut v: Vec<Duration>) -> Duration {
     }
     v.sort();
     v[v.len() / 2]
+}
+
+/// Extraction and rejection (mode `sg`) of every frame of `source`, scored against its masks:
+/// prints precision/recall, the false positives by layer and the median segmentation time.
+fn rejection_only(
+    preset: Preset,
+    source: &SimSource,
+    seed: u64,
+    segmentation: sg_tracking::rejection::SegmentationSettings,
+    dump: Option<usize>,
+) {
+    let mut detector = source.detector(seed);
+    let classes = detector.classes().clone();
+    let mut tracker =
+        Tracker::new(TrackerSettings::default(), &source.camera).expect("tracker builds");
+    let mut settings = RejectorSettings::default();
+    settings.classifier.mode = RejectionMode::Fused;
+    settings.segmentation = segmentation;
+    let mut rejector =
+        DynamicFeatureRejector::new(settings, source.camera.camera).expect("rejector builds");
+    let mut score = MaskScore::default();
+    // False positives (off mask and off the silhouette) by layer: on object, off object (with
+    // and without depth), box (unsegmented region or no depth; with and without depth), outside
+    // every region.
+    let mut false_positives = [0usize; 6];
+    let mut segment_times = Vec::new();
+    let mut stage_times = Vec::new();
+    for (index, frame) in source.frames.iter().enumerate() {
+        let (w, h) = frame.rgb.dimensions();
+        let grey = GrayImage::from_interleaved_rgb(w, h, frame.rgb.as_raw(), true).expect("grey");
+        let features = tracker.extract(&grey).expect("extract");
+        let detections = detector
+            .detect(&DetectionInput::new(
+                index as u64,
+                frame.timestamp,
+                &frame.rgb,
+            ))
+            .unwrap_or_default();
+        let outcome = rejector
+            .reject_rgbd(
+                &grey,
+                &frame.depth,
+                source.camera.depth_map_factor,
+                &features.keypoints,
+                &detections,
+                &classes,
+            )
+            .expect("reject");
+        if outcome.stats.no_previous_frame {
+            continue;
+        }
+        if dump == Some(index) {
+            // Keypoints by layer: on object red, off object blue, box magenta, others by label
+            // (green kept, yellow unknown kept, orange rejected); mask pixels darkened.
+            let mut image =
+                sg_tracking::rejection::draw_rejection(&frame.rgb, &features.keypoints, &outcome);
+            if let Some(mask) = &frame.dynamic_mask {
+                for (x, y, p) in image.enumerate_pixels_mut() {
+                    if mask.get_pixel(x, y).0[0] > 127 {
+                        p.0 = [p.0[0] / 2, p.0[1] / 2, p.0[2] / 2];
+                    }
+                }
+            }
+            // The segmentation of each dynamic region: object pixels tinted red, support-plane
+            // pixels blue.
+            let boxes: Vec<sg_geometry::BoundingBox> = outcome
+                .regions
+                .iter()
+                .filter(|r| r.weight >= 5.0)
+                .map(|r| sg_tracking::rejection::segment::dilate(&r.bbox, segmentation.margin))
+                .collect();
+            for (bi, b) in boxes.iter().enumerate() {
+                let others: Vec<_> = boxes
+                    .iter()
+                    .enumerate()
+                    .filter(|(j, _)| *j != bi)
+                    .map(|(_, o)| *o)
+                    .collect();
+                let Some(model) =
+                    sg_tracking::rejection::segment::ForegroundModel::estimate_excluding(
+                        b,
+                        &others,
+                        &frame.depth,
+                        source.camera.depth_map_factor,
+                        &segmentation,
+                    )
+                else {
+                    continue;
+                };
+                eprintln!(
+                    "box {b:?}: depth {:.3}, planes {:?}",
+                    model.depth, model.planes
+                );
+                for (x, y, p) in image.enumerate_pixels_mut() {
+                    let Some(z) = frame
+                        .depth
+                        .get(i64::from(x), i64::from(y))
+                        .filter(|&d| d > 0)
+                        .map(|d| f64::from(d) / source.camera.depth_map_factor)
+                    else {
+                        continue;
+                    };
+                    let (u, v) = (f64::from(x), f64::from(y));
+                    let near_box = u >= b.x_min - segmentation.plane_ring
+                        && u <= b.x_max + segmentation.plane_ring
+                        && v >= b.y_min - segmentation.plane_ring
+                        && v <= b.y_max + segmentation.plane_ring;
+                    if model.contains(u, v, z) {
+                        p.0 = [255, p.0[1] / 2, p.0[2] / 2];
+                    } else if near_box && model.on_support_plane(u, v, z) {
+                        p.0 = [p.0[0] / 2, p.0[1] / 2, 255];
+                    }
+                }
+            }
+            for (i, k) in features.keypoints.iter().enumerate() {
+                let colour = match (outcome.layers.get(i), outcome.keep[i]) {
+                    (Some(PointLayer::OnObject), _) => [255, 0, 0],
+                    (Some(PointLayer::OffObject { .. }), true) => [0, 120, 255],
+                    (Some(PointLayer::OffObject { .. }), false) => [255, 0, 255],
+                    (_, false) => [255, 140, 0],
+                    (_, true) => [0, 230, 0],
+                };
+                let (x, y) = (k.x.round() as i64, k.y.round() as i64);
+                for d in -2i64..=2 {
+                    for (xx, yy) in [(x + d, y), (x, y + d)] {
+                        if xx >= 0 && yy >= 0 && (xx as u32) < w && (yy as u32) < h {
+                            image.put_pixel(xx as u32, yy as u32, image::Rgb(colour));
+                        }
+                    }
+                }
+            }
+            let path = format!("/tmp/rejection-{}-{index}.png", preset.name());
+            image.save(&path).expect("save the dump");
+            eprintln!("wrote {path}");
+        }
+        segment_times.push(outcome.stats.segment_time);
+        stage_times.push(outcome.stats.time);
+        let Some(mask) = &frame.dynamic_mask else {
+            continue;
+        };
+        for (i, k) in features.keypoints.iter().enumerate() {
+            score.add(mask, k.x, k.y, outcome.keep[i], outcome.labels[i]);
+            let (on, near) = mask_membership(mask, k.x, k.y);
+            if !on && !near && !outcome.keep[i] {
+                let in_region = outcome
+                    .regions
+                    .iter()
+                    .any(|r| r.bbox.contains(&nalgebra::Point2::new(k.x, k.y)));
+                let has_depth = frame
+                    .depth
+                    .get(k.x.round() as i64, k.y.round() as i64)
+                    .is_some_and(|d| d > 0);
+                let slot = match outcome.layers.get(i) {
+                    Some(PointLayer::OnObject) => 0,
+                    Some(PointLayer::OffObject { .. }) if has_depth => 1,
+                    Some(PointLayer::OffObject { .. }) => 2,
+                    _ if in_region && has_depth => 3,
+                    _ if in_region => 4,
+                    _ => 5,
+                };
+                false_positives[slot] += 1;
+            }
+        }
+    }
+    println!(
+        "{:<19} sg rejection only: precision {:.3} recall {:.3} (tp {} fp {} fn {}; fp by layer [on object, off object (depth, none), box (depth, none), outside] {:?}); median segmentation {:.3} ms, stage {:.2} ms",
+        preset.name(),
+        score.precision(),
+        score.recall(),
+        score.true_positives,
+        score.false_positives,
+        score.false_negatives,
+        false_positives,
+        median(segment_times).as_secs_f64() * 1e3,
+        median(stage_times).as_secs_f64() * 1e3,
+    );
 }
 
 fn main() {
@@ -59,6 +246,40 @@ fn main() {
         ],
     };
     let oracle = args.iter().any(|a| a == "--oracle");
+    // Segmentation overrides (for measurements; the defaults are the one setting). Comma lists:
+    // `--rejection-only` runs every combination on the same rendering, the other modes the first.
+    let list = |name: &str| -> Vec<f64> {
+        value(name)
+            .map(|l| l.split(',').filter_map(|v| v.parse().ok()).collect())
+            .unwrap_or_default()
+    };
+    let mut segmentations = vec![sg_tracking::rejection::SegmentationSettings::default()];
+    let overrides: [(
+        &str,
+        fn(&mut sg_tracking::rejection::SegmentationSettings, f64),
+    ); 4] = [
+        ("--plane-ring", |s, v| s.plane_ring = v),
+        ("--plane-tolerance", |s, v| s.plane_tolerance = v),
+        ("--depth-tolerance", |s, v| s.depth_tolerance = v),
+        ("--max-depth-step", |s, v| s.max_depth_step = v),
+    ];
+    for (name, set) in overrides {
+        let values = list(name);
+        if values.is_empty() {
+            continue;
+        }
+        segmentations = segmentations
+            .iter()
+            .flat_map(|s| {
+                values.iter().map(move |&v| {
+                    let mut s = *s;
+                    set(&mut s, v);
+                    s
+                })
+            })
+            .collect();
+    }
+    let segmentation = segmentations[0];
     // (label, mode, oracle): the oracle column runs `sg` with the masks deciding.
     let mut columns: Vec<(String, RejectionMode, bool)> =
         modes.iter().map(|m| (m.to_string(), *m, false)).collect();
@@ -69,6 +290,10 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(1)
         .max(1);
+    // `--sg-runs N`: the sg column is run N times (the stability check), the others `--runs`.
+    let sg_runs: usize = value("--sg-runs")
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(runs);
     println!("frames {frames}, sim seed {seed}, detector: annotations degraded (miss 10% persons, jitter 5 px, seed {seed})");
     let mut table = Vec::new();
     for preset in presets {
@@ -80,15 +305,31 @@ fn main() {
             source.len(),
             render_start.elapsed()
         );
+        if args.iter().any(|a| a == "--rejection-only") {
+            for s in &segmentations {
+                eprintln!("{s:?}");
+                rejection_only(
+                    preset,
+                    &source,
+                    seed,
+                    *s,
+                    value("--dump").and_then(|v| v.parse().ok()),
+                );
+            }
+            continue;
+        }
         let mut settings = RunSettings::new(source.camera);
+        settings.rejector.segmentation = segmentation;
         settings.worker = WorkerConfig {
             timeout: Duration::from_secs(10),
             ..WorkerConfig::default()
         };
         let mut row = Vec::new();
-        for (run, (label, mode, oracle)) in
-            (0..runs).flat_map(|r| columns.iter().map(move |c| (r, c.clone())))
-        {
+        let jobs: Vec<(usize, (String, RejectionMode, bool))> = (0..runs.max(sg_runs))
+            .flat_map(|r| columns.iter().map(move |c| (r, c.clone())))
+            .filter(|(r, c)| *r < runs || (c.0 == "sg" && *r < sg_runs))
+            .collect();
+        for (run, (label, mode, oracle)) in jobs {
             settings.oracle = oracle;
             let detector = source.detector(seed);
             let output =
@@ -145,7 +386,7 @@ fn main() {
     }
     let names: Vec<String> = columns.iter().map(|c| c.0.clone()).collect();
     println!(
-        "\nATE RMSE (m), sg-sim, {frames} frames, median of {runs} run(s) [worst/median]\n| preset | {} |\n|---|{}",
+        "\nATE RMSE (m), sg-sim, {frames} frames, median of {runs} run(s), sg of {sg_runs} [worst/median]\n| preset | {} |\n|---|{}",
         names.join(" | "),
         "---|".repeat(columns.len())
     );

@@ -100,9 +100,11 @@ fn sg_tracks_walking_xyz() {
 
 /// The keypoint check: rejected keypoints vs the rendered person masks, precision and
 /// recall >= 0.9 (silhouette corners within FAST's radius of a mask counted apart, see
-/// `MaskScore`). Measured 0.901 / 0.971 on these 150 frames; on the full 864 frames
-/// (`examples/ablation.rs --frames 0`) 0.856 / 0.964, so the check is not yet met on
-/// full-length sequences: this test guards the first 5 s against regressions.
+/// `MaskScore`). Measured 0.918 / 0.972 on these 150 frames (support planes and head window in
+/// the segmentation; 0.901 / 0.971 before); on the full 864 frames
+/// (`examples/ablation.rs --frames 0`) 0.877 / 0.960 (0.856 / 0.964 before), so the issue's
+/// check is not yet met on full-length sequences: this test guards the first 5 s against
+/// regressions.
 #[test]
 fn sg_keypoints_match_person_masks() {
     let mask = runs().sg.stats.mask.expect("masks scored");

@@ -14,9 +14,12 @@
 //!    (previous image, bilinear) must not exceed [`RejectorSettings::max_patch_mad`] grey levels;
 //! 4. with a depth image ([`DynamicFeatureRejector::reject_rgbd`], fused mode): each dynamic
 //!    box (and, for one frame, a box the detector missed) is segmented by depth
-//!    ([`segment`]): keypoints on the object are rejected whatever their epipolar distance,
-//!    background keypoints inside the box get the plain test `d < eps_std`, and flow pairs whose
-//!    LK window straddles the object are treated as failed flow (kept, unused for `F`);
+//!    ([`segment`]: static support planes from the ring around the box, the person's layer
+//!    chosen by the head window, region growing off the planes; the other dynamic boxes are
+//!    left out of each box's ring): keypoints on the object are rejected whatever their
+//!    epipolar distance, background keypoints inside the box (and keypoints there without
+//!    depth) get the plain test `d < eps_std`, and flow pairs whose LK window straddles the
+//!    object are treated as failed flow (kept, unused for `F`);
 //! 5. [`sg_geometry::classify_dynamic_features_layered`] on undistorted coordinates, with the
 //!    regions of the frame's detections weighted by sg-detect's [`ClassTable`] and the previous
 //!    frame's dynamic boxes excluded from the fit. Without depth (or with segmentation off) this
@@ -241,6 +244,8 @@ pub struct RejectionStats {
     pub lk_overlapped: bool,
     /// Of which: the classifier (F by RANSAC, labels).
     pub classify_time: Duration,
+    /// Of which: the depth segmentation of the dynamic boxes (support planes, layer, region).
+    pub segment_time: Duration,
 }
 
 impl RejectionStats {
@@ -595,6 +600,7 @@ impl DynamicFeatureRejector {
                 .map(|b| undistort_box(&self.camera, b))
                 .collect();
             stats.flow_time = flow_start.elapsed();
+            let segment_start = Instant::now();
             let layers = match depth {
                 Some((depth, factor))
                     if mode == RejectionMode::Fused && self.settings.segmentation.enabled =>
@@ -618,6 +624,7 @@ impl DynamicFeatureRejector {
                 }
                 _ => Vec::new(),
             };
+            stats.segment_time = segment_start.elapsed();
             let classify_start = Instant::now();
             let classification = classify_dynamic_features_layered(
                 &pairs,
@@ -697,21 +704,39 @@ impl DynamicFeatureRejector {
             .map(|(r, age)| (*r, age + 1))
             .collect();
         let mut models = Vec::new();
+        // Every dynamic box (current and held, dilated): the support-plane ring of one object
+        // leaves the others out.
+        let all_boxes: Vec<BoundingBox> = current
+            .iter()
+            .map(|r| dilate(&r.bbox, seg.margin))
+            .chain(held.iter().map(|(r, _)| dilate(&r.bbox, seg.margin)))
+            .collect();
+        let estimate = |index: usize| {
+            let others: Vec<BoundingBox> = all_boxes
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != index)
+                .map(|(_, b)| *b)
+                .collect();
+            ForegroundModel::estimate_excluding(
+                &all_boxes[index],
+                &others,
+                depth,
+                depth_factor,
+                &seg,
+            )
+        };
         // Current regions that were segmented: their off-object points get the plain test.
         let mut segmented: Vec<BoundingBox> = Vec::new();
-        for r in &current {
-            if let Some(m) =
-                ForegroundModel::estimate(&dilate(&r.bbox, seg.margin), depth, depth_factor, &seg)
-            {
+        for (index, r) in current.iter().enumerate() {
+            if let Some(m) = estimate(index) {
                 models.push(m);
                 segmented.push(r.bbox);
             }
         }
         let mut held_boxes = Vec::new();
-        for (r, _) in &held {
-            if let Some(m) =
-                ForegroundModel::estimate(&dilate(&r.bbox, seg.margin), depth, depth_factor, &seg)
-            {
+        for (index, (r, _)) in held.iter().enumerate() {
+            if let Some(m) = estimate(current.len() + index) {
                 models.push(m);
                 held_boxes.push(r.bbox);
                 stats.held_regions += 1;
@@ -739,10 +764,9 @@ impl DynamicFeatureRejector {
                     .get(k.x.round() as i64, k.y.round() as i64)
                     .filter(|&raw| raw > 0)
                     .map(|raw| f64::from(raw) / depth_factor);
-                let Some(z) = z else {
-                    return PointLayer::Box;
-                };
-                if models.iter().any(|m| m.contains(k.x, k.y, z)) {
+                // Without depth a keypoint in a segmented box is not known to be on the object
+                // (depth holes lie at the object's outline): it gets the off-object test.
+                if z.is_some_and(|z| models.iter().any(|m| m.contains(k.x, k.y, z))) {
                     stats.on_object += 1;
                     return PointLayer::OnObject;
                 }

@@ -5,17 +5,28 @@
 //! the keypoints on a person move less than one pixel between consecutive frames against the
 //! ground-truth static-world prediction (people pause, turn, move slowly or along the epipolar
 //! lines), so neither the box nor the epipolar distance alone tells person from background.
-//! With depth the person can be cut out of its box: the person is the dominant depth layer in
-//! the central part of its box, and a keypoint whose depth lies in that layer is on the person.
+//! With depth the person can be cut out of its box.
 //!
-//! [`ForegroundModel::estimate`] finds that layer (mode of a depth histogram over the central
-//! window, refined by the median of the samples near the mode), then grows the object from the
-//! central samples in that layer over a grid of the box: a neighbour joins when its depth is
-//! continuous with the cell it is reached from ([`SegmentationSettings::max_depth_step`]) and
-//! within the layer. Surfaces at the object's depth that touch it only through a depth jump
-//! (a chair back, the wall behind) stay out. [`ForegroundModel::contains`] tests a keypoint
-//! against the grown region and its depth against the layer.
+//! [`ForegroundModel::estimate_excluding`] does it in three steps (see there): static
+//! **support planes** fitted by seeded RANSAC on the ring of depth samples around the box and
+//! followed into it (floor under the feet, a desk top, the wall, a monitor in front of a
+//! sitter: surfaces that extend beyond the box); the person's **depth layer**, chosen among the
+//! depth-histogram peaks of the box's centre by the support of the **head window** (a person
+//! box's top edge is the head, so an occluder in the middle of the box is not taken for the
+//! person); and **region growing** over a grid of the box from the head and central cells in
+//! the layer, through depth-continuous cells off the support. Surfaces at the person's depth
+//! that touch it only through a depth jump (a chair back, the wall behind) or that are planes
+//! supported outside the box (the floor around the feet) stay out.
+//! [`ForegroundModel::contains`] tests a keypoint against the grown region, the layer and the
+//! planes.
+//!
+//! Why the planes: region growing by depth continuity alone leaked from the feet into the
+//! floor and from sitters into desk and chairs; on the full-length sg-sim walking_xyz that
+//! gave 2178 of the 10229 false positives (precision 0.856), sitting_static 168 242 of 170 900
+//! (precision 0.26). Measured with `examples/ablation.rs --rejection-only`.
 
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use sg_geometry::BoundingBox;
 
 use crate::DepthImage;
@@ -42,6 +53,22 @@ pub struct SegmentationSettings {
     /// Frames a dynamic box is held when the detector misses it in the next frame (1). Held
     /// boxes are only used for segmentation, never as boxes of the current frame's detections.
     pub hold_frames: u32,
+    /// Width of the ring of pixels around the (dilated) box whose depth samples support the
+    /// static planes (floor, desk top, walls) that the object must not grow into, pixels (24;
+    /// 0: no support planes).
+    pub plane_ring: f64,
+    /// Largest inverse-depth residual of a point on a support plane, 1/m (0.008: 3.2 cm at
+    /// 2 m, 7.2 cm at 3 m; about three times the Kinect's noise and disparity step there).
+    pub plane_tolerance: f64,
+    /// Most support planes per box (5).
+    pub max_planes: usize,
+    /// Fewest ring samples on a support plane (24).
+    pub plane_min_inliers: usize,
+    /// RANSAC hypotheses per support plane (48).
+    pub plane_iterations: usize,
+    /// Seed of the support-plane RANSAC (every box starts from it, so a frame's outcome does
+    /// not depend on the order or the thread it is computed in).
+    pub plane_seed: u64,
 }
 
 impl Default for SegmentationSettings {
@@ -54,9 +81,183 @@ impl Default for SegmentationSettings {
             min_samples: 20,
             max_depth_step: 0.03,
             hold_frames: 1,
+            plane_ring: 24.0,
+            plane_tolerance: 0.008,
+            max_planes: 5,
+            plane_min_inliers: 24,
+            plane_iterations: 48,
+            plane_seed: 0x5e9_9a7e,
         }
     }
 }
+
+/// A plane of the scene in image coordinates and inverse depth: `1/z = a u + b v + c` (`u`,
+/// `v` raw pixels, `z` metres). Every 3D plane not through the camera centre is such a plane
+/// for a pinhole camera, so planes are fitted without the intrinsics, and a constant residual
+/// in inverse depth is the depth sensor's disparity noise (`dz ≈ z² dw`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupportPlane {
+    /// Inverse-depth slope along `u`, 1/(m px).
+    pub a: f64,
+    /// Inverse-depth slope along `v`, 1/(m px).
+    pub b: f64,
+    /// Inverse depth at pixel (0, 0), 1/m.
+    pub c: f64,
+    /// Ring samples on the plane.
+    pub inliers: usize,
+}
+
+impl SupportPlane {
+    /// The plane through three `(u, v, 1/z)` samples; `None` when they are (nearly) collinear
+    /// in the image (triangle area below 8 px²).
+    pub fn through(p: [[f64; 3]; 3]) -> Option<Self> {
+        let (du1, dv1, dw1) = (p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]);
+        let (du2, dv2, dw2) = (p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]);
+        let det = du1 * dv2 - du2 * dv1;
+        if !(det.abs() >= 16.0) {
+            return None;
+        }
+        let a = (dw1 * dv2 - dw2 * dv1) / det;
+        let b = (du1 * dw2 - du2 * dw1) / det;
+        let c = p[0][2] - a * p[0][0] - b * p[0][1];
+        Some(Self {
+            a,
+            b,
+            c,
+            inliers: 0,
+        })
+    }
+
+    /// The least-squares plane of `samples` (`(u, v, 1/z)`); `None` for fewer than three
+    /// samples or samples on a line.
+    pub fn least_squares(samples: &[[f64; 3]]) -> Option<Self> {
+        if samples.len() < 3 {
+            return None;
+        }
+        let n = samples.len() as f64;
+        let mean = samples.iter().fold([0.0; 3], |m, s| {
+            [m[0] + s[0] / n, m[1] + s[1] / n, m[2] + s[2] / n]
+        });
+        let (mut suu, mut suv, mut svv, mut suw, mut svw) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for s in samples {
+            let (u, v, w) = (s[0] - mean[0], s[1] - mean[1], s[2] - mean[2]);
+            suu += u * u;
+            suv += u * v;
+            svv += v * v;
+            suw += u * w;
+            svw += v * w;
+        }
+        let det = suu * svv - suv * suv;
+        if !(det > 1e-9 * (suu * svv).max(1e-300)) || !det.is_finite() {
+            return None;
+        }
+        let a = (suw * svv - svw * suv) / det;
+        let b = (svw * suu - suw * suv) / det;
+        let c = mean[2] - a * mean[0] - b * mean[1];
+        Some(Self {
+            a,
+            b,
+            c,
+            inliers: samples.len(),
+        })
+    }
+
+    /// `|1/z - (a u + b v + c)|`, 1/m (infinite for a non-finite or non-positive depth).
+    pub fn residual(&self, u: f64, v: f64, z: f64) -> f64 {
+        if !(z.is_finite() && z > 0.0) {
+            return f64::INFINITY;
+        }
+        self.residual_inverse(u, v, 1.0 / z)
+    }
+
+    fn residual_inverse(&self, u: f64, v: f64, w: f64) -> f64 {
+        (w - (self.a * u + self.b * v + self.c)).abs()
+    }
+}
+
+/// Up to `settings.max_planes` planes of `samples` (`(u, v, 1/z)`) by sequential RANSAC (each
+/// plane's inliers removed before the next), refined by least squares on their inliers; a
+/// plane needs `settings.plane_min_inliers` samples. Seeded by `settings.plane_seed`.
+pub fn fit_support_planes(
+    samples: &[[f64; 3]],
+    settings: &SegmentationSettings,
+) -> Vec<SupportPlane> {
+    let tolerance = settings.plane_tolerance;
+    let min_inliers = settings.plane_min_inliers.max(3);
+    let mut rng = ChaCha8Rng::seed_from_u64(settings.plane_seed);
+    let mut remaining: Vec<[f64; 3]> = samples
+        .iter()
+        .copied()
+        .filter(|s| s.iter().all(|x| x.is_finite()))
+        .collect();
+    let mut planes = Vec::new();
+    while planes.len() < settings.max_planes && remaining.len() >= min_inliers {
+        let count = |p: &SupportPlane, points: &[[f64; 3]]| {
+            points
+                .iter()
+                .filter(|s| p.residual_inverse(s[0], s[1], s[2]) <= tolerance)
+                .count()
+        };
+        let mut best: Option<(SupportPlane, usize)> = None;
+        let m = remaining.len();
+        for _ in 0..settings.plane_iterations {
+            let i = rng.random_range(0..m);
+            let j = rng.random_range(0..m);
+            let k = rng.random_range(0..m);
+            if i == j || j == k || i == k {
+                continue;
+            }
+            let Some(plane) = SupportPlane::through([remaining[i], remaining[j], remaining[k]])
+            else {
+                continue;
+            };
+            let n = count(&plane, &remaining);
+            if best.is_none_or(|(_, b)| n > b) {
+                best = Some((plane, n));
+            }
+        }
+        let Some((hypothesis, _)) = best else {
+            break;
+        };
+        let inliers: Vec<[f64; 3]> = remaining
+            .iter()
+            .copied()
+            .filter(|s| hypothesis.residual_inverse(s[0], s[1], s[2]) <= tolerance)
+            .collect();
+        let refined = SupportPlane::least_squares(&inliers)
+            .filter(|r| count(r, &remaining) >= inliers.len())
+            .unwrap_or(hypothesis);
+        let before = remaining.len();
+        remaining.retain(|s| refined.residual_inverse(s[0], s[1], s[2]) > tolerance);
+        let on_plane = before - remaining.len();
+        if on_plane < min_inliers {
+            break;
+        }
+        planes.push(SupportPlane {
+            inliers: on_plane,
+            ..refined
+        });
+    }
+    planes
+}
+
+/// Height of the head window, as a fraction of the box height from its top edge.
+const HEAD_WINDOW: f64 = 0.15;
+
+/// Half width of the depth band around a candidate layer in which head-window samples count
+/// for it, metres (a head is about 0.2 m deep).
+const HEAD_BAND: f64 = 0.1;
+
+/// Half width of the band around the layer depth in which central-window cells seed the
+/// region, metres (the head window's cells seed within half the layer's tolerance).
+const CENTRAL_SEED_BAND: f64 = 0.15;
+
+/// Fewest head-window samples near the chosen mode for the layer depth to be theirs.
+const MIN_HEAD_SAMPLES: usize = 5;
+
+/// Most least-squares refits of a support plane while it is followed into a box (each refit
+/// takes the cells found with the previous plane; the following stops when no cell is added).
+const PLANE_REFITS: usize = 10;
 
 /// The depth layer of one dynamic object in its box.
 #[derive(Debug, Clone, PartialEq)]
@@ -67,6 +268,11 @@ pub struct ForegroundModel {
     pub depth: f64,
     /// Half width of the layer, metres.
     pub tolerance: f64,
+    /// Static planes supported by the ring around the box; the object never contains their
+    /// points.
+    pub planes: Vec<SupportPlane>,
+    /// Inverse-depth tolerance of a point on a plane, 1/m.
+    plane_tolerance: f64,
     /// Grid origin (pixel of cell (0, 0)) and stride.
     origin: (i64, i64),
     stride: i64,
@@ -74,14 +280,48 @@ pub struct ForegroundModel {
     cells: (usize, usize),
     /// Cells of the grown object, row-major.
     region: Vec<bool>,
+    /// Cells on a support plane connected to the box's edge, row-major.
+    support: Vec<bool>,
 }
 
 impl ForegroundModel {
-    /// Estimates the dominant depth layer of the central window of `bbox` (the middle half of
-    /// its width, 10-90% of its height) in `depth` (raw units, `metres = raw / depth_factor`).
-    /// `None` when the window has fewer than `settings.min_samples` valid samples.
+    /// [`estimate_excluding`](Self::estimate_excluding) with no other objects.
     pub fn estimate(
         bbox: &BoundingBox,
+        depth: &DepthImage,
+        depth_factor: f64,
+        settings: &SegmentationSettings,
+    ) -> Option<Self> {
+        Self::estimate_excluding(bbox, &[], depth, depth_factor, settings)
+    }
+
+    /// Segments the object of `bbox` in `depth` (raw units, `metres = raw / depth_factor`).
+    ///
+    /// 1. Support planes: the depth samples of the ring of width
+    ///    [`SegmentationSettings::plane_ring`] around `bbox` (outside it, and outside the
+    ///    `others` boxes of other objects) are static surroundings; the planes they support
+    ///    ([`fit_support_planes`]) are surfaces that extend beyond the box (floor, desk top,
+    ///    wall, a monitor in front of a sitter). Each plane is followed into the box over the
+    ///    grid cells on it that are connected to the box's edge, refitted on the ring and those
+    ///    cells, and followed again until no cell is added (at most 10 refits: a ring strip
+    ///    alone fixes a plane's slope across it poorly); its connected cells are the static
+    ///    support: region growing by depth continuity alone would leak
+    ///    from the object into them (feet on the floor, a sitter at a desk).
+    /// 2. The object's depth: the peaks (at least a tenth of the highest) of a 10 cm histogram
+    ///    of the central window (the middle half of the width, 10-90% of the height) and the
+    ///    head window off the support are candidates; the one with most head-window samples
+    ///    within 0.1 m (the head window: the top 15% of the central columns, as the top edge
+    ///    of a person box is the head) is the object's; its depth is the median of those head
+    ///    samples (of the central samples within the layer's tolerance when there are fewer
+    ///    than 5).
+    /// 3. The region: grown over the `stride` grid of the box from the head cells within half
+    ///    the layer's tolerance and the central cells within 0.15 m of the layer; a cell joins when its depth is continuous with the cell it is reached
+    ///    from ([`SegmentationSettings::max_depth_step`]), within the layer and off the support.
+    ///
+    /// `None` when the central window has fewer than `settings.min_samples` valid samples.
+    pub fn estimate_excluding(
+        bbox: &BoundingBox,
+        others: &[BoundingBox],
         depth: &DepthImage,
         depth_factor: f64,
         settings: &SegmentationSettings,
@@ -91,51 +331,16 @@ impl ForegroundModel {
         }
         let w = f64::from(depth.width());
         let h = f64::from(depth.height());
-        let x0 = (bbox.x_min + 0.25 * bbox.width()).clamp(0.0, w - 1.0);
-        let x1 = (bbox.x_max - 0.25 * bbox.width()).clamp(0.0, w - 1.0);
-        let y0 = (bbox.y_min + 0.1 * bbox.height()).clamp(0.0, h - 1.0);
-        let y1 = (bbox.y_max - 0.1 * bbox.height()).clamp(0.0, h - 1.0);
         let stride = settings.stride.max(1) as usize;
-        let mut samples = Vec::new();
-        for v in (y0.round() as i64..=y1.round() as i64).step_by(stride) {
-            for u in (x0.round() as i64..=x1.round() as i64).step_by(stride) {
-                if let Some(raw) = depth.get(u, v).filter(|&r| r > 0) {
-                    samples.push(f64::from(raw) / depth_factor);
-                }
-            }
-        }
-        if samples.len() < settings.min_samples.max(1) {
-            return None;
-        }
-        // Mode of a 10 cm histogram, then the median of the samples within the tolerance.
-        const BIN: f64 = 0.1;
-        let max_depth = samples.iter().copied().fold(0.0, f64::max);
-        let bins = (max_depth / BIN).floor() as usize + 1;
-        let mut histogram = vec![0usize; bins];
-        for &z in &samples {
-            histogram[((z / BIN).floor() as usize).min(bins - 1)] += 1;
-        }
-        // Smooth over three bins so a layer split across a bin edge still wins.
-        let score = |i: usize| {
-            histogram[i]
-                + i.checked_sub(1).map_or(0, |j| histogram[j])
-                + histogram.get(i + 1).copied().unwrap_or(0)
-        };
-        let mode_bin = (0..bins).max_by_key(|&i| (score(i), std::cmp::Reverse(i)))?;
-        let mode = (mode_bin as f64 + 0.5) * BIN;
-        let mut near: Vec<f64> = samples
-            .into_iter()
-            .filter(|z| (z - mode).abs() <= settings.depth_tolerance)
-            .collect();
-        if near.is_empty() {
-            return None;
-        }
-        near.sort_by(f64::total_cmp);
-        let layer_depth = near[near.len() / 2];
-        let tolerance = settings.depth_tolerance;
-
-        // Region growing over a grid of the box, seeded by the central samples in the layer.
         let stride_i = stride as i64;
+        let metres = |u: i64, v: i64| {
+            depth
+                .get(u, v)
+                .filter(|&r| r > 0)
+                .map(|r| f64::from(r) / depth_factor)
+        };
+
+        // The grid of the box and the depth of its cells (NaN: no depth).
         let gx0 = bbox.x_min.max(0.0).round() as i64;
         let gy0 = bbox.y_min.max(0.0).round() as i64;
         let gx1 = bbox.x_max.min(w - 1.0).round() as i64;
@@ -145,31 +350,188 @@ impl ForegroundModel {
         }
         let nx = ((gx1 - gx0) / stride_i + 1) as usize;
         let ny = ((gy1 - gy0) / stride_i + 1) as usize;
-        let cell_depth: Vec<f64> = (0..ny)
+        let pixel = |i: usize, j: usize| {
+            (
+                (gx0 + i as i64 * stride_i) as f64,
+                (gy0 + j as i64 * stride_i) as f64,
+            )
+        };
+        let raw_depth: Vec<f64> = (0..ny)
             .flat_map(|j| (0..nx).map(move |i| (i, j)))
             .map(|(i, j)| {
-                depth
-                    .get(gx0 + i as i64 * stride_i, gy0 + j as i64 * stride_i)
-                    .filter(|&r| r > 0)
-                    .map_or(f64::NAN, |r| f64::from(r) / depth_factor)
+                metres(gx0 + i as i64 * stride_i, gy0 + j as i64 * stride_i).unwrap_or(f64::NAN)
             })
             .collect();
-        let in_layer = |z: f64| (z - layer_depth).abs() <= tolerance;
+
+        // 1. Support planes from the ring around the box, followed into it.
+        let tolerance_w = settings.plane_tolerance;
+        let mut planes = Vec::new();
+        let mut support = vec![false; nx * ny];
+        if settings.plane_ring > 0.0 && settings.max_planes > 0 {
+            let ring = settings.plane_ring;
+            let mut samples = Vec::new();
+            let (u0, u1) = (
+                (bbox.x_min - ring).max(0.0).ceil() as i64,
+                (bbox.x_max + ring).min(w - 1.0).floor() as i64,
+            );
+            let (v0, v1) = (
+                (bbox.y_min - ring).max(0.0).ceil() as i64,
+                (bbox.y_max + ring).min(h - 1.0).floor() as i64,
+            );
+            for v in (v0..=v1).step_by(stride) {
+                for u in (u0..=u1).step_by(stride) {
+                    let p = nalgebra::Point2::new(u as f64, v as f64);
+                    if bbox.contains(&p) || others.iter().any(|o| o.contains(&p)) {
+                        continue;
+                    }
+                    if let Some(z) = metres(u, v) {
+                        samples.push([u as f64, v as f64, 1.0 / z]);
+                    }
+                }
+            }
+            for mut plane in fit_support_planes(&samples, settings) {
+                let mut cells: Vec<usize> = Vec::new();
+                for round in 0..=PLANE_REFITS {
+                    let grown = connected_cells(nx, ny, |i, j| {
+                        let (u, v) = pixel(i, j);
+                        plane.residual(u, v, raw_depth[j * nx + i]) <= tolerance_w
+                    });
+                    let converged = grown.len() <= cells.len();
+                    cells = grown;
+                    if round == PLANE_REFITS || converged && round > 0 {
+                        break;
+                    }
+                    let points: Vec<[f64; 3]> = samples
+                        .iter()
+                        .filter(|s| plane.residual_inverse(s[0], s[1], s[2]) <= tolerance_w)
+                        .copied()
+                        .chain(cells.iter().map(|&c| {
+                            let (u, v) = pixel(c % nx, c / nx);
+                            [u, v, 1.0 / raw_depth[c]]
+                        }))
+                        .collect();
+                    match SupportPlane::least_squares(&points) {
+                        Some(refit) => {
+                            plane = SupportPlane {
+                                inliers: plane.inliers,
+                                ..refit
+                            }
+                        }
+                        None => break,
+                    }
+                }
+                for c in cells {
+                    support[c] = true;
+                }
+                planes.push(plane);
+            }
+        }
+        let cell_depth: Vec<f64> = raw_depth
+            .iter()
+            .zip(&support)
+            .map(|(&z, &s)| if s { f64::NAN } else { z })
+            .collect();
+
+        // 2. The object's depth layer.
+        let central_columns =
+            |u: f64| u >= bbox.x_min + 0.25 * bbox.width() && u <= bbox.x_max - 0.25 * bbox.width();
+        let in_central = |u: f64, v: f64| {
+            central_columns(u)
+                && v >= bbox.y_min + 0.1 * bbox.height()
+                && v <= bbox.y_max - 0.1 * bbox.height()
+        };
+        let in_head =
+            |u: f64, v: f64| central_columns(u) && v <= bbox.y_min + HEAD_WINDOW * bbox.height();
+        let mut samples = Vec::new();
+        let mut head = Vec::new();
+        for j in 0..ny {
+            for i in 0..nx {
+                let z = cell_depth[j * nx + i];
+                if !z.is_finite() {
+                    continue;
+                }
+                let (u, v) = pixel(i, j);
+                if in_central(u, v) {
+                    samples.push(z);
+                }
+                if in_head(u, v) {
+                    head.push(z);
+                }
+            }
+        }
+        if samples.len() < settings.min_samples.max(1) {
+            return None;
+        }
+        const BIN: f64 = 0.1;
+        let max_depth = samples.iter().chain(&head).copied().fold(0.0, f64::max);
+        let bins = (max_depth / BIN).floor() as usize + 1;
+        let mut histogram = vec![0usize; bins];
+        for &z in samples.iter().chain(&head) {
+            histogram[((z / BIN).floor() as usize).min(bins - 1)] += 1;
+        }
+        // Smoothed over three bins so a layer split across a bin edge still wins.
+        let score = |i: usize| {
+            histogram[i]
+                + i.checked_sub(1).map_or(0, |j| histogram[j])
+                + histogram.get(i + 1).copied().unwrap_or(0)
+        };
+        let best_score = (0..bins).map(score).max().unwrap_or(0);
+        let tolerance = settings.depth_tolerance;
         let seed_tolerance = 0.5 * tolerance;
+        let head_support = |centre: f64| {
+            head.iter()
+                .filter(|&&z| (z - centre).abs() <= HEAD_BAND)
+                .count()
+        };
+        // Peaks of at least a tenth of the highest.
+        let mode_bin = (0..bins)
+            .filter(|&i| {
+                let s = score(i);
+                s > 0
+                    && 10 * s >= best_score
+                    && i.checked_sub(1).is_none_or(|j| score(j) <= s)
+                    && (i + 1 >= bins || score(i + 1) <= s)
+            })
+            .max_by_key(|&i| {
+                (
+                    head_support((i as f64 + 0.5) * BIN),
+                    score(i),
+                    std::cmp::Reverse(i),
+                )
+            })?;
+        let mode = (mode_bin as f64 + 0.5) * BIN;
+        // The layer's depth: the median of the head samples near the mode, so an occluder
+        // just in front of the person (a monitor 0.25 m before a sitter's head) does not pull
+        // it; without head samples there, of the central samples.
+        let mut near: Vec<f64> = head
+            .iter()
+            .copied()
+            .filter(|z| (z - mode).abs() <= HEAD_BAND)
+            .collect();
+        if near.len() < MIN_HEAD_SAMPLES {
+            near = samples
+                .iter()
+                .copied()
+                .filter(|z| (z - mode).abs() <= tolerance)
+                .collect();
+        }
+        if near.is_empty() {
+            return None;
+        }
+        near.sort_by(f64::total_cmp);
+        let layer_depth = near[near.len() / 2];
+
+        // 3. Region growing from the central and head cells in the layer.
+        let in_layer = |z: f64| (z - layer_depth).abs() <= tolerance;
         let mut region = vec![false; nx * ny];
         let mut queue = std::collections::VecDeque::new();
         for j in 0..ny {
             for i in 0..nx {
-                let (u, v) = (
-                    (gx0 + i as i64 * stride_i) as f64,
-                    (gy0 + j as i64 * stride_i) as f64,
-                );
+                let (u, v) = pixel(i, j);
                 let z = cell_depth[j * nx + i];
-                if u >= x0
-                    && u <= x1
-                    && v >= y0
-                    && v <= y1
-                    && (z - layer_depth).abs() <= seed_tolerance
+                let offset = (z - layer_depth).abs();
+                if (in_head(u, v) && offset <= seed_tolerance)
+                    || (in_central(u, v) && offset <= CENTRAL_SEED_BAND)
                 {
                     region[j * nx + i] = true;
                     queue.push_back((i, j));
@@ -199,10 +561,13 @@ impl ForegroundModel {
             bbox: *bbox,
             depth: layer_depth,
             tolerance,
+            planes,
+            plane_tolerance: tolerance_w,
             origin: (gx0, gy0),
             stride: stride_i,
             cells: (nx, ny),
             region,
+            support,
         })
     }
 
@@ -231,12 +596,18 @@ impl ForegroundModel {
             .any(|j| (i0..=i1.min(nx - 1)).any(|i| self.region[(j * nx + i) as usize]))
     }
 
-    /// True when pixel `(x, y)` is inside the box, next to a cell of the grown object (the
-    /// nearest cell or one of its 8 neighbours), and its depth (metres) lies in the layer.
-    pub fn contains(&self, x: f64, y: f64, depth_metres: f64) -> bool {
-        if !(self.bbox.contains(&nalgebra::Point2::new(x, y))
-            && (depth_metres - self.depth).abs() <= self.tolerance)
-        {
+    /// True when `(x, y, depth)` (pixels, metres) lies on one of the support planes next to its
+    /// support cells inside the box (the nearest cell or one of its 8 neighbours).
+    pub fn on_support_plane(&self, x: f64, y: f64, depth_metres: f64) -> bool {
+        self.planes
+            .iter()
+            .any(|p| p.residual(x, y, depth_metres) <= self.plane_tolerance)
+            && self.near_cell(&self.support, x, y)
+    }
+
+    /// True when the nearest grid cell of `(x, y)` or one of its 8 neighbours is set in `cells`.
+    fn near_cell(&self, cells: &[bool], x: f64, y: f64) -> bool {
+        if !(x.is_finite() && y.is_finite()) {
             return false;
         }
         let i = ((x - self.origin.0 as f64) / self.stride as f64).round() as i64;
@@ -245,10 +616,54 @@ impl ForegroundModel {
         (-1..=1).any(|dj| {
             (-1..=1).any(|di| {
                 let (a, b) = (i + di, j + dj);
-                a >= 0 && b >= 0 && a < nx && b < ny && self.region[(b * nx + a) as usize]
+                a >= 0 && b >= 0 && a < nx && b < ny && cells[(b * nx + a) as usize]
             })
         })
     }
+
+    /// True when pixel `(x, y)` is inside the box, next to a cell of the grown object (the
+    /// nearest cell or one of its 8 neighbours), its depth (metres) lies in the layer and not
+    /// on a support plane.
+    pub fn contains(&self, x: f64, y: f64, depth_metres: f64) -> bool {
+        if !(self.bbox.contains(&nalgebra::Point2::new(x, y))
+            && (depth_metres - self.depth).abs() <= self.tolerance)
+            || self.on_support_plane(x, y, depth_metres)
+        {
+            return false;
+        }
+        self.near_cell(&self.region, x, y)
+    }
+}
+
+/// Grid cells (row-major, `nx` by `ny`) where `member` holds that are 4-connected through such
+/// cells to a cell on the grid's edge.
+fn connected_cells(nx: usize, ny: usize, member: impl Fn(usize, usize) -> bool) -> Vec<usize> {
+    let mut seen = vec![false; nx * ny];
+    let mut out = Vec::new();
+    let mut queue = std::collections::VecDeque::new();
+    for j in 0..ny {
+        for i in 0..nx {
+            if (i == 0 || j == 0 || i + 1 == nx || j + 1 == ny) && member(i, j) {
+                seen[j * nx + i] = true;
+                queue.push_back((i, j));
+            }
+        }
+    }
+    while let Some((i, j)) = queue.pop_front() {
+        out.push(j * nx + i);
+        for (a, b) in [
+            (i.wrapping_sub(1), j),
+            (i + 1, j),
+            (i, j.wrapping_sub(1)),
+            (i, j + 1),
+        ] {
+            if a < nx && b < ny && !seen[b * nx + a] && member(a, b) {
+                seen[b * nx + a] = true;
+                queue.push_back((a, b));
+            }
+        }
+    }
+    out
 }
 
 /// `bbox` grown by `margin` pixels on each side.
@@ -288,12 +703,15 @@ mod tests {
 
     #[test]
     fn finds_the_person_layer_in_front_of_a_wall() {
-        // Wall at 4 m, a 'person' column at 2 m covering the middle third of the box.
-        let depth = depth_image(
-            200,
-            200,
-            |u, _| if (80..120).contains(&u) { 10000 } else { 20000 },
-        );
+        // Wall at 4 m, a 'person' column at 2 m covering the middle third of the box (inside
+        // it: the box is the person's visible extent).
+        let depth = depth_image(200, 200, |u, v| {
+            if (80..120).contains(&u) && (30..=170).contains(&v) {
+                10000
+            } else {
+                20000
+            }
+        });
         let bbox = BoundingBox::new(40.0, 20.0, 160.0, 180.0);
         let model =
             ForegroundModel::estimate(&bbox, &depth, 5000.0, &SegmentationSettings::default())
@@ -306,9 +724,10 @@ mod tests {
 
     #[test]
     fn a_surface_at_the_same_depth_behind_a_gap_is_not_the_object() {
-        // Person column at 2 m, a 'chair back' at 2.1 m separated from it by the wall (4 m).
-        let depth = depth_image(200, 200, |u, _| match u {
-            80..=119 => 10000,
+        // Person column at 2 m inside the box, a 'chair back' at 2.1 m separated from it by
+        // the wall (4 m).
+        let depth = depth_image(200, 200, |u, v| match u {
+            80..=119 if (30..=170).contains(&v) => 10000,
             140..=150 => 10500,
             _ => 20000,
         });
@@ -326,12 +745,159 @@ mod tests {
             "window reaches the cell at u = 116"
         );
         assert!(!model.overlaps_window(135.0, 60.0, 10.0));
-        // The person column is a third of the box width and 100% of its height.
+        // The person column is a third of the box width and 141 of its 161 rows.
         assert!(
-            (model.fill() - 40.0 / 121.0).abs() < 0.05,
+            (model.fill() - (40.0 * 141.0) / (121.0 * 161.0)).abs() < 0.05,
             "{}",
             model.fill()
         );
+    }
+
+    #[test]
+    fn planes_through_points_and_by_least_squares_are_exact() {
+        let (a, b, c) = (1e-3, -2e-3, 0.4);
+        let w = |u: f64, v: f64| a * u + b * v + c;
+        let p = SupportPlane::through([
+            [10.0, 20.0, w(10.0, 20.0)],
+            [200.0, 30.0, w(200.0, 30.0)],
+            [50.0, 150.0, w(50.0, 150.0)],
+        ])
+        .unwrap();
+        assert!((p.a - a).abs() < 1e-12 && (p.b - b).abs() < 1e-12 && (p.c - c).abs() < 1e-12);
+        assert!(p.residual(77.0, 88.0, 1.0 / w(77.0, 88.0)) < 1e-12);
+        assert!(
+            SupportPlane::through([[0.0, 0.0, 1.0], [1.0, 1.0, 1.0], [5.0, 5.0, 1.0]]).is_none(),
+            "collinear"
+        );
+        let grid: Vec<[f64; 3]> = (0..10)
+            .flat_map(|i| (0..7).map(move |j| (f64::from(i) * 9.0, f64::from(j) * 13.0)))
+            .map(|(u, v)| [u, v, w(u, v)])
+            .collect();
+        let q = SupportPlane::least_squares(&grid).unwrap();
+        assert!((q.a - a).abs() < 1e-12 && (q.b - b).abs() < 1e-12 && (q.c - c).abs() < 1e-12);
+        assert_eq!(q.inliers, 70);
+        let line: Vec<[f64; 3]> = (0..10).map(|i| [f64::from(i), 0.0, 1.0]).collect();
+        assert!(SupportPlane::least_squares(&line).is_none());
+        assert_eq!(p.residual(1.0, 1.0, 0.0), f64::INFINITY);
+    }
+
+    #[test]
+    fn ransac_finds_two_known_planes_among_outliers() {
+        // A wall (constant inverse depth 0.25) and a floor (w = (v - 240) / 420), sampled on a
+        // grid, plus scattered samples on neither.
+        let mut samples = Vec::new();
+        for i in 0..40 {
+            for j in 0..10 {
+                let (u, v) = (f64::from(i) * 8.0, f64::from(j) * 8.0 + 360.0);
+                samples.push([u, v, (v - 240.0) / 420.0]);
+                samples.push([u, v - 300.0, 0.25]);
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for _ in 0..100 {
+            samples.push([
+                rng.random_range(0.0..320.0),
+                rng.random_range(0.0..480.0),
+                rng.random_range(0.6..1.0),
+            ]);
+        }
+        let settings = SegmentationSettings::default();
+        let planes = fit_support_planes(&samples, &settings);
+        assert!(planes.len() >= 2, "{planes:?}");
+        let find = |a: f64, b: f64, c: f64| {
+            planes
+                .iter()
+                .any(|p| (p.a - a).abs() < 1e-6 && (p.b - b).abs() < 1e-6 && (p.c - c).abs() < 1e-4)
+        };
+        assert!(find(0.0, 0.0, 0.25), "{planes:?}");
+        assert!(find(0.0, 1.0 / 420.0, -240.0 / 420.0), "{planes:?}");
+        assert_eq!(planes[0].inliers, 400);
+        // Same seed, same planes.
+        assert_eq!(planes, fit_support_planes(&samples, &settings));
+    }
+
+    /// A pinhole view (f = 525, principal point (320, 240), camera 0.8 m above the floor,
+    /// looking horizontally) of a 'person' slab at 2 m standing on the floor, a wall at 4 m.
+    fn person_on_floor() -> (DepthImage, BoundingBox) {
+        let floor = |v: u32| 525.0 * 0.8 / (f64::from(v) - 240.0);
+        let depth = depth_image(640, 480, |u, v| {
+            let z = if (268..=372).contains(&u) && (4..=450).contains(&v) {
+                2.0
+            } else if v > 240 && floor(v) < 4.0 {
+                floor(v)
+            } else {
+                4.0
+            };
+            (z * 5000.0).round() as u16
+        });
+        (depth, BoundingBox::new(268.0, 4.0, 372.0, 450.0))
+    }
+
+    #[test]
+    fn the_floor_around_the_feet_is_not_the_person() {
+        let (depth, visible) = person_on_floor();
+        let bbox = dilate(&visible, 8.0);
+        let floor_z = |v: f64| 525.0 * 0.8 / (v - 240.0);
+        // Floor beside the feet, inside the dilated box, within the depth layer and reached from
+        // the feet through continuous depth.
+        let floor_points = [(262.0, 440.0), (378.0, 436.0), (320.0, 456.0)];
+        let without_planes = ForegroundModel::estimate(
+            &bbox,
+            &depth,
+            5000.0,
+            &SegmentationSettings {
+                plane_ring: 0.0,
+                ..SegmentationSettings::default()
+            },
+        )
+        .unwrap();
+        assert!(without_planes.planes.is_empty());
+        assert!(
+            floor_points
+                .iter()
+                .all(|&(u, v)| without_planes.contains(u, v, floor_z(v))),
+            "depth continuity alone leaks into the floor"
+        );
+        let model =
+            ForegroundModel::estimate(&bbox, &depth, 5000.0, &SegmentationSettings::default())
+                .unwrap();
+        assert!((model.depth - 2.0).abs() < 1e-9, "{}", model.depth);
+        // The wall and the floor are found.
+        assert!(model.planes.len() >= 2, "{:?}", model.planes);
+        for &(u, v) in &floor_points {
+            assert!(model.on_support_plane(u, v, floor_z(v)));
+            assert!(!model.contains(u, v, floor_z(v)), "floor at ({u}, {v})");
+        }
+        for &(u, v) in &[
+            (320.0, 200.0),
+            (270.0, 30.0),
+            (370.0, 440.0),
+            (320.0, 445.0),
+        ] {
+            assert!(model.contains(u, v, 2.0), "person at ({u}, {v})");
+        }
+    }
+
+    #[test]
+    fn other_objects_do_not_support_planes() {
+        // The slab's ring lies in a second object's box: without exclusion the ring samples of
+        // the second object (a plane at the person's depth) would cut the person away.
+        let depth = depth_image(320, 240, |u, _| if u < 200 { 10000 } else { 20000 });
+        let bbox = BoundingBox::new(60.0, 40.0, 140.0, 200.0);
+        let other = BoundingBox::new(0.0, 0.0, 200.0, 239.0);
+        let excluded = ForegroundModel::estimate_excluding(
+            &bbox,
+            &[other],
+            &depth,
+            5000.0,
+            &Default::default(),
+        )
+        .unwrap();
+        assert!(excluded.planes.is_empty(), "{:?}", excluded.planes);
+        assert!(excluded.contains(100.0, 100.0, 2.0));
+        let included = ForegroundModel::estimate(&bbox, &depth, 5000.0, &Default::default());
+        // The ring sees the 2 m surface around the box: it is a plane, the whole box lies on it.
+        assert!(included.is_none_or(|m| !m.contains(100.0, 100.0, 2.0)));
     }
 
     #[test]
