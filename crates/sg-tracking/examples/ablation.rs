@@ -34,6 +34,9 @@ use sg_tracking::{GrayImage, Tracker, TrackerSettings};
 mod sim_source;
 use sim_source::SimSource;
 
+/// Sets one segmentation setting from a command-line value.
+type SetSegmentation = fn(&mut sg_tracking::rejection::SegmentationSettings, f64);
+
 fn median(mut v: Vec<Duration>) -> Duration {
     if v.is_empty() {
         return Duration::ZERO;
@@ -254,10 +257,7 @@ fn main() {
             .unwrap_or_default()
     };
     let mut segmentations = vec![sg_tracking::rejection::SegmentationSettings::default()];
-    let overrides: [(
-        &str,
-        fn(&mut sg_tracking::rejection::SegmentationSettings, f64),
-    ); 4] = [
+    let overrides: [(&str, SetSegmentation); 4] = [
         ("--plane-ring", |s, v| s.plane_ring = v),
         ("--plane-tolerance", |s, v| s.plane_tolerance = v),
         ("--depth-tolerance", |s, v| s.depth_tolerance = v),

@@ -114,7 +114,7 @@ impl SupportPlane {
         let (du1, dv1, dw1) = (p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]);
         let (du2, dv2, dw2) = (p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]);
         let det = du1 * dv2 - du2 * dv1;
-        if !(det.abs() >= 16.0) {
+        if det.is_nan() || det.abs() < 16.0 {
             return None;
         }
         let a = (dw1 * dv2 - dw2 * dv1) / det;
@@ -148,7 +148,7 @@ impl SupportPlane {
             svw += v * w;
         }
         let det = suu * svv - suv * suv;
-        if !(det > 1e-9 * (suu * svv).max(1e-300)) || !det.is_finite() {
+        if !det.is_finite() || det <= 1e-9 * (suu * svv).max(1e-300) {
             return None;
         }
         let a = (suw * svv - svw * suv) / det;
