@@ -815,9 +815,9 @@ impl System {
     ) -> anyhow::Result<RunSummary> {
         std::fs::create_dir_all(out_dir)
             .with_context(|| format!("creating {}", out_dir.display()))?;
-        // A global BA still running after the last loop is waited for, so that the
-        // trajectory and the maps get it.
-        self.tracker.finish_global_bundle_adjustment();
+        // The last keyframes are checked for loops and a global BA still running is waited
+        // for, so that the trajectory and the maps get every correction.
+        self.tracker.finish_loop_closing();
         self.forward_corrections()?;
         drop(self.sender.take());
         let output = self

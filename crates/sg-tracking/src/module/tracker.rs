@@ -420,10 +420,16 @@ impl Tracker {
         self.place.as_ref().map_or(0, |p| p.global_ba_done)
     }
 
-    /// Waits for a global BA still running (after the last loop) and writes it back: call at
-    /// the end of a run so that the trajectory and maps get its refinement.
-    pub fn finish_global_bundle_adjustment(&mut self) {
+    /// Ends loop closing at the end of a run: waits for local mapping, checks the keyframes
+    /// still waiting for loop detection (with a mapping thread they are only checked while it
+    /// is idle, so the last ones may not have been), then waits for a global BA still running
+    /// and writes it back, so that the trajectory and the maps get every correction.
+    pub fn finish_loop_closing(&mut self) {
         self.wait_for_mapping();
+        if let Some(mut frame) = self.last_frame.take() {
+            self.close_loops(&mut frame);
+            self.last_frame = Some(frame);
+        }
         let Some(job) = self.place.as_mut().and_then(|p| p.global_ba_job.take()) else {
             return;
         };
