@@ -22,4 +22,15 @@ fi
 if [ "$#" -gt 0 ]; then
   exec cargo test "$@"
 fi
-exec cargo test --workspace --no-fail-fast
+if [ "${SG_ROS_FEATURE_TESTS:-0}" != "1" ]; then
+  exec cargo test --workspace --no-fail-fast
+fi
+# SG_ROS_FEATURE_TESTS=1: also the ROS 1 / ROS 2 node tests against real peers (they start
+# rosmaster, rosbag, rospy and a cyclonedds peer themselves and fail when one is missing).
+# Off by default: the feature build adds about 24 min cold on a loaded 2-core machine.
+status=0
+cargo test --workspace --no-fail-fast || status=$?
+ROSRUST_MSG_PATH=/usr/share cargo test --no-fail-fast -p sg-ros -p sg-slam \
+  --features sg-ros/ros1,sg-ros/ros2,sg-slam/ros1,sg-slam/ros2 --lib --bins --test ros1_master \
+  -- ros || status=$?
+exit "$status"

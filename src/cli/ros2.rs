@@ -190,6 +190,9 @@ mod ros2_node_tests {
 
     #[test]
     fn a_cyclonedds_peer_feeds_the_node_and_receives_pose_and_cloud() {
+        let _serial = super::super::ros1::SYSTEM_RUN_TESTS
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
         let dir = sg_testdata::scratch_dir("ros2-live-node");
         let sequence = dir.join("walking_xyz");
         let mut options = sg_sim::SimOptions::new(sg_sim::Preset::WalkingXyz);

@@ -165,8 +165,8 @@ fn rospy_receives_pose_cloud_and_markers() {
         before.elapsed() < Duration::from_secs(5),
         "publishing blocked without a master"
     );
-    // Not covered: a *restarted* master. rosrust 0.9 does not re-register its publishers
-    // with a new master (measured: a new rospy subscriber got nothing in 15 s), so sg-slam's
-    // ROS 1 node must be restarted after a master restart (see the sg-ros README).
+    // A *restarted* master: rosrust 0.9 does not re-register a bare `Ros1Publisher` (a new
+    // rospy subscriber got nothing in 15 s); `Ros1Node` detects the restart and registers
+    // anew, tested in the root package (`cli::ros1::ros1_node_tests`).
     std::fs::remove_dir_all(&home).ok();
 }
