@@ -4,10 +4,14 @@
 
 use sg_detect::AnnotationDetector;
 use sg_geometry::trajectory::{evaluate, EvaluationOptions};
-use sg_octree::{OcTree, Occupancy};
+use sg_octree::OcTree;
 use sg_semantic::{DatabaseConfig, ObjectDatabase};
 use sg_sim::{Preset, SimOptions, Simulation};
 use sg_slam::system::{self, OUTPUT_FILES};
+
+#[path = "common/octree_truth.rs"]
+mod octree_truth;
+use octree_truth::octree_agreement;
 
 const FRAMES: usize = 150;
 
@@ -91,48 +95,8 @@ fn walking_xyz_end_to_end() {
     assert!(tree.num_leaves() > 0 && tree.num_leaves() <= summary.octree_leaves);
     let camera = *sim.camera();
     let frames: Vec<_> = (0..FRAMES).step_by(15).map(|i| sim.frame(i)).collect();
-    let (mut observed, mut agree) = (0usize, 0usize);
-    for leaf in tree.leaves() {
-        if leaf.occupancy != Occupancy::Occupied {
-            continue;
-        }
-        let p = leaf.center;
-        let tolerance = leaf.size * 3f64.sqrt();
-        let mut seen = false;
-        let mut on_surface = false;
-        for frame in &frames {
-            let in_camera = frame.world_from_camera.inverse() * p;
-            if in_camera.z < 0.5 {
-                continue;
-            }
-            let Some(pixel) = camera.project_undistorted(&in_camera) else {
-                continue;
-            };
-            let (u, v) = (pixel.x.round(), pixel.y.round());
-            if u < 0.0 || v < 0.0 || u >= camera.width as f64 || v >= camera.height as f64 {
-                continue;
-            }
-            let (u, v) = (u as u32, v as u32);
-            if frame.dynamic_mask.get_pixel(u, v)[0] > 0 {
-                continue;
-            }
-            let z = frame.depth_metres[(v * camera.width + u) as usize] as f64;
-            if z <= 0.0 || z > 5.0 {
-                continue;
-            }
-            seen = true;
-            // Behind or on the true surface (a voxel occluded from this view is not contradicted
-            // by it); in front of it by more than a voxel diagonal is wrong.
-            if in_camera.z >= z - tolerance {
-                on_surface = true;
-                break;
-            }
-        }
-        if seen {
-            observed += 1;
-            agree += usize::from(on_surface);
-        }
-    }
+    let frames: Vec<&sg_sim::SimFrame> = frames.iter().collect();
+    let (agree, observed) = octree_agreement(&tree, &frames, &camera);
     let fraction = agree as f64 / observed.max(1) as f64;
     println!("octree: {agree} / {observed} observed occupied voxels agree with the true geometry");
     assert!(observed > 1000, "{observed}");

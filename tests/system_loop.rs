@@ -13,6 +13,10 @@
 
 use std::sync::Arc;
 
+#[path = "common/octree_truth.rs"]
+mod octree_truth;
+use octree_truth::octree_agreement;
+
 use nalgebra::Isometry3;
 use sg_dataset::Annotations;
 use sg_detect::{AnnotationDetector, ClassTable};
@@ -165,51 +169,6 @@ fn cloud_surface_error(
     (at(0.5), at(0.9), errors.len())
 }
 
-/// Occupied octree voxels that are not in front of the true surface in any view that sees
-/// them (as in `system_demo`), over those seen.
-fn octree_agreement(
-    tree: &sg_octree::OcTree,
-    views: &[&SimFrame],
-    camera: &RgbdCameraSettings,
-) -> (f64, usize) {
-    let camera = camera.camera;
-    let (mut observed, mut agree) = (0usize, 0usize);
-    for leaf in tree.leaves() {
-        if leaf.occupancy != sg_octree::Occupancy::Occupied {
-            continue;
-        }
-        let tolerance = leaf.size * 3f64.sqrt();
-        let (mut seen, mut on_surface) = (false, false);
-        for view in views {
-            let in_camera = view.world_from_camera.inverse() * leaf.center;
-            if in_camera.z < 0.5 {
-                continue;
-            }
-            let Some(pixel) = camera.project_undistorted(&in_camera) else {
-                continue;
-            };
-            let (u, v) = (pixel.x.round(), pixel.y.round());
-            if u < 0.0 || v < 0.0 || u >= camera.width as f64 || v >= camera.height as f64 {
-                continue;
-            }
-            let z = view.depth_metres[(v as u32 * camera.width + u as u32) as usize] as f64;
-            if z <= 0.0 || z > 5.0 {
-                continue;
-            }
-            seen = true;
-            if in_camera.z >= z - tolerance {
-                on_surface = true;
-                break;
-            }
-        }
-        if seen {
-            observed += 1;
-            agree += usize::from(on_surface);
-        }
-    }
-    (agree as f64 / observed.max(1) as f64, observed)
-}
-
 #[test]
 fn a_closed_loop_corrects_trajectory_cloud_and_octree() {
     let start = std::time::Instant::now();
@@ -272,8 +231,12 @@ fn a_closed_loop_corrects_trajectory_cloud_and_octree() {
          closed median {median_closed:.4} p90 {p90_closed:.4} ({n_closed} points)"
     );
     assert!(p90_closed < p90_open, "{p90_closed} vs {p90_open}");
-    let (agree_open, seen_open) = octree_agreement(&open.tree, &views, &rendered.camera);
-    let (agree_closed, seen_closed) = octree_agreement(&closed.tree, &views, &rendered.camera);
+    let fraction = |tree| {
+        let (agree, seen) = octree_agreement(tree, &views, &rendered.camera.camera);
+        (agree as f64 / seen.max(1) as f64, seen)
+    };
+    let (agree_open, seen_open) = fraction(&open.tree);
+    let (agree_closed, seen_closed) = fraction(&closed.tree);
     println!(
         "octree agreement: open {agree_open:.4} of {seen_open}, closed {agree_closed:.4} of {seen_closed}"
     );
