@@ -119,6 +119,79 @@ enum MappingMessage {
     /// Keyframes moved (a closed loop, a global BA): keyframe clouds, octree and objects
     /// move with them.
     Correction(Arc<MapCorrection>),
+    /// Live map updates go to this subscriber from now on.
+    Subscribe(MapSubscriber),
+}
+
+/// A keyframe's cloud as the mapping thread made it: dynamic boxes masked, valid depth range,
+/// voxel grid and SOR, in the world frame at the keyframe's pose when it was created.
+#[derive(Debug, Clone)]
+pub struct KeyframeCloud {
+    /// Frame id (index in the sequence) of the keyframe.
+    pub frame_id: u64,
+    /// Pose of the keyframe when its cloud was placed.
+    pub world_from_camera: Isometry3<f64>,
+    /// The points, world frame.
+    pub cloud: PointCloud,
+}
+
+/// The maps as they stand after some keyframes: what [`System::shutdown`] writes at the end,
+/// taken while the run goes on.
+#[derive(Debug, Clone)]
+pub struct MapSnapshot {
+    /// Keyframes the mapping thread had processed.
+    pub keyframes: u64,
+    /// The global cloud (one point per voxel), world frame.
+    pub cloud: PointCloud,
+    /// The occupancy octree.
+    pub octree: OcTree,
+    /// The 2D grid projected from the octree (`None` when it cannot be made yet, e.g. an
+    /// empty map).
+    pub grid: Option<OccupancyGrid2D>,
+    /// The confirmed semantic objects.
+    pub objects: Vec<SemanticObject>,
+    /// Map corrections (loops, global BAs) applied so far; the cloud and the octree are
+    /// rebuilt at their corrected places before a snapshot is taken.
+    pub corrections: usize,
+}
+
+/// What the mapping thread publishes to a subscriber ([`System::subscribe_map_updates`]).
+#[derive(Debug, Clone)]
+pub enum MapUpdate {
+    /// A new keyframe's cloud, as soon as it is made.
+    KeyframeCloud(Arc<KeyframeCloud>),
+    /// The maps, every `snapshot_every` keyframes.
+    Snapshot(Arc<MapSnapshot>),
+}
+
+/// The mapping thread's end of a subscription.
+#[derive(Debug, Clone)]
+struct MapSubscriber {
+    sender: Sender<MapUpdate>,
+    snapshot_every: u64,
+    /// Updates dropped because the subscriber's queue was full.
+    dropped: u64,
+}
+
+impl MapSubscriber {
+    /// Sends without ever blocking the mapping thread: a full queue drops the update (counted
+    /// and logged); a subscriber gone ends the subscription (`false`).
+    fn send(&mut self, update: MapUpdate) -> bool {
+        match self.sender.try_send(update) {
+            Ok(()) => true,
+            Err(crossbeam_channel::TrySendError::Full(_)) => {
+                self.dropped += 1;
+                if self.dropped.is_power_of_two() {
+                    tracing::warn!(
+                        "map updates: the subscriber is behind, {} updates dropped so far",
+                        self.dropped
+                    );
+                }
+                true
+            }
+            Err(crossbeam_channel::TrySendError::Disconnected(_)) => false,
+        }
+    }
 }
 
 /// Per-frame record kept by the tracking loop (one line of `frames.csv`).
@@ -656,6 +729,31 @@ impl System {
         Ok(())
     }
 
+    /// Subscribes `sender` to the mapping thread's live outputs: every new keyframe's cloud
+    /// (dynamic boxes masked, world frame) and, every `snapshot_every` keyframes (0: never), a
+    /// [`MapSnapshot`] of the global cloud, the octree, the 2D grid and the confirmed
+    /// objects. The updates of keyframes tracked after this call reach the channel. The
+    /// mapping thread never waits for the subscriber: with a bounded channel (e.g.
+    /// `crossbeam_channel::bounded(64)`) a subscriber that falls behind loses the newest
+    /// updates (counted and logged), so it cannot slow down mapping or tracking. A later call
+    /// replaces the subscription; dropping the receiver ends it. The final maps are those of
+    /// [`System::shutdown`].
+    pub fn subscribe_map_updates(
+        &mut self,
+        sender: Sender<MapUpdate>,
+        snapshot_every: u64,
+    ) -> anyhow::Result<()> {
+        self.sender
+            .as_ref()
+            .ok_or_else(|| anyhow!("the mapping thread stopped"))?
+            .send(MappingMessage::Subscribe(MapSubscriber {
+                sender,
+                snapshot_every,
+                dropped: 0,
+            }))
+            .map_err(|_| anyhow!("the mapping thread stopped"))
+    }
+
     /// The tracker (its map, loop closures, trajectory so far).
     pub fn tracker(&self) -> &Tracker {
         &self.tracker
@@ -1170,9 +1268,14 @@ fn mapping_thread(
     // Keyframes moved since the octree and the cloud were built: rebuild at the end.
     let mut stale = false;
     let mut global_ba_corrections = 0usize;
+    let mut subscriber: Option<MapSubscriber> = None;
     for message in receiver {
         let message = match message {
             MappingMessage::Keyframe(message) => message,
+            MappingMessage::Subscribe(s) => {
+                subscriber = Some(s);
+                continue;
+            }
             MappingMessage::Correction(correction) => {
                 if base.is_none() {
                     continue;
@@ -1274,6 +1377,45 @@ fn mapping_thread(
             times.semantic += t.elapsed();
         }
         keyframes += 1;
+        if let Some(s) = subscriber.as_mut() {
+            let mut alive = s.send(MapUpdate::KeyframeCloud(Arc::new(KeyframeCloud {
+                frame_id: message.frame_id,
+                world_from_camera: message.world_from_camera,
+                cloud: local,
+            })));
+            if alive && s.snapshot_every > 0 && keyframes % s.snapshot_every == 0 {
+                if let (true, Some((base_tree, base_cloud))) = (stale, &base) {
+                    // Moved keyframes are re-placed before the maps are shown; keyframes that
+                    // follow go on into the rebuilt maps as usual.
+                    let t = Instant::now();
+                    (tree, cloud) =
+                        rebuild_maps(&placed, base_tree, base_cloud, &voxel, m.octree_max_range)?;
+                    since_compaction = 0;
+                    stale = false;
+                    times.loop_correction += t.elapsed();
+                }
+                let snapshot_cloud = voxel.filter(&cloud)?;
+                let grid = match occupancy_grid(&tree, &snapshot_cloud, m) {
+                    Ok(grid) => Some(grid),
+                    Err(e) => {
+                        tracing::debug!("map snapshot at keyframe {keyframes}: no grid ({e})");
+                        None
+                    }
+                };
+                alive = s.send(MapUpdate::Snapshot(Arc::new(MapSnapshot {
+                    keyframes,
+                    octree: tree.clone(),
+                    grid,
+                    objects: mapper.database().confirmed().cloned().collect(),
+                    corrections: loop_corrections + global_ba_corrections,
+                    cloud: snapshot_cloud,
+                })));
+            }
+            if !alive {
+                tracing::info!("map updates: the subscriber went away");
+                subscriber = None;
+            }
+        }
         per_keyframe_ms.push(start.elapsed().as_secs_f64() * 1e3);
     }
     if let (true, Some((base_tree, base_cloud))) = (stale, &base) {
@@ -1535,6 +1677,9 @@ pub struct RunOptions<'a> {
     pub save_map: Option<PathBuf>,
     /// Track against the loaded map without changing it (needs `load_map`).
     pub localization_only: bool,
+    /// Live map updates to this channel, with a snapshot every this many keyframes
+    /// ([`System::subscribe_map_updates`]).
+    pub map_updates: Option<(Sender<MapUpdate>, u64)>,
 }
 
 struct LoadedFrame {
@@ -1603,6 +1748,9 @@ pub fn run_sequence(
     }
     system.set_localization_only(options.localization_only);
     system.set_save_map(options.save_map.clone());
+    if let Some((sender, snapshot_every)) = options.map_updates.clone() {
+        system.subscribe_map_updates(sender, snapshot_every)?;
+    }
 
     let (frame_sender, frames) = bounded::<Result<LoadedFrame, String>>(lookahead + 2);
     let loader_sequence = sequence.clone();
