@@ -282,13 +282,13 @@ pub fn run(args: Ros1Args) -> anyhow::Result<()> {
 ///   is reported every 5 s. A message that does not decode, an unsupported encoding or an
 ///   image whose size differs from the camera's is reported, counted and skipped.
 /// - Output per frame: `PoseStamped` and TF `map -> camera` (tracked frames only); per
-///   keyframe: the keyframe's cloud (its depth projected, voxel-filtered, in `map`), the
-///   trajectory as `Path`, and every `--cloud-every` keyframes the global cloud accumulated
-///   from the keyframe clouds. At the end (`--frames`, `--idle-timeout`, Ctrl-C) the system
-///   writes its outputs into `--out`, and the node publishes the system's global cloud,
-///   object markers, 2D grid and OctoMap (latched), then serves them for `--linger` s.
-///   The System's mapping thread keeps its cloud, objects and octree to itself while it
-///   runs, which is why markers, grid and OctoMap come at the end.
+///   keyframe: the trajectory as `Path` and, as soon as the System's mapping thread has made
+///   it, the keyframe's cloud (people masked out by the frame's dynamic boxes, voxel grid +
+///   SOR, in `map`); every `--maps-every` keyframes the maps as they stand
+///   ([`System::subscribe_map_updates`]): the global cloud, the object markers, the 2D grid
+///   and the OctoMap. At the end (`--frames`, `--idle-timeout`, Ctrl-C) the system writes its
+///   outputs into `--out`, and the node publishes the system's final global cloud, object
+///   markers, 2D grid and OctoMap (latched), then serves them for `--linger` s.
 /// - Peer: the sink's [`OutputSink::maintain`] runs every `--peer-poll-ms`; a lost master
 ///   is reported and the loop goes on (frames already connected keep flowing peer to
 ///   peer); a restarted master gets every registration anew.
@@ -304,15 +304,12 @@ pub mod live {
     use anyhow::Context;
     use clap::Args;
     use sg_geometry::trajectory::Trajectory;
-    use sg_pointcloud::{
-        DepthProjector, FrameOptions, PointCloud, StatisticalOutlierRemoval, VoxelGrid,
-    };
     use sg_ros::convert::{self, Frames};
     use sg_ros::mcap_out::system_grid_projection;
     use sg_ros::msg::{TfMessage, Time};
     use sg_ros::node::{InputKind, InputMessage, Output, OutputSink, PeerEvent};
     use sg_ros::sync::{ApproximateSync, SyncStats};
-    use sg_slam::system::{self, RunSummary, System};
+    use sg_slam::system::{self, MapUpdate, RunSummary, System};
 
     use super::super::ros2::NameArgs;
     use super::super::run::RunArgs;
@@ -370,9 +367,10 @@ pub mod live {
         /// when not given).
         #[arg(long)]
         pub linger: Option<f64>,
-        /// Publish the accumulated global cloud every this many keyframes.
-        #[arg(long, default_value_t = 5)]
-        pub cloud_every: u64,
+        /// Publish the maps as they stand (global cloud, objects, grid, OctoMap) every this
+        /// many keyframes (0: only at the end).
+        #[arg(long, alias = "cloud-every", default_value_t = 5)]
+        pub maps_every: u64,
         /// How often the peer (ROS 1 master) is looked at, ms.
         #[arg(long, default_value_t = 1000)]
         pub peer_poll_ms: u64,
@@ -401,6 +399,8 @@ pub mod live {
         pub poses_published: usize,
         /// Keyframe clouds published.
         pub keyframe_clouds: usize,
+        /// Map snapshots (cloud, objects, grid, OctoMap) published while the run went on.
+        pub map_snapshots: usize,
         /// Publishing errors (reported, survived).
         pub publish_errors: usize,
         /// Times the peer stopped answering.
@@ -421,8 +421,8 @@ pub mod live {
             format!(
                 "frames {} (tracked {tracked}, keyframes {keyframes}); received colour {} depth {} \
                  camera info {}; malformed {}, rejected images {}, waiting for camera info {}, \
-                 unpaired colour {} depth {}; publish errors {}, peer lost {} restarted {}; final \
-                 cloud {} points, {} objects, {} grid cells, {} OctoMap bytes",
+                 unpaired colour {} depth {}; publish errors {}, peer lost {} restarted {}; keyframe clouds {}, \
+                 map snapshots {}; final cloud {} points, {} objects, {} grid cells, {} OctoMap bytes",
                 self.frames,
                 self.received[0],
                 self.received[1],
@@ -435,6 +435,8 @@ pub mod live {
                 self.publish_errors,
                 self.peer_lost,
                 self.peer_restarts,
+                self.keyframe_clouds,
+                self.map_snapshots,
                 self.final_outputs[0],
                 self.final_outputs[1],
                 self.final_outputs[2],
@@ -517,66 +519,6 @@ pub mod live {
         }
     }
 
-    struct Mapper {
-        projector: DepthProjector,
-        voxel: VoxelGrid,
-        sor: StatisticalOutlierRemoval,
-        sor_k: usize,
-        global: PointCloud,
-    }
-
-    impl Mapper {
-        fn new(settings: &system::SystemSettings) -> anyhow::Result<Self> {
-            let m = &settings.mapping;
-            Ok(Self {
-                projector: DepthProjector::new(
-                    settings.camera.camera,
-                    settings.camera.depth_map_factor,
-                )?
-                .with_stride(m.stride)?
-                .with_depth_range(m.min_depth, m.max_depth)?,
-                voxel: VoxelGrid::new(m.voxel_leaf)?,
-                sor: StatisticalOutlierRemoval::new(m.sor_mean_k, m.sor_std_mul)?,
-                sor_k: m.sor_mean_k,
-                global: PointCloud::new_colored(),
-            })
-        }
-
-        /// The keyframe's cloud in sg-slam's world frame, as the mapping thread makes it
-        /// (without dynamic-box masking: the node does not see the detections).
-        fn keyframe_cloud(
-            &mut self,
-            rgb: &sg_detect::RgbImage,
-            depth: &[u16],
-            world_from_camera: &nalgebra::Isometry3<f64>,
-        ) -> anyhow::Result<PointCloud> {
-            let (w, h) = rgb.dimensions();
-            let local = self.projector.project(
-                sg_pointcloud::DepthImage {
-                    data: depth,
-                    width: w,
-                    height: h,
-                },
-                Some(sg_pointcloud::RgbImage {
-                    data: rgb.as_raw(),
-                    width: w,
-                    height: h,
-                }),
-                &FrameOptions::new(),
-            )?;
-            let mut local = self.voxel.filter(&local)?;
-            if local.len() > self.sor_k {
-                local = self.sor.filter(&local)?;
-            }
-            local.transform(world_from_camera);
-            self.global.extend_from(&local);
-            if self.global.len() > 400_000 {
-                self.global = self.voxel.filter(&self.global)?;
-            }
-            Ok(local)
-        }
-    }
-
     fn publish(sink: &mut dyn OutputSink, summary: &mut NodeSummary, output: Output<'_>) {
         if let Err(e) = sink.publish(output) {
             summary.publish_errors += 1;
@@ -607,7 +549,8 @@ pub mod live {
     /// Everything the loop holds once the camera is known.
     struct Running {
         system: System,
-        mapper: Mapper,
+        /// The mapping thread's live outputs.
+        map_updates: crossbeam_channel::Receiver<MapUpdate>,
         width: u32,
         height: u32,
         depth_map_factor: f64,
@@ -621,12 +564,16 @@ pub mod live {
             &settings.detection,
             args.annotations.as_deref().unwrap_or(&args.out),
         )?;
-        let mapper = Mapper::new(&settings)?;
         let (width, height) = (settings.camera.camera.width, settings.camera.camera.height);
         let depth_map_factor = settings.camera.depth_map_factor;
+        let mut system = System::new(settings, detector)?;
+        // Bounded: a middleware that cannot keep up loses map updates (counted by the
+        // mapping thread), never slows down tracking.
+        let (sender, map_updates) = crossbeam_channel::bounded(64);
+        system.subscribe_map_updates(sender, args.maps_every)?;
         Ok(Running {
-            system: System::new(settings, detector)?,
-            mapper,
+            system,
+            map_updates,
             width,
             height,
             depth_map_factor,
@@ -677,6 +624,9 @@ pub mod live {
             if last_poll.elapsed() >= poll {
                 last_poll = Instant::now();
                 maintain(sink, &mut summary);
+            }
+            if let Some(r) = running.as_ref() {
+                publish_map_updates(&r.map_updates, &frames_names, sink, &mut summary, true)?;
             }
             let idle = args.idle_timeout > 0.0
                 && last_frame.is_some_and(|t| t.elapsed().as_secs_f64() > args.idle_timeout);
@@ -834,20 +784,8 @@ pub mod live {
                 publish(sink, &mut summary, Output::Tf(&tf));
                 if keyframe {
                     r.keyframes += 1;
-                    match r.mapper.keyframe_cloud(&colour, &raw_depth, &pose) {
-                        Ok(cloud) => {
-                            let m = convert::point_cloud2(&cloud, t, &frames_names);
-                            publish(sink, &mut summary, Output::KeyframeCloud(&m));
-                            summary.keyframe_clouds += 1;
-                        }
-                        Err(e) => tracing::warn!("keyframe cloud at {stamp:.6}: {e}"),
-                    }
                     let path = convert::path(&r.trajectory, &frames_names);
                     publish(sink, &mut summary, Output::Path(&path));
-                    if args.cloud_every > 0 && r.keyframes % args.cloud_every == 0 {
-                        let m = convert::point_cloud2(&r.mapper.global, t, &frames_names);
-                        publish(sink, &mut summary, Output::Cloud(&m));
-                    }
                 }
             }
             if ending {
@@ -866,6 +804,8 @@ pub mod live {
         let path = convert::path(&r.trajectory, &frames_names);
         let run = r.system.shutdown(&args.out, None, None)?;
         summary.run = Some(run);
+        // The last keyframes' clouds; the final maps follow from the run directory.
+        publish_map_updates(&r.map_updates, &frames_names, sink, &mut summary, false)?;
         publish(sink, &mut summary, Output::Path(&path));
         publish_run_outputs(
             &args.out,
@@ -890,6 +830,83 @@ pub mod live {
         Ok(summary)
     }
 
+    /// Publishes what the mapping thread has sent since the last look: keyframe clouds and
+    /// (when `snapshots`) the maps as they stand.
+    fn publish_map_updates(
+        updates: &crossbeam_channel::Receiver<MapUpdate>,
+        frames: &Frames,
+        sink: &mut dyn OutputSink,
+        summary: &mut NodeSummary,
+        snapshots: bool,
+    ) -> anyhow::Result<()> {
+        for update in updates.try_iter() {
+            match update {
+                MapUpdate::KeyframeCloud(k) => {
+                    let t = Time::from_secs_f64(k.timestamp);
+                    let m = convert::point_cloud2(&k.cloud, t, frames);
+                    publish(sink, summary, Output::KeyframeCloud(&m));
+                    summary.keyframe_clouds += 1;
+                }
+                MapUpdate::Snapshot(snapshot) if snapshots => {
+                    let t = Time::from_secs_f64(snapshot.timestamp);
+                    publish_maps(
+                        &snapshot.cloud,
+                        &snapshot.objects,
+                        snapshot.grid.as_ref(),
+                        Some(&snapshot.octree),
+                        t,
+                        frames,
+                        sink,
+                        summary,
+                    );
+                    summary.map_snapshots += 1;
+                }
+                MapUpdate::Snapshot(_) => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// Publishes a global cloud, object markers, a grid and an OctoMap; returns the cloud
+    /// points, objects, grid cells and OctoMap bytes published.
+    #[allow(clippy::too_many_arguments)]
+    fn publish_maps(
+        cloud: &sg_pointcloud::PointCloud,
+        objects: &[sg_semantic::SemanticObject],
+        grid: Option<&sg_octree::OccupancyGrid2D>,
+        tree: Option<&sg_octree::OcTree>,
+        t: Time,
+        frames: &Frames,
+        sink: &mut dyn OutputSink,
+        summary: &mut NodeSummary,
+    ) -> [usize; 4] {
+        let mut sizes = [cloud.len(), objects.len(), 0, 0];
+        publish(
+            sink,
+            summary,
+            Output::Cloud(&convert::point_cloud2(cloud, t, frames)),
+        );
+        publish(
+            sink,
+            summary,
+            Output::Objects(&convert::object_markers(objects, t, frames)),
+        );
+        if let Some(grid) = grid {
+            sizes[2] = grid.cells.len();
+            publish(
+                sink,
+                summary,
+                Output::Grid(&convert::occupancy_grid(grid, t, frames)),
+            );
+        }
+        if let Some(tree) = tree {
+            let m = convert::octomap(tree, t, frames);
+            sizes[3] = m.data.len();
+            publish(sink, summary, Output::Octomap(&m));
+        }
+        sizes
+    }
+
     /// Publishes the system's final outputs of the run directory: global cloud, objects,
     /// grid (origin as the system built it) and OctoMap.
     fn publish_run_outputs(
@@ -902,14 +919,8 @@ pub mod live {
         let cloud_path = run_dir.join("cloud.ply");
         let cloud = sg_pointcloud::read_ply(&cloud_path)
             .with_context(|| format!("reading {}", cloud_path.display()))?;
-        publish(
-            sink,
-            summary,
-            Output::Cloud(&convert::point_cloud2(&cloud, t, frames)),
-        );
-        summary.final_outputs[0] = cloud.len();
         let objects_path = run_dir.join("objects.json");
-        if objects_path.is_file() {
+        let objects: Vec<_> = if objects_path.is_file() {
             let text = std::fs::read_to_string(&objects_path)
                 .with_context(|| format!("reading {}", objects_path.display()))?;
             let db = sg_semantic::ObjectDatabase::from_json(
@@ -917,32 +928,34 @@ pub mod live {
                 sg_semantic::DatabaseConfig::default(),
                 &objects_path,
             )?;
-            let objects: Vec<_> = db.confirmed().cloned().collect();
-            summary.final_outputs[1] = objects.len();
-            publish(
-                sink,
-                summary,
-                Output::Objects(&convert::object_markers(&objects, t, frames)),
-            );
-        }
+            db.confirmed().cloned().collect()
+        } else {
+            Vec::new()
+        };
         let grid_path = run_dir.join("map.yaml");
-        if grid_path.is_file() && !cloud.is_empty() {
+        let grid = if grid_path.is_file() && !cloud.is_empty() {
             let mut grid = sg_octree::OccupancyGrid2D::read_map_server(&grid_path)?;
             grid.grid_from_world = system_grid_projection(&cloud)?.grid_from_world;
-            summary.final_outputs[2] = grid.cells.len();
-            publish(
-                sink,
-                summary,
-                Output::Grid(&convert::occupancy_grid(&grid, t, frames)),
-            );
-        }
+            Some(grid)
+        } else {
+            None
+        };
         let octomap_path = run_dir.join("octomap.bt");
-        if octomap_path.is_file() {
-            let tree = sg_octree::OcTree::read_bt(&octomap_path)?;
-            let m = convert::octomap(&tree, t, frames);
-            summary.final_outputs[3] = m.data.len();
-            publish(sink, summary, Output::Octomap(&m));
-        }
+        let tree = if octomap_path.is_file() {
+            Some(sg_octree::OcTree::read_bt(&octomap_path)?)
+        } else {
+            None
+        };
+        summary.final_outputs = publish_maps(
+            &cloud,
+            &objects,
+            grid.as_ref(),
+            tree.as_ref(),
+            t,
+            frames,
+            sink,
+            summary,
+        );
         Ok(())
     }
 }
@@ -1160,6 +1173,8 @@ mod live_tests {
         keyframe_clouds: usize,
         clouds: Vec<usize>,
         octomap: Option<Octomap>,
+        octomaps: usize,
+        objects: usize,
         grid_cells: Option<usize>,
     }
 
@@ -1169,7 +1184,11 @@ mod live_tests {
                 Output::Pose(m) => self.poses.push(m.clone()),
                 Output::KeyframeCloud(_) => self.keyframe_clouds += 1,
                 Output::Cloud(m) => self.clouds.push((m.width * m.height) as usize),
-                Output::Octomap(m) => self.octomap = Some(m.clone()),
+                Output::Octomap(m) => {
+                    self.octomaps += 1;
+                    self.octomap = Some(m.clone());
+                }
+                Output::Objects(_) => self.objects += 1,
                 Output::Grid(m) => self.grid_cells = Some(m.data.len()),
                 _ => {}
             }
@@ -1297,7 +1316,10 @@ mod live_tests {
         }
         drop(sender);
         let out = dir.join("out");
-        let args = node_args(out.clone(), &["--linger", "0", "--detector", "none"]);
+        let args = node_args(
+            out.clone(),
+            &["--linger", "0", "--detector", "none", "--maps-every", "1"],
+        );
         let mut sink = Recorder::default();
         let summary = run_node(
             &args,
@@ -1320,7 +1342,14 @@ mod live_tests {
         assert_eq!(run.tracked, summary.frames, "every good frame is tracked");
         assert_eq!(sink.poses.len(), summary.frames);
         assert!(sink.poses.iter().all(|p| p.header.frame_id == "map"));
-        assert!(sink.keyframe_clouds >= 1);
+        // Every keyframe's cloud from the mapping thread, and the maps after each keyframe
+        // (every one of them: the node's queue is large enough here), then the final ones.
+        assert!(run.keyframes >= 1);
+        assert_eq!(sink.keyframe_clouds as u64, run.keyframes);
+        assert_eq!(summary.keyframe_clouds as u64, run.keyframes);
+        assert_eq!(summary.map_snapshots as u64, run.keyframes);
+        assert_eq!(sink.octomaps, summary.map_snapshots + 1);
+        assert_eq!(sink.objects, summary.map_snapshots + 1);
         let cloud = sg_pointcloud::read_ply(out.join("cloud.ply")).expect("cloud.ply");
         assert_eq!(sink.clouds.last().copied(), Some(cloud.len()));
         let octomap = sink.octomap.expect("octomap published");
@@ -1399,16 +1428,21 @@ mod ros1_node_tests {
     }
 
     /// Starts the listener and waits for its "ready" line.
+    /// A rospy listener that ends once an OctoMap came (`until_stdin` false) or once a line
+    /// is written to its standard input.
     fn listen(
         master_uri: &str,
         home: &Path,
         seconds: u32,
+        until_stdin: bool,
     ) -> (Peer, BufReader<std::process::ChildStdout>) {
         let script = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("crates/sg-ros/tests/py/ros1_node_listen.py");
+        let until = if until_stdin { "stdin" } else { "octomap" };
         let mut child = ros_command("/usr/bin/python3", master_uri, home)
             .arg(&script)
-            .args(["/sg_slam", &seconds.to_string()])
+            .args(["/sg_slam", &seconds.to_string(), until])
+            .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
@@ -1495,7 +1529,7 @@ mod ros1_node_tests {
         std::env::set_var("ROS_MASTER_URI", &master_uri);
         std::env::set_var("ROS_IP", "127.0.0.1");
         std::env::set_var("ROS_HOME", &home);
-        let listener = listen(&master_uri, &home, 120);
+        let mut listener = listen(&master_uri, &home, 180, true);
 
         let node_out = dir.join("out_node");
         let args = node_args(
@@ -1511,6 +1545,8 @@ mod ros1_node_tests {
                 "300",
                 "--rgb-topic",
                 "/camera/rgb/image_color",
+                "--maps-every",
+                "2",
             ],
         );
         let stop = Arc::new(AtomicBool::new(false));
@@ -1531,7 +1567,32 @@ mod ros1_node_tests {
             "{}",
             String::from_utf8_lossy(&played.stderr)
         );
+        // The node writes its run directory at the end (summary.json last) and then
+        // publishes the final maps; the listener stops a few seconds after.
+        let waited = Instant::now();
+        while !node_out.join("summary.json").is_file() && waited.elapsed().as_secs() < 150 {
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        std::thread::sleep(Duration::from_secs(5));
+        if let Some(stdin) = listener.0 .0.stdin.as_mut() {
+            use std::io::Write;
+            writeln!(stdin, "end").ok();
+        }
         let got = finish(listener);
+        eprintln!("messages per topic: {}", got["counts"]);
+
+        // The maps came while the frames were still coming, not only at the end: an OctoMap
+        // (with cloud, markers and grid) arrived before the last pose, every keyframe's cloud
+        // arrived, and the final maps came after the live ones.
+        let counts = &got["counts"];
+        let first_octomap_at = got["poses_at_first_octomap"].as_u64().expect("an OctoMap");
+        assert!(
+            first_octomap_at < 60,
+            "first OctoMap after {first_octomap_at} poses"
+        );
+        assert!(counts["octomap"].as_u64() >= Some(2), "{counts}");
+        assert_eq!(counts["octomap"], counts["objects"]);
+        assert_eq!(counts["octomap"], counts["cloud"]);
 
         // Poses: one per frame, in `map`, equal (in sg-slam's world) to the node's tracking.
         let poses = got["poses"].as_array().expect("poses");
@@ -1665,7 +1726,7 @@ mod ros1_node_tests {
         std::thread::sleep(Duration::from_secs(2));
         let _master = start_master(port, &home);
         std::thread::sleep(Duration::from_secs(2));
-        let again = finish(listen(&master_uri, &home, 20));
+        let again = finish(listen(&master_uri, &home, 20, false));
         assert_eq!(again["cloud"]["n"].as_u64(), Some(cloud.len() as u64));
         assert_eq!(
             again["octomap"]["bytes"].as_u64(),
@@ -1690,6 +1751,16 @@ mod ros1_node_tests {
         let summary = node.join().expect("node thread").expect("node");
         eprintln!("{}", summary.describe());
         assert_eq!(summary.frames, 60);
+        let run = summary.run.as_ref().expect("the system ran");
+        assert_eq!(summary.keyframe_clouds as u64, run.keyframes);
+        assert_eq!(
+            counts["keyframe_cloud"].as_u64(),
+            Some(summary.keyframe_clouds as u64)
+        );
+        assert_eq!(
+            counts["octomap"].as_u64(),
+            Some(summary.map_snapshots as u64 + 1)
+        );
         assert!(summary.peer_lost >= 1, "the lost master is reported");
         assert_eq!(summary.peer_restarts, 1);
         std::fs::remove_dir_all(&dir).ok();

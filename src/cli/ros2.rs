@@ -163,7 +163,7 @@ mod ros2_node_tests {
 
     use super::super::ros1::live::{run_ros2_node, NodeArgs};
 
-    fn node_args(out: &Path) -> NodeArgs {
+    fn node_args(out: &Path, idle_timeout: f64) -> NodeArgs {
         #[derive(clap::Parser)]
         struct Cli {
             #[command(flatten)]
@@ -176,7 +176,7 @@ mod ros2_node_tests {
             "--detector",
             "none",
             "--idle-timeout",
-            "4",
+            &idle_timeout.to_string(),
             "--linger",
             "3",
         ])
@@ -184,19 +184,19 @@ mod ros2_node_tests {
         .node
     }
 
-    fn f(v: &serde_json::Value) -> f64 {
-        v.as_f64().expect("number")
+    /// An sg-sim walking_xyz sequence of `frames` frames in `dir`, its raw frames for the
+    /// Python peer (rgb8, 32FC1 metres as the TUM bags carry depth) in `dir/frames`, and the
+    /// reference: the trajectory of the folder run (`sg-slam run`, no detector).
+    struct Prepared {
+        folder: sg_dataset::TumSequence,
+        frames_dir: std::path::PathBuf,
+        folder_traj: sg_geometry::trajectory::Trajectory,
     }
 
-    #[test]
-    fn a_cyclonedds_peer_feeds_the_node_and_receives_pose_and_cloud() {
-        let _serial = super::super::ros1::SYSTEM_RUN_TESTS
-            .lock()
-            .unwrap_or_else(|e| e.into_inner());
-        let dir = sg_testdata::scratch_dir("ros2-live-node");
+    fn prepare(dir: &Path, frames: usize) -> Prepared {
         let sequence = dir.join("walking_xyz");
         let mut options = sg_sim::SimOptions::new(sg_sim::Preset::WalkingXyz);
-        options.frames = Some(40);
+        options.frames = Some(frames);
         sg_sim::Simulation::new(options)
             .expect("simulation")
             .write(&sequence)
@@ -204,7 +204,6 @@ mod ros2_node_tests {
         let camera = sg_geometry::RgbdCameraSettings::from_file(sequence.join("camera.yaml"))
             .expect("camera.yaml");
         let folder = sg_dataset::TumSequence::open_with_settings(&sequence, &camera).expect("open");
-        // Raw frames for the Python peer (rgb8, 32FC1 metres as the TUM bags carry depth).
         let frames_dir = dir.join("frames");
         std::fs::create_dir_all(&frames_dir).expect("frames dir");
         let mut list = Vec::new();
@@ -238,7 +237,6 @@ mod ros2_node_tests {
         });
         std::fs::write(frames_dir.join("frames.json"), meta.to_string()).expect("frames.json");
 
-        // The reference: the folder run.
         let folder_out = dir.join("out_folder");
         #[derive(clap::Parser)]
         struct RunCli {
@@ -259,32 +257,49 @@ mod ros2_node_tests {
         .run;
         super::super::run::run_with_stop(run_args, Arc::new(AtomicBool::new(false)))
             .expect("folder run");
+        Prepared {
+            folder,
+            frames_dir,
+            folder_traj: read_trajectory(&folder_out),
+        }
+    }
 
-        // A domain of this test process only (not shared with another test run at once).
-        let domain = 100 + (std::process::id() % 100) as u16;
+    fn read_trajectory(run_dir: &Path) -> sg_geometry::trajectory::Trajectory {
+        sg_dataset::read_tum_trajectory(run_dir.join("CameraTrajectory.txt")).expect("trajectory")
+    }
+
+    /// The cyclonedds peer (`ros2_peer.py`) on `domain` sending `range` (all frames when
+    /// `None`; `crash`: it ends without leaving the domain).
+    fn start_peer(
+        domain: u16,
+        frames_dir: &Path,
+        range: Option<(usize, usize)>,
+        crash: bool,
+    ) -> std::process::Child {
         let script =
             Path::new(env!("CARGO_MANIFEST_DIR")).join("crates/sg-ros/tests/py/ros2_peer.py");
-        let peer = Command::new("python3")
-            .arg(&script)
-            .args([
-                &domain.to_string(),
-                &frames_dir.display().to_string(),
-                "10",
-                "90",
-            ])
+        let mut command = Command::new("python3");
+        command.arg(&script).args([
+            &domain.to_string(),
+            &frames_dir.display().to_string(),
+            "10",
+            "90",
+        ]);
+        if let Some((first, last)) = range {
+            command.args([first.to_string(), last.to_string()]);
+            if crash {
+                command.arg("crash");
+            }
+        }
+        command
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
-            .expect("python3 with cyclonedds (scripts/install-system-deps.sh)");
-        let node_out = dir.join("out_node");
-        let summary = run_ros2_node(
-            &node_args(&node_out),
-            domain,
-            Arc::new(AtomicBool::new(false)),
-        )
-        .expect("ROS 2 node");
-        eprintln!("{}", summary.describe());
-        std::fs::write(frames_dir.join("done"), b"").expect("done");
+            .expect("python3 with cyclonedds (scripts/install-system-deps.sh)")
+    }
+
+    /// What the peer printed.
+    fn peer_output(peer: std::process::Child) -> serde_json::Value {
         let out = peer.wait_with_output().expect("peer");
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(
@@ -292,8 +307,89 @@ mod ros2_node_tests {
             "cyclonedds peer failed: {}",
             String::from_utf8_lossy(&out.stderr)
         );
-        let got: serde_json::Value =
-            serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+        serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"))
+    }
+
+    /// The poses a peer received, in sg-slam's world frame.
+    fn received_poses(got: &serde_json::Value) -> sg_geometry::trajectory::Trajectory {
+        let world_from_map = sg_ros::map_from_world().inverse();
+        let mut live = sg_geometry::trajectory::Trajectory::new(Vec::new());
+        for p in got["poses"].as_array().expect("poses") {
+            assert_eq!(p["frame_id"], "map");
+            let map_from_camera = nalgebra::Isometry3::from_parts(
+                nalgebra::Translation3::new(f(&p["p"][0]), f(&p["p"][1]), f(&p["p"][2])),
+                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    f(&p["q"][3]),
+                    f(&p["q"][0]),
+                    f(&p["q"][1]),
+                    f(&p["q"][2]),
+                )),
+            );
+            live.push(f(&p["stamp"]), world_from_map * map_from_camera);
+        }
+        live
+    }
+
+    fn ate(
+        truth: &sg_geometry::trajectory::Trajectory,
+        t: &sg_geometry::trajectory::Trajectory,
+    ) -> f64 {
+        sg_geometry::trajectory::evaluate(
+            truth,
+            t,
+            &sg_geometry::trajectory::EvaluationOptions::default(),
+        )
+        .expect("ATE")
+        .ape_translation
+        .rmse
+    }
+
+    /// The last global cloud a peer received is the system's `cloud.ply`.
+    fn assert_final_cloud(got: &serde_json::Value, run_dir: &Path) {
+        let clouds = got["clouds"].as_array().expect("clouds");
+        let last = clouds.last().expect("a global cloud");
+        let cloud = sg_pointcloud::read_ply(run_dir.join("cloud.ply")).expect("cloud.ply");
+        assert_eq!(last["n"].as_u64(), Some(cloud.len() as u64));
+        assert_eq!(last["bytes"].as_u64(), Some(16 * cloud.len() as u64));
+        let p = cloud.points()[0];
+        let colour = cloud.colors().expect("colours")[0];
+        let first = &last["first"];
+        assert!((f(&first[0]) - f64::from(p[2])).abs() < 1e-6);
+        assert!((f(&first[1]) + f64::from(p[0])).abs() < 1e-6);
+        assert!((f(&first[2]) + f64::from(p[1])).abs() < 1e-6);
+        let packed =
+            (u32::from(colour[0]) << 16) | (u32::from(colour[1]) << 8) | u32::from(colour[2]);
+        assert_eq!(first[3].as_u64(), Some(u64::from(packed)));
+    }
+
+    fn f(v: &serde_json::Value) -> f64 {
+        v.as_f64().expect("number")
+    }
+
+    #[test]
+    fn a_cyclonedds_peer_feeds_the_node_and_receives_pose_and_cloud() {
+        let _serial = super::super::ros1::SYSTEM_RUN_TESTS
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        let dir = sg_testdata::scratch_dir("ros2-live-node");
+        let Prepared {
+            folder,
+            frames_dir,
+            folder_traj,
+        } = prepare(&dir, 40);
+        // A domain of this test process only (not shared with another test run at once).
+        let domain = 100 + (std::process::id() % 100) as u16;
+        let peer = start_peer(domain, &frames_dir, None, false);
+        let node_out = dir.join("out_node");
+        let summary = run_ros2_node(
+            &node_args(&node_out, 4.0),
+            domain,
+            Arc::new(AtomicBool::new(false)),
+        )
+        .expect("ROS 2 node");
+        eprintln!("{}", summary.describe());
+        std::fs::write(frames_dir.join("done"), b"").expect("done");
+        let got = peer_output(peer);
         assert_eq!(got["matched"], true, "the peer discovered the node");
         assert!(summary.received[2] >= 1, "camera info over DDS");
         assert_eq!(
@@ -306,45 +402,17 @@ mod ros2_node_tests {
 
         // Poses: one per frame, in `map`, equal to the node's run directory's trajectory up
         // to the local BA's later refinement, and (through map_from_world) to the folder run.
-        let poses = got["poses"].as_array().expect("poses");
-        assert_eq!(poses.len(), folder.len());
-        let read = |d: &Path| {
-            sg_dataset::read_tum_trajectory(d.join("CameraTrajectory.txt")).expect("trajectory")
-        };
-        let (folder_traj, node_traj) = (read(&folder_out), read(&node_out));
-        let world_from_map = sg_ros::map_from_world().inverse();
+        let live = received_poses(&got);
+        assert_eq!(live.len(), folder.len());
+        let node_traj = read_trajectory(&node_out);
         let mut largest_live = 0.0f64;
-        let mut live = sg_geometry::trajectory::Trajectory::new(Vec::new());
-        for (p, reference) in poses.iter().zip(&folder_traj.poses) {
-            assert_eq!(p["frame_id"], "map");
-            assert!((f(&p["stamp"]) - reference.timestamp).abs() < 1e-6);
-            let map_from_camera = nalgebra::Isometry3::from_parts(
-                nalgebra::Translation3::new(f(&p["p"][0]), f(&p["p"][1]), f(&p["p"][2])),
-                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-                    f(&p["q"][3]),
-                    f(&p["q"][0]),
-                    f(&p["q"][1]),
-                    f(&p["q"][2]),
-                )),
-            );
-            let world_from_camera = world_from_map * map_from_camera;
-            largest_live = largest_live.max(
-                (world_from_camera.translation.vector - reference.pose.translation.vector).norm(),
-            );
-            live.push(f(&p["stamp"]), world_from_camera);
+        for (p, reference) in live.poses.iter().zip(&folder_traj.poses) {
+            assert!((p.timestamp - reference.timestamp).abs() < 1e-6);
+            largest_live = largest_live
+                .max((p.pose.translation.vector - reference.pose.translation.vector).norm());
         }
         let truth = folder.groundtruth().expect("ground truth");
-        let ate = |t| {
-            sg_geometry::trajectory::evaluate(
-                truth,
-                t,
-                &sg_geometry::trajectory::EvaluationOptions::default(),
-            )
-            .expect("ATE")
-            .ape_translation
-            .rmse
-        };
-        let (ate_folder, ate_live) = (ate(&folder_traj), ate(&live));
+        let (ate_folder, ate_live) = (ate(truth, &folder_traj), ate(truth, &live));
         eprintln!("ATE folder {ate_folder:.6} m, live poses over DDS {ate_live:.6} m");
         assert!(
             (ate_folder - ate_live).abs() < 0.002,
@@ -370,20 +438,80 @@ mod ros2_node_tests {
         assert_eq!(kf["frame_id"], "map");
         assert_eq!(kf["fields"], serde_json::json!(["x", "y", "z", "rgb"]));
         assert_eq!(kf["point_step"], 16);
-        let clouds = got["clouds"].as_array().expect("clouds");
-        let last = clouds.last().expect("a global cloud");
-        let cloud = sg_pointcloud::read_ply(node_out.join("cloud.ply")).expect("cloud.ply");
-        assert_eq!(last["n"].as_u64(), Some(cloud.len() as u64));
-        assert_eq!(last["bytes"].as_u64(), Some(16 * cloud.len() as u64));
-        let p = cloud.points()[0];
-        let colour = cloud.colors().expect("colours")[0];
-        let first = &last["first"];
-        assert!((f(&first[0]) - f64::from(p[2])).abs() < 1e-6);
-        assert!((f(&first[1]) + f64::from(p[0])).abs() < 1e-6);
-        assert!((f(&first[2]) + f64::from(p[1])).abs() < 1e-6);
-        let packed =
-            (u32::from(colour[0]) << 16) | (u32::from(colour[1]) << 8) | u32::from(colour[2]);
-        assert_eq!(first[3].as_u64(), Some(u64::from(packed)));
+        assert_final_cloud(&got, &node_out);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// The peer crashes half-way (ends without leaving the domain) and a new peer process
+    /// takes over: the node, never restarted, pairs and tracks the new peer's frames, sends
+    /// it their poses and, at the end, the latched (transient-local) global cloud.
+    #[test]
+    fn a_crashed_dds_peer_is_replaced_without_restarting_the_node() {
+        let _serial = super::super::ros1::SYSTEM_RUN_TESTS
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        let dir = sg_testdata::scratch_dir("ros2-peer-restart");
+        let Prepared {
+            folder,
+            frames_dir,
+            folder_traj,
+        } = prepare(&dir, 40);
+        let domain = 100 + ((std::process::id() + 50) % 100) as u16;
+        let half = folder.len() / 2;
+        let first = start_peer(domain, &frames_dir, Some((0, half)), true);
+        let node_out = dir.join("out_node");
+        // Long enough an idle timeout to bridge the new peer's start and discovery.
+        let args = node_args(&node_out, 12.0);
+        let node = std::thread::spawn(move || {
+            run_ros2_node(&args, domain, Arc::new(AtomicBool::new(false)))
+        });
+        let got_first = peer_output(first);
+        let second = start_peer(domain, &frames_dir, Some((half, folder.len())), false);
+        let summary = node.join().expect("node thread").expect("ROS 2 node");
+        eprintln!("{}", summary.describe());
+        std::fs::write(frames_dir.join("done"), b"").expect("done");
+        let got_second = peer_output(second);
+        assert_eq!(got_first["matched"], true);
+        assert_eq!(
+            got_second["matched"], true,
+            "the new peer discovered the node"
+        );
+
+        // Every frame of both peers was paired and tracked by the one node.
+        assert_eq!(summary.frames, folder.len());
+        let run = summary.run.as_ref().expect("run");
+        assert_eq!(run.tracked, folder.len());
+        let stamps: Vec<f64> = folder_traj.timestamps();
+        let (live_first, live_second) = (received_poses(&got_first), received_poses(&got_second));
+        eprintln!(
+            "poses received: first peer {}, second peer {} (frames {half} + {})",
+            live_first.len(),
+            live_second.len(),
+            folder.len() - half
+        );
+        // The first peer got (nearly) all of its frames' poses before it crashed, the second
+        // exactly its own frames' poses (it joined after the first half was tracked).
+        assert!(live_first.len() + 2 >= half, "{}", live_first.len());
+        assert!(live_first
+            .poses
+            .iter()
+            .all(|p| p.timestamp < stamps[half] - 1e-9));
+        let second_stamps: Vec<f64> = live_second.timestamps();
+        assert_eq!(second_stamps.len(), folder.len() - half);
+        for (t, expected) in second_stamps.iter().zip(&stamps[half..]) {
+            assert!((t - expected).abs() < 1e-6, "{t} vs {expected}");
+        }
+        // The same trajectory as the folder run, by ATE against the ground truth.
+        let truth = folder.groundtruth().expect("ground truth");
+        let node_traj = read_trajectory(&node_out);
+        let (ate_folder, ate_node) = (ate(truth, &folder_traj), ate(truth, &node_traj));
+        eprintln!("ATE folder {ate_folder:.6} m, node across the peer restart {ate_node:.6} m");
+        assert!(
+            (ate_folder - ate_node).abs() < 0.002,
+            "{ate_folder} vs {ate_node}"
+        );
+        // The final maps reached the new peer.
+        assert_final_cloud(&got_second, &node_out);
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -99,6 +99,8 @@ pub const OUTPUT_FILES: [&str; 10] = [
 pub struct KeyframeMessage {
     /// Frame id (index in the sequence).
     pub frame_id: u64,
+    /// Timestamp of the frame, seconds.
+    pub timestamp: f64,
     /// Colour image.
     pub rgb: Arc<RgbImage>,
     /// Raw depth, row-major, `width * height`.
@@ -129,6 +131,8 @@ enum MappingMessage {
 pub struct KeyframeCloud {
     /// Frame id (index in the sequence) of the keyframe.
     pub frame_id: u64,
+    /// Timestamp of the keyframe, seconds.
+    pub timestamp: f64,
     /// Pose of the keyframe when its cloud was placed.
     pub world_from_camera: Isometry3<f64>,
     /// The points, world frame.
@@ -141,6 +145,8 @@ pub struct KeyframeCloud {
 pub struct MapSnapshot {
     /// Keyframes the mapping thread had processed.
     pub keyframes: u64,
+    /// Timestamp of the last of them, seconds.
+    pub timestamp: f64,
     /// The global cloud (one point per voxel), world frame.
     pub cloud: PointCloud,
     /// The occupancy octree.
@@ -860,6 +866,7 @@ impl System {
             if let Some(world_from_camera) = report.world_from_camera {
                 let message = KeyframeMessage {
                     frame_id,
+                    timestamp,
                     rgb,
                     depth,
                     world_from_camera,
@@ -1380,6 +1387,7 @@ fn mapping_thread(
         if let Some(s) = subscriber.as_mut() {
             let mut alive = s.send(MapUpdate::KeyframeCloud(Arc::new(KeyframeCloud {
                 frame_id: message.frame_id,
+                timestamp: message.timestamp,
                 world_from_camera: message.world_from_camera,
                 cloud: local,
             })));
@@ -1404,6 +1412,7 @@ fn mapping_thread(
                 };
                 alive = s.send(MapUpdate::Snapshot(Arc::new(MapSnapshot {
                     keyframes,
+                    timestamp: message.timestamp,
                     octree: tree.clone(),
                     grid,
                     objects: mapper.database().confirmed().cloned().collect(),

@@ -1,12 +1,15 @@
 """A rospy subscriber for the live node test (Debian's python3-rospy): records every pose, the
 first keyframe cloud, and the last global cloud, markers, grid and OctoMap (the OctoMap type is
-not in Debian, so it is taken as AnyMsg and decoded here by hand). Exits once an OctoMap came
-(the node publishes it last) or at the deadline, printing one JSON object.
+not in Debian, so it is taken as AnyMsg and decoded here by hand), how many messages came on
+each topic, and how many poses had come when the first OctoMap came. Exits at the deadline, or
+(UNTIL = octomap) once an OctoMap came, or (UNTIL = stdin) once a line comes on standard input;
+prints one JSON object.
 
-usage: ros1_node_listen.py PREFIX SECONDS"""
+usage: ros1_node_listen.py PREFIX SECONDS [octomap|stdin]"""
 import json
 import struct
 import sys
+import threading
 
 import rospy
 from geometry_msgs.msg import PoseStamped
@@ -14,7 +17,11 @@ from nav_msgs.msg import OccupancyGrid
 from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
-got = {"poses": []}
+got = {"poses": [], "counts": {}}
+
+
+def count(topic):
+    got["counts"][topic] = got["counts"].get(topic, 0) + 1
 
 
 def pose(m):
@@ -31,15 +38,18 @@ def cloud_fields(m):
 
 
 def keyframe_cloud(m):
+    count("keyframe_cloud")
     if "keyframe_cloud" not in got:
         got["keyframe_cloud"] = cloud_fields(m)
 
 
 def cloud(m):
+    count("cloud")
     got["cloud"] = cloud_fields(m)
 
 
 def markers(m):
+    count("objects")
     got["objects"] = [{"ns": k.ns, "id": k.id, "type": k.type, "text": k.text,
                        "frame_id": k.header.frame_id,
                        "p": [k.pose.position.x, k.pose.position.y, k.pose.position.z],
@@ -47,12 +57,16 @@ def markers(m):
 
 
 def grid(m):
+    count("grid")
     got["grid"] = {"frame_id": m.header.frame_id, "width": m.info.width,
                    "height": m.info.height, "resolution": m.info.resolution,
                    "cells": len(m.data)}
 
 
 def octomap(m):
+    count("octomap")
+    if "poses_at_first_octomap" not in got:
+        got["poses_at_first_octomap"] = len(got["poses"])
     header = m._connection_header
     b = m._buff
     seq, secs, nsecs, n = struct.unpack_from("<IIII", b, 0)
@@ -84,10 +98,16 @@ rospy.Subscriber(prefix + "/map", OccupancyGrid, grid)
 rospy.Subscriber(prefix + "/octomap", rospy.AnyMsg, octomap)
 print(json.dumps({"ready": True}))
 sys.stdout.flush()
+until = sys.argv[3] if len(sys.argv) > 3 else "octomap"
+ended = threading.Event()
+if until == "stdin":
+    threading.Thread(target=lambda: (sys.stdin.readline(), ended.set()), daemon=True).start()
 deadline = rospy.get_time() + float(sys.argv[2])
-while "octomap" not in got and rospy.get_time() < deadline:
+while not ended.is_set() and rospy.get_time() < deadline:
+    if until == "octomap" and "octomap" in got:
+        rospy.sleep(1.0)  # the latched outputs published just before the OctoMap
+        break
     rospy.sleep(0.05)
-rospy.sleep(1.0)  # the latched outputs published just before the OctoMap
 print(json.dumps(got))
 sys.stdout.flush()
 rospy.signal_shutdown("done")

@@ -5,7 +5,11 @@ names with its camera info, and records what sg-slam's ROS 2 node publishes: eve
 first keyframe cloud and the global cloud (transient-local, as the node offers it). Prints one
 JSON object.
 
-usage: ros2_peer.py DOMAIN FRAMES_DIR RATE_HZ SECONDS"""
+With FIRST LAST only frames FIRST..LAST-1 are sent; with `crash` the peer prints what it got
+1.5 s after its last frame and ends at once, without leaving the domain (a crashed process:
+the node is not told, its remote readers and writers just stop answering).
+
+usage: ros2_peer.py DOMAIN FRAMES_DIR RATE_HZ SECONDS [FIRST LAST [crash]]"""
 import json
 import os
 import struct
@@ -134,6 +138,9 @@ def main():
     domain, frames_dir, rate, seconds = (int(sys.argv[1]), sys.argv[2], float(sys.argv[3]),
                                          float(sys.argv[4]))
     meta = json.load(open(frames_dir + "/frames.json"))
+    first = int(sys.argv[5]) if len(sys.argv) > 5 else 0
+    last = int(sys.argv[6]) if len(sys.argv) > 6 else len(meta["frames"])
+    crash = len(sys.argv) > 7 and sys.argv[7] == "crash"
     dp = DomainParticipant(domain)
     xcdr1 = Policy.DataRepresentation(use_cdrv0_representation=True)
     reliable = Policy.Reliability.Reliable(max_blocking_time=1_000_000_000)
@@ -185,7 +192,7 @@ def main():
                                            do_rectify=False))
     info_w.write(info)
     time.sleep(0.5)
-    for f in meta["frames"]:
+    for f in meta["frames"][first:last]:
         hdr = Header(stamp=stamp(f["t"]), frame_id="camera")
         rgb = open("%s/%s.rgb" % (frames_dir, f["name"]), "rb").read()
         depth = open("%s/%s.depth" % (frames_dir, f["name"]), "rb").read()
@@ -195,6 +202,14 @@ def main():
                             step=w * 4, data=depth))
         drain()
         time.sleep(1.0 / rate)
+    if crash:
+        end = time.time() + 1.5
+        while time.time() < end:
+            drain()
+            time.sleep(0.05)
+        print(json.dumps(got))
+        sys.stdout.flush()
+        os._exit(0)
     # The node ends after its idle timeout and publishes the system's global cloud last; the
     # test then creates FRAMES_DIR/done.
     while time.time() < deadline and not os.path.exists(frames_dir + "/done"):
