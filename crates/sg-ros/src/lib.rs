@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 
 pub mod bag;
+pub mod base;
 pub mod convert;
 pub mod error;
 pub mod master;

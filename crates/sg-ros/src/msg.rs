@@ -346,6 +346,74 @@ impl Message for Twist {
     }
 }
 
+impl Decode for Twist {
+    fn read(r: &mut Reader<'_>) -> Result<Self> {
+        Ok(Self {
+            linear: Vector3::read(r)?,
+            angular: Vector3::read(r)?,
+        })
+    }
+}
+
+/// `nav_msgs/Odometry`: a base's dead-reckoned pose in `header.frame_id` (`odom`) and its
+/// body twist in `child_frame_id` (`base_link`), with covariances (row-major 6x6: x, y, z,
+/// rotation about x, y, z).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Odometry {
+    /// Header (the odometry frame).
+    pub header: Header,
+    /// The base's frame (of the twist).
+    pub child_frame_id: String,
+    /// Pose of the base in the odometry frame.
+    pub pose: Pose,
+    /// Covariance of the pose.
+    pub pose_covariance: [f64; 36],
+    /// Twist of the base in its own frame.
+    pub twist: Twist,
+    /// Covariance of the twist.
+    pub twist_covariance: [f64; 36],
+}
+
+impl Default for Odometry {
+    fn default() -> Self {
+        Self {
+            header: Header::default(),
+            child_frame_id: String::new(),
+            pose: Pose::default(),
+            pose_covariance: [0.0; 36],
+            twist: Twist::default(),
+            twist_covariance: [0.0; 36],
+        }
+    }
+}
+
+impl Message for Odometry {
+    const ROS1_TYPE: &'static str = "nav_msgs/Odometry";
+    const ROS2_TYPE: &'static str = "nav_msgs/msg/Odometry";
+    fn write(&self, w: &mut Writer) {
+        self.header.write(w);
+        w.string(&self.child_frame_id);
+        self.pose.write(w);
+        w.f64_array(&self.pose_covariance);
+        self.twist.write(w);
+        w.f64_array(&self.twist_covariance);
+    }
+}
+
+impl Decode for Odometry {
+    fn read(r: &mut Reader<'_>) -> Result<Self> {
+        let flavor = r_flavor(r);
+        Ok(Self {
+            header: Header::read(r, flavor)?,
+            child_frame_id: r.string()?,
+            pose: Pose::read(r)?,
+            pose_covariance: r.f64_array()?,
+            twist: Twist::read(r)?,
+            twist_covariance: r.f64_array()?,
+        })
+    }
+}
+
 /// `sensor_msgs/PointField`.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct PointField {
@@ -844,6 +912,26 @@ const DEFINITIONS: &[(&str, &str, &[&str])] = &[
         "geometry_msgs/Twist",
         "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular\n",
         &["geometry_msgs/Vector3"],
+    ),
+    (
+        "geometry_msgs/PoseWithCovariance",
+        "geometry_msgs/Pose pose\nfloat64[36] covariance\n",
+        &["geometry_msgs/Pose"],
+    ),
+    (
+        "geometry_msgs/TwistWithCovariance",
+        "geometry_msgs/Twist twist\nfloat64[36] covariance\n",
+        &["geometry_msgs/Twist"],
+    ),
+    (
+        "nav_msgs/Odometry",
+        "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\n\
+         geometry_msgs/TwistWithCovariance twist\n",
+        &[
+            "std_msgs/Header",
+            "geometry_msgs/PoseWithCovariance",
+            "geometry_msgs/TwistWithCovariance",
+        ],
     ),
     (
         "tf2_msgs/TFMessage",

@@ -90,6 +90,18 @@ fn genpy_reads_and_rewrites_our_ros1_messages_byte_for_byte() {
         &mut bytes,
         &convert::twist(&sg_robot::Twist::new(0.3, 0.0, -0.5)),
     );
+    let mut odometry = sg_ros::msg::Odometry {
+        header: Header::new(t, "odom"),
+        child_frame_id: "base_link".into(),
+        ..Default::default()
+    };
+    odometry.pose.position = sg_ros::msg::Vector3::new(1.5, -2.0, 0.0);
+    odometry.pose.orientation.z = (0.4f64).sin();
+    odometry.pose.orientation.w = (0.4f64).cos();
+    odometry.pose_covariance[35] = 0.01;
+    odometry.twist.linear.x = 0.25;
+    odometry.twist_covariance[0] = 0.02;
+    record(&mut bytes, &odometry);
     let input = dir.join("messages.bin");
     std::fs::write(&input, &bytes).expect("write");
 
@@ -108,7 +120,7 @@ fn genpy_reads_and_rewrites_our_ros1_messages_byte_for_byte() {
         .lines()
         .map(|l| serde_json::from_str(l).expect("json"))
         .collect();
-    assert_eq!(lines.len(), 9);
+    assert_eq!(lines.len(), 10);
     for l in &lines {
         assert_eq!(
             l["same_bytes"], true,
@@ -141,6 +153,16 @@ fn genpy_reads_and_rewrites_our_ros1_messages_byte_for_byte() {
     assert!(close(&f(7)["K"][0], 517.306408));
     assert!(close(&f(7)["D"][0], 0.262383));
     assert!(close(&f(8)["angular"]["z"], -0.5));
+    assert_eq!(lines[9]["type"], "nav_msgs/Odometry");
+    assert_eq!(f(9)["child_frame_id"], "base_link");
+    assert!(close(&f(9)["pose"]["pose"]["position"]["y"], -2.0));
+    assert!(close(&f(9)["pose"]["covariance"][35], 0.01));
+    assert!(close(&f(9)["twist"]["twist"]["linear"]["x"], 0.25));
+    assert!(close(&f(9)["twist"]["covariance"][0], 0.02));
+    let back = sg_ros::msg::Odometry::from_ros1(&odometry.to_ros1()).expect("decodes");
+    assert_eq!(back, odometry);
+    let yaw = sg_ros::base::odometry_from_msg(&back).expect("odometry").pose.theta;
+    assert!((yaw - 0.8).abs() < 1e-12, "{yaw}");
     // And back: our decoders read what genpy accepts.
     let back = sg_ros::msg::PoseStamped::from_ros1(&pose_msg.to_ros1()).expect("decodes");
     assert_eq!(back, pose_msg);
