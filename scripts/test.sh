@@ -31,6 +31,6 @@ fi
 status=0
 cargo test --workspace --no-fail-fast || status=$?
 ROSRUST_MSG_PATH=/usr/share cargo test --no-fail-fast -p sg-ros -p sg-slam \
-  --features sg-ros/ros1,sg-ros/ros2,sg-slam/ros1,sg-slam/ros2 --lib --bins --test ros1_master \
+  --features sg-ros/ros1,sg-ros/ros2,sg-slam/ros1,sg-slam/ros2 --lib --bins --test ros1_master --test goto_ros \
   -- ros || status=$?
 exit "$status"

@@ -1369,7 +1369,7 @@ mod ros1_node_tests {
 
     use std::io::{BufRead, BufReader, Read};
     use std::path::Path;
-    use std::process::{Child, Command, Stdio};
+    use std::process::{Command, Stdio};
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Arc;
     use std::time::{Duration, Instant};
@@ -1380,56 +1380,10 @@ mod ros1_node_tests {
     use super::live_tests::node_args;
 
     /// Ends the child (by its own pid) when dropped.
-    struct Peer(Child);
+    use sg_testdata::ros1::{free_port, ros_command, start_master, Peer};
 
-    impl Drop for Peer {
-        fn drop(&mut self) {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
-
-    fn free_port() -> u16 {
-        std::net::TcpListener::bind("127.0.0.1:0")
-            .expect("bind")
-            .local_addr()
-            .expect("addr")
-            .port()
-    }
-
-    fn start_master(port: u16, home: &Path) -> Peer {
-        let master = Peer(
-            Command::new("rosmaster")
-                .args(["--core", "-p", &port.to_string()])
-                .env("ROS_HOME", home)
-                .env("ROS_IP", "127.0.0.1")
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .spawn()
-                .expect("rosmaster runs (Debian ros-core, scripts/install-system-deps.sh)"),
-        );
-        let start = Instant::now();
-        while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-            assert!(
-                start.elapsed() < Duration::from_secs(20),
-                "rosmaster did not start"
-            );
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        master
-    }
-
-    fn ros_command(program: &str, master_uri: &str, home: &Path) -> Command {
-        let mut c = Command::new(program);
-        c.env("ROS_MASTER_URI", master_uri)
-            .env("ROS_IP", "127.0.0.1")
-            .env("ROS_HOME", home);
-        c
-    }
-
-    /// Starts the listener and waits for its "ready" line.
-    /// A rospy listener that ends once an OctoMap came (`until_stdin` false) or once a line
-    /// is written to its standard input.
+    /// Starts a rospy listener and waits for its "ready" line; it ends once an OctoMap came
+    /// (`until_stdin` false) or once a line is written to its standard input.
     fn listen(
         master_uri: &str,
         home: &Path,

@@ -107,6 +107,11 @@ impl<T: TwistTransport> RosBase<T> {
         self.sent
     }
 
+    /// The transport (a ROS 1 link, say, to ask for its subscribers).
+    pub fn transport(&self) -> &T {
+        &self.transport
+    }
+
     /// Takes every odometry message that has arrived; the newest valid one is kept.
     fn drain(&mut self) {
         while let Ok(raw) = self.odometry.try_recv() {
@@ -360,7 +365,10 @@ mod tests {
             channel().1,
             RosBaseConfig::default(),
         );
-        assert_eq!(closed.odometry().unwrap_err().kind, ErrorKind::Communication);
+        assert_eq!(
+            closed.odometry().unwrap_err().kind,
+            ErrorKind::Communication
+        );
     }
 
     #[test]

@@ -385,3 +385,46 @@ impl OutputSink for Ros1Node {
         events
     }
 }
+
+/// The ROS 1 side of a [`crate::base::RosBase`]: a `geometry_msgs/Twist` publisher and a
+/// `nav_msgs/Odometry` subscription (dropping it unadvertises and unsubscribes).
+pub struct Ros1BaseLink {
+    cmd_vel: Publisher<RawMessage>,
+    _odometry: Subscriber,
+}
+
+impl crate::base::TwistTransport for Ros1BaseLink {
+    fn send_twist(&mut self, twist: &Twist) -> Result<()> {
+        send(&self.cmd_vel, twist)
+    }
+}
+
+impl Ros1BaseLink {
+    /// Subscribers connected to the command topic (the base's driver).
+    pub fn command_subscribers(&self) -> usize {
+        self.cmd_vel.subscriber_count()
+    }
+}
+
+/// A robot base on ROS 1 (the node must be started, [`init`]): commands to `cmd_vel`,
+/// odometry from `odometry` (any publisher's type is accepted and decoded by this crate, so a
+/// malformed message is counted by the base, never a panic).
+pub fn ros1_base(
+    cmd_vel: &str,
+    odometry: &str,
+    config: crate::base::RosBaseConfig,
+) -> Result<crate::base::RosBase<Ros1BaseLink>> {
+    let (sender, receiver) = std::sync::mpsc::channel();
+    let subscriber = rosrust::subscribe(odometry, 10, move |m: RawMessage| {
+        let _ = sender.send(crate::base::RawOdometry {
+            encoding: Encoding::Ros1,
+            bytes: m.0,
+        });
+    })
+    .map_err(|e| ros_error(&format!("subscribing to {odometry}"), e))?;
+    let link = Ros1BaseLink {
+        cmd_vel: advertise::<rosrust_msg::geometry_msgs::Twist>(cmd_vel)?,
+        _odometry: subscriber,
+    };
+    Ok(crate::base::RosBase::new(link, receiver, config))
+}

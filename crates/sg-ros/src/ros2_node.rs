@@ -400,6 +400,178 @@ impl OutputSink for Ros2Node {
     }
 }
 
+// serde mirrors of nav_msgs/Odometry, for the base's odometry reader. serde has no arrays
+// longer than 32; in CDR a fixed array is its elements one after the other, so 32 + 4 is
+// the same bytes as 36.
+
+#[derive(Deserialize)]
+struct Vector3Dds {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+#[derive(Deserialize)]
+struct QuaternionDds {
+    x: f64,
+    y: f64,
+    z: f64,
+    w: f64,
+}
+
+#[derive(Deserialize)]
+struct Covariance36Dds {
+    first: [f64; 32],
+    rest: [f64; 4],
+}
+
+impl Covariance36Dds {
+    fn array(&self) -> [f64; 36] {
+        let mut a = [0.0; 36];
+        a[..32].copy_from_slice(&self.first);
+        a[32..].copy_from_slice(&self.rest);
+        a
+    }
+}
+
+#[derive(Deserialize)]
+struct PoseWithCovarianceDds {
+    position: Vector3Dds,
+    orientation: QuaternionDds,
+    covariance: Covariance36Dds,
+}
+
+#[derive(Deserialize)]
+struct TwistWithCovarianceDds {
+    linear: Vector3Dds,
+    angular: Vector3Dds,
+    covariance: Covariance36Dds,
+}
+
+#[derive(Deserialize)]
+struct OdometryDds {
+    header: HeaderDds,
+    child_frame_id: String,
+    pose: PoseWithCovarianceDds,
+    twist: TwistWithCovarianceDds,
+}
+
+impl From<Vector3Dds> for msg::Vector3 {
+    fn from(v: Vector3Dds) -> Self {
+        msg::Vector3::new(v.x, v.y, v.z)
+    }
+}
+
+impl From<OdometryDds> for msg::Odometry {
+    fn from(m: OdometryDds) -> Self {
+        let q = m.pose.orientation;
+        msg::Odometry {
+            header: m.header.header(),
+            child_frame_id: m.child_frame_id,
+            pose_covariance: m.pose.covariance.array(),
+            twist_covariance: m.twist.covariance.array(),
+            pose: msg::Pose {
+                position: m.pose.position.into(),
+                orientation: msg::Quaternion {
+                    x: q.x,
+                    y: q.y,
+                    z: q.z,
+                    w: q.w,
+                },
+            },
+            twist: msg::Twist {
+                linear: m.twist.linear.into(),
+                angular: m.twist.angular.into(),
+            },
+        }
+    }
+}
+
+/// The ROS 2 side of a [`crate::base::RosBase`]: a `geometry_msgs/Twist` writer and a
+/// `nav_msgs/Odometry` subscription read on a thread of its own (stopped on drop).
+pub struct Ros2BaseLink {
+    cmd_vel: Writer,
+    stop: Arc<AtomicBool>,
+    reader: Option<JoinHandle<()>>,
+    _node: Node,
+    _context: Context,
+}
+
+impl crate::base::TwistTransport for Ros2BaseLink {
+    fn send_twist(&mut self, twist: &msg::Twist) -> Result<()> {
+        self.cmd_vel.send(twist)
+    }
+}
+
+impl Drop for Ros2BaseLink {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(reader) = self.reader.take() {
+            let _ = reader.join();
+        }
+    }
+}
+
+/// A robot base on ROS 2 domain `domain_id` (node `name`): commands to `cmd_vel` (reliable,
+/// volatile), odometry from `odometry` (a sample that does not deserialise is dropped by the
+/// DDS reader; one with non-finite numbers is counted by the base).
+pub fn ros2_base(
+    domain_id: u16,
+    name: &str,
+    cmd_vel: &str,
+    odometry: &str,
+    config: crate::base::RosBaseConfig,
+) -> Result<crate::base::RosBase<Ros2BaseLink>> {
+    let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
+        .map_err(|e| dds_error("context", e))?;
+    let node_name = NodeName::new("/", name).map_err(|e| dds_error("node name", e))?;
+    let mut node = context
+        .new_node(node_name, NodeOptions::new().enable_rosout(false))
+        .map_err(|e| dds_error("node", e))?;
+    let cmd_vel = Writer::new::<msg::Twist>(&mut node, cmd_vel, volatile_qos())?;
+    let qos = QosProfile::subscription_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .history(History::KeepLast { depth: 10 });
+    let topic = node
+        .create_topic(&ros2_name(odometry)?, type_name::<msg::Odometry>(), &qos)
+        .map_err(|e| dds_error(&format!("topic {odometry}"), e))?;
+    let reader = node
+        .create_subscription::<OdometryDds>(&topic, Some(qos))
+        .map_err(|e| dds_error("odometry subscription", e))?;
+    let (sender, receiver) = std::sync::mpsc::channel();
+    let stop = Arc::new(AtomicBool::new(false));
+    let reader_stop = Arc::clone(&stop);
+    let thread = std::thread::Builder::new()
+        .name("sg-ros2-odometry".into())
+        .spawn(move || {
+            while !reader_stop.load(Ordering::Relaxed) {
+                let mut any = false;
+                while let Ok(Some((m, _))) = reader.take() {
+                    any = true;
+                    let raw = crate::base::RawOdometry {
+                        encoding: Encoding::Cdr,
+                        bytes: msg::Odometry::from(m).to_cdr(),
+                    };
+                    if sender.send(raw).is_err() {
+                        return;
+                    }
+                }
+                if !any {
+                    std::thread::sleep(Duration::from_millis(2));
+                }
+            }
+        })
+        .map_err(|e| dds_error("odometry thread", e))?;
+    let link = Ros2BaseLink {
+        cmd_vel,
+        stop,
+        reader: Some(thread),
+        _node: node,
+        _context: context,
+    };
+    Ok(crate::base::RosBase::new(link, receiver, config))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,6 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
+pub mod ros1;
+
 /// Name of the environment variable that overrides the shared-data folder.
 pub const SHARED_DIR_VAR: &str = "SG_SHARED_DIR";
 
