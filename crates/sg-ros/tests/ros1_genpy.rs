@@ -161,7 +161,10 @@ fn genpy_reads_and_rewrites_our_ros1_messages_byte_for_byte() {
     assert!(close(&f(9)["twist"]["covariance"][0], 0.02));
     let back = sg_ros::msg::Odometry::from_ros1(&odometry.to_ros1()).expect("decodes");
     assert_eq!(back, odometry);
-    let yaw = sg_ros::base::odometry_from_msg(&back).expect("odometry").pose.theta;
+    let yaw = sg_ros::base::odometry_from_msg(&back)
+        .expect("odometry")
+        .pose
+        .theta;
     assert!((yaw - 0.8).abs() < 1e-12, "{yaw}");
     // And back: our decoders read what genpy accepts.
     let back = sg_ros::msg::PoseStamped::from_ros1(&pose_msg.to_ros1()).expect("decodes");
