@@ -40,9 +40,14 @@ pub struct SegmentationSettings {
     /// Pixels added on each side of a dynamic box before segmentation, to cover box jitter and
     /// a person's motion between the detector's image and the keypoints (8).
     pub margin: f64,
-    /// Half width of the depth layer around the person's depth, metres (0.4: a walking person
-    /// with swinging arms and legs is about 0.6-0.8 m deep).
+    /// Largest depth of a cell of the object behind the person's (head) depth, metres (0.4: a
+    /// walking person with swinging arms and legs is about 0.6-0.8 m deep).
     pub depth_tolerance: f64,
+    /// Largest distance of a cell of the object in front of the person's (head) depth, metres
+    /// (0.25: about a body depth). Nearer surfaces are occluders (a monitor or a box on the desk
+    /// in front of a sitter), and so are the depth-continuous cells they reach down to 0.15 m
+    /// in front of the head (the box's top, receding towards the person).
+    pub near_tolerance: f64,
     /// Sampling stride of the depth image inside the central window, pixels (4).
     pub stride: u32,
     /// Fewest valid depth samples for a layer estimate (20); fewer: the box is not segmented.
@@ -77,6 +82,7 @@ impl Default for SegmentationSettings {
             enabled: true,
             margin: 8.0,
             depth_tolerance: 0.4,
+            near_tolerance: 0.25,
             stride: 4,
             min_samples: 20,
             max_depth_step: 0.03,
@@ -266,8 +272,10 @@ pub struct ForegroundModel {
     pub bbox: BoundingBox,
     /// The object's depth, metres.
     pub depth: f64,
-    /// Half width of the layer, metres.
+    /// Largest depth of the object behind [`depth`](Self::depth), metres.
     pub tolerance: f64,
+    /// Largest distance of the object in front of [`depth`](Self::depth), metres.
+    pub near_tolerance: f64,
     /// Static planes supported by the ring around the box; the object never contains their
     /// points.
     pub planes: Vec<SupportPlane>,
@@ -363,39 +371,78 @@ impl ForegroundModel {
             })
             .collect();
 
-        // 1. Support planes from the ring around the box, followed into it.
+        // 1. Support planes from the ring around the box, followed into it. The ring's samples
+        // lie on an extended grid (the box's grid continued outward over the ring), so a plane
+        // is followed from its own ring samples into the box through contiguous cells on it.
         let tolerance_w = settings.plane_tolerance;
         let mut planes = Vec::new();
         let mut support = vec![false; nx * ny];
         if settings.plane_ring > 0.0 && settings.max_planes > 0 {
             let ring = settings.plane_ring;
+            let reach = (ring / stride as f64).ceil() as i64;
+            // Extra cells on each side: (left, top, right, bottom), inside the image.
+            let left = reach.min(gx0 / stride_i);
+            let top = reach.min(gy0 / stride_i);
+            let last_u = gx0 + (nx as i64 - 1) * stride_i;
+            let last_v = gy0 + (ny as i64 - 1) * stride_i;
+            let right = reach.min((w as i64 - 1 - last_u) / stride_i).max(0);
+            let bottom = reach.min((h as i64 - 1 - last_v) / stride_i).max(0);
+            let ex = nx + (left + right) as usize;
+            let ey = ny + (top + bottom) as usize;
+            let (ox, oy) = (gx0 - left * stride_i, gy0 - top * stride_i);
+            let ext_pixel =
+                |i: usize, j: usize| (ox + i as i64 * stride_i, oy + j as i64 * stride_i);
+            let in_box_grid = |i: usize, j: usize| {
+                let (bi, bj) = (i as i64 - left, j as i64 - top);
+                bi >= 0 && bj >= 0 && bi < nx as i64 && bj < ny as i64
+            };
+            // Inverse depth of every extended cell (NaN: none), and which cells are ring samples.
+            let mut ext_w = vec![f64::NAN; ex * ey];
+            let mut ring_cell = vec![false; ex * ey];
             let mut samples = Vec::new();
-            let (u0, u1) = (
-                (bbox.x_min - ring).max(0.0).ceil() as i64,
-                (bbox.x_max + ring).min(w - 1.0).floor() as i64,
-            );
-            let (v0, v1) = (
-                (bbox.y_min - ring).max(0.0).ceil() as i64,
-                (bbox.y_max + ring).min(h - 1.0).floor() as i64,
-            );
-            for v in (v0..=v1).step_by(stride) {
-                for u in (u0..=u1).step_by(stride) {
-                    let p = nalgebra::Point2::new(u as f64, v as f64);
-                    if bbox.contains(&p) || others.iter().any(|o| o.contains(&p)) {
+            for j in 0..ey {
+                for i in 0..ex {
+                    let (u, v) = ext_pixel(i, j);
+                    let Some(z) = metres(u, v) else {
+                        continue;
+                    };
+                    ext_w[j * ex + i] = 1.0 / z;
+                    if in_box_grid(i, j) {
                         continue;
                     }
-                    if let Some(z) = metres(u, v) {
-                        samples.push([u as f64, v as f64, 1.0 / z]);
+                    let (uf, vf) = (u as f64, v as f64);
+                    let p = nalgebra::Point2::new(uf, vf);
+                    let within_ring = uf >= bbox.x_min - ring
+                        && uf <= bbox.x_max + ring
+                        && vf >= bbox.y_min - ring
+                        && vf <= bbox.y_max + ring;
+                    if within_ring && !others.iter().any(|o| o.contains(&p)) {
+                        ring_cell[j * ex + i] = true;
+                        samples.push([uf, vf, 1.0 / z]);
                     }
                 }
             }
             for mut plane in fit_support_planes(&samples, settings) {
                 let mut cells: Vec<usize> = Vec::new();
                 for round in 0..=PLANE_REFITS {
-                    let grown = connected_cells(nx, ny, |i, j| {
-                        let (u, v) = pixel(i, j);
-                        plane.residual(u, v, raw_depth[j * nx + i]) <= tolerance_w
-                    });
+                    let on_plane = |c: usize| {
+                        let (u, v) = ext_pixel(c % ex, c / ex);
+                        plane.residual_inverse(u as f64, v as f64, ext_w[c]) <= tolerance_w
+                    };
+                    let seeds: Vec<usize> = (0..ex * ey)
+                        .filter(|&c| ring_cell[c] && on_plane(c))
+                        .collect();
+                    // Grown through the box and the ring, not through other objects' boxes.
+                    let grown: Vec<usize> = grow_cells(ex, ey, &seeds, |c| {
+                        on_plane(c) && (ring_cell[c] || in_box_grid(c % ex, c / ex))
+                    })
+                    .into_iter()
+                    .filter(|&c| in_box_grid(c % ex, c / ex))
+                    .map(|c| {
+                        let (i, j) = (c % ex - left as usize, c / ex - top as usize);
+                        j * nx + i
+                    })
+                    .collect();
                     let converged = grown.len() <= cells.len();
                     cells = grown;
                     if round == PLANE_REFITS || converged && round > 0 {
@@ -483,14 +530,12 @@ impl ForegroundModel {
                 .filter(|&&z| (z - centre).abs() <= HEAD_BAND)
                 .count()
         };
-        // Peaks of at least a tenth of the highest.
+        // Bins of at least a tenth of the highest score (not only its local peaks: a head just
+        // behind an occluder lies on the flank of the occluder's smoothed peak).
         let mode_bin = (0..bins)
             .filter(|&i| {
                 let s = score(i);
-                s > 0
-                    && 10 * s >= best_score
-                    && i.checked_sub(1).is_none_or(|j| score(j) <= s)
-                    && (i + 1 >= bins || score(i + 1) <= s)
+                s > 0 && 10 * s >= best_score
             })
             .max_by_key(|&i| {
                 (
@@ -521,8 +566,43 @@ impl ForegroundModel {
         near.sort_by(f64::total_cmp);
         let layer_depth = near[near.len() / 2];
 
-        // 3. Region growing from the central and head cells in the layer.
-        let in_layer = |z: f64| (z - layer_depth).abs() <= tolerance;
+        // 3. Occluders: surfaces more than `near_tolerance` in front of the layer (a monitor or
+        // a box on the desk in front of a sitter), with the depth-continuous cells they reach
+        // down to `CENTRAL_SEED_BAND` in front of the layer (the top of that box, receding
+        // towards the person); the object never contains them.
+        let near = settings.near_tolerance;
+        let step_ok = |z: f64, zn: f64| (zn - z).abs() <= settings.max_depth_step * z;
+        let occluder_seeds: Vec<usize> = (0..nx * ny)
+            .filter(|&c| cell_depth[c] < layer_depth - near)
+            .collect();
+        let mut occluder = vec![false; nx * ny];
+        {
+            let mut queue: std::collections::VecDeque<usize> = occluder_seeds.into();
+            for &c in &queue {
+                occluder[c] = true;
+            }
+            while let Some(c) = queue.pop_front() {
+                let (i, j) = (c % nx, c / nx);
+                for (a, b) in [
+                    (i.wrapping_sub(1), j),
+                    (i + 1, j),
+                    (i, j.wrapping_sub(1)),
+                    (i, j + 1),
+                ] {
+                    if a >= nx || b >= ny || occluder[b * nx + a] {
+                        continue;
+                    }
+                    let zn = cell_depth[b * nx + a];
+                    if zn < layer_depth - CENTRAL_SEED_BAND && step_ok(cell_depth[c], zn) {
+                        occluder[b * nx + a] = true;
+                        queue.push_back(b * nx + a);
+                    }
+                }
+            }
+        }
+
+        // 4. Region growing from the central and head cells in the layer.
+        let in_layer = |z: f64| z - layer_depth <= tolerance && layer_depth - z <= near;
         let mut region = vec![false; nx * ny];
         let mut queue = std::collections::VecDeque::new();
         for j in 0..ny {
@@ -530,8 +610,9 @@ impl ForegroundModel {
                 let (u, v) = pixel(i, j);
                 let z = cell_depth[j * nx + i];
                 let offset = (z - layer_depth).abs();
-                if (in_head(u, v) && offset <= seed_tolerance)
-                    || (in_central(u, v) && offset <= CENTRAL_SEED_BAND)
+                if !occluder[j * nx + i]
+                    && ((in_head(u, v) && offset <= seed_tolerance.min(near))
+                        || (in_central(u, v) && offset <= CENTRAL_SEED_BAND))
                 {
                     region[j * nx + i] = true;
                     queue.push_back((i, j));
@@ -547,11 +628,11 @@ impl ForegroundModel {
                 (i, j + 1),
             ];
             for (a, b) in neighbours {
-                if a >= nx || b >= ny || region[b * nx + a] {
+                if a >= nx || b >= ny || region[b * nx + a] || occluder[b * nx + a] {
                     continue;
                 }
                 let zn = cell_depth[b * nx + a];
-                if zn.is_finite() && in_layer(zn) && (zn - z).abs() <= settings.max_depth_step * z {
+                if zn.is_finite() && in_layer(zn) && step_ok(z, zn) {
                     region[b * nx + a] = true;
                     queue.push_back((a, b));
                 }
@@ -561,6 +642,7 @@ impl ForegroundModel {
             bbox: *bbox,
             depth: layer_depth,
             tolerance,
+            near_tolerance: near,
             planes,
             plane_tolerance: tolerance_w,
             origin: (gx0, gy0),
@@ -626,7 +708,8 @@ impl ForegroundModel {
     /// on a support plane.
     pub fn contains(&self, x: f64, y: f64, depth_metres: f64) -> bool {
         if !(self.bbox.contains(&nalgebra::Point2::new(x, y))
-            && (depth_metres - self.depth).abs() <= self.tolerance)
+            && depth_metres - self.depth <= self.tolerance
+            && self.depth - depth_metres <= self.near_tolerance)
             || self.on_support_plane(x, y, depth_metres)
         {
             return false;
@@ -635,31 +718,30 @@ impl ForegroundModel {
     }
 }
 
-/// Grid cells (row-major, `nx` by `ny`) where `member` holds that are 4-connected through such
-/// cells to a cell on the grid's edge.
-fn connected_cells(nx: usize, ny: usize, member: impl Fn(usize, usize) -> bool) -> Vec<usize> {
+/// Cells of a row-major `nx` by `ny` grid 4-connected to one of `seeds` through cells where
+/// `member` holds (the seeds included when they are members).
+fn grow_cells(nx: usize, ny: usize, seeds: &[usize], member: impl Fn(usize) -> bool) -> Vec<usize> {
     let mut seen = vec![false; nx * ny];
     let mut out = Vec::new();
     let mut queue = std::collections::VecDeque::new();
-    for j in 0..ny {
-        for i in 0..nx {
-            if (i == 0 || j == 0 || i + 1 == nx || j + 1 == ny) && member(i, j) {
-                seen[j * nx + i] = true;
-                queue.push_back((i, j));
-            }
+    for &c in seeds {
+        if c < nx * ny && !seen[c] && member(c) {
+            seen[c] = true;
+            queue.push_back(c);
         }
     }
-    while let Some((i, j)) = queue.pop_front() {
-        out.push(j * nx + i);
+    while let Some(c) = queue.pop_front() {
+        out.push(c);
+        let (i, j) = (c % nx, c / nx);
         for (a, b) in [
             (i.wrapping_sub(1), j),
             (i + 1, j),
             (i, j.wrapping_sub(1)),
             (i, j + 1),
         ] {
-            if a < nx && b < ny && !seen[b * nx + a] && member(a, b) {
+            if a < nx && b < ny && !seen[b * nx + a] && member(b * nx + a) {
                 seen[b * nx + a] = true;
-                queue.push_back((a, b));
+                queue.push_back(b * nx + a);
             }
         }
     }
