@@ -7,13 +7,13 @@
 //! ```text
 //! cargo run --release -p sg-tracking --example rejection_diagnose -- \
 //!     [--presets walking_xyz,...] [--frames 0 (= full length)] [--seed 3] [--block 100]
-//!     [--cache DIR] [--dump FRAME,FRAME,...]
+//!     [--cache DIR] [--dump FRAME,FRAME,...] [--set max_depth_step=0.05,...]
 //! ```
 //!
 //! `--dump` writes `/tmp/diagnose-<preset>-<frame>.png`: the segmented region of each person
 //! box tinted red, its support-plane pixels blue, the person mask darkened, keypoints by layer
 //! (red on object, blue kept off object, magenta rejected off object, orange other rejected,
-//! green other kept).
+//! green other kept; over these: false negatives cyan, false positives yellow).
 //!
 //! `--cache DIR` keeps the rendered frames as raw files under `DIR/<preset>-s<seed>-f<frames>`
 //! (about 2.4 MB a frame; delete the directory when done) and reads them back on the next run
@@ -298,6 +298,32 @@ fn diagnose(
         Tracker::new(TrackerSettings::default(), &settings_camera).expect("tracker builds");
     let mut settings = RejectorSettings::default();
     settings.classifier.mode = RejectionMode::Fused;
+    // Measurement overrides of the segmentation: `--set name=value,name=value`.
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(list) = args
+        .iter()
+        .position(|a| a == "--set")
+        .and_then(|i| args.get(i + 1))
+    {
+        let seg = &mut settings.segmentation;
+        for item in list.split(',') {
+            let Some((name, v)) = item.split_once('=') else {
+                continue;
+            };
+            let v: f64 = v.parse().expect("a number");
+            match name {
+                "max_depth_step" => seg.max_depth_step = v,
+                "depth_tolerance" => seg.depth_tolerance = v,
+                "near_tolerance" => seg.near_tolerance = v,
+                "plane_tolerance" => seg.plane_tolerance = v,
+                "plane_ring" => seg.plane_ring = v,
+                "margin" => seg.margin = v,
+                "hold_frames" => seg.hold_frames = v as u32,
+                other => panic!("unknown setting {other}"),
+            }
+        }
+        eprintln!("segmentation {seg:?}");
+    }
     let mut rejector = DynamicFeatureRejector::new(settings, camera).expect("rejector");
 
     let mut score = MaskScore::default();
@@ -308,15 +334,20 @@ fn diagnose(
     let mut false_negatives = Table::default();
     let width = camera.width as usize;
     // Cells of the person boxes: per object [in region, total]; person cells
-    // [in region, on a support plane, outside the layer, in the layer but not reached].
+    // [in region, on a support plane, outside the layer, in the layer but not reached,
+    // occluder].
     let mut cells_by_object: BTreeMap<String, [usize; 2]> = BTreeMap::new();
-    let mut person_cells = [0usize; 4];
+    let mut person_cells = [0usize; 5];
+    // Cells of other people in a person's box: [not in region, in region].
+    let mut other_person_cells = [0usize; 2];
     // Depth of cells against the layer depth, 10 cm bins from -0.6 to +0.6 m: person cells in
     // the box, and other cells in the region.
     let mut offsets = [[0usize; 13]; 2];
     let segmentation = settings.segmentation;
     let mut box_weights: BTreeMap<String, [usize; 4]> = BTreeMap::new();
     let mut worst_frames: Vec<(usize, usize)> = Vec::new();
+    let mut worst_fn: Vec<(usize, usize)> = Vec::new();
+    let mut worst_occluder: Vec<(usize, usize)> = Vec::new();
     for (index, frame) in rendered.iter().enumerate() {
         let (w, h) = frame.rgb.dimensions();
         let grey = GrayImage::from_interleaved_rgb(w, h, frame.rgb.as_raw(), true).expect("grey");
@@ -347,6 +378,7 @@ fn diagnose(
             .filter(|r| r.weight >= 5.0)
             .map(|r| dilate(&r.bbox, segmentation.margin))
             .collect();
+        let occluder_before = person_cells[4];
         for (bi, b) in boxes.iter().enumerate() {
             let others: Vec<_> = boxes
                 .iter()
@@ -363,6 +395,18 @@ fn diagnose(
             ) else {
                 continue;
             };
+            // The box's own person: the visible ground-truth person box overlapping it most.
+            let own = frame
+                .detections
+                .iter()
+                .filter(|d| d.class == "person")
+                .map(|d| {
+                    let g = sg_geometry::BoundingBox::new(d.x, d.y, d.x + d.w, d.y + d.h);
+                    (sg_tracking::rejection::segment::iou(b, &g), d.instance_id)
+                })
+                .max_by(|x, y| x.0.total_cmp(&y.0))
+                .and_then(|(_, id)| id)
+                .and_then(|id| u16::try_from(id).ok());
             let (x0, x1) = (
                 b.x_min.max(0.0).ceil() as u32,
                 b.x_max.min(f64::from(w - 1)) as u32,
@@ -385,22 +429,28 @@ fn diagnose(
                     let inside = model.contains(u, v, z);
                     let id = frame.instance_ids[y as usize * width + x as usize];
                     let bin = (((z - model.depth) / 0.1).round() + 6.0).clamp(0.0, 12.0) as usize;
-                    if u32::from(id) >= sg_sim::sim::FIRST_PERSON_ID {
+                    if Some(id) == own {
                         offsets[0][bin] += 1;
                     } else if inside {
                         offsets[1][bin] += 1;
                     }
-                    if u32::from(id) >= sg_sim::sim::FIRST_PERSON_ID {
+                    if Some(id) == own {
                         let slot = if inside {
                             0
                         } else if model.on_support_plane(u, v, z) {
                             1
-                        } else if (z - model.depth).abs() > model.tolerance {
+                        } else if model.on_occluder(u, v) {
+                            4
+                        } else if z - model.depth > model.tolerance
+                            || model.depth - z > model.near_tolerance
+                        {
                             2
                         } else {
                             3
                         };
                         person_cells[slot] += 1;
+                    } else if u32::from(id) >= sg_sim::sim::FIRST_PERSON_ID {
+                        other_person_cells[usize::from(inside)] += 1;
                     } else {
                         let name = class_of
                             .get(&id)
@@ -412,6 +462,7 @@ fn diagnose(
                 }
             }
         }
+        worst_occluder.push((index, person_cells[4] - occluder_before));
         if dumps.contains(&index) {
             let path = format!("/tmp/diagnose-{}-{index}.png", preset.name());
             dump(
@@ -428,6 +479,7 @@ fn diagnose(
         let previous = &rendered[index - 1];
         let entry = blocks.entry(index / block).or_default();
         let fp_before = entry.1.total();
+        let fn_before = entry.0.false_negatives;
         for (i, k) in features.keypoints.iter().enumerate() {
             let kept = outcome.keep[i];
             score.add(&frame.mask, k.x, k.y, kept, outcome.labels[i]);
@@ -506,10 +558,21 @@ fn diagnose(
             }
         }
         worst_frames.push((index, entry.1.total() - fp_before));
+        if boxes.len() >= persons_in_view(frame) {
+            worst_fn.push((index, entry.0.false_negatives - fn_before));
+        }
     }
     worst_frames.sort_by_key(|&(_, n)| std::cmp::Reverse(n));
     worst_frames.truncate(8);
     println!("frames with most false positives (frame, count): {worst_frames:?}");
+    worst_occluder.sort_by_key(|&(_, n)| std::cmp::Reverse(n));
+    worst_occluder.truncate(8);
+    println!("frames with most own-person cells taken as occluders: {worst_occluder:?}");
+    worst_fn.sort_by_key(|&(_, n)| std::cmp::Reverse(n));
+    worst_fn.truncate(8);
+    println!(
+        "frames with every person detected and most false negatives (frame, count): {worst_fn:?}"
+    );
     println!(
         "\n{} ({} frames): precision {:.3} recall {:.3} (tp {} fp {} fn {})",
         preset.name(),
@@ -549,11 +612,11 @@ fn diagnose(
     }
     println!("box-layer false positives by region weight, [d < 0.5, 0.5-1, >= 1, no flow]: {box_weights:?}");
     println!(
-        "person-box cells: person [in region, on support plane, outside layer, in layer not reached] {:?}; other objects [in region, total]: {:?}",
-        person_cells, cells_by_object
+        "person-box cells: own person [in region, on support plane, outside layer, in layer not reached, occluder] {:?}; other people [out, in region] {:?}; other objects [in region, total]: {:?}",
+        person_cells, other_person_cells, cells_by_object
     );
     println!(
-        "cell depth - layer depth, 10 cm bins -0.6..0.6: person {:?}, others in region {:?}",
+        "cell depth - layer depth, 10 cm bins -0.6..0.6: own person {:?}, others in region {:?}",
         offsets[0], offsets[1]
     );
     println!(
@@ -672,7 +735,10 @@ fn dump(
         }
     }
     for (i, k) in keypoints.iter().enumerate() {
+        let (on, near) = mask_membership(&frame.mask, k.x, k.y);
         let colour = match (outcome.layers.get(i), outcome.keep[i]) {
+            _ if on && outcome.keep[i] => [0, 255, 255],
+            _ if !on && !near && !outcome.keep[i] => [255, 255, 0],
             (Some(PointLayer::OnObject), _) => [255, 0, 0],
             (Some(PointLayer::OffObject { .. }), true) => [0, 120, 255],
             (Some(PointLayer::OffObject { .. }), false) => [255, 0, 255],
@@ -689,4 +755,16 @@ fn dump(
         }
     }
     image.save(path).expect("save the dump");
+}
+
+/// Number of people visible in a frame (ground-truth instance ids).
+fn persons_in_view(frame: &Frame) -> usize {
+    let mut ids: Vec<u16> = frame
+        .detections
+        .iter()
+        .filter(|d| d.class == "person")
+        .filter_map(|d| d.instance_id.and_then(|i| u16::try_from(i).ok()))
+        .collect();
+    ids.dedup();
+    ids.len()
 }

@@ -300,6 +300,8 @@ pub struct DynamicFeatureRejector {
     previous_dynamic_boxes: Vec<BoundingBox>,
     /// Dynamic regions of recent frames with the frames since they were last detected.
     held_dynamic: Vec<(WeightedRegion, u32)>,
+    /// The depth segmentation of the previous frame's dynamic objects.
+    previous_models: Vec<ForegroundModel>,
 }
 
 impl DynamicFeatureRejector {
@@ -345,6 +347,7 @@ impl DynamicFeatureRejector {
             previous_pyramid: None,
             previous_dynamic_boxes: Vec::new(),
             held_dynamic: Vec::new(),
+            previous_models: Vec::new(),
         })
     }
 
@@ -364,6 +367,7 @@ impl DynamicFeatureRejector {
         self.previous_pyramid = None;
         self.previous_dynamic_boxes.clear();
         self.held_dynamic.clear();
+        self.previous_models.clear();
     }
 
     /// Rejects the dynamic keypoints of `grey` (raw pixel keypoints) given the frame's own
@@ -559,9 +563,11 @@ impl DynamicFeatureRejector {
             }
         };
         let mut outcome = if mode == RejectionMode::Off || n == 0 {
+            self.previous_models.clear();
             RejectionOutcome::keep_all(n)
         } else if !same_size {
             stats.no_previous_frame = true;
+            self.previous_models.clear();
             RejectionOutcome::keep_all(n)
         } else {
             let flow_start = Instant::now();
@@ -605,24 +611,35 @@ impl DynamicFeatureRejector {
                 Some((depth, factor))
                     if mode == RejectionMode::Fused && self.settings.segmentation.enabled =>
                 {
-                    let (layers, held_boxes, unreliable) = self.layers(
+                    let (mut layers, held_boxes, unreliable) = self.layers(
                         keypoints,
+                        &previous_points,
                         &regions,
                         &dynamic_flags,
                         depth,
                         factor,
                         &mut stats,
                     );
-                    for (pair, bad) in pairs.iter_mut().zip(&unreliable) {
-                        if *bad && pair.valid {
-                            pair.valid = false;
-                            stats.window_overlap += 1;
+                    // Flow whose window straddles an object (in either image) is no evidence
+                    // either way: not used for F, and the keypoint is not rejected for lacking
+                    // a flow (it is off every object; the classifier's rule for failed flow
+                    // inside a region would reject it).
+                    for ((pair, bad), layer) in pairs.iter_mut().zip(&unreliable).zip(&mut layers) {
+                        if *bad {
+                            if pair.valid {
+                                pair.valid = false;
+                                stats.window_overlap += 1;
+                            }
+                            *layer = PointLayer::OffObject { weight: None };
                         }
                     }
                     dynamic_boxes.extend(held_boxes);
                     layers
                 }
-                _ => Vec::new(),
+                _ => {
+                    self.previous_models.clear();
+                    Vec::new()
+                }
             };
             stats.segment_time = segment_start.elapsed();
             let classify_start = Instant::now();
@@ -674,9 +691,11 @@ impl DynamicFeatureRejector {
     /// The per-keypoint layers of the depth segmentation of the dynamic regions (current and
     /// held), the held boxes used, and per keypoint whether its flow window overlaps an
     /// object it is not on; updates the held list for the next frame.
+    #[allow(clippy::too_many_arguments)]
     fn layers(
         &mut self,
         keypoints: &[KeyPoint],
+        previous_points: &[Option<Point2<f64>>],
         regions: &[WeightedRegion],
         dynamic_flags: &[bool],
         depth: &DepthImage,
@@ -749,12 +768,20 @@ impl DynamicFeatureRejector {
             .filter(|r| !segmented.iter().any(|b| b == &r.bbox))
             .copied()
             .collect();
+        // The LK window of the keypoint overlaps an object in the current image, or that of its
+        // partner an object of the previous image (a background point the object uncovered).
         let unreliable: Vec<bool> = keypoints
             .iter()
-            .map(|k| {
+            .enumerate()
+            .map(|(i, k)| {
                 models
                     .iter()
                     .any(|m| m.overlaps_window(k.x, k.y, window_radius))
+                    || previous_points.get(i).copied().flatten().is_some_and(|p| {
+                        self.previous_models
+                            .iter()
+                            .any(|m| m.overlaps_window(p.x, p.y, window_radius))
+                    })
             })
             .collect();
         let layers: Vec<PointLayer> = keypoints
@@ -798,6 +825,7 @@ impl DynamicFeatureRejector {
             .zip(&layers)
             .map(|(overlap, layer)| overlap && *layer != PointLayer::OnObject)
             .collect();
+        self.previous_models = models;
         (layers, held_boxes, unreliable)
     }
 

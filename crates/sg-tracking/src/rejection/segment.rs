@@ -53,7 +53,9 @@ pub struct SegmentationSettings {
     /// Fewest valid depth samples for a layer estimate (20); fewer: the box is not segmented.
     pub min_samples: usize,
     /// Largest depth difference between neighbouring grid cells (`stride` pixels apart) of
-    /// one object, as a fraction of their depth (0.03: 6 cm at 2 m).
+    /// one object, as a fraction of their depth (0.05: 10 cm at 2 m; 0.03 cut arms and legs
+    /// off the torso more often, same precision: walking presets recall 0.943-0.948 instead
+    /// of 0.959-0.961, sitting_static 0.805 instead of 0.828).
     pub max_depth_step: f64,
     /// Frames a dynamic box is held when the detector misses it in the next frame (1). Held
     /// boxes are only used for segmentation, never as boxes of the current frame's detections.
@@ -85,7 +87,7 @@ impl Default for SegmentationSettings {
             near_tolerance: 0.25,
             stride: 4,
             min_samples: 20,
-            max_depth_step: 0.03,
+            max_depth_step: 0.05,
             hold_frames: 1,
             plane_ring: 24.0,
             plane_tolerance: 0.008,
@@ -288,8 +290,10 @@ pub struct ForegroundModel {
     cells: (usize, usize),
     /// Cells of the grown object, row-major.
     region: Vec<bool>,
-    /// Cells on a support plane connected to the box's edge, row-major.
+    /// Cells on a support plane followed into the box from the ring, row-major.
     support: Vec<bool>,
+    /// Cells of occluders in front of the object, row-major.
+    occluder: Vec<bool>,
 }
 
 impl ForegroundModel {
@@ -422,6 +426,14 @@ impl ForegroundModel {
                     }
                 }
             }
+            let at_image_border = |c: usize| {
+                let (i, j) = (c % ex, c / ex);
+                let (u, v) = ext_pixel(i, j);
+                (i == 0 && u - stride_i < 0)
+                    || (j == 0 && v - stride_i < 0)
+                    || (i + 1 == ex && u + stride_i > w as i64 - 1)
+                    || (j + 1 == ey && v + stride_i > h as i64 - 1)
+            };
             for mut plane in fit_support_planes(&samples, settings) {
                 let mut cells: Vec<usize> = Vec::new();
                 for round in 0..=PLANE_REFITS {
@@ -429,12 +441,15 @@ impl ForegroundModel {
                         let (u, v) = ext_pixel(c % ex, c / ex);
                         plane.residual_inverse(u as f64, v as f64, ext_w[c]) <= tolerance_w
                     };
+                    // Seeds: the plane's ring samples, and cells where the grid meets the
+                    // image border (the surface goes on beyond the image there).
                     let seeds: Vec<usize> = (0..ex * ey)
-                        .filter(|&c| ring_cell[c] && on_plane(c))
+                        .filter(|&c| (ring_cell[c] || at_image_border(c)) && on_plane(c))
                         .collect();
                     // Grown through the box and the ring, not through other objects' boxes.
                     let grown: Vec<usize> = grow_cells(ex, ey, &seeds, |c| {
-                        on_plane(c) && (ring_cell[c] || in_box_grid(c % ex, c / ex))
+                        on_plane(c)
+                            && (ring_cell[c] || at_image_border(c) || in_box_grid(c % ex, c / ex))
                     })
                     .into_iter()
                     .filter(|&c| in_box_grid(c % ex, c / ex))
@@ -619,22 +634,37 @@ impl ForegroundModel {
                 }
             }
         }
+        // A cell joins from a 4-neighbour with continuous depth, or across one cell where the
+        // background shows through (farther than both, or no depth): a thin gap between an arm
+        // and the torso does not cut the arm off.
         while let Some((i, j)) = queue.pop_front() {
             let z = cell_depth[j * nx + i];
-            let neighbours = [
-                (i.wrapping_sub(1), j),
-                (i + 1, j),
-                (i, j.wrapping_sub(1)),
-                (i, j + 1),
-            ];
-            for (a, b) in neighbours {
-                if a >= nx || b >= ny || region[b * nx + a] || occluder[b * nx + a] {
-                    continue;
-                }
-                let zn = cell_depth[b * nx + a];
-                if zn.is_finite() && in_layer(zn) && step_ok(z, zn) {
-                    region[b * nx + a] = true;
-                    queue.push_back((a, b));
+            for (di, dj) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
+                for reach in 1..=2i64 {
+                    let a = i as i64 + di * reach;
+                    let b = j as i64 + dj * reach;
+                    if a < 0 || b < 0 || a >= nx as i64 || b >= ny as i64 {
+                        break;
+                    }
+                    let c = b as usize * nx + a as usize;
+                    if reach == 2 {
+                        let m = (j as i64 + dj) as usize * nx + (i as i64 + di) as usize;
+                        let gap = raw_depth[m];
+                        let zn = cell_depth[c];
+                        let behind = gap.is_nan() && !support[m]
+                            || gap > z.max(zn) + settings.max_depth_step * z;
+                        if !behind {
+                            break;
+                        }
+                    }
+                    if region[c] || occluder[c] {
+                        continue;
+                    }
+                    let zn = cell_depth[c];
+                    if zn.is_finite() && in_layer(zn) && step_ok(z, zn) {
+                        region[c] = true;
+                        queue.push_back((a as usize, b as usize));
+                    }
                 }
             }
         }
@@ -650,6 +680,7 @@ impl ForegroundModel {
             cells: (nx, ny),
             region,
             support,
+            occluder,
         })
     }
 
@@ -685,6 +716,18 @@ impl ForegroundModel {
             .iter()
             .any(|p| p.residual(x, y, depth_metres) <= self.plane_tolerance)
             && self.near_cell(&self.support, x, y)
+    }
+
+    /// True when the grid cell nearest to `(x, y)` belongs to an occluder in front of the object
+    /// (see [`SegmentationSettings::near_tolerance`]).
+    pub fn on_occluder(&self, x: f64, y: f64) -> bool {
+        if !(x.is_finite() && y.is_finite()) {
+            return false;
+        }
+        let i = ((x - self.origin.0 as f64) / self.stride as f64).round() as i64;
+        let j = ((y - self.origin.1 as f64) / self.stride as f64).round() as i64;
+        let (nx, ny) = (self.cells.0 as i64, self.cells.1 as i64);
+        i >= 0 && j >= 0 && i < nx && j < ny && self.occluder[(j * nx + i) as usize]
     }
 
     /// True when the nearest grid cell of `(x, y)` or one of its 8 neighbours is set in `cells`.
