@@ -115,6 +115,8 @@ type TrackedPoints = Vec<Option<Point2<f64>>>;
 struct RawFlow {
     tracked: Vec<Point2f>,
     status: Vec<u8>,
+    /// Tracks whose status the forward-backward check cleared.
+    forward_backward_failed: usize,
 }
 
 /// The LK pyramid of a grey image (image and Scharr derivatives per level, with borders, as
@@ -168,6 +170,10 @@ pub struct RejectorSettings {
     pub patch_radius: i32,
     /// Largest mean absolute difference of the mean-removed patches, grey levels (25).
     pub max_patch_mad: f64,
+    /// Largest forward-backward error of a track, pixels (1.0): the tracked point is tracked
+    /// back into the current image (same LK settings) and must land within this distance of
+    /// the keypoint, else the track counts as failed. Infinite: no backward tracking.
+    pub max_forward_backward_error: f64,
     /// Detections below this score are not dynamic regions (0.2, SG-SLAM.md §3).
     pub min_region_score: f32,
     /// Depth segmentation of dynamic boxes in the fused mode
@@ -186,6 +192,7 @@ impl Default for RejectorSettings {
             border: 5.0,
             patch_radius: 3,
             max_patch_mad: 25.0,
+            max_forward_backward_error: 1.0,
             min_region_score: 0.2,
             segmentation: SegmentationSettings::default(),
         }
@@ -199,8 +206,10 @@ pub struct RejectionStats {
     pub keypoints_before: usize,
     /// Keypoints kept.
     pub keypoints_after: usize,
-    /// Tracks the LK status marked as failed.
+    /// Tracks the LK status marked as failed (the forward-backward failures included).
     pub lk_failed: usize,
+    /// Of which: tracks that did not come back to their keypoint (forward-backward check).
+    pub forward_backward_failed: usize,
     /// Tracks dropped by the border check.
     pub border_rejected: usize,
     /// Tracks dropped by the appearance check.
@@ -339,6 +348,11 @@ impl DynamicFeatureRejector {
             settings.max_patch_mad.is_finite() && settings.max_patch_mad >= 0.0,
             "max_patch_mad",
             "must be finite and >= 0",
+        )?;
+        check(
+            settings.max_forward_backward_error > 0.0,
+            "max_forward_backward_error",
+            "must be > 0 (infinite: no check)",
         )?;
         Ok(Self {
             settings,
@@ -633,6 +647,21 @@ impl DynamicFeatureRejector {
                             *layer = PointLayer::OffObject { weight: None };
                         }
                     }
+                    // Likewise a keypoint without flow in the region of a static class (a chair's
+                    // box, outside every dynamic box): its weight scales epipolar evidence, and
+                    // there is none.
+                    for (i, layer) in layers.iter_mut().enumerate() {
+                        let p = Point2::new(keypoints[i].x, keypoints[i].y);
+                        if *layer == PointLayer::Box
+                            && !pairs[i].valid
+                            && !regions
+                                .iter()
+                                .zip(&dynamic_flags)
+                                .any(|(r, &dynamic)| dynamic && r.bbox.contains(&p))
+                        {
+                            *layer = PointLayer::OffObject { weight: None };
+                        }
+                    }
                     dynamic_boxes.extend(held_boxes);
                     layers
                 }
@@ -875,6 +904,7 @@ impl DynamicFeatureRejector {
     ) -> (Vec<FlowPair>, TrackedPoints) {
         let tracked = &raw.tracked;
         let status = &raw.status;
+        stats.forward_backward_failed = raw.forward_backward_failed;
         let width = f64::from(grey.width());
         let height = f64::from(grey.height());
         let border = self.settings.border;
@@ -979,9 +1009,44 @@ fn lk_batch(
         1e-4,
     )?;
     let nan = Point2f::new(f32::NAN, f32::NAN);
-    for i in 0..points.len() {
+    // Forward-backward check: the tracked points tracked back into the current image must
+    // land on the keypoints (an LK that locked onto a repeated texture or an occluding edge
+    // does not come back).
+    let mut back_status: Vector<u8> = Vector::new();
+    let mut back: Vector<Point2f> = Vector::new();
+    let check = settings.max_forward_backward_error.is_finite();
+    if check {
+        let mut back_errors: Vector<f32> = Vector::new();
+        opencv::video::calc_optical_flow_pyr_lk(
+            &previous.levels,
+            &current.levels,
+            &tracked,
+            &mut back,
+            &mut back_status,
+            &mut back_errors,
+            Size::new(settings.lk_window, settings.lk_window),
+            settings.lk_max_level,
+            criteria,
+            0,
+            1e-4,
+        )?;
+    }
+    let limit = settings.max_forward_backward_error * settings.max_forward_backward_error;
+    for (i, p) in points.iter().enumerate() {
+        let mut ok = status.get(i).unwrap_or(0);
+        if check && ok != 0 {
+            let returned = back_status.get(i).unwrap_or(0) != 0
+                && back.get(i).is_ok_and(|b| {
+                    let (dx, dy) = (f64::from(b.x - p.x), f64::from(b.y - p.y));
+                    dx * dx + dy * dy <= limit
+                });
+            if !returned {
+                ok = 0;
+                out.forward_backward_failed += 1;
+            }
+        }
         out.tracked.push(tracked.get(i).unwrap_or(nan));
-        out.status.push(status.get(i).unwrap_or(0));
+        out.status.push(ok);
     }
     Ok(())
 }
