@@ -347,6 +347,8 @@ fn diagnose(
     let mut box_weights: BTreeMap<String, [usize; 4]> = BTreeMap::new();
     let mut worst_frames: Vec<(usize, usize)> = Vec::new();
     let mut worst_fn: Vec<(usize, usize)> = Vec::new();
+    // Kept off-object keypoints without flow in dynamic boxes: [off mask, on mask, silhouette].
+    let mut no_flow_kept = [0usize; 3];
     let mut worst_occluder: Vec<(usize, usize)> = Vec::new();
     for (index, frame) in rendered.iter().enumerate() {
         let (w, h) = frame.rgb.dimensions();
@@ -493,6 +495,9 @@ fn diagnose(
                 _ if in_region => 2,
                 _ => 3,
             };
+            if kept && layer == 1 && outcome.distances[i].is_none() {
+                no_flow_kept[usize::from(on) + 2 * usize::from(near && !on)] += 1;
+            }
             if on && kept {
                 let flow = match outcome.distances[i] {
                     Some(d) if d < 1.0 => 0,
@@ -618,6 +623,9 @@ fn diagnose(
     println!(
         "cell depth - layer depth, 10 cm bins -0.6..0.6: own person {:?}, others in region {:?}",
         offsets[0], offsets[1]
+    );
+    println!(
+        "kept off-object keypoints without flow [off mask, on mask, silhouette]: {no_flow_kept:?}"
     );
     println!(
         "false negatives [off object, box, outside] x [d < 1, d >= 1, no flow]: {:?}",

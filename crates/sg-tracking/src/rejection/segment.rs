@@ -1026,6 +1026,122 @@ mod tests {
     }
 
     #[test]
+    fn a_monitor_in_front_of_the_person_is_an_occluder() {
+        // Wall at 4 m; a person column at 1.98 m (head at the box's top); a 'monitor' 0.28 m in
+        // front of the person, in the middle of the box and not touching its edges (so no
+        // support plane follows it in); an 'arm' whose depth runs continuously from the torso
+        // to the monitor. The monitor's histogram bin (1.7) makes the head's bin (1.9) a flank
+        // of its smoothed peak.
+        let depth = depth_image(200, 200, |u, v| {
+            let z = if (60..140).contains(&u) && (80..130).contains(&v) {
+                1.70
+            } else if (120..128).contains(&u) && (56..80).contains(&v) {
+                // Arm: 1.98 at v = 56 down to 1.72 at v = 79.
+                1.98 - 0.26 * f64::from(v - 56) / 23.0
+            } else if (80..120).contains(&u) && (20..=170).contains(&v) {
+                1.98
+            } else {
+                4.0
+            };
+            (z * 5000.0).round() as u16
+        });
+        let bbox = BoundingBox::new(40.0, 20.0, 160.0, 180.0);
+        let model =
+            ForegroundModel::estimate(&bbox, &depth, 5000.0, &SegmentationSettings::default())
+                .unwrap();
+        assert!((model.depth - 1.98).abs() < 1e-9, "{}", model.depth);
+        for (u, v) in [(100.0, 30.0), (100.0, 60.0), (100.0, 150.0)] {
+            assert!(model.contains(u, v, 1.98), "person at ({u}, {v})");
+        }
+        for (u, v) in [(70.0, 100.0), (100.0, 100.0), (132.0, 120.0)] {
+            assert!(!model.contains(u, v, 1.70), "monitor at ({u}, {v})");
+            assert!(model.on_occluder(u, v), "monitor at ({u}, {v})");
+        }
+        // Without the near limit the arm carries the region into the monitor.
+        let loose = ForegroundModel::estimate(
+            &bbox,
+            &depth,
+            5000.0,
+            &SegmentationSettings {
+                near_tolerance: 0.4,
+                ..SegmentationSettings::default()
+            },
+        )
+        .unwrap();
+        assert!(loose.contains(70.0, 100.0, 1.70));
+    }
+
+    #[test]
+    fn a_plane_enters_the_box_only_from_its_ring_samples() {
+        // A slanted surface in the ring left of the box, w = 1/z = 0.4 + (u - 30) / 700, and a
+        // person inside the box, touching its top edge, whose depth happens to lie on that
+        // plane's continuation; the wall (4 m) separates the two inside the box.
+        let plane_z = |u: u32| 1.0 / (0.4 + (f64::from(u) - 30.0) / 700.0);
+        let depth = depth_image(200, 200, |u, v| {
+            let z = if u < 40 && (10..190).contains(&v) {
+                plane_z(u)
+            } else if (80..120).contains(&u) && (20..=170).contains(&v) {
+                plane_z(u)
+            } else {
+                4.0
+            };
+            (z * 5000.0).round() as u16
+        });
+        let bbox = BoundingBox::new(40.0, 20.0, 160.0, 180.0);
+        let model =
+            ForegroundModel::estimate(&bbox, &depth, 5000.0, &SegmentationSettings::default())
+                .unwrap();
+        let on_slant = |p: &SupportPlane| (p.a - 1.0 / 700.0).abs() < 1e-5 && p.b.abs() < 1e-5;
+        assert!(model.planes.iter().any(on_slant), "{:?}", model.planes);
+        for (u, v) in [(100.0, 24.0), (100.0, 100.0), (88.0, 160.0)] {
+            let z = plane_z(u as u32);
+            assert!(!model.on_support_plane(u, v, z), "person at ({u}, {v})");
+            assert!(model.contains(u, v, z), "person at ({u}, {v})");
+        }
+    }
+
+    #[test]
+    fn a_surface_cut_by_the_image_border_is_support() {
+        // The box spans the image's height and touches its left border; the wall (4 m) is seen
+        // in the ring right of the box and, inside the box, left of the person, where it meets
+        // the image border but not the ring. The head is narrow: the head window sees more wall
+        // than head, so the wall must be recognised as support for the head to set the layer.
+        let depth = depth_image(200, 200, |u, v| {
+            let person = ((55..70).contains(&u) && v < 30) || ((45..80).contains(&u) && v >= 30);
+            ((if person { 2.0 } else { 4.0 }) * 5000.0) as u16
+        });
+        let bbox = BoundingBox::new(0.0, 0.0, 120.0, 199.0);
+        let model =
+            ForegroundModel::estimate(&bbox, &depth, 5000.0, &SegmentationSettings::default())
+                .unwrap();
+        assert!((model.depth - 2.0).abs() < 1e-9, "{}", model.depth);
+        assert!(model.on_support_plane(20.0, 10.0, 4.0));
+        assert!(model.contains(60.0, 10.0, 2.0));
+        assert!(model.contains(60.0, 100.0, 2.0));
+    }
+
+    #[test]
+    fn a_one_cell_background_gap_does_not_cut_an_arm_off() {
+        // Person column 80..120 at 2 m, the wall (4 m) showing through one grid cell (u 120..124,
+        // the grid has cells at 40, 44, ...), an 'arm' at 2.02 m beyond it.
+        let depth = depth_image(200, 200, |u, v| {
+            let z = match u {
+                80..=119 if (30..=170).contains(&v) => 2.0,
+                124..=135 if (60..=120).contains(&v) => 2.02,
+                _ => 4.0,
+            };
+            (z * 5000.0) as u16
+        });
+        let bbox = BoundingBox::new(40.0, 20.0, 160.0, 180.0);
+        let model =
+            ForegroundModel::estimate(&bbox, &depth, 5000.0, &SegmentationSettings::default())
+                .unwrap();
+        assert!(model.contains(100.0, 90.0, 2.0));
+        assert!(model.contains(130.0, 90.0, 2.02), "arm");
+        assert!(!model.contains(121.0, 90.0, 4.0), "the gap is the wall");
+    }
+
+    #[test]
     fn no_valid_depth_gives_no_model() {
         let depth = depth_image(64, 64, |_, _| 0);
         let bbox = BoundingBox::new(0.0, 0.0, 63.0, 63.0);
