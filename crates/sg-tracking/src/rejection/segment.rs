@@ -1122,12 +1122,13 @@ mod tests {
 
     #[test]
     fn a_one_cell_background_gap_does_not_cut_an_arm_off() {
-        // Person column 80..120 at 2 m, the wall (4 m) showing through one grid cell (u 120..124,
-        // the grid has cells at 40, 44, ...), an 'arm' at 2.02 m beyond it.
+        // Person column 80..132 at 2 m, the wall (4 m) showing through one grid cell (u 132..136,
+        // the grid has cells at 40, 44, ...), an 'arm' at 2.02 m beyond it, outside the central
+        // columns (70..130) whose cells seed the region.
         let depth = depth_image(200, 200, |u, v| {
             let z = match u {
-                80..=119 if (30..=170).contains(&v) => 2.0,
-                124..=135 if (60..=120).contains(&v) => 2.02,
+                80..=131 if (30..=170).contains(&v) => 2.0,
+                136..=147 if (60..=120).contains(&v) => 2.02,
                 _ => 4.0,
             };
             (z * 5000.0) as u16
@@ -1137,8 +1138,8 @@ mod tests {
             ForegroundModel::estimate(&bbox, &depth, 5000.0, &SegmentationSettings::default())
                 .unwrap();
         assert!(model.contains(100.0, 90.0, 2.0));
-        assert!(model.contains(130.0, 90.0, 2.02), "arm");
-        assert!(!model.contains(121.0, 90.0, 4.0), "the gap is the wall");
+        assert!(model.contains(142.0, 90.0, 2.02), "arm");
+        assert!(!model.contains(133.0, 90.0, 4.0), "the gap is the wall");
     }
 
     #[test]
