@@ -555,11 +555,7 @@ fn diagnose(
                     d if d < 1.0 => 1,
                     _ => 2,
                 });
-                *box_weights
-                    .entry(format!("w{weight}"))
-                    .or_default()
-                    .get_mut(d)
-                    .unwrap() += 1;
+                box_weights.entry(format!("w{weight}")).or_default()[d] += 1;
             }
         }
         worst_frames.push((index, entry.1.total() - fp_before));

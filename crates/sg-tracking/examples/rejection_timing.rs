@@ -2,8 +2,11 @@
 //! and undistortion, classification, total), medians over the sequence's first frames.
 //!
 //! ```text
-//! cargo run --release -p sg-tracking --example rejection_timing -- [frames]
+//! cargo run --release -p sg-tracking --example rejection_timing -- [frames] [--no-forward-backward]
 //! ```
+//!
+//! `--no-forward-backward` turns the forward-backward LK check off
+//! ([`RejectorSettings::max_forward_backward_error`] infinite): the cost of the backward call.
 
 use std::time::Duration;
 
@@ -23,12 +26,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(200);
+    let forward_backward = !std::env::args().any(|a| a == "--no-forward-backward");
     let camera = RgbdCameraSettings::tum_freiburg1();
     let sequence =
         TumSequence::open_with_settings(sg_testdata::require("data/tum/fr1_xyz"), &camera)?;
     let mut extractor = OrbExtractor::new(OrbSettings::default())?;
     let mut settings = RejectorSettings::default();
     settings.classifier.mode = RejectionMode::Fused;
+    if !forward_backward {
+        settings.max_forward_backward_error = f64::INFINITY;
+    }
     let mut rejector = DynamicFeatureRejector::new(settings, camera.camera)?;
     let classes = ClassTable::voc();
     let (mut lk, mut flow, mut classify, mut total) = (vec![], vec![], vec![], vec![]);
@@ -54,7 +61,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     println!(
-        "median ms: LK call {:.2}, flow incl. checks {:.2}, classify {:.2}, stage total {:.2}",
+        "forward-backward check {}: median ms: LK calls {:.2}, flow incl. checks {:.2}, classify {:.2}, stage total {:.2}",
+        if forward_backward { "on" } else { "off" },
         median(lk),
         median(flow),
         median(classify),

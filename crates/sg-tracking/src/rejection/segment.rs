@@ -1078,9 +1078,9 @@ mod tests {
         // plane's continuation; the wall (4 m) separates the two inside the box.
         let plane_z = |u: u32| 1.0 / (0.4 + (f64::from(u) - 30.0) / 700.0);
         let depth = depth_image(200, 200, |u, v| {
-            let z = if u < 40 && (10..190).contains(&v) {
-                plane_z(u)
-            } else if (80..120).contains(&u) && (20..=170).contains(&v) {
+            let ring_strip = u < 40 && (10..190).contains(&v);
+            let person = (80..120).contains(&u) && (20..=170).contains(&v);
+            let z = if ring_strip || person {
                 plane_z(u)
             } else {
                 4.0
