@@ -115,8 +115,6 @@ type TrackedPoints = Vec<Option<Point2<f64>>>;
 struct RawFlow {
     tracked: Vec<Point2f>,
     status: Vec<u8>,
-    /// Tracks whose status the forward-backward check cleared.
-    forward_backward_failed: usize,
 }
 
 /// The LK pyramid of a grey image (image and Scharr derivatives per level, with borders, as
@@ -170,9 +168,11 @@ pub struct RejectorSettings {
     pub patch_radius: i32,
     /// Largest mean absolute difference of the mean-removed patches, grey levels (25).
     pub max_patch_mad: f64,
-    /// Largest forward-backward error of a track, pixels (1.0): the tracked point is tracked
-    /// back into the current image (same LK settings) and must land within this distance of
-    /// the keypoint, else the track counts as failed. Infinite: no backward tracking.
+    /// Largest forward-backward error of a track, pixels (1.0): a keypoint the epipolar test
+    /// would reject (off every segmented object and outside unsegmented dynamic boxes) is
+    /// tracked back from its partner into the current image (same LK settings); when it does
+    /// not land within this distance of the keypoint its flow is no evidence and it is kept
+    /// (unknown). Infinite: no backward tracking.
     pub max_forward_backward_error: f64,
     /// Detections below this score are not dynamic regions (0.2, SG-SLAM.md §3).
     pub min_region_score: f32,
@@ -206,9 +206,10 @@ pub struct RejectionStats {
     pub keypoints_before: usize,
     /// Keypoints kept.
     pub keypoints_after: usize,
-    /// Tracks the LK status marked as failed (the forward-backward failures included).
+    /// Tracks the LK status marked as failed.
     pub lk_failed: usize,
-    /// Of which: tracks that did not come back to their keypoint (forward-backward check).
+    /// Keypoints the epipolar test rejected whose flow did not come back to them
+    /// (forward-backward check): kept, unknown.
     pub forward_backward_failed: usize,
     /// Tracks dropped by the border check.
     pub border_rejected: usize,
@@ -251,7 +252,7 @@ pub struct RejectionStats {
     pub lk_wait: Duration,
     /// The flow was computed alongside extraction ([`DynamicFeatureRejector::extract_with_flow`]).
     pub lk_overlapped: bool,
-    /// Of which: the classifier (F by RANSAC, labels).
+    /// Of which: the classifier (F by RANSAC, labels) and the forward-backward check.
     pub classify_time: Duration,
     /// Of which: the depth segmentation of the dynamic boxes (support planes, layer, region).
     pub segment_time: Duration,
@@ -689,13 +690,63 @@ impl DynamicFeatureRejector {
                 && classification.stats.fit_failure.is_some();
             stats.survivor_fallback = classification.stats.kept_all_too_few_survivors;
             stats.classifier = classification.stats.clone();
+            let mut labels = classification.labels;
+            // Forward-backward check of the keypoints the epipolar test rejects (off every
+            // object and not in an unsegmented dynamic box, where a missing flow would reject
+            // them anyway): tracked back from the previous image, a flow that does not return
+            // to its keypoint locked onto a repeated texture or an occluding edge and is no
+            // evidence of motion (the keypoint is kept, unknown).
+            if let (Some(current), Some(previous)) = (&current_pyramid, &self.previous_pyramid) {
+                let fb_start = Instant::now();
+                let in_dynamic_box = |i: usize| {
+                    let p = Point2::new(keypoints[i].x, keypoints[i].y);
+                    regions
+                        .iter()
+                        .zip(&dynamic_flags)
+                        .any(|(r, &dynamic)| dynamic && r.bbox.contains(&p))
+                };
+                let candidates: Vec<usize> = (0..n)
+                    .filter(|&i| {
+                        labels[i] == FeatureLabel::Dynamic
+                            && pairs[i].valid
+                            && match layers.get(i) {
+                                Some(PointLayer::OnObject) => false,
+                                Some(PointLayer::OffObject { .. }) => true,
+                                Some(PointLayer::Box) | None => !in_dynamic_box(i),
+                            }
+                    })
+                    .collect();
+                let returned = backward_check(
+                    &self.settings,
+                    current,
+                    previous,
+                    &candidates
+                        .iter()
+                        .filter_map(|&i| {
+                            let p = previous_points[i]?;
+                            let k = &keypoints[i];
+                            Some((
+                                Point2f::new(p.x as f32, p.y as f32),
+                                Point2f::new(k.x as f32, k.y as f32),
+                            ))
+                        })
+                        .collect::<Vec<_>>(),
+                )?;
+                let with_partner: Vec<usize> = candidates
+                    .into_iter()
+                    .filter(|&i| previous_points[i].is_some())
+                    .collect();
+                for (&i, ok) in with_partner.iter().zip(returned) {
+                    if !ok {
+                        labels[i] = FeatureLabel::Unknown;
+                        stats.forward_backward_failed += 1;
+                    }
+                }
+                stats.classify_time += fb_start.elapsed();
+            }
             RejectionOutcome {
-                keep: classification
-                    .labels
-                    .iter()
-                    .map(|l| *l != FeatureLabel::Dynamic)
-                    .collect(),
-                labels: classification.labels,
+                keep: labels.iter().map(|l| *l != FeatureLabel::Dynamic).collect(),
+                labels,
                 distances: classification.distances,
                 previous_points,
                 layers,
@@ -904,7 +955,6 @@ impl DynamicFeatureRejector {
     ) -> (Vec<FlowPair>, TrackedPoints) {
         let tracked = &raw.tracked;
         let status = &raw.status;
-        stats.forward_backward_failed = raw.forward_backward_failed;
         let width = f64::from(grey.width());
         let height = f64::from(grey.height());
         let border = self.settings.border;
@@ -1009,46 +1059,60 @@ fn lk_batch(
         1e-4,
     )?;
     let nan = Point2f::new(f32::NAN, f32::NAN);
-    // Forward-backward check: the tracked points tracked back into the current image must
-    // land on the keypoints (an LK that locked onto a repeated texture or an occluding edge
-    // does not come back).
-    let mut back_status: Vector<u8> = Vector::new();
-    let mut back: Vector<Point2f> = Vector::new();
-    let check = settings.max_forward_backward_error.is_finite();
-    if check {
-        let mut back_errors: Vector<f32> = Vector::new();
-        opencv::video::calc_optical_flow_pyr_lk(
-            &previous.levels,
-            &current.levels,
-            &tracked,
-            &mut back,
-            &mut back_status,
-            &mut back_errors,
-            Size::new(settings.lk_window, settings.lk_window),
-            settings.lk_max_level,
-            criteria,
-            0,
-            1e-4,
-        )?;
-    }
-    let limit = settings.max_forward_backward_error * settings.max_forward_backward_error;
-    for (i, p) in points.iter().enumerate() {
-        let mut ok = status.get(i).unwrap_or(0);
-        if check && ok != 0 {
-            let returned = back_status.get(i).unwrap_or(0) != 0
-                && back.get(i).is_ok_and(|b| {
-                    let (dx, dy) = (f64::from(b.x - p.x), f64::from(b.y - p.y));
-                    dx * dx + dy * dy <= limit
-                });
-            if !returned {
-                ok = 0;
-                out.forward_backward_failed += 1;
-            }
-        }
+    for i in 0..points.len() {
         out.tracked.push(tracked.get(i).unwrap_or(nan));
-        out.status.push(ok);
+        out.status.push(status.get(i).unwrap_or(0));
     }
     Ok(())
+}
+
+/// For each `(tracked, keypoint)` pair: the tracked point (previous image) tracked back into
+/// the current image with the same LK settings lands within
+/// [`RejectorSettings::max_forward_backward_error`] of the keypoint (all true when the check is
+/// off).
+fn backward_check(
+    settings: &RejectorSettings,
+    current: &FlowPyramid,
+    previous: &FlowPyramid,
+    pairs: &[(Point2f, Point2f)],
+) -> RejectionResult<Vec<bool>> {
+    if pairs.is_empty() || !settings.max_forward_backward_error.is_finite() {
+        return Ok(vec![true; pairs.len()]);
+    }
+    let from: Vector<Point2f> = pairs.iter().map(|p| p.0).collect();
+    let mut back: Vector<Point2f> = Vector::new();
+    let mut status: Vector<u8> = Vector::new();
+    let mut errors: Vector<f32> = Vector::new();
+    let criteria = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        settings.lk_iterations,
+        settings.lk_epsilon,
+    )?;
+    opencv::video::calc_optical_flow_pyr_lk(
+        &previous.levels,
+        &current.levels,
+        &from,
+        &mut back,
+        &mut status,
+        &mut errors,
+        Size::new(settings.lk_window, settings.lk_window),
+        settings.lk_max_level,
+        criteria,
+        0,
+        1e-4,
+    )?;
+    let limit = settings.max_forward_backward_error * settings.max_forward_backward_error;
+    Ok(pairs
+        .iter()
+        .enumerate()
+        .map(|(i, (_, keypoint))| {
+            status.get(i).unwrap_or(0) != 0
+                && back.get(i).is_ok_and(|b| {
+                    let (dx, dy) = (f64::from(b.x - keypoint.x), f64::from(b.y - keypoint.y));
+                    dx * dx + dy * dy <= limit
+                })
+        })
+        .collect())
 }
 
 /// Bilinear grey value at `(x, y)`, `None` outside the image.
