@@ -221,8 +221,11 @@ pub struct RejectionStats {
     pub segmented_regions: usize,
     /// Of which: boxes of the previous frame held because the detector missed them.
     pub held_regions: usize,
-    /// Keypoints on a segmented dynamic object.
+    /// Keypoints on a segmented dynamic object (the outline corners included).
     pub on_object: usize,
+    /// Of which: corners off the object within
+    /// [`SegmentationSettings::outline_radius`] of it.
+    pub on_outline: usize,
     /// Flow pairs off the object whose LK window overlaps a segmented object (the flow's
     /// brightness-constancy assumption does not hold): treated as failed flow.
     pub window_overlap: usize,
@@ -876,6 +879,36 @@ impl DynamicFeatureRejector {
                 if z.is_some_and(|z| models.iter().any(|m| m.contains(k.x, k.y, z))) {
                     stats.on_object += 1;
                     return PointLayer::OnObject;
+                }
+                // A corner on the object's outline: FAST's circle around it reaches the object,
+                // so the corner moves with the object's silhouette.
+                let r = seg.outline_radius;
+                if r > 0.0 {
+                    let d = (r / std::f64::consts::SQRT_2).round();
+                    let on_outline = [
+                        (r, 0.0),
+                        (-r, 0.0),
+                        (0.0, r),
+                        (0.0, -r),
+                        (d, d),
+                        (-d, d),
+                        (d, -d),
+                        (-d, -d),
+                    ]
+                    .iter()
+                    .any(|&(dx, dy)| {
+                        let (x, y) = (k.x + dx, k.y + dy);
+                        depth
+                            .get(x.round() as i64, y.round() as i64)
+                            .filter(|&raw| raw > 0)
+                            .map(|raw| f64::from(raw) / depth_factor)
+                            .is_some_and(|zz| models.iter().any(|m| m.contains(x, y, zz)))
+                    });
+                    if on_outline {
+                        stats.on_object += 1;
+                        stats.on_outline += 1;
+                        return PointLayer::OnObject;
+                    }
                 }
                 let p = Point2::new(k.x, k.y);
                 if segmented.iter().any(|b| b.contains(&p)) {

@@ -76,6 +76,10 @@ pub struct SegmentationSettings {
     /// Seed of the support-plane RANSAC (every box starts from it, so a frame's outcome does
     /// not depend on the order or the thread it is computed in).
     pub plane_seed: u64,
+    /// A keypoint off the object but with a pixel of the object at this distance (pixels,
+    /// eight directions) is a corner of the object's outline and is rejected with it (3: the
+    /// radius of FAST's test circle, whose pixels decide the corner). 0: off.
+    pub outline_radius: f64,
 }
 
 impl Default for SegmentationSettings {
@@ -95,6 +99,7 @@ impl Default for SegmentationSettings {
             plane_min_inliers: 24,
             plane_iterations: 48,
             plane_seed: 0x5e9_9a7e,
+            outline_radius: 3.0,
         }
     }
 }
