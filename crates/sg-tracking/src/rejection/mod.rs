@@ -15,15 +15,22 @@
 //! 4. with a depth image ([`DynamicFeatureRejector::reject_rgbd`], fused mode): each dynamic
 //!    box (and, for one frame, a box the detector missed) is segmented by depth
 //!    ([`segment`]: static support planes from the ring around the box, the person's layer
-//!    chosen by the head window, region growing off the planes; the other dynamic boxes are
-//!    left out of each box's ring): keypoints on the object are rejected whatever their
-//!    epipolar distance, background keypoints inside the box (and keypoints there without
-//!    depth) get the plain test `d < eps_std`, and flow pairs whose LK window straddles the
-//!    object are treated as failed flow (kept, unused for `F`);
+//!    chosen by the head window, occluders in front of it, region growing off both; the other
+//!    dynamic boxes are left out of each box's ring): keypoints on the object or on its
+//!    outline (FAST's radius) are rejected whatever their epipolar distance, background
+//!    keypoints inside the box (and keypoints there without depth) get the plain test
+//!    `d < eps_std`; flow pairs whose LK window straddles an object in the current image or
+//!    in the previous one (the previous frame's segmentation is kept) are no evidence: not
+//!    used for `F`, and the keypoint is not rejected for lacking a flow; neither is a keypoint
+//!    without flow in the box of a static class (a chair);
 //! 5. [`sg_geometry::classify_dynamic_features_layered`] on undistorted coordinates, with the
 //!    regions of the frame's detections weighted by sg-detect's [`ClassTable`] and the previous
 //!    frame's dynamic boxes excluded from the fit. Without depth (or with segmentation off) this
-//!    is exactly the fused rule of SG-SLAM.md §2 on whole boxes.
+//!    is exactly the fused rule of SG-SLAM.md §2 on whole boxes;
+//! 6. forward-backward check of the keypoints the epipolar test rejected off the objects
+//!    ([`RejectorSettings::max_forward_backward_error`]): tracked back from the previous
+//!    image, a flow that does not return to its keypoint (repeated texture, an occluding edge)
+//!    is no evidence, and the keypoint is kept (unknown).
 //!
 //! Why step 4: on sg-sim's walking presets about two thirds of the keypoints on people move
 //! less than 1 px between consecutive frames against the ground-truth static-world prediction

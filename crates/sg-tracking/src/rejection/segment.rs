@@ -7,23 +7,30 @@
 //! lines), so neither the box nor the epipolar distance alone tells person from background.
 //! With depth the person can be cut out of its box.
 //!
-//! [`ForegroundModel::estimate_excluding`] does it in three steps (see there): static
+//! [`ForegroundModel::estimate_excluding`] does it in four steps (see there): static
 //! **support planes** fitted by seeded RANSAC on the ring of depth samples around the box and
-//! followed into it (floor under the feet, a desk top, the wall, a monitor in front of a
-//! sitter: surfaces that extend beyond the box); the person's **depth layer**, chosen among the
-//! depth-histogram peaks of the box's centre by the support of the **head window** (a person
+//! followed into it from their own ring samples (floor under the feet, a desk top, the wall:
+//! surfaces that extend beyond the box); the person's **depth layer**, chosen among the
+//! depth-histogram bins of the box's centre by the support of the **head window** (a person
 //! box's top edge is the head, so an occluder in the middle of the box is not taken for the
-//! person); and **region growing** over a grid of the box from the head and central cells in
-//! the layer, through depth-continuous cells off the support. Surfaces at the person's depth
-//! that touch it only through a depth jump (a chair back, the wall behind) or that are planes
-//! supported outside the box (the floor around the feet) stay out.
+//! person); **occluders**, surfaces more than [`SegmentationSettings::near_tolerance`] in
+//! front of the head (a monitor, a box on the desk in front of a sitter) with what they reach
+//! by continuous depth; and **region growing** over a grid of the box from the head and
+//! central cells in the layer, through depth-continuous cells off the support and the
+//! occluders. Surfaces at the person's depth that touch it only through a depth jump (a chair
+//! back, the wall behind) or that are planes supported outside the box (the floor around the
+//! feet) stay out.
 //! [`ForegroundModel::contains`] tests a keypoint against the grown region, the layer and the
 //! planes.
 //!
 //! Why the planes: region growing by depth continuity alone leaked from the feet into the
 //! floor and from sitters into desk and chairs; on the full-length sg-sim walking_xyz that
 //! gave 2178 of the 10229 false positives (precision 0.856), sitting_static 168 242 of 170 900
-//! (precision 0.26). Measured with `examples/ablation.rs --rejection-only`.
+//! (precision 0.26). Measured with `examples/ablation.rs --rejection-only`. Why the
+//! occluders: with the planes, sitting_static's remaining false positives were the monitor
+//! in front of the right-hand sitter (23 502 of 43 212) and a box on the desk in front of the
+//! left-hand one (most of the 18 007 on unlabelled clutter), reached through the hands
+//! (`examples/rejection_diagnose.rs`, which scores against the renderer's instance ids).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -318,22 +325,33 @@ impl ForegroundModel {
     ///    [`SegmentationSettings::plane_ring`] around `bbox` (outside it, and outside the
     ///    `others` boxes of other objects) are static surroundings; the planes they support
     ///    ([`fit_support_planes`]) are surfaces that extend beyond the box (floor, desk top,
-    ///    wall, a monitor in front of a sitter). Each plane is followed into the box over the
-    ///    grid cells on it that are connected to the box's edge, refitted on the ring and those
-    ///    cells, and followed again until no cell is added (at most 10 refits: a ring strip
-    ///    alone fixes a plane's slope across it poorly); its connected cells are the static
-    ///    support: region growing by depth continuity alone would leak
-    ///    from the object into them (feet on the floor, a sitter at a desk).
-    /// 2. The object's depth: the peaks (at least a tenth of the highest) of a 10 cm histogram
-    ///    of the central window (the middle half of the width, 10-90% of the height) and the
-    ///    head window off the support are candidates; the one with most head-window samples
-    ///    within 0.1 m (the head window: the top 15% of the central columns, as the top edge
-    ///    of a person box is the head) is the object's; its depth is the median of those head
-    ///    samples (of the central samples within the layer's tolerance when there are fewer
-    ///    than 5).
-    /// 3. The region: grown over the `stride` grid of the box from the head cells within half
-    ///    the layer's tolerance and the central cells within 0.15 m of the layer; a cell joins when its depth is continuous with the cell it is reached
-    ///    from ([`SegmentationSettings::max_depth_step`]), within the layer and off the support.
+    ///    wall). The samples lie on the box's grid continued over the ring; each plane is
+    ///    followed from its own ring samples (and from cells where the grid meets the image
+    ///    border, beyond which the surface goes on) through contiguous cells on it into the box,
+    ///    refitted on the ring and those cells, and followed again until no cell is added (at
+    ///    most 10 refits: a ring strip alone fixes a plane's slope across it poorly); its cells
+    ///    in the box are the static support: region growing by depth continuity alone would
+    ///    leak from the object into them (feet on the floor, a sitter at a desk). Following from
+    ///    the ring, not from any cell on the box's edge, keeps a head that touches the box's top
+    ///    edge and happens to lie on a plane's continuation.
+    /// 2. The object's depth: the bins (at least a tenth of the highest, smoothed over three
+    ///    bins) of a 10 cm histogram of the central window (the middle half of the width,
+    ///    10-90% of the height) and the head window off the support are candidates; the one
+    ///    with most head-window samples within 0.1 m (the head window: the top 15% of the
+    ///    central columns, as the top edge of a person box is the head) is the object's; its
+    ///    depth is the median of those head samples (of the central samples within the layer's
+    ///    tolerance when there are fewer than 5). Every bin is a candidate, not only the local
+    ///    peaks: a head just behind a large occluder lies on the flank of the occluder's peak.
+    /// 3. Occluders: cells more than [`SegmentationSettings::near_tolerance`] in front of the
+    ///    layer, and the cells they reach through continuous depth down to 0.15 m in front of
+    ///    it.
+    /// 4. The region: grown over the `stride` grid of the box from the head cells within half
+    ///    the layer's tolerance and the central cells within 0.15 m of the layer; a cell joins
+    ///    when its depth is continuous with the cell it is reached from
+    ///    ([`SegmentationSettings::max_depth_step`]; also across one cell where the background
+    ///    shows through, farther than both or without depth), within the layer (from
+    ///    `near_tolerance` in front to [`SegmentationSettings::depth_tolerance`] behind), off the
+    ///    support and the occluders.
     ///
     /// `None` when the central window has fewer than `settings.min_samples` valid samples.
     pub fn estimate_excluding(
