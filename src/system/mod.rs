@@ -123,6 +123,9 @@ enum MappingMessage {
     Correction(Arc<MapCorrection>),
     /// Live map updates go to this subscriber from now on.
     Subscribe(MapSubscriber),
+    /// Keyframes the tracker culled, each with the live keyframe that stands for it (its
+    /// nearest live spanning-tree ancestor): their clouds are merged into that keyframe's.
+    Culled(Vec<(KeyFrameId, KeyFrameId)>),
 }
 
 /// A keyframe's cloud as the mapping thread made it: dynamic boxes masked, valid depth range,
@@ -583,6 +586,9 @@ pub struct System {
     sender: Option<Sender<MappingMessage>>,
     /// Map corrections forwarded to the mapping thread so far.
     corrections_forwarded: usize,
+    /// Keyframes sent to the mapping thread that were live in the tracker's map at the last
+    /// look (with loop closing: the mapping thread keeps their clouds).
+    mapped_keyframes: Vec<KeyFrameId>,
     mapping: Option<JoinHandle<anyhow::Result<MappingOutput>>>,
     records: Vec<FrameRecord>,
     memory: Vec<MemorySample>,
@@ -688,6 +694,7 @@ impl System {
             last_submitted: None,
             sender: Some(sender),
             corrections_forwarded: 0,
+            mapped_keyframes: Vec::new(),
             mapping: Some(mapping),
             records: Vec::new(),
             memory: Vec::new(),
@@ -717,6 +724,36 @@ impl System {
     /// Records the file a loaded map came from (for the summary).
     pub fn set_loaded_map_path(&mut self, path: &Path) {
         self.map_file.loaded = Some(path.to_path_buf());
+    }
+
+    /// Tells the mapping thread which of the keyframes it has were culled since the last look
+    /// (so that it keeps one cloud per live keyframe, not one per keyframe ever made).
+    fn forward_culled(&mut self) -> anyhow::Result<()> {
+        if !self.settings.mapping.loop_closing || self.mapped_keyframes.is_empty() {
+            return Ok(());
+        }
+        let mut culled = Vec::new();
+        {
+            let shared = self.tracker.map();
+            let map = shared.read();
+            self.mapped_keyframes.retain(|&id| {
+                if map.keyframe(id).is_some() {
+                    return true;
+                }
+                if let Some(live) = map.resolve_keyframe(id) {
+                    culled.push((id, live));
+                }
+                false
+            });
+        }
+        if !culled.is_empty() {
+            if let Some(sender) = &self.sender {
+                sender
+                    .send(MappingMessage::Culled(culled))
+                    .map_err(|_| anyhow!("the mapping thread stopped"))?;
+            }
+        }
+        Ok(())
     }
 
     /// Sends the tracker's new map corrections to the mapping thread.
@@ -873,11 +910,19 @@ impl System {
                     detections: found.detections,
                     keyframe_id: report.keyframe_id,
                 };
+                let keyframe_id = message.keyframe_id;
                 if let Some(sender) = &self.sender {
                     // Blocks when the mapping thread is `queue` keyframes behind (back-pressure).
                     sender
                         .send(MappingMessage::Keyframe(Box::new(message)))
                         .map_err(|_| anyhow!("the mapping thread stopped"))?;
+                }
+                if let Some(id) = keyframe_id.filter(|_| self.settings.mapping.loop_closing) {
+                    self.mapped_keyframes.push(id);
+                    // Every 10 keyframes: a look under the map's read lock.
+                    if self.mapped_keyframes.len() % 10 == 0 {
+                        self.forward_culled()?;
+                    }
                 }
             }
         }
@@ -1283,6 +1328,15 @@ fn mapping_thread(
                 subscriber = Some(s);
                 continue;
             }
+            MappingMessage::Culled(culled) => {
+                if base.is_some() {
+                    let t = Instant::now();
+                    let merged = merge_culled(&mut placed, &culled, &voxel)?;
+                    times.loop_correction += t.elapsed();
+                    tracing::debug!("{merged} culled keyframe clouds merged into live keyframes");
+                }
+                continue;
+            }
             MappingMessage::Correction(correction) => {
                 if base.is_none() {
                     continue;
@@ -1465,7 +1519,43 @@ fn mapping_thread(
 struct PlacedKeyframe {
     keyframe_id: Option<KeyFrameId>,
     world_from_camera: Isometry3<f64>,
+    /// Empty once the keyframe was culled and its points merged into a live keyframe's.
     camera_cloud: PointCloud,
+}
+
+/// Merges the cloud of each culled keyframe into that of the live keyframe standing for it
+/// (in the live keyframe's camera frame, at their current placements; voxel grid after), so
+/// the kept clouds follow the map's live keyframes instead of every keyframe ever made. The
+/// culled entry stays, with an empty cloud, so that indices (the semantic mapper's keyframe
+/// numbers) and its pose for object motions are kept. A culled keyframe whose live keyframe
+/// this thread does not have (a loaded map's) keeps its cloud. Returns how many were merged.
+fn merge_culled(
+    placed: &mut [PlacedKeyframe],
+    culled: &[(KeyFrameId, KeyFrameId)],
+    voxel: &VoxelGrid,
+) -> anyhow::Result<usize> {
+    let index: BTreeMap<KeyFrameId, usize> = placed
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| p.keyframe_id.map(|id| (id, i)))
+        .collect();
+    let mut merged = 0;
+    for (culled_id, live_id) in culled {
+        let (Some(&c), Some(&l)) = (index.get(culled_id), index.get(live_id)) else {
+            continue;
+        };
+        if c == l || placed[c].camera_cloud.is_empty() {
+            continue;
+        }
+        let live_from_culled = placed[l].world_from_camera.inverse() * placed[c].world_from_camera;
+        let moved = placed[c].camera_cloud.transformed(&live_from_culled);
+        let mut cloud = std::mem::replace(&mut placed[l].camera_cloud, PointCloud::new_colored());
+        cloud.extend_from(&moved);
+        placed[l].camera_cloud = voxel.filter(&cloud)?;
+        placed[c].camera_cloud = PointCloud::new_colored();
+        merged += 1;
+    }
+    Ok(merged)
 }
 
 /// Re-places every keyframe after a correction: a keyframe still in the tracker's map takes its
@@ -1845,4 +1935,80 @@ pub fn run_sequence(
         sequence.groundtruth(),
         groundtruth_objects.as_ref(),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+    use sg_pointcloud::{PointCloud, VoxelGrid};
+    use sg_tracking::KeyFrameId;
+
+    use super::{merge_culled, PlacedKeyframe};
+
+    fn placed(id: u64, world_from_camera: Isometry3<f64>, points: &[[f32; 3]]) -> PlacedKeyframe {
+        let colors = vec![[10, 20, 30]; points.len()];
+        PlacedKeyframe {
+            keyframe_id: Some(KeyFrameId(id)),
+            world_from_camera,
+            camera_cloud: PointCloud::from_points_and_colors(points.to_vec(), colors)
+                .expect("cloud"),
+        }
+    }
+
+    fn world_points(p: &PlacedKeyframe) -> Vec<[f64; 3]> {
+        let mut v: Vec<[f64; 3]> = p
+            .camera_cloud
+            .transformed(&p.world_from_camera)
+            .points()
+            .iter()
+            .map(|q| [f64::from(q[0]), f64::from(q[1]), f64::from(q[2])])
+            .collect();
+        v.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
+        v
+    }
+
+    #[test]
+    fn culled_keyframe_clouds_move_into_their_live_keyframe_at_the_same_world_places() {
+        let live_pose = Isometry3::from_parts(
+            Translation3::new(0.5, -0.2, 1.0),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.4),
+        );
+        let culled_pose = Isometry3::from_parts(
+            Translation3::new(0.8, 0.1, 1.3),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -0.2),
+        );
+        let mut keyframes = vec![
+            placed(1, live_pose, &[[0.0, 0.0, 2.0], [0.5, 0.1, 2.5]]),
+            placed(2, culled_pose, &[[0.2, -0.3, 1.5], [-0.4, 0.2, 3.0]]),
+            placed(3, culled_pose, &[[1.0, 1.0, 1.0]]),
+        ];
+        let mut expected = world_points(&keyframes[0]);
+        expected.extend(world_points(&keyframes[1]));
+        expected.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
+        let kept = world_points(&keyframes[2]);
+        // Keyframe 2 culled into 1; keyframe 3 into one this thread does not have (kept).
+        let voxel = VoxelGrid::new(0.001).expect("voxel");
+        let merged = merge_culled(
+            &mut keyframes,
+            &[
+                (KeyFrameId(2), KeyFrameId(1)),
+                (KeyFrameId(3), KeyFrameId(9)),
+            ],
+            &voxel,
+        )
+        .expect("merge");
+        assert_eq!(merged, 1);
+        assert!(keyframes[1].camera_cloud.is_empty());
+        assert_eq!(keyframes.len(), 3, "entries (indices) are kept");
+        let got = world_points(&keyframes[0]);
+        assert_eq!(got.len(), expected.len());
+        for (g, e) in got.iter().zip(&expected) {
+            for k in 0..3 {
+                // The voxel grid leaves single points where they are (f32 round trips).
+                assert!((g[k] - e[k]).abs() < 1e-5, "{g:?} vs {e:?}");
+            }
+        }
+        assert!(keyframes[0].camera_cloud.has_colors());
+        assert_eq!(world_points(&keyframes[2]), kept);
+    }
 }
