@@ -246,6 +246,9 @@ pub struct MappingTimes {
     /// Loop corrections (re-placing the keyframe clouds, rebuilding the octree, moving the
     /// objects).
     pub loop_correction: Duration,
+    /// Merging the clouds of culled keyframes into their live keyframes' (kept for loop
+    /// corrections).
+    pub culled_merge: Duration,
 }
 
 struct MappingOutput {
@@ -1332,7 +1335,7 @@ fn mapping_thread(
                 if base.is_some() {
                     let t = Instant::now();
                     let merged = merge_culled(&mut placed, &culled, &voxel)?;
-                    times.loop_correction += t.elapsed();
+                    times.culled_merge += t.elapsed();
                     tracing::debug!("{merged} culled keyframe clouds merged into live keyframes");
                 }
                 continue;
