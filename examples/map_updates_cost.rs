@@ -76,7 +76,11 @@ fn main() -> anyhow::Result<()> {
         let (snapshots, clouds, last) = consumer.join().expect("consumer");
         println!(
             "| {} | {} | {:.1} | {:.1} | {wall:.1} | {snapshots} ({clouds} keyframe clouds) | {} |",
-            if subscribed { "with updates" } else { "without" },
+            if subscribed {
+                "with updates"
+            } else {
+                "without"
+            },
             summary.keyframes,
             summary.mapping_mean_ms,
             summary.fps,
