@@ -555,7 +555,6 @@ pub mod live {
         height: u32,
         depth_map_factor: f64,
         trajectory: Trajectory,
-        keyframes: u64,
     }
 
     fn start_system(args: &NodeArgs, config: PathBuf) -> anyhow::Result<Running> {
@@ -578,7 +577,6 @@ pub mod live {
             height,
             depth_map_factor,
             trajectory: Trajectory::new(Vec::new()),
-            keyframes: 0,
         })
     }
 
@@ -783,7 +781,6 @@ pub mod live {
                 };
                 publish(sink, &mut summary, Output::Tf(&tf));
                 if keyframe {
-                    r.keyframes += 1;
                     let path = convert::path(&r.trajectory, &frames_names);
                     publish(sink, &mut summary, Output::Path(&path));
                 }

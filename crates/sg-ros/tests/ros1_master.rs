@@ -7,7 +7,7 @@
 
 use std::io::Read;
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use nalgebra::Isometry3;
@@ -17,49 +17,14 @@ use sg_ros::mcap_out::Topics;
 use sg_ros::msg::Time;
 use sg_ros::ros1_node::Ros1Publisher;
 use sg_semantic::SemanticObject;
-
-/// Ends the child (by its own pid) when dropped.
-struct Peer(Child);
-
-impl Drop for Peer {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .expect("bind")
-        .local_addr()
-        .expect("addr")
-        .port()
-}
+use sg_testdata::ros1::{free_port, ros_command, start_master, Peer};
 
 #[test]
 fn rospy_receives_pose_cloud_and_markers() {
     let port = free_port();
     let master_uri = format!("http://127.0.0.1:{port}/");
     let home = sg_testdata::scratch_dir("sg-ros-ros1-master");
-    let _master = Peer(
-        Command::new("rosmaster")
-            .args(["--core", "-p", &port.to_string()])
-            .env("ROS_HOME", &home)
-            .env("ROS_IP", "127.0.0.1")
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("rosmaster runs (Debian ros-core)"),
-    );
-    // The master answers once its port accepts connections.
-    let start = Instant::now();
-    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-        assert!(
-            start.elapsed() < Duration::from_secs(20),
-            "rosmaster did not start"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    let _master = start_master(port, &home);
     // SAFETY-free in edition 2021: set before rosrust starts its threads.
     std::env::set_var("ROS_MASTER_URI", &master_uri);
     std::env::set_var("ROS_IP", "127.0.0.1");
@@ -67,12 +32,9 @@ fn rospy_receives_pose_cloud_and_markers() {
 
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/ros1_listen.py");
     let mut listener = Peer(
-        Command::new("/usr/bin/python3")
+        ros_command("/usr/bin/python3", &master_uri, &home)
             .arg(&script)
             .args(["/sg_slam", "30"])
-            .env("ROS_MASTER_URI", &master_uri)
-            .env("ROS_IP", "127.0.0.1")
-            .env("ROS_HOME", &home)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
