@@ -7,7 +7,11 @@
 //! CARGO_TARGET_DIR=... cargo run --release -p sg-tracking --example ablation -- \
 //!     [--frames 300 (0 = full length)] [--seed 3] [--modes off,s,g,sg] [--runs 1] [--sg-runs 5]
 //!     [--presets walking_xyz,walking_static,...] [--oracle] [--rejection-only [--dump FRAME]]
+//!     [--serial-flow]
 //! ```
+//!
+//! `--serial-flow` computes the LK flow after extraction instead of alongside it
+//! ([`RunSettings::overlap_flow`]): the frame time of both schedules side by side.
 //!
 //! `--oracle` adds a column where the ground-truth masks decide which keypoints are removed
 //! (on a person or within FAST's radius of one): the ATE a perfect rejection reaches, the floor
@@ -320,6 +324,7 @@ fn main() {
         }
         let mut settings = RunSettings::new(source.camera);
         settings.rejector.segmentation = segmentation;
+        settings.overlap_flow = !args.iter().any(|a| a == "--serial-flow");
         settings.worker = WorkerConfig {
             timeout: Duration::from_secs(10),
             ..WorkerConfig::default()
@@ -370,7 +375,7 @@ fn main() {
                     .collect(),
             );
             println!(
-                "{:<19} {:<6} run {run} ATE {:.4} m  tracked {}/{}  kept {}/{}  precision {:.3} recall {:.3} (silhouette {}/{} rejected; precision counting them {:.3})  fallbacks fit {} survivors {}  det-fail {}  median: rejection {:.2} ms (flow {:.2}, classify {:.2}), frame {:.2} ms",
+                "{:<19} {:<6} run {run} ATE {:.4} m  tracked {}/{}  kept {}/{}  precision {:.3} recall {:.3} (silhouette {}/{} rejected; precision counting them {:.3})  fallbacks fit {} survivors {}  det-fail {}  median: rejection {:.2} ms (flow {:.2}, classify {:.2}), frame {:.2} ms (extraction {:.2}, tracking {:.2})",
                 preset.name(), label, ate, output.stats.tracked, output.stats.frames,
                 output.stats.keypoints_after, output.stats.keypoints_before,
                 mask.precision(), mask.recall(), mask.silhouette_rejected, mask.silhouette,
@@ -378,7 +383,9 @@ fn main() {
                 output.stats.detector_failures,
                 output.stats.median_rejection_time.as_secs_f64() * 1e3,
                 flow.as_secs_f64() * 1e3, classify.as_secs_f64() * 1e3,
-                output.stats.median_frame_time.as_secs_f64() * 1e3
+                output.stats.median_frame_time.as_secs_f64() * 1e3,
+                output.stats.median_extraction_time.as_secs_f64() * 1e3,
+                output.stats.median_tracking_time.as_secs_f64() * 1e3
             );
             row.push((label, ate));
         }

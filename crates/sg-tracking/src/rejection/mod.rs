@@ -58,6 +58,7 @@
 //! `examples/augmented_fr1.rs`; the measured numbers are in the project's closing notes.
 
 pub mod degrade;
+pub mod lk;
 pub mod runner;
 pub mod segment;
 

@@ -251,6 +251,10 @@ pub struct SequenceStats {
     pub median_rejection_time: Duration,
     /// Median time of extraction + rejection + tracking per frame.
     pub median_frame_time: Duration,
+    /// Median time of feature extraction per frame (with the overlapped flow's wait).
+    pub median_extraction_time: Duration,
+    /// Median time of tracking per frame (matching, pose optimisation, keyframe decision).
+    pub median_tracking_time: Duration,
     /// Dynamic-keypoint score against the masks (frames with a previous image and a mask).
     pub mask: Option<MaskScore>,
 }
@@ -337,6 +341,8 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
     let mut stats = SequenceStats::default();
     let mut rejection_times = Vec::new();
     let mut frame_times = Vec::new();
+    let mut extraction_times = Vec::new();
+    let mut tracking_times = Vec::new();
     let mut score = MaskScore::default();
     let mut scored = false;
     for index in 0..source.len() {
@@ -353,6 +359,7 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
         } else {
             (tracker.extract(&grey)?, None)
         };
+        extraction_times.push(start.elapsed());
         let found = match worker.as_mut() {
             Some(w) => w.detections_for(frame_id),
             None => sg_detect::FrameDetections {
@@ -396,7 +403,9 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
             }
         }
         features.retain_flagged(&outcome.keep);
+        let tracking_start = Instant::now();
         let report = tracker.track_features(features, &frame.depth, frame.timestamp)?;
+        tracking_times.push(tracking_start.elapsed());
         frame_times.push(start.elapsed());
         rejection_times.push(outcome.stats.time);
         let r = &outcome.stats;
@@ -420,6 +429,8 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
     }
     stats.median_rejection_time = median(rejection_times);
     stats.median_frame_time = median(frame_times);
+    stats.median_extraction_time = median(extraction_times);
+    stats.median_tracking_time = median(tracking_times);
     stats.mask = scored.then_some(score);
     Ok(RunOutput {
         trajectory: tracker.camera_trajectory(),
