@@ -850,8 +850,8 @@ impl System {
                 .with_context(|| format!("frame {frame_id}"))?;
         let depth_image =
             DepthImage::new(w, h, depth.clone()).with_context(|| format!("frame {frame_id}"))?;
-        // LK of the keypoints into the previous image runs on a second thread while they are
-        // described (same outcome as flow after extraction).
+        // With `Rejection.overlapFlow` the LK of the keypoints into the previous image runs on
+        // a second thread while they are described (same outcome as flow after extraction).
         let (mut features, flow) = self
             .rejector
             .extract_with_flow(&mut self.tracker, &grey)

@@ -9,6 +9,7 @@
 //! | `Rejection.lkWindow` / `Rejection.lkMaxLevel` | 21 / 2 | LK window side and top pyramid level (2 = 3 levels) |
 //! | `Rejection.maxPatchMad` | 25 | appearance check: largest mean absolute patch difference, grey levels |
 //! | `Rejection.fallbackRatio` | 0.1 | keep everything when fewer than this fraction of `nFeatures` survive |
+//! | `Rejection.overlapFlow` | 0 | 1: compute the LK flow on a second thread during ORB extraction (same result; slower on 2 cores while local mapping runs) |
 //! | `Detection.detector` | `auto` | `model` (CNN), `annotations` (the sequence's `annotations.json`), `none`; `auto`: annotations when the sequence has them, else the model |
 //! | `Detection.model` | (search path) | model directory or name for `model` |
 //! | `Detection.scoreThreshold` | (model's) | detector score threshold |
@@ -258,13 +259,14 @@ fn non_negative(path: &Path, key: &str, v: f64) -> anyhow::Result<f64> {
 }
 
 /// The sg-slam keys [`SystemSettings::from_file`] reads.
-pub const SG_SLAM_KEYS: [&str; 29] = [
+pub const SG_SLAM_KEYS: [&str; 30] = [
     "Rejection.mode",
     "Rejection.epsStd",
     "Rejection.lkWindow",
     "Rejection.lkMaxLevel",
     "Rejection.maxPatchMad",
     "Rejection.fallbackRatio",
+    "Rejection.overlapFlow",
     "Detection.detector",
     "Detection.model",
     "Detection.scoreThreshold",
@@ -367,6 +369,9 @@ impl SystemSettings {
         }
         if let Some(v) = get("Rejection.fallbackRatio")? {
             r.classifier.fallback_ratio = non_negative(path, "Rejection.fallbackRatio", v)?;
+        }
+        if let Some(v) = get("Rejection.overlapFlow")? {
+            r.overlap_flow = v != 0.0;
         }
 
         let d = &mut settings.detection;

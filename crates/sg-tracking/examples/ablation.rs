@@ -7,11 +7,11 @@
 //! CARGO_TARGET_DIR=... cargo run --release -p sg-tracking --example ablation -- \
 //!     [--frames 300 (0 = full length)] [--seed 3] [--modes off,s,g,sg] [--runs 1] [--sg-runs 5]
 //!     [--presets walking_xyz,walking_static,...] [--oracle] [--rejection-only [--dump FRAME]]
-//!     [--serial-flow]
+//!     [--overlap-flow]
 //! ```
 //!
-//! `--serial-flow` computes the LK flow after extraction instead of alongside it
-//! ([`RunSettings::overlap_flow`]): the frame time of both schedules side by side.
+//! `--overlap-flow` computes the LK flow alongside extraction instead of after it
+//! ([`RejectorSettings::overlap_flow`]): the frame time of both schedules side by side.
 //!
 //! `--oracle` adds a column where the ground-truth masks decide which keypoints are removed
 //! (on a person or within FAST's radius of one): the ATE a perfect rejection reaches, the floor
@@ -324,7 +324,7 @@ fn main() {
         }
         let mut settings = RunSettings::new(source.camera);
         settings.rejector.segmentation = segmentation;
-        settings.overlap_flow = !args.iter().any(|a| a == "--serial-flow");
+        settings.rejector.overlap_flow = args.iter().any(|a| a == "--overlap-flow");
         settings.worker = WorkerConfig {
             timeout: Duration::from_secs(10),
             ..WorkerConfig::default()

@@ -120,15 +120,14 @@ fn source_detector(source: &SimSource) -> Box<dyn Detector> {
     source.detector(11)
 }
 
-/// The LK flow computed alongside ORB extraction (`RunSettings::overlap_flow`, what the System
-/// does) gives exactly the rejection of the flow computed after it: same pyramids, same
+/// The LK flow computed alongside ORB extraction (`RejectorSettings::overlap_flow`) gives exactly the rejection of the flow computed after it: same pyramids, same
 /// per-point LK, only the batches and the thread differ.
 #[test]
 fn overlapped_flow_rejects_exactly_as_serial_flow() {
     let mut source = SimSource::render(Preset::WalkingXyz, 30, 5);
     let mut run = |overlap: bool| {
         let mut run_settings = settings(&source);
-        run_settings.overlap_flow = overlap;
+        run_settings.rejector.overlap_flow = overlap;
         let detector = source_detector(&source);
         run_sequence_with_rejection(
             &mut source,

@@ -603,6 +603,18 @@ mod avx2 {
     }
 }
 
+/// `x.floor()` for finite `x` within `i32`'s range, without the libm call that `f32::floor`
+/// is on x86-64's baseline (no SSE4.1 rounding).
+#[inline(always)]
+fn floor(x: f32) -> f32 {
+    let truncated = x as i32 as f32;
+    if truncated > x {
+        truncated - 1.0
+    } else {
+        truncated
+    }
+}
+
 /// Bilinear weights of the fractional part `(ax, ay)`.
 #[inline(always)]
 fn weights(ax: f32, ay: f32) -> [f32; 4] {
@@ -665,7 +677,7 @@ fn track_body<K: Kernel>(
                 [next[0] * 2.0, next[1] * 2.0]
             };
             let corner = [previous[0] - half, previous[1] - half];
-            let (ix, iy) = (corner[0].floor(), corner[1].floor());
+            let (ix, iy) = (floor(corner[0]), floor(corner[1]));
             let (cx, cy) = (ix as isize, iy as isize);
             if cx < -limit
                 || cx >= source.width as isize
@@ -702,7 +714,7 @@ fn track_body<K: Kernel>(
             next = [next[0] - half, next[1] - half];
             let mut previous_step = [0.0f32; 2];
             for iteration in 0..settings.iterations {
-                let (jx, jy) = (next[0].floor(), next[1].floor());
+                let (jx, jy) = (floor(next[0]), floor(next[1]));
                 let (nx, ny) = (jx as isize, jy as isize);
                 if !next[0].is_finite()
                     || !next[1].is_finite()

@@ -65,7 +65,7 @@ pub mod segment;
 use std::time::{Duration, Instant};
 
 use nalgebra::Point2;
-use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
+use opencv::core::Point2f;
 use sg_detect::{ClassTable, Detection};
 use sg_geometry::{
     classify_dynamic_features_layered, BoundingBox, ClassifierSettings, ClassifierStats,
@@ -125,23 +125,8 @@ struct RawFlow {
     status: Vec<u8>,
 }
 
-/// The LK pyramid of a grey image (image and Scharr derivatives per level, with borders, as
-/// OpenCV's `buildOpticalFlowPyramid` lays it out) and the image size.
-struct FlowPyramid {
-    levels: Vector<Mat>,
-    width: u32,
-    height: u32,
-}
-
-impl std::fmt::Debug for FlowPyramid {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("FlowPyramid")
-            .field("entries", &self.levels.len())
-            .field("width", &self.width)
-            .field("height", &self.height)
-            .finish()
-    }
-}
+/// The LK pyramid of a grey image ([`lk::LkPyramid`]).
+type FlowPyramid = lk::LkPyramid;
 
 /// The optical flow of one frame computed while its features were extracted
 /// ([`DynamicFeatureRejector::extract_with_flow`]); hand it to
@@ -184,6 +169,13 @@ pub struct RejectorSettings {
     pub max_forward_backward_error: f64,
     /// Detections below this score are not dynamic regions (0.2, SG-SLAM.md §3).
     pub min_region_score: f32,
+    /// Compute the LK flow on a second thread while the features are extracted
+    /// ([`DynamicFeatureRejector::extract_with_flow`]) instead of after extraction (false):
+    /// the same outcome, a different schedule. Off by default: on the 2-core machine the
+    /// second core is the local-mapping thread's, and with [`lk`]'s kernel (3.8 ms a frame)
+    /// the serial schedule is the faster one (walking_xyz, 300 frames: frame median 14.9 ms
+    /// serial, 20.3 ms overlapped; `examples/ablation.rs --overlap-flow`).
+    pub overlap_flow: bool,
     /// Depth segmentation of dynamic boxes in the fused mode
     /// ([`DynamicFeatureRejector::reject_rgbd`] only).
     pub segmentation: SegmentationSettings,
@@ -202,6 +194,7 @@ impl Default for RejectorSettings {
             max_patch_mad: 25.0,
             max_forward_backward_error: 1.0,
             min_region_score: 0.2,
+            overlap_flow: false,
             segmentation: SegmentationSettings::default(),
         }
     }
@@ -462,20 +455,21 @@ impl DynamicFeatureRejector {
     /// pyramids, per-point results do not depend on the batch), so
     /// [`reject_rgbd_with_flow`](Self::reject_rgbd_with_flow) with the returned flow gives
     /// exactly the outcome of [`reject_rgbd`](Self::reject_rgbd); only the frame's wall time
-    /// changes. Mode `off` extracts alone and returns no flow. If the flow thread fails, the
-    /// flow is `None` (logged) and the rejection computes it itself.
+    /// changes. Mode `off`, or [`RejectorSettings::overlap_flow`] false, extracts alone and
+    /// returns no flow (the rejection computes it). If the flow thread fails, the flow is
+    /// `None` (logged) and the rejection computes it itself.
     pub fn extract_with_flow(
         &mut self,
         tracker: &mut Tracker,
         grey: &GrayImage,
     ) -> RejectionResult<(Features, Option<FrameFlow>)> {
-        if self.mode() == RejectionMode::Off {
+        if self.mode() == RejectionMode::Off || !self.settings.overlap_flow {
             return Ok((tracker.extract(grey)?, None));
         }
         let previous = self
             .previous_pyramid
             .take()
-            .filter(|p| p.width == grey.width() && p.height == grey.height());
+            .filter(|p| p.width() == grey.width() && p.height() == grey.height());
         let settings = self.settings;
         let (extracted, joined, lk_wait) = std::thread::scope(|scope| {
             let (sender, receiver) = crossbeam_channel::unbounded::<Vec<Point2f>>();
@@ -563,11 +557,11 @@ impl DynamicFeatureRejector {
             && self
                 .previous_pyramid
                 .as_ref()
-                .is_some_and(|p| p.width == grey.width() && p.height == grey.height());
+                .is_some_and(|p| p.width() == grey.width() && p.height() == grey.height());
         // The current frame's pyramid: from the overlapped flow, else built here (it is the
         // next frame's previous pyramid).
         let (flow_pyramid_given, mut raw_given) = match flow {
-            Some(f) if f.pyramid.width == grey.width() && f.pyramid.height == grey.height() => {
+            Some(f) if f.pyramid.width() == grey.width() && f.pyramid.height() == grey.height() => {
                 stats.lk_time = f.lk_time;
                 stats.lk_wait = f.lk_wait;
                 let raw = f
@@ -1042,27 +1036,20 @@ impl DynamicFeatureRejector {
     }
 }
 
-/// The LK pyramid of `grey` with derivatives (window and levels of `settings`; the borders
-/// OpenCV's own `calcOpticalFlowPyrLK` uses: reflect-101 for images, constant for derivatives).
+/// The LK parameters of `settings` ([`lk::LkSettings`], OpenCV's minimum eigenvalue 1e-4).
+fn lk_settings(settings: &RejectorSettings) -> lk::LkSettings {
+    lk::LkSettings {
+        window: settings.lk_window.max(3) as usize,
+        max_level: settings.lk_max_level.max(0) as usize,
+        iterations: settings.lk_iterations.max(1) as usize,
+        epsilon: settings.lk_epsilon as f32,
+        min_eigen_threshold: 1e-4,
+    }
+}
+
+/// The LK pyramid of `grey` (window and levels of `settings`).
 fn flow_pyramid(settings: &RejectorSettings, grey: &GrayImage) -> RejectionResult<FlowPyramid> {
-    let image =
-        Mat::new_rows_cols_with_data(grey.height() as i32, grey.width() as i32, grey.data())?;
-    let mut levels = Vector::<Mat>::new();
-    opencv::video::build_optical_flow_pyramid(
-        &image,
-        &mut levels,
-        Size::new(settings.lk_window, settings.lk_window),
-        settings.lk_max_level,
-        true,
-        opencv::core::BORDER_REFLECT_101,
-        opencv::core::BORDER_CONSTANT,
-        false,
-    )?;
-    Ok(FlowPyramid {
-        levels,
-        width: grey.width(),
-        height: grey.height(),
-    })
+    Ok(lk::LkPyramid::build(grey, &lk_settings(settings)))
 }
 
 /// Pyramidal LK of `points` (current image, raw pixels) into the previous image; appends the
@@ -1074,35 +1061,11 @@ fn lk_batch(
     points: &[Point2f],
     out: &mut RawFlow,
 ) -> RejectionResult<()> {
-    if points.is_empty() {
-        return Ok(());
-    }
-    let current_points: Vector<Point2f> = points.iter().copied().collect();
-    let mut tracked: Vector<Point2f> = Vector::new();
-    let mut status: Vector<u8> = Vector::new();
-    let mut errors: Vector<f32> = Vector::new();
-    let criteria = TermCriteria::new(
-        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-        settings.lk_iterations,
-        settings.lk_epsilon,
-    )?;
-    opencv::video::calc_optical_flow_pyr_lk(
-        &current.levels,
-        &previous.levels,
-        &current_points,
-        &mut tracked,
-        &mut status,
-        &mut errors,
-        Size::new(settings.lk_window, settings.lk_window),
-        settings.lk_max_level,
-        criteria,
-        0,
-        1e-4,
-    )?;
-    let nan = Point2f::new(f32::NAN, f32::NAN);
-    for i in 0..points.len() {
-        out.tracked.push(tracked.get(i).unwrap_or(nan));
-        out.status.push(status.get(i).unwrap_or(0));
+    let points: Vec<[f32; 2]> = points.iter().map(|p| [p.x, p.y]).collect();
+    for track in lk::track(&lk_settings(settings), current, previous, &points) {
+        out.tracked
+            .push(Point2f::new(track.position[0], track.position[1]));
+        out.status.push(u8::from(track.found));
     }
     Ok(())
 }
@@ -1120,38 +1083,18 @@ fn backward_check(
     if pairs.is_empty() || !settings.max_forward_backward_error.is_finite() {
         return Ok(vec![true; pairs.len()]);
     }
-    let from: Vector<Point2f> = pairs.iter().map(|p| p.0).collect();
-    let mut back: Vector<Point2f> = Vector::new();
-    let mut status: Vector<u8> = Vector::new();
-    let mut errors: Vector<f32> = Vector::new();
-    let criteria = TermCriteria::new(
-        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-        settings.lk_iterations,
-        settings.lk_epsilon,
-    )?;
-    opencv::video::calc_optical_flow_pyr_lk(
-        &previous.levels,
-        &current.levels,
-        &from,
-        &mut back,
-        &mut status,
-        &mut errors,
-        Size::new(settings.lk_window, settings.lk_window),
-        settings.lk_max_level,
-        criteria,
-        0,
-        1e-4,
-    )?;
+    let from: Vec<[f32; 2]> = pairs.iter().map(|p| [p.0.x, p.0.y]).collect();
+    let back = lk::track(&lk_settings(settings), previous, current, &from);
     let limit = settings.max_forward_backward_error * settings.max_forward_backward_error;
     Ok(pairs
         .iter()
-        .enumerate()
-        .map(|(i, (_, keypoint))| {
-            status.get(i).unwrap_or(0) != 0
-                && back.get(i).is_ok_and(|b| {
-                    let (dx, dy) = (f64::from(b.x - keypoint.x), f64::from(b.y - keypoint.y));
-                    dx * dx + dy * dy <= limit
-                })
+        .zip(back)
+        .map(|((_, keypoint), b)| {
+            let (dx, dy) = (
+                f64::from(b.position[0] - keypoint.x),
+                f64::from(b.position[1] - keypoint.y),
+            );
+            b.found && dx * dx + dy * dy <= limit
         })
         .collect())
 }

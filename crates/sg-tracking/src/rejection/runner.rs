@@ -91,10 +91,6 @@ pub struct RunSettings {
     /// the run shows the ATE a perfect rejection would reach on the sequence. The rejector still
     /// runs (its time is reported); frames without a mask keep the rejector's decision.
     pub oracle: bool,
-    /// Compute the LK flow alongside feature extraction
-    /// ([`DynamicFeatureRejector::extract_with_flow`], the default) instead of after it: same
-    /// outcome, less wall time per frame on a multi-core machine.
-    pub overlap_flow: bool,
 }
 
 impl RunSettings {
@@ -106,7 +102,6 @@ impl RunSettings {
             rejector: RejectorSettings::default(),
             worker: WorkerConfig::default(),
             oracle: false,
-            overlap_flow: true,
         }
     }
 }
@@ -354,11 +349,8 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
         let start = Instant::now();
         let (width, height) = frame.rgb.dimensions();
         let grey = GrayImage::from_interleaved_rgb(width, height, frame.rgb.as_raw(), true)?;
-        let (mut features, flow) = if settings.overlap_flow {
-            rejector.extract_with_flow(&mut tracker, &grey)?
-        } else {
-            (tracker.extract(&grey)?, None)
-        };
+        // Overlapped with extraction when `RejectorSettings::overlap_flow` says so.
+        let (mut features, flow) = rejector.extract_with_flow(&mut tracker, &grey)?;
         extraction_times.push(start.elapsed());
         let found = match worker.as_mut() {
             Some(w) => w.detections_for(frame_id),
