@@ -86,6 +86,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut cv1_pyramid, mut cv1_track) = (vec![], vec![]);
     let (mut differences, mut status_differ, mut total) = (Vec::new(), 0usize, 0usize);
     let mut previous_ours: Option<LkPyramid> = None;
+    let mut spare: Option<LkPyramid> = None;
     let mut previous_cv = Vector::<Mat>::new();
     for index in 0..frames.min(sequence.len()) {
         let frame = sequence.load_frame(index)?;
@@ -95,8 +96,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let points: Vec<[f32; 2]> = keypoints.iter().map(|k| [k.x as f32, k.y as f32]).collect();
         let cv_points: Vector<Point2f> = points.iter().map(|p| Point2f::new(p[0], p[1])).collect();
 
+        // The buffers of the pyramid before the previous one are reused, as the rejector does.
         let start = Instant::now();
-        let pyramid = LkPyramid::build(&grey, &settings);
+        let pyramid = match spare.take() {
+            Some(mut p) => {
+                p.rebuild(&grey, &settings);
+                p
+            }
+            None => LkPyramid::build(&grey, &settings),
+        };
         let built = start.elapsed();
         let start = Instant::now();
         let ours = previous_ours
@@ -128,7 +136,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
             }
         }
-        previous_ours = Some(pyramid);
+        spare = previous_ours.replace(pyramid);
         previous_cv = levels;
     }
     differences.sort_by(f32::total_cmp);

@@ -137,28 +137,127 @@ fn reflect101(i: isize, n: usize) -> usize {
     (if i >= n as isize { period - i } else { i }) as usize
 }
 
+impl Level {
+    fn empty() -> Self {
+        Self {
+            width: 0,
+            height: 0,
+            pad: 0,
+            stride: 0,
+            image: Vec::new(),
+            gradient_x: Vec::new(),
+            gradient_y: Vec::new(),
+        }
+    }
+
+    /// Sizes the buffers for a `width` x `height` image with `pad`; the derivative borders
+    /// are zero afterwards (kept from the last use when the size is the same).
+    fn prepare(&mut self, width: usize, height: usize, pad: usize) {
+        if (self.width, self.height, self.pad) == (width, height, pad) {
+            return;
+        }
+        self.width = width;
+        self.height = height;
+        self.pad = pad;
+        self.stride = width + 2 * pad;
+        let size = self.stride * (height + 2 * pad);
+        for buffer in [&mut self.image, &mut self.gradient_x, &mut self.gradient_y] {
+            buffer.clear();
+            buffer.resize(size, 0.0);
+        }
+    }
+
+    /// Row `y` of the image's interior.
+    fn interior_row_mut(&mut self, y: usize) -> &mut [f32] {
+        let start = (y + self.pad) * self.stride + self.pad;
+        &mut self.image[start..start + self.width]
+    }
+
+    /// Fills the image's border by reflect-101 from the interior and computes the interior's
+    /// Scharr derivatives (reflect-101 neighbours, as OpenCV's `calcSharrDeriv`).
+    fn finish(&mut self) {
+        let (width, height, pad, stride) = (self.width, self.height, self.pad, self.stride);
+        for y in 0..height {
+            let row = &mut self.image[(y + pad) * stride..(y + pad + 1) * stride];
+            for px in 0..pad {
+                row[px] = row[pad + reflect101(px as isize - pad as isize, width)];
+                row[pad + width + px] = row[pad + reflect101((width + px) as isize, width)];
+            }
+        }
+        for py in (0..pad).chain(pad + height..height + 2 * pad) {
+            let y = reflect101(py as isize - pad as isize, height);
+            self.image
+                .copy_within((y + pad) * stride..(y + pad + 1) * stride, py * stride);
+        }
+        let image = &self.image;
+        for y in 0..height {
+            let centre = (y + pad) * stride + pad;
+            let (up, mid, down) = (
+                &image[centre - stride - 1..centre - stride + width + 1],
+                &image[centre - 1..centre + width + 1],
+                &image[centre + stride - 1..centre + stride + width + 1],
+            );
+            let gx = &mut self.gradient_x[centre..centre + width];
+            for x in 0..width {
+                gx[x] = 3.0 * (up[x + 2] - up[x])
+                    + 10.0 * (mid[x + 2] - mid[x])
+                    + 3.0 * (down[x + 2] - down[x]);
+            }
+            let gy = &mut self.gradient_y[centre..centre + width];
+            for x in 0..width {
+                gy[x] = 3.0 * (down[x] - up[x])
+                    + 10.0 * (down[x + 1] - up[x + 1])
+                    + 3.0 * (down[x + 2] - up[x + 2]);
+            }
+        }
+    }
+}
+
 impl LkPyramid {
     /// Builds the pyramid of `grey` for `settings`' window and levels (fewer levels when the
     /// image is too small to halve again).
     pub fn build(grey: &GrayImage, settings: &LkSettings) -> Self {
+        let mut pyramid = Self {
+            levels: Vec::new(),
+            window: 0,
+        };
+        pyramid.rebuild(grey, settings);
+        pyramid
+    }
+
+    /// Makes this the pyramid of `grey`, reusing the buffers (no allocation when the image
+    /// size and settings are those of the last build).
+    pub fn rebuild(&mut self, grey: &GrayImage, settings: &LkSettings) {
         let window = settings.window.max(3) | 1;
         // Windows start up to one window outside the image; one more pixel for the
         // interpolation and a register's width for the rounded-up row length.
         let pad = window + 2 + LANES;
+        self.window = window;
         let (mut width, mut height) = (grey.width() as usize, grey.height() as usize);
-        let mut levels: Vec<Level> = Vec::with_capacity(settings.max_level + 1);
-        let base: Vec<f32> = grey.data().iter().map(|&v| f32::from(v)).collect();
-        levels.push(Self::level(&base, width, height, pad));
-        for _ in 0..settings.max_level {
-            if width < 2 || height < 2 {
-                break;
-            }
-            let previous = levels.last().expect("level 0 pushed");
-            let (down, w, h) = pyr_down(previous);
-            levels.push(Self::level(&down, w, h, pad));
-            (width, height) = (w, h);
+        let mut count = 1;
+        while count <= settings.max_level && width >= 2 && height >= 2 {
+            (width, height) = (width.div_ceil(2), height.div_ceil(2));
+            count += 1;
         }
-        Self { levels, window }
+        self.levels.truncate(count);
+        while self.levels.len() < count {
+            self.levels.push(Level::empty());
+        }
+        let (width, height) = (grey.width() as usize, grey.height() as usize);
+        let base = &mut self.levels[0];
+        base.prepare(width, height, pad);
+        for y in 0..height {
+            let source = &grey.data()[y * width..(y + 1) * width];
+            for (out, value) in base.interior_row_mut(y).iter_mut().zip(source) {
+                *out = f32::from(*value);
+            }
+        }
+        base.finish();
+        for level in 1..count {
+            let (done, rest) = self.levels.split_at_mut(level);
+            pyr_down(&done[level - 1], &mut rest[0], pad);
+            rest[0].finish();
+        }
     }
 
     /// Width of the image (level 0).
@@ -175,86 +274,37 @@ impl LkPyramid {
     pub fn levels(&self) -> usize {
         self.levels.len()
     }
-
-    fn level(image: &[f32], width: usize, height: usize, pad: usize) -> Level {
-        let stride = width + 2 * pad;
-        let rows = height + 2 * pad;
-        let mut padded = vec![0.0f32; stride * rows];
-        for py in 0..rows {
-            let y = reflect101(py as isize - pad as isize, height);
-            let source = &image[y * width..(y + 1) * width];
-            let row = &mut padded[py * stride..(py + 1) * stride];
-            row[pad..pad + width].copy_from_slice(source);
-            for px in 0..pad {
-                row[px] = source[reflect101(px as isize - pad as isize, width)];
-                row[pad + width + px] = source[reflect101((width + px) as isize, width)];
-            }
-        }
-        // Scharr derivatives of the interior (reflect-101 neighbours), zero in the border.
-        let mut gradient_x = vec![0.0f32; stride * rows];
-        let mut gradient_y = vec![0.0f32; stride * rows];
-        for y in 0..height {
-            let centre = (y + pad) * stride + pad;
-            let (up, mid, down) = (
-                &padded[centre - stride - 1..centre - stride + width + 1],
-                &padded[centre - 1..centre + width + 1],
-                &padded[centre + stride - 1..centre + stride + width + 1],
-            );
-            let gx = &mut gradient_x[centre..centre + width];
-            for x in 0..width {
-                gx[x] = 3.0 * (up[x + 2] - up[x])
-                    + 10.0 * (mid[x + 2] - mid[x])
-                    + 3.0 * (down[x + 2] - down[x]);
-            }
-            let gy = &mut gradient_y[centre..centre + width];
-            for x in 0..width {
-                gy[x] = 3.0 * (down[x] - up[x])
-                    + 10.0 * (down[x + 1] - up[x + 1])
-                    + 3.0 * (down[x + 2] - up[x + 2]);
-            }
-        }
-        Level {
-            width,
-            height,
-            pad,
-            stride,
-            image: padded,
-            gradient_x,
-            gradient_y,
-        }
-    }
 }
 
-/// OpenCV's `pyrDown`: 5x5 Gaussian (`[1 4 6 4 1] / 16` both ways) and every second pixel,
-/// output `((w + 1) / 2, (h + 1) / 2)`, reflect-101 borders (read from `level`'s padding).
-fn pyr_down(level: &Level) -> (Vec<f32>, usize, usize) {
-    let (width, height) = (level.width.div_ceil(2), level.height.div_ceil(2));
-    let source_rows = level.height;
-    // Horizontal pass on every source row (at the output columns), then the vertical one.
-    let mut horizontal = vec![0.0f32; width * (source_rows + 4)];
-    for sy in 0..source_rows + 4 {
-        let y = sy as isize - 2;
-        let row = &level.image[level.index(0, y) - level.pad..];
-        let row = &row[..level.stride];
-        let out = &mut horizontal[sy * width..(sy + 1) * width];
-        for (x, value) in out.iter_mut().enumerate() {
-            let c = level.pad + 2 * x;
-            *value = row[c - 2] + 4.0 * row[c - 1] + 6.0 * row[c] + 4.0 * row[c + 1] + row[c + 2];
-        }
-    }
-    let mut down = vec![0.0f32; width * height];
+/// OpenCV's `pyrDown` of `source` into `target`'s interior: 5x5 Gaussian (`[1 4 6 4 1] / 16`
+/// both ways) at every second pixel, output `((w + 1) / 2, (h + 1) / 2)`, reflect-101 borders
+/// (read from `source`'s padding, which [`Level::finish`] filled).
+fn pyr_down(source: &Level, target: &mut Level, pad: usize) {
+    let (width, height) = (source.width.div_ceil(2), source.height.div_ceil(2));
+    target.prepare(width, height, pad);
+    // The vertical pass over the source row's columns -2 .. w + 2, then the horizontal one.
+    let span = source.width + 4;
+    let mut vertical = vec![0.0f32; span];
     for y in 0..height {
-        let s = 2 * y + 2;
-        let rows: [&[f32]; 5] =
-            std::array::from_fn(|k| &horizontal[(s + k - 2) * width..(s + k - 1) * width]);
-        let out = &mut down[y * width..(y + 1) * width];
-        for x in 0..width {
-            out[x] =
-                (rows[0][x] + 4.0 * rows[1][x] + 6.0 * rows[2][x] + 4.0 * rows[3][x] + rows[4][x])
-                    * (1.0 / 256.0);
+        let rows: [&[f32]; 5] = std::array::from_fn(|k| {
+            let at = source.index(-2, 2 * y as isize + k as isize - 2);
+            &source.image[at..at + span]
+        });
+        for x in 0..span {
+            vertical[x] =
+                rows[0][x] + 4.0 * rows[1][x] + 6.0 * rows[2][x] + 4.0 * rows[3][x] + rows[4][x];
+        }
+        let out = target.interior_row_mut(y);
+        for (x, value) in out.iter_mut().enumerate() {
+            let c = 2 * x;
+            *value = (vertical[c]
+                + 4.0 * vertical[c + 1]
+                + 6.0 * vertical[c + 2]
+                + 4.0 * vertical[c + 3]
+                + vertical[c + 4])
+                * (1.0 / 256.0);
         }
     }
-    (down, width, height)
 }
 
 /// Tracks `points` (pixels of `from`'s image) into `to`'s image. Points are independent: the

@@ -311,6 +311,8 @@ pub struct DynamicFeatureRejector {
     previous_grey: Option<GrayImage>,
     /// LK pyramid of `previous_grey` (built when it was the current frame).
     previous_pyramid: Option<FlowPyramid>,
+    /// The pyramid before the previous one, its buffers reused for the next frame's.
+    spare_pyramid: Option<FlowPyramid>,
     previous_dynamic_boxes: Vec<BoundingBox>,
     /// Dynamic regions of recent frames with the frames since they were last detected.
     held_dynamic: Vec<(WeightedRegion, u32)>,
@@ -364,6 +366,7 @@ impl DynamicFeatureRejector {
             camera,
             previous_grey: None,
             previous_pyramid: None,
+            spare_pyramid: None,
             previous_dynamic_boxes: Vec::new(),
             held_dynamic: Vec::new(),
             previous_models: Vec::new(),
@@ -470,12 +473,13 @@ impl DynamicFeatureRejector {
             .previous_pyramid
             .take()
             .filter(|p| p.width() == grey.width() && p.height() == grey.height());
+        let spare = self.spare_pyramid.take();
         let settings = self.settings;
         let (extracted, joined, lk_wait) = std::thread::scope(|scope| {
             let (sender, receiver) = crossbeam_channel::unbounded::<Vec<Point2f>>();
             let worker = scope.spawn(move || {
                 let start = Instant::now();
-                let result = flow_pyramid(&settings, grey).and_then(|pyramid| {
+                let result = flow_pyramid(&settings, grey, spare).and_then(|pyramid| {
                     let raw = match &previous {
                         Some(prev) => {
                             let mut raw = RawFlow::default();
@@ -577,7 +581,7 @@ impl DynamicFeatureRejector {
             (_, Some(p)) => Some(p),
             (_, None) => {
                 let lk_start = Instant::now();
-                let p = flow_pyramid(&self.settings, grey)?;
+                let p = flow_pyramid(&self.settings, grey, self.spare_pyramid.take())?;
                 stats.lk_time += lk_start.elapsed();
                 Some(p)
             }
@@ -765,7 +769,7 @@ impl DynamicFeatureRejector {
         stats.dynamic = n - stats.keypoints_after;
         if mode != RejectionMode::Off {
             self.previous_grey = Some(grey.clone());
-            self.previous_pyramid = current_pyramid;
+            self.spare_pyramid = std::mem::replace(&mut self.previous_pyramid, current_pyramid);
         }
         self.previous_dynamic_boxes = dynamic_boxes;
         stats.time = start.elapsed() + stats.lk_wait;
@@ -1047,9 +1051,20 @@ fn lk_settings(settings: &RejectorSettings) -> lk::LkSettings {
     }
 }
 
-/// The LK pyramid of `grey` (window and levels of `settings`).
-fn flow_pyramid(settings: &RejectorSettings, grey: &GrayImage) -> RejectionResult<FlowPyramid> {
-    Ok(lk::LkPyramid::build(grey, &lk_settings(settings)))
+/// The LK pyramid of `grey` (window and levels of `settings`), in `spare`'s buffers if given.
+fn flow_pyramid(
+    settings: &RejectorSettings,
+    grey: &GrayImage,
+    spare: Option<FlowPyramid>,
+) -> RejectionResult<FlowPyramid> {
+    let settings = lk_settings(settings);
+    Ok(match spare {
+        Some(mut pyramid) => {
+            pyramid.rebuild(grey, &settings);
+            pyramid
+        }
+        None => lk::LkPyramid::build(grey, &settings),
+    })
 }
 
 /// Pyramidal LK of `points` (current image, raw pixels) into the previous image; appends the
