@@ -1,14 +1,15 @@
 //! The rejection stage on consecutive fr1_xyz frames (1000 ORB keypoints of this crate's
 //! extractor, depth, one synthetic "person" box in the image centre so the fused rule and the
 //! depth segmentation run), next to OpenCV's `calcOpticalFlowPyrLK` alone with the same points
-//! and parameters (21x21, `maxLevel` 2, 30 iterations, eps 0.01): the stage's overhead over
-//! its one unavoidable call.
+//! and parameters (21x21, `maxLevel` 2, 30 iterations, eps 0.01), and our LK
+//! ([`sg_tracking::rejection::lk`], what the stage runs) alone on the same input.
 #![allow(missing_docs)] // criterion_group! generates undocumented items
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
 use sg_detect::{BoundingBox, ClassTable, Detection};
 use sg_geometry::{RejectionMode, RgbdCameraSettings};
+use sg_tracking::rejection::lk::{self, LkPyramid, LkSettings};
 use sg_tracking::rejection::{DynamicFeatureRejector, RejectorSettings};
 use sg_tracking::{DepthImage, FeatureExtractor, GrayImage, KeyPoint, OrbExtractor, OrbSettings};
 
@@ -143,6 +144,22 @@ fn rejection(c: &mut Criterion) {
             )
             .expect("lk");
             tracked.len()
+        })
+    });
+    // Ours on the same points (both pyramids built in the call, as OpenCV's call above does).
+    let lk_settings = LkSettings::default();
+    group.bench_function("sg_lk_alone", |b| {
+        b.iter(|| {
+            k = (k + 1) % pairs.len();
+            let p = &pairs[k];
+            let current = LkPyramid::build(&p.current, &lk_settings);
+            let previous = LkPyramid::build(&p.previous, &lk_settings);
+            let points: Vec<[f32; 2]> = p
+                .keypoints
+                .iter()
+                .map(|k| [k.x as f32, k.y as f32])
+                .collect();
+            lk::track(&lk_settings, &current, &previous, &points).len()
         })
     });
     group.finish();
