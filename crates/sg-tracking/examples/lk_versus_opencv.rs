@@ -81,7 +81,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut extractor = OrbExtractor::new(OrbSettings::default())?;
     let settings = LkSettings::default();
     let default_threads = opencv::core::get_num_threads()?;
-    let (mut ours_pyramid, mut ours_track) = (vec![], vec![]);
+    let (mut ours_pyramid, mut ours_track, mut ours_parallel) = (vec![], vec![], vec![]);
     let (mut cv_pyramid, mut cv_track) = (vec![], vec![]);
     let (mut cv1_pyramid, mut cv1_track) = (vec![], vec![]);
     let (mut differences, mut status_differ, mut total) = (Vec::new(), 0usize, 0usize);
@@ -111,6 +111,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .as_ref()
             .map(|previous| lk::track(&settings, &pyramid, previous, &points));
         let tracked = start.elapsed();
+        let start = Instant::now();
+        let parallel = previous_ours
+            .as_ref()
+            .map(|previous| lk::track_parallel(&settings, &pyramid, previous, &points, 2));
+        let tracked_parallel = start.elapsed();
+        assert_eq!(parallel, ours, "the split changes nothing");
 
         opencv::core::set_num_threads(1)?;
         let (_, _, _, p1, t1) = opencv_lk(&grey, &previous_cv, &cv_points)?;
@@ -119,6 +125,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if let Some(ours) = ours {
             ours_pyramid.push(built);
             ours_track.push(tracked);
+            ours_parallel.push(tracked_parallel);
             cv1_pyramid.push(p1);
             cv1_track.push(t1);
             cv_pyramid.push(p2);
@@ -155,10 +162,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         total
     );
     println!(
-        "median ms   pyramid  track  total\nours (1 thread)    {:.2}  {:.2}  {:.2}\nOpenCV 1 thread    {:.2}  {:.2}  {:.2}\nOpenCV {default_threads} threads    {:.2}  {:.2}  {:.2}",
+        "median ms   pyramid  track  total\nours (1 thread)    {:.2}  {:.2}  {:.2}\nours (2 threads)   {:.2}  {:.2}  {:.2}\nOpenCV 1 thread    {:.2}  {:.2}  {:.2}\nOpenCV {default_threads} threads    {:.2}  {:.2}  {:.2}",
         median(ours_pyramid.clone()),
         median(ours_track.clone()),
         median(ours_pyramid.iter().zip(&ours_track).map(|(a, b)| *a + *b).collect()),
+        median(ours_pyramid.clone()),
+        median(ours_parallel.clone()),
+        median(ours_pyramid.iter().zip(&ours_parallel).map(|(a, b)| *a + *b).collect()),
         median(cv1_pyramid.clone()),
         median(cv1_track.clone()),
         median(cv1_pyramid.iter().zip(&cv1_track).map(|(a, b)| *a + *b).collect()),

@@ -321,6 +321,66 @@ pub fn track(
     out
 }
 
+/// [`track`] on `threads` threads (the calling one and `threads - 1` scoped ones): the points
+/// are handed out in chunks of 32 as threads become free, so a thread that shares its core
+/// with other work takes fewer. The result is the same as [`track`]'s whatever the split.
+pub fn track_parallel(
+    settings: &LkSettings,
+    from: &LkPyramid,
+    to: &LkPyramid,
+    points: &[[f32; 2]],
+    threads: usize,
+) -> Vec<LkTrack> {
+    const CHUNK: usize = 32;
+    let chunks = points.len().div_ceil(CHUNK);
+    let threads = threads.clamp(1, chunks.max(1));
+    if threads == 1 {
+        return track(settings, from, to, points);
+    }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let work = || {
+        let mut done: Vec<(usize, Vec<LkTrack>)> = Vec::new();
+        loop {
+            let chunk = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            if chunk >= chunks {
+                break done;
+            }
+            let part = &points[chunk * CHUNK..((chunk + 1) * CHUNK).min(points.len())];
+            done.push((chunk, track(settings, from, to, part)));
+        }
+    };
+    let mut parts: Vec<(usize, Vec<LkTrack>)> = std::thread::scope(|scope| {
+        let helpers: Vec<_> = (1..threads).map(|_| scope.spawn(work)).collect();
+        let mut parts = work();
+        for helper in helpers {
+            // A helper that panicked loses its chunks; they are tracked again below.
+            if let Ok(more) = helper.join() {
+                parts.extend(more);
+            }
+        }
+        parts
+    });
+    parts.sort_by_key(|(chunk, _)| *chunk);
+    let mut out = Vec::with_capacity(points.len());
+    let mut expected = 0;
+    for (chunk, tracks) in parts {
+        // Chunks a failed helper had taken are redone on this thread.
+        while expected < chunk {
+            let part = &points[expected * CHUNK..((expected + 1) * CHUNK).min(points.len())];
+            track_into(settings, from, to, part, &mut out);
+            expected += 1;
+        }
+        out.extend(tracks);
+        expected = chunk + 1;
+    }
+    while expected < chunks {
+        let part = &points[expected * CHUNK..((expected + 1) * CHUNK).min(points.len())];
+        track_into(settings, from, to, part, &mut out);
+        expected += 1;
+    }
+    out
+}
+
 /// [`track`], appending to `out`.
 pub fn track_into(
     settings: &LkSettings,
@@ -979,6 +1039,17 @@ mod tests {
             track_into(&settings, &before, &after, chunk, &mut split);
         }
         assert_eq!(all, split);
+        let many: Vec<[f32; 2]> = (0..200)
+            .map(|i| [10.0 + (i % 20) as f32 * 5.1, 10.0 + (i / 20) as f32 * 7.3])
+            .collect();
+        let one = track(&settings, &before, &after, &many);
+        for threads in [1, 2, 3] {
+            assert_eq!(
+                track_parallel(&settings, &before, &after, &many, threads),
+                one,
+                "{threads} threads"
+            );
+        }
         // The generic code path gives the same results as the vectorised one.
         let mut generic = Vec::new();
         track_body(&Scalar, &settings, &before, &after, &points, &mut generic);
