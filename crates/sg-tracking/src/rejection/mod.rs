@@ -155,6 +155,10 @@ pub struct RejectorSettings {
     pub lk_iterations: i32,
     /// LK epsilon (0.01).
     pub lk_epsilon: f64,
+    /// Threads of the LK after extraction (2: the calling thread and one more; the points are
+    /// handed out in chunks as threads become free, so a core busy with local mapping takes
+    /// fewer; the tracks do not depend on it). 1: the calling thread only.
+    pub lk_threads: usize,
     /// Minimum distance of a tracked point to the image border, pixels (>= patch radius + 1).
     pub border: f64,
     /// Half side `r` of the appearance patch (3: 7x7).
@@ -189,6 +193,7 @@ impl Default for RejectorSettings {
             lk_max_level: 2,
             lk_iterations: 30,
             lk_epsilon: 0.01,
+            lk_threads: 2,
             border: 5.0,
             patch_radius: 3,
             max_patch_mad: 25.0,
@@ -340,6 +345,7 @@ impl DynamicFeatureRejector {
         )?;
         check(settings.lk_max_level >= 0, "lk_max_level", "must be >= 0")?;
         check(settings.lk_iterations >= 1, "lk_iterations", "must be >= 1")?;
+        check(settings.lk_threads >= 1, "lk_threads", "must be >= 1")?;
         check(
             settings.lk_epsilon.is_finite() && settings.lk_epsilon > 0.0,
             "lk_epsilon",
@@ -484,7 +490,7 @@ impl DynamicFeatureRejector {
                         Some(prev) => {
                             let mut raw = RawFlow::default();
                             for batch in receiver.iter() {
-                                lk_batch(&settings, &pyramid, prev, &batch, &mut raw)?;
+                                lk_batch(&settings, &pyramid, prev, &batch, &mut raw, 1)?;
                             }
                             Some(raw)
                         }
@@ -604,7 +610,14 @@ impl DynamicFeatureRejector {
                         .iter()
                         .map(|k| Point2f::new(k.x as f32, k.y as f32))
                         .collect();
-                    lk_batch(&self.settings, current, previous, &positions, &mut raw)?;
+                    lk_batch(
+                        &self.settings,
+                        current,
+                        previous,
+                        &positions,
+                        &mut raw,
+                        self.settings.lk_threads,
+                    )?;
                     stats.lk_time += lk_start.elapsed();
                     Some(raw)
                 }
@@ -1068,16 +1081,17 @@ fn flow_pyramid(
 }
 
 /// Pyramidal LK of `points` (current image, raw pixels) into the previous image; appends the
-/// results to `out`.
+/// results to `out`, on `threads` threads ([`lk::track_parallel`]).
 fn lk_batch(
     settings: &RejectorSettings,
     current: &FlowPyramid,
     previous: &FlowPyramid,
     points: &[Point2f],
     out: &mut RawFlow,
+    threads: usize,
 ) -> RejectionResult<()> {
     let points: Vec<[f32; 2]> = points.iter().map(|p| [p.x, p.y]).collect();
-    for track in lk::track(&lk_settings(settings), current, previous, &points) {
+    for track in lk::track_parallel(&lk_settings(settings), current, previous, &points, threads) {
         out.tracked
             .push(Point2f::new(track.position[0], track.position[1]));
         out.status.push(u8::from(track.found));
