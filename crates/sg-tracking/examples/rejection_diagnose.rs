@@ -13,7 +13,10 @@
 //! `--dump` writes `/tmp/diagnose-<preset>-<frame>.png`: the segmented region of each person
 //! box tinted red, its support-plane pixels blue, the person mask darkened, keypoints by layer
 //! (red on object, blue kept off object, magenta rejected off object, orange other rejected,
-//! green other kept; over these: false negatives cyan, false positives yellow).
+//! green other kept; over these: false negatives cyan, false positives yellow), and
+//! `/tmp/diagnose-<preset>-<frame>-cells.png`: inside each person box the person's pixels in the
+//! region red, on a support plane blue, on an occluder yellow, outside the layer magenta, in the
+//! layer but not reached cyan; other pixels in the region green, the rest darkened.
 //!
 //! `--cache DIR` keeps the rendered frames as raw files under `DIR/<preset>-s<seed>-f<frames>`
 //! (about 2.4 MB a frame; delete the directory when done) and reads them back on the next run
@@ -319,6 +322,9 @@ fn diagnose(
                 "plane_ring" => seg.plane_ring = v,
                 "margin" => seg.margin = v,
                 "hold_frames" => seg.hold_frames = v as u32,
+                "limb_reach" => seg.limb_reach = v,
+                "max_limb_fraction" => seg.max_limb_fraction = v,
+                "max_gap_cells" => seg.max_gap_cells = v as u32,
                 other => panic!("unknown setting {other}"),
             }
         }
@@ -349,6 +355,13 @@ fn diagnose(
     let mut worst_fn: Vec<(usize, usize)> = Vec::new();
     // Kept off-object keypoints without flow in dynamic boxes: [off mask, on mask, silhouette].
     let mut no_flow_kept = [0usize; 3];
+    // False negatives inside a segmented person box by why the segmentation missed them
+    // [support plane, occluder, outside the layer, in the layer not reached, no depth] and by
+    // the third of the box height they lie in (top, middle, bottom).
+    let mut fn_causes = [[0usize; 5]; 3];
+    // The same causes x the LK partner's distance to the static-world prediction [< 1, 1-3,
+    // >= 3 px] (how far the missed person point moved).
+    let mut fn_motion = [[0usize; 3]; 5];
     let mut worst_occluder: Vec<(usize, usize)> = Vec::new();
     for (index, frame) in rendered.iter().enumerate() {
         let (w, h) = frame.rgb.dimensions();
@@ -381,6 +394,7 @@ fn diagnose(
             .map(|r| dilate(&r.bbox, segmentation.margin))
             .collect();
         let occluder_before = person_cells[4];
+        let mut frame_models: Vec<ForegroundModel> = Vec::new();
         for (bi, b) in boxes.iter().enumerate() {
             let others: Vec<_> = boxes
                 .iter()
@@ -463,8 +477,48 @@ fn diagnose(
                     }
                 }
             }
+            frame_models.push(model);
         }
         worst_occluder.push((index, person_cells[4] - occluder_before));
+        for (i, k) in features.keypoints.iter().enumerate() {
+            let (on, _) = mask_membership(&frame.mask, k.x, k.y);
+            let p = nalgebra::Point2::new(k.x, k.y);
+            if !on || !outcome.keep[i] {
+                continue;
+            }
+            let Some(model) = frame_models.iter().find(|m| m.bbox.contains(&p)) else {
+                continue;
+            };
+            let third = (((k.y - model.bbox.y_min) / model.bbox.height() * 3.0) as usize).min(2);
+            let z = frame
+                .depth
+                .get(k.x.round() as i64, k.y.round() as i64)
+                .filter(|&d| d > 0)
+                .map(|d| f64::from(d) / factor);
+            let cause = match z {
+                None => 4,
+                Some(z) if model.on_support_plane(k.x, k.y, z) => 0,
+                Some(_) if model.on_occluder(k.x, k.y) => 1,
+                Some(z)
+                    if z - model.depth > model.tolerance
+                        || model.depth - z > model.near_tolerance =>
+                {
+                    2
+                }
+                Some(_) => 3,
+            };
+            fn_causes[third][cause] += 1;
+            if let (Some(lk), Some(z)) = (outcome.previous_points[i], z) {
+                let point = camera.back_project(&p, z);
+                let previous = &rendered[index - 1];
+                let in_previous =
+                    previous.world_from_camera.inverse() * (frame.world_from_camera * point);
+                if let Some(q) = camera.project(&in_previous) {
+                    let r = (q - lk).norm();
+                    fn_motion[cause][usize::from(r >= 1.0) + usize::from(r >= 3.0)] += 1;
+                }
+            }
+        }
         if dumps.contains(&index) {
             let path = format!("/tmp/diagnose-{}-{index}.png", preset.name());
             dump(
@@ -475,8 +529,20 @@ fn diagnose(
                 &segmentation,
                 factor,
                 &path,
+                false,
             );
             eprintln!("wrote {path}");
+            let path = format!("/tmp/diagnose-{}-{index}-cells.png", preset.name());
+            dump(
+                frame,
+                &features.keypoints,
+                &outcome,
+                &boxes,
+                &segmentation,
+                factor,
+                &path,
+                true,
+            );
         }
         let previous = &rendered[index - 1];
         let entry = blocks.entry(index / block).or_default();
@@ -624,6 +690,10 @@ fn diagnose(
         "kept off-object keypoints without flow [off mask, on mask, silhouette]: {no_flow_kept:?}"
     );
     println!(
+        "false negatives in segmented person boxes, top / middle / bottom third x [support plane, occluder, outside layer, in layer not reached, no depth]: {fn_causes:?}"
+    );
+    println!("  by cause x motion against the static world [< 1, 1-3, >= 3 px]: {fn_motion:?}");
+    println!(
         "false negatives [off object, box, outside] x [d < 1, d >= 1, no flow]: {:?}",
         &false_negatives.cells[1..]
             .iter()
@@ -633,6 +703,7 @@ fn diagnose(
 }
 
 /// Writes the diagnosis image of one frame (see the module docs).
+#[allow(clippy::too_many_arguments)]
 fn dump(
     frame: &Frame,
     keypoints: &[sg_tracking::KeyPoint],
@@ -641,6 +712,7 @@ fn dump(
     segmentation: &sg_tracking::rejection::SegmentationSettings,
     factor: f64,
     path: &str,
+    cells_view: bool,
 ) {
     let mut image = (*frame.rgb).clone();
     let (w, h) = image.dimensions();
@@ -724,7 +796,25 @@ fn dump(
                 && u <= b.x_max + segmentation.plane_ring
                 && v >= b.y_min - segmentation.plane_ring
                 && v <= b.y_max + segmentation.plane_ring;
-            if model.contains(u, v, z) {
+            let inside = model.contains(u, v, z);
+            let on_mask = frame.mask.get_pixel(x, y).0[0] > 127;
+            if cells_view && b.contains(&nalgebra::Point2::new(u, v)) {
+                // Person pixels by why they are out of the region; region pixels off the mask.
+                p.0 = match (on_mask, inside) {
+                    (true, true) => [255, 0, 0],
+                    (false, true) => [0, 255, 0],
+                    (true, false) if model.on_support_plane(u, v, z) => [0, 0, 255],
+                    (true, false) if model.on_occluder(u, v) => [255, 255, 0],
+                    (true, false)
+                        if z - model.depth > model.tolerance
+                            || model.depth - z > model.near_tolerance =>
+                    {
+                        [255, 0, 255]
+                    }
+                    (true, false) => [0, 255, 255],
+                    (false, false) => [p.0[0] / 3, p.0[1] / 3, p.0[2] / 3],
+                };
+            } else if inside {
                 p.0 = [255, p.0[1] / 2, p.0[2] / 2];
             } else if near_box && model.on_support_plane(u, v, z) {
                 p.0 = [p.0[0] / 2, p.0[1] / 2, 255];
@@ -738,7 +828,7 @@ fn dump(
             }
         }
     }
-    for (i, k) in keypoints.iter().enumerate() {
+    for (i, k) in keypoints.iter().enumerate().filter(|_| !cells_view) {
         let (on, near) = mask_membership(&frame.mask, k.x, k.y);
         let colour = match (outcome.layers.get(i), outcome.keep[i]) {
             _ if on && outcome.keep[i] => [0, 255, 255],

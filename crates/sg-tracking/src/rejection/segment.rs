@@ -7,7 +7,7 @@
 //! lines), so neither the box nor the epipolar distance alone tells person from background.
 //! With depth the person can be cut out of its box.
 //!
-//! [`ForegroundModel::estimate_excluding`] does it in four steps (see there): static
+//! [`ForegroundModel::estimate_excluding`] does it in five steps (see there): static
 //! **support planes** fitted by seeded RANSAC on the ring of depth samples around the box and
 //! followed into it from their own ring samples (floor under the feet, a desk top, the wall:
 //! surfaces that extend beyond the box); the person's **depth layer**, chosen among the
@@ -15,9 +15,12 @@
 //! box's top edge is the head, so an occluder in the middle of the box is not taken for the
 //! person); **occluders**, surfaces more than [`SegmentationSettings::near_tolerance`] in
 //! front of the head (a monitor, a box on the desk in front of a sitter) with what they reach
-//! by continuous depth; and **region growing** over a grid of the box from the head and
+//! by continuous depth; **region growing** over a grid of the box from the head and
 //! central cells in the layer, through depth-continuous cells off the support and the
-//! occluders. Surfaces at the person's depth that touch it only through a depth jump (a chair
+//! occluders (and across gaps of up to three cells where the background shows through); and
+//! **limbs**, small occluders within [`SegmentationSettings::limb_reach`] that the region
+//! touches through continuous depth (a sitter's forearm and hand reaching towards the desk),
+//! which join it. Surfaces at the person's depth that touch it only through a depth jump (a chair
 //! back, the wall behind) or that are planes supported outside the box (the floor around the
 //! feet) stay out.
 //! [`ForegroundModel::contains`] tests a keypoint against the grown region, the layer and the
@@ -87,6 +90,24 @@ pub struct SegmentationSettings {
     /// eight directions) is a corner of the object's outline and is rejected with it (3: the
     /// radius of FAST's test circle, whose pixels decide the corner). 0: off.
     pub outline_radius: f64,
+    /// Farthest an occluder in front of the head layer may lie and still be a limb of the
+    /// object, metres (0.5: a forearm and hand reaching forward; a bottle on the desk 0.55 m
+    /// in front of a sitter's head stays out; 0: no limbs). See
+    /// [`max_limb_fraction`](Self::max_limb_fraction).
+    pub limb_reach: f64,
+    /// Widest gap, in grid cells, where the background shows through (farther than both sides,
+    /// or no depth) that the region grows across (3: the gap between an arm and the torso; 1
+    /// cut the sitters' arms off more often, sitting_static recall 0.864 instead of 0.873 at
+    /// the same precision, `examples/rejection_diagnose.rs`; a chair back 5 cells beside the
+    /// person stays out).
+    pub max_gap_cells: u32,
+    /// An occluder (cells connected by continuous depth) that touches the grown object through
+    /// continuous depth, lies within [`limb_reach`](Self::limb_reach) and has at most this
+    /// fraction of the object's cells is a limb reaching forward (a sitter's forearm and hand
+    /// towards the desk) and joins the object (0.15: a forearm and hand are about a twentieth
+    /// of a sitter's visible silhouette; a monitor or a box on the desk in front of the person
+    /// is a large share of it).
+    pub max_limb_fraction: f64,
 }
 
 impl Default for SegmentationSettings {
@@ -107,6 +128,9 @@ impl Default for SegmentationSettings {
             plane_iterations: 48,
             plane_seed: 0x5e9_9a7e,
             outline_radius: 3.0,
+            limb_reach: 0.5,
+            max_gap_cells: 3,
+            max_limb_fraction: 0.15,
         }
     }
 }
@@ -306,6 +330,11 @@ pub struct ForegroundModel {
     support: Vec<bool>,
     /// Cells of occluders in front of the object, row-major.
     occluder: Vec<bool>,
+    /// Cells of limbs of the object nearer than `near_tolerance` (occluders that joined it),
+    /// row-major.
+    limb: Vec<bool>,
+    /// Largest distance of a limb cell in front of [`depth`](Self::depth), metres.
+    limb_reach: f64,
 }
 
 impl ForegroundModel {
@@ -351,7 +380,14 @@ impl ForegroundModel {
     ///    ([`SegmentationSettings::max_depth_step`]; also across one cell where the background
     ///    shows through, farther than both or without depth), within the layer (from
     ///    `near_tolerance` in front to [`SegmentationSettings::depth_tolerance`] behind), off the
-    ///    support and the occluders.
+    ///    support and the occluders; across a gap, up to
+    ///    [`SegmentationSettings::max_gap_cells`] cells all behind both sides.
+    /// 5. Limbs: an occluder (its cells connected by continuous depth) that touches the region
+    ///    through continuous depth, lies within [`SegmentationSettings::limb_reach`] in front of
+    ///    the layer and has at most [`SegmentationSettings::max_limb_fraction`] of the region's
+    ///    cells is a forearm and hand reaching forward: it joins the region, which grows on from
+    ///    it as in 4. A monitor or a box in front of the person is too large, or touches it only
+    ///    through a depth jump.
     ///
     /// `None` when the central window has fewer than `settings.min_samples` valid samples.
     pub fn estimate_excluding(
@@ -660,35 +696,114 @@ impl ForegroundModel {
         // A cell joins from a 4-neighbour with continuous depth, or across one cell where the
         // background shows through (farther than both, or no depth): a thin gap between an arm
         // and the torso does not cut the arm off.
-        while let Some((i, j)) = queue.pop_front() {
-            let z = cell_depth[j * nx + i];
-            for (di, dj) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
-                for reach in 1..=2i64 {
-                    let a = i as i64 + di * reach;
-                    let b = j as i64 + dj * reach;
-                    if a < 0 || b < 0 || a >= nx as i64 || b >= ny as i64 {
-                        break;
-                    }
-                    let c = b as usize * nx + a as usize;
-                    if reach == 2 {
-                        let m = (j as i64 + dj) as usize * nx + (i as i64 + di) as usize;
-                        let gap = raw_depth[m];
-                        let zn = cell_depth[c];
-                        let behind = gap.is_nan() && !support[m]
-                            || gap > z.max(zn) + settings.max_depth_step * z;
-                        if !behind {
+        let mut limb = vec![false; nx * ny];
+        let grow = |region: &mut Vec<bool>,
+                    queue: &mut std::collections::VecDeque<(usize, usize)>,
+                    occluder: &[bool]| {
+            while let Some((i, j)) = queue.pop_front() {
+                let z = cell_depth[j * nx + i];
+                for (di, dj) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
+                    for reach in 1..=1 + i64::from(settings.max_gap_cells) {
+                        let a = i as i64 + di * reach;
+                        let b = j as i64 + dj * reach;
+                        if a < 0 || b < 0 || a >= nx as i64 || b >= ny as i64 {
                             break;
                         }
-                    }
-                    if region[c] || occluder[c] {
-                        continue;
-                    }
-                    let zn = cell_depth[c];
-                    if zn.is_finite() && in_layer(zn) && step_ok(z, zn) {
-                        region[c] = true;
-                        queue.push_back((a as usize, b as usize));
+                        let c = b as usize * nx + a as usize;
+                        if reach >= 2 {
+                            // Across a gap: every cell between is background, behind both
+                            // sides; a background cell here widens the gap.
+                            let behind = |m: usize, than: f64| {
+                                raw_depth[m].is_nan() && !support[m]
+                                    || raw_depth[m] > than + settings.max_depth_step * z
+                            };
+                            if behind(c, z) {
+                                continue;
+                            }
+                            let zn = cell_depth[c];
+                            let gap_behind = (1..reach).all(|g| {
+                                let m = (j as i64 + dj * g) as usize * nx
+                                    + (i as i64 + di * g) as usize;
+                                behind(m, z.max(zn))
+                            });
+                            if !gap_behind {
+                                break;
+                            }
+                        }
+                        if region[c] || occluder[c] {
+                            continue;
+                        }
+                        let zn = cell_depth[c];
+                        if zn.is_finite() && in_layer(zn) && step_ok(z, zn) {
+                            region[c] = true;
+                            queue.push_back((a as usize, b as usize));
+                        }
                     }
                 }
+            }
+        };
+        grow(&mut region, &mut queue, &occluder);
+
+        // 5. Limbs: an occluder within `limb_reach` that touches the object through continuous
+        // depth and is small against it (a forearm and hand reaching forward) joins it, and
+        // the growth goes on from it.
+        let reach = settings.limb_reach.max(near);
+        if settings.limb_reach > near && settings.max_limb_fraction > 0.0 {
+            let object_cells = region.iter().filter(|&&r| r).count();
+            let mut seen = vec![false; nx * ny];
+            let mut released = Vec::new();
+            for start in 0..nx * ny {
+                if !occluder[start] || seen[start] {
+                    continue;
+                }
+                seen[start] = true;
+                let mut component = vec![start];
+                let mut touches = false;
+                let mut within_reach = true;
+                let mut k = 0;
+                while k < component.len() {
+                    let c = component[k];
+                    k += 1;
+                    let z = cell_depth[c];
+                    within_reach &= layer_depth - z <= reach;
+                    let (i, j) = (c % nx, c / nx);
+                    for (a, b) in [
+                        (i.wrapping_sub(1), j),
+                        (i + 1, j),
+                        (i, j.wrapping_sub(1)),
+                        (i, j + 1),
+                    ] {
+                        if a >= nx || b >= ny {
+                            continue;
+                        }
+                        let n = b * nx + a;
+                        let zn = cell_depth[n];
+                        if !step_ok(z, zn) {
+                            continue;
+                        }
+                        if region[n] {
+                            touches = true;
+                        } else if occluder[n] && !seen[n] {
+                            seen[n] = true;
+                            component.push(n);
+                        }
+                    }
+                }
+                if touches
+                    && within_reach
+                    && component.len() as f64 <= settings.max_limb_fraction * object_cells as f64
+                {
+                    released.extend(component);
+                }
+            }
+            for &c in &released {
+                occluder[c] = false;
+                limb[c] = true;
+                region[c] = true;
+                queue.push_back((c % nx, c / nx));
+            }
+            if !released.is_empty() {
+                grow(&mut region, &mut queue, &occluder);
             }
         }
         Some(Self {
@@ -704,6 +819,8 @@ impl ForegroundModel {
             region,
             support,
             occluder,
+            limb,
+            limb_reach: reach,
         })
     }
 
@@ -770,17 +887,21 @@ impl ForegroundModel {
     }
 
     /// True when pixel `(x, y)` is inside the box, next to a cell of the grown object (the
-    /// nearest cell or one of its 8 neighbours), its depth (metres) lies in the layer and not
-    /// on a support plane.
+    /// nearest cell or one of its 8 neighbours), its depth (metres) lies in the layer (or,
+    /// nearer, within the limb reach next to a limb cell) and not on a support plane.
     pub fn contains(&self, x: f64, y: f64, depth_metres: f64) -> bool {
         if !(self.bbox.contains(&nalgebra::Point2::new(x, y))
             && depth_metres - self.depth <= self.tolerance
-            && self.depth - depth_metres <= self.near_tolerance)
+            && self.depth - depth_metres <= self.limb_reach)
             || self.on_support_plane(x, y, depth_metres)
         {
             return false;
         }
-        self.near_cell(&self.region, x, y)
+        if self.depth - depth_metres <= self.near_tolerance {
+            self.near_cell(&self.region, x, y)
+        } else {
+            self.near_cell(&self.limb, x, y)
+        }
     }
 }
 
@@ -1163,6 +1284,101 @@ mod tests {
         assert!(model.contains(100.0, 90.0, 2.0));
         assert!(model.contains(142.0, 90.0, 2.02), "arm");
         assert!(!model.contains(133.0, 90.0, 4.0), "the gap is the wall");
+    }
+
+    #[test]
+    fn a_three_cell_background_gap_is_bridged_a_wider_one_is_not() {
+        // Person column 80..=127 at 2 m; an 'arm' at 2.02 m beyond a gap of the wall (4 m) of
+        // three grid cells (u 128..140; cells at 128, 132, 136), a 'chair back' at 2.05 m beyond
+        // a gap of five cells on the other side (u 56..76; cells at 56 .. 72).
+        let depth = depth_image(200, 200, |u, v| {
+            let z = match u {
+                80..=127 if (30..=170).contains(&v) => 2.0,
+                140..=151 if (60..=120).contains(&v) => 2.02,
+                44..=55 if (60..=120).contains(&v) => 2.05,
+                _ => 4.0,
+            };
+            (z * 5000.0) as u16
+        });
+        let bbox = BoundingBox::new(40.0, 20.0, 160.0, 180.0);
+        let model =
+            ForegroundModel::estimate(&bbox, &depth, 5000.0, &SegmentationSettings::default())
+                .unwrap();
+        assert!(model.contains(100.0, 90.0, 2.0));
+        assert!(model.contains(146.0, 90.0, 2.02), "arm");
+        assert!(!model.contains(134.0, 90.0, 4.0), "the gap is the wall");
+        assert!(!model.contains(50.0, 90.0, 2.05), "chair back");
+        let narrow = ForegroundModel::estimate(
+            &bbox,
+            &depth,
+            5000.0,
+            &SegmentationSettings {
+                max_gap_cells: 1,
+                ..SegmentationSettings::default()
+            },
+        )
+        .unwrap();
+        assert!(
+            !narrow.contains(146.0, 90.0, 2.02),
+            "one-cell bridging cuts the arm off"
+        );
+    }
+
+    #[test]
+    fn a_forearm_reaching_forward_joins_a_monitor_does_not() {
+        // Wall at 4 m; a person column at 2 m (head at the box's top); a 'forearm' running from
+        // the torso's depth at v = 100 to 1.55 m at v = 130 (a hand 0.45 m in front of the
+        // head), beside the torso; a 'monitor' at 1.7 m over most of the lower box, touching
+        // the person only through a depth jump.
+        let depth = depth_image(200, 200, |u, v| {
+            let z = if (60..112).contains(&u) && (120..170).contains(&v) {
+                1.70
+            } else if (120..132).contains(&u) && (100..=130).contains(&v) {
+                2.0 - 0.45 * f64::from(v - 100) / 30.0
+            } else if (80..120).contains(&u) && (20..=170).contains(&v) {
+                2.0
+            } else {
+                4.0
+            };
+            (z * 5000.0).round() as u16
+        });
+        let bbox = BoundingBox::new(40.0, 20.0, 160.0, 180.0);
+        let model =
+            ForegroundModel::estimate(&bbox, &depth, 5000.0, &SegmentationSettings::default())
+                .unwrap();
+        assert!((model.depth - 2.0).abs() < 1e-9, "{}", model.depth);
+        let forearm_z = |v: f64| 2.0 - 0.45 * (v - 100.0) / 30.0;
+        for v in [104.0, 116.0, 128.0] {
+            assert!(model.contains(126.0, v, forearm_z(v)), "forearm at v = {v}");
+        }
+        for (u, v) in [(70.0, 140.0), (100.0, 160.0)] {
+            assert!(!model.contains(u, v, 1.70), "monitor at ({u}, {v})");
+            assert!(model.on_occluder(u, v), "monitor at ({u}, {v})");
+        }
+        // Without limbs the hand end of the forearm is an occluder.
+        let without = ForegroundModel::estimate(
+            &bbox,
+            &depth,
+            5000.0,
+            &SegmentationSettings {
+                limb_reach: 0.0,
+                ..SegmentationSettings::default()
+            },
+        )
+        .unwrap();
+        assert!(!without.contains(126.0, 128.0, forearm_z(128.0)));
+        // A limb reach short of the hand leaves the forearm out.
+        let short = ForegroundModel::estimate(
+            &bbox,
+            &depth,
+            5000.0,
+            &SegmentationSettings {
+                limb_reach: 0.4,
+                ..SegmentationSettings::default()
+            },
+        )
+        .unwrap();
+        assert!(!short.contains(126.0, 128.0, forearm_z(128.0)));
     }
 
     #[test]
