@@ -325,6 +325,8 @@ fn diagnose(
                 "limb_reach" => seg.limb_reach = v,
                 "max_limb_fraction" => seg.max_limb_fraction = v,
                 "max_gap_cells" => seg.max_gap_cells = v as u32,
+                "seed_side_margin" => seg.seed_side_margin = v,
+                "seed_front" => seg.seed_front = v,
                 other => panic!("unknown setting {other}"),
             }
         }

@@ -101,6 +101,17 @@ pub struct SegmentationSettings {
     /// the same precision, `examples/rejection_diagnose.rs`; a chair back 5 cells beside the
     /// person stays out).
     pub max_gap_cells: u32,
+    /// Fraction of the box width on each side whose cells do not seed the region (0.1: cells
+    /// of the middle 80% of the box, 10-90% of its height, within 0.15 m of the head layer
+    /// seed it; the middle half (0.25) left sitters' arms and the parts of a sitter seen below
+    /// a monitor unreached: sitting_static recall 0.873 instead of 0.934,
+    /// `examples/rejection_diagnose.rs`). The head window always seeds.
+    pub seed_side_margin: f64,
+    /// Largest distance of a seed cell (outside the head window) in front of the head layer,
+    /// metres (0.1, at most 0.15: a chest is hardly nearer than the head; the top of a box on
+    /// the desk receding towards the sitter, 0.1-0.15 m in front of the head, seeded the region
+    /// with 0.15: sitting_static precision 0.895 instead of 0.914).
+    pub seed_front: f64,
     /// An occluder (cells connected by continuous depth) that touches the grown object through
     /// continuous depth, lies within [`limb_reach`](Self::limb_reach) and has at most this
     /// fraction of the object's cells is a limb reaching forward (a sitter's forearm and hand
@@ -130,6 +141,8 @@ impl Default for SegmentationSettings {
             outline_radius: 3.0,
             limb_reach: 0.5,
             max_gap_cells: 3,
+            seed_side_margin: 0.1,
+            seed_front: 0.1,
             max_limb_fraction: 0.15,
         }
     }
@@ -375,7 +388,9 @@ impl ForegroundModel {
     ///    layer, and the cells they reach through continuous depth down to 0.15 m in front of
     ///    it.
     /// 4. The region: grown over the `stride` grid of the box from the head cells within half
-    ///    the layer's tolerance and the central cells within 0.15 m of the layer; a cell joins
+    ///    the layer's tolerance and the cells of the middle of the box
+    ///    ([`SegmentationSettings::seed_side_margin`], 10-90% of the height) from
+    ///    [`SegmentationSettings::seed_front`] in front of the layer to 0.15 m behind it; a cell joins
     ///    when its depth is continuous with the cell it is reached from
     ///    ([`SegmentationSettings::max_depth_step`]; also across one cell where the background
     ///    shows through, farther than both or without depth), within the layer (from
@@ -676,6 +691,14 @@ impl ForegroundModel {
         }
 
         // 4. Region growing from the central and head cells in the layer.
+        let side = settings.seed_side_margin.clamp(0.0, 0.5);
+        let seed_front = settings.seed_front.min(CENTRAL_SEED_BAND);
+        let in_seed = |u: f64, v: f64| {
+            u >= bbox.x_min + side * bbox.width()
+                && u <= bbox.x_max - side * bbox.width()
+                && v >= bbox.y_min + 0.1 * bbox.height()
+                && v <= bbox.y_max - 0.1 * bbox.height()
+        };
         let in_layer = |z: f64| z - layer_depth <= tolerance && layer_depth - z <= near;
         let mut region = vec![false; nx * ny];
         let mut queue = std::collections::VecDeque::new();
@@ -686,7 +709,9 @@ impl ForegroundModel {
                 let offset = (z - layer_depth).abs();
                 if !occluder[j * nx + i]
                     && ((in_head(u, v) && offset <= seed_tolerance.min(near))
-                        || (in_central(u, v) && offset <= CENTRAL_SEED_BAND))
+                        || (in_seed(u, v)
+                            && offset <= CENTRAL_SEED_BAND
+                            && z >= layer_depth - seed_front))
                 {
                     region[j * nx + i] = true;
                     queue.push_back((i, j));
@@ -1266,13 +1291,13 @@ mod tests {
 
     #[test]
     fn a_one_cell_background_gap_does_not_cut_an_arm_off() {
-        // Person column 80..132 at 2 m, the wall (4 m) showing through one grid cell (u 132..136,
-        // the grid has cells at 40, 44, ...), an 'arm' at 2.02 m beyond it, outside the central
-        // columns (70..130) whose cells seed the region.
+        // Person column 80..148 at 2 m, the wall (4 m) showing through one grid cell (u 148..152,
+        // the grid has cells at 40, 44, ...), an 'arm' at 2.02 m beyond it, outside the columns
+        // (52..148) whose cells seed the region.
         let depth = depth_image(200, 200, |u, v| {
             let z = match u {
-                80..=131 if (30..=170).contains(&v) => 2.0,
-                136..=147 if (60..=120).contains(&v) => 2.02,
+                80..=147 if (30..=170).contains(&v) => 2.0,
+                152..=159 if (60..=120).contains(&v) => 2.02,
                 _ => 4.0,
             };
             (z * 5000.0) as u16
@@ -1282,20 +1307,33 @@ mod tests {
             ForegroundModel::estimate(&bbox, &depth, 5000.0, &SegmentationSettings::default())
                 .unwrap();
         assert!(model.contains(100.0, 90.0, 2.0));
-        assert!(model.contains(142.0, 90.0, 2.02), "arm");
-        assert!(!model.contains(133.0, 90.0, 4.0), "the gap is the wall");
+        assert!(model.contains(156.0, 90.0, 2.02), "arm");
+        assert!(!model.contains(149.0, 90.0, 4.0), "the gap is the wall");
+        let no_bridging = ForegroundModel::estimate(
+            &bbox,
+            &depth,
+            5000.0,
+            &SegmentationSettings {
+                max_gap_cells: 0,
+                ..SegmentationSettings::default()
+            },
+        )
+        .unwrap();
+        assert!(!no_bridging.contains(156.0, 90.0, 2.02), "arm cut off");
     }
 
     #[test]
     fn a_three_cell_background_gap_is_bridged_a_wider_one_is_not() {
-        // Person column 80..=127 at 2 m; an 'arm' at 2.02 m beyond a gap of the wall (4 m) of
-        // three grid cells (u 128..140; cells at 128, 132, 136), a 'chair back' at 2.05 m beyond
-        // a gap of five cells on the other side (u 56..76; cells at 56 .. 72).
+        // Person column 80..=139 at 2 m; an 'arm' at 2.02 m beyond a gap of the wall (4 m) of
+        // three grid cells (u 140..152; cells at 140, 144, 148), outside the seed columns
+        // (52..148) as the rest of the arm (cells 152, 156), a 'chair back' at 2.05 m beyond
+        // a gap of seven cells on the other side (u 52..80; cells at 52 .. 76), outside the
+        // seed columns (52..148).
         let depth = depth_image(200, 200, |u, v| {
             let z = match u {
-                80..=127 if (30..=170).contains(&v) => 2.0,
-                140..=151 if (60..=120).contains(&v) => 2.02,
-                44..=55 if (60..=120).contains(&v) => 2.05,
+                80..=139 if (30..=170).contains(&v) => 2.0,
+                152..=159 if (60..=120).contains(&v) => 2.02,
+                40..=51 if (60..=120).contains(&v) => 2.05,
                 _ => 4.0,
             };
             (z * 5000.0) as u16
@@ -1305,9 +1343,9 @@ mod tests {
             ForegroundModel::estimate(&bbox, &depth, 5000.0, &SegmentationSettings::default())
                 .unwrap();
         assert!(model.contains(100.0, 90.0, 2.0));
-        assert!(model.contains(146.0, 90.0, 2.02), "arm");
-        assert!(!model.contains(134.0, 90.0, 4.0), "the gap is the wall");
-        assert!(!model.contains(50.0, 90.0, 2.05), "chair back");
+        assert!(model.contains(156.0, 90.0, 2.02), "arm");
+        assert!(!model.contains(146.0, 90.0, 4.0), "the gap is the wall");
+        assert!(!model.contains(46.0, 90.0, 2.05), "chair back");
         let narrow = ForegroundModel::estimate(
             &bbox,
             &depth,
@@ -1319,7 +1357,7 @@ mod tests {
         )
         .unwrap();
         assert!(
-            !narrow.contains(146.0, 90.0, 2.02),
+            !narrow.contains(156.0, 90.0, 2.02),
             "one-cell bridging cuts the arm off"
         );
     }
@@ -1379,6 +1417,51 @@ mod tests {
         )
         .unwrap();
         assert!(!short.contains(126.0, 128.0, forearm_z(128.0)));
+    }
+
+    #[test]
+    fn seeds_span_the_middle_of_the_box_but_not_surfaces_in_front_of_the_head() {
+        // Box u 40..160: seeds from u 52 to 148 (the middle half: 70 to 130). Person column
+        // 80..120 at 2 m; the far 'arm' at 2.12 m (u 56..67, beyond a wall gap, not continuous
+        // with the torso); a 'box top' 0.12 m in front of the head over the torso.
+        let depth = depth_image(200, 200, |u, v| {
+            let z = match u {
+                90..=110 if (140..=160).contains(&v) => 1.88_f64,
+                80..=119 if (20..=170).contains(&v) => 2.0,
+                56..=67 if (60..=120).contains(&v) => 2.12,
+                _ => 4.0,
+            };
+            (z * 5000.0).round() as u16
+        });
+        let bbox = BoundingBox::new(40.0, 20.0, 160.0, 180.0);
+        let settings = SegmentationSettings::default();
+        let model = ForegroundModel::estimate(&bbox, &depth, 5000.0, &settings).unwrap();
+        assert!((model.depth - 2.0).abs() < 1e-9, "{}", model.depth);
+        assert!(model.contains(100.0, 60.0, 2.0));
+        assert!(model.contains(60.0, 90.0, 2.12), "arm");
+        assert!(!model.contains(100.0, 150.0, 1.88), "box top");
+        let middle_half = ForegroundModel::estimate(
+            &bbox,
+            &depth,
+            5000.0,
+            &SegmentationSettings {
+                seed_side_margin: 0.25,
+                ..settings
+            },
+        )
+        .unwrap();
+        assert!(!middle_half.contains(60.0, 90.0, 2.12), "arm");
+        let deep_front = ForegroundModel::estimate(
+            &bbox,
+            &depth,
+            5000.0,
+            &SegmentationSettings {
+                seed_front: 0.15,
+                ..settings
+            },
+        )
+        .unwrap();
+        assert!(deep_front.contains(100.0, 150.0, 1.88), "box top");
     }
 
     #[test]
