@@ -8,6 +8,7 @@
 //! cargo run --release -p sg-tracking --example rejection_diagnose -- \
 //!     [--presets walking_xyz,...] [--frames 0 (= full length)] [--seed 3] [--block 100]
 //!     [--cache DIR] [--dump FRAME,FRAME,...] [--set max_depth_step=0.05,...]
+//!     [--time-segmentation]
 //! ```
 //!
 //! `--dump` writes `/tmp/diagnose-<preset>-<frame>.png`: the segmented region of each person
@@ -17,6 +18,11 @@
 //! `/tmp/diagnose-<preset>-<frame>-cells.png`: inside each person box the person's pixels in the
 //! region red, on a support plane blue, on an occluder yellow, outside the layer magenta, in the
 //! layer but not reached cyan; other pixels in the region green, the rest darkened.
+//!
+//! `--time-segmentation` times the segmentation of every frame's person boxes with these
+//! settings and with the previous round's (no limbs, one-cell gaps, seeds in the middle half of
+//! the box up to 0.15 m in front of the head), box by box in alternating order, and prints both
+//! medians.
 //!
 //! `--cache DIR` keeps the rendered frames as raw files under `DIR/<preset>-s<seed>-f<frames>`
 //! (about 2.4 MB a frame; delete the directory when done) and reads them back on the next run
@@ -45,6 +51,7 @@ use sg_tracking::rejection::runner::mask_membership;
 use sg_tracking::rejection::segment::{dilate, ForegroundModel};
 use sg_tracking::rejection::{
     DegradeSettings, DegradedDetector, DynamicFeatureRejector, MaskScore, RejectorSettings,
+    SegmentationSettings,
 };
 use sg_tracking::{DepthImage, GrayImage, Tracker, TrackerSettings};
 
@@ -365,6 +372,10 @@ fn diagnose(
     // >= 3 px] (how far the missed person point moved).
     let mut fn_motion = [[0usize; 3]; 5];
     let mut worst_occluder: Vec<(usize, usize)> = Vec::new();
+    // Per frame with boxes, the segmentation time of its boxes [these settings, the previous
+    // round's: no limbs, one-cell gaps, seeds in the middle half up to 0.15 m in front].
+    let time_segmentation = args.iter().any(|a| a == "--time-segmentation");
+    let mut segmentation_times: Vec<[f64; 2]> = Vec::new();
     for (index, frame) in rendered.iter().enumerate() {
         let (w, h) = frame.rgb.dimensions();
         let grey = GrayImage::from_interleaved_rgb(w, h, frame.rgb.as_raw(), true).expect("grey");
@@ -396,6 +407,7 @@ fn diagnose(
             .map(|r| dilate(&r.bbox, segmentation.margin))
             .collect();
         let occluder_before = person_cells[4];
+        let mut frame_time = [0.0f64; 2];
         let mut frame_models: Vec<ForegroundModel> = Vec::new();
         for (bi, b) in boxes.iter().enumerate() {
             let others: Vec<_> = boxes
@@ -404,6 +416,28 @@ fn diagnose(
                 .filter(|(j, _)| *j != bi)
                 .map(|(_, o)| *o)
                 .collect();
+            if time_segmentation {
+                // Both settings on the same box, in alternating order.
+                let previous = SegmentationSettings {
+                    limb_reach: 0.0,
+                    max_gap_cells: 1,
+                    seed_side_margin: 0.25,
+                    seed_front: 0.15,
+                    ..segmentation
+                };
+                let order = if index % 2 == 0 {
+                    [(0, &segmentation), (1, &previous)]
+                } else {
+                    [(1, &previous), (0, &segmentation)]
+                };
+                for (slot, s) in order {
+                    let start = std::time::Instant::now();
+                    let m =
+                        ForegroundModel::estimate_excluding(b, &others, &frame.depth, factor, s);
+                    frame_time[slot] += start.elapsed().as_secs_f64();
+                    std::hint::black_box(m);
+                }
+            }
             let Some(model) = ForegroundModel::estimate_excluding(
                 b,
                 &others,
@@ -482,6 +516,9 @@ fn diagnose(
             frame_models.push(model);
         }
         worst_occluder.push((index, person_cells[4] - occluder_before));
+        if time_segmentation && !boxes.is_empty() {
+            segmentation_times.push(frame_time);
+        }
         for (i, k) in features.keypoints.iter().enumerate() {
             let (on, _) = mask_membership(&frame.mask, k.x, k.y);
             let p = nalgebra::Point2::new(k.x, k.y);
@@ -695,6 +732,19 @@ fn diagnose(
         "false negatives in segmented person boxes, top / middle / bottom third x [support plane, occluder, outside layer, in layer not reached, no depth]: {fn_causes:?}"
     );
     println!("  by cause x motion against the static world [< 1, 1-3, >= 3 px]: {fn_motion:?}");
+    if !segmentation_times.is_empty() {
+        let median = |slot: usize| {
+            let mut t: Vec<f64> = segmentation_times.iter().map(|f| f[slot]).collect();
+            t.sort_by(f64::total_cmp);
+            t[t.len() / 2] * 1e3
+        };
+        println!(
+            "segmentation of a frame's person boxes, median over {} frames: {:.3} ms (previous round's settings {:.3} ms, same boxes, alternating order)",
+            segmentation_times.len(),
+            median(0),
+            median(1)
+        );
+    }
     println!(
         "false negatives [off object, box, outside] x [d < 1, d >= 1, no flow]: {:?}",
         &false_negatives.cells[1..]
