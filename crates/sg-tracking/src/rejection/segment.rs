@@ -104,13 +104,14 @@ pub struct SegmentationSettings {
     /// Fraction of the box width on each side whose cells do not seed the region (0.1: cells
     /// of the middle 80% of the box, 10-90% of its height, within 0.15 m of the head layer
     /// seed it; the middle half (0.25) left sitters' arms and the parts of a sitter seen below
-    /// a monitor unreached: sitting_static recall 0.873 instead of 0.934,
-    /// `examples/rejection_diagnose.rs`). The head window always seeds.
+    /// a monitor unreached: sitting_static precision / recall 0.918 / 0.870 instead of
+    /// 0.914 / 0.934, `examples/rejection_diagnose.rs`). The head window always seeds.
     pub seed_side_margin: f64,
     /// Largest distance of a seed cell (outside the head window) in front of the head layer,
     /// metres (0.1, at most 0.15: a chest is hardly nearer than the head; the top of a box on
     /// the desk receding towards the sitter, 0.1-0.15 m in front of the head, seeded the region
-    /// with 0.15: sitting_static precision 0.895 instead of 0.914).
+    /// with 0.15: sitting_static precision / recall 0.895 / 0.935 instead of 0.914 / 0.934;
+    /// with 0.05 walking_halfsphere's recall fell to 0.896, seeds over the middle 70%).
     pub seed_front: f64,
     /// An occluder (cells connected by continuous depth) that touches the grown object through
     /// continuous depth, lies within [`limb_reach`](Self::limb_reach) and has at most this
