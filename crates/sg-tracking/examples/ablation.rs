@@ -7,11 +7,12 @@
 //! CARGO_TARGET_DIR=... cargo run --release -p sg-tracking --example ablation -- \
 //!     [--frames 300 (0 = full length)] [--seed 3] [--modes off,s,g,sg] [--runs 1] [--sg-runs 5]
 //!     [--presets walking_xyz,walking_static,...] [--oracle] [--rejection-only [--dump FRAME]]
-//!     [--overlap-flow]
+//!     [--overlap-flow] [--lk-threads N]
 //! ```
 //!
 //! `--overlap-flow` computes the LK flow alongside extraction instead of after it
 //! ([`RejectorSettings::overlap_flow`]): the frame time of both schedules side by side.
+//! `--lk-threads N` sets [`RejectorSettings::lk_threads`] (default 2).
 //!
 //! `--oracle` adds a column where the ground-truth masks decide which keypoints are removed
 //! (on a person or within FAST's radius of one): the ATE a perfect rejection reaches, the floor
@@ -325,6 +326,9 @@ fn main() {
         let mut settings = RunSettings::new(source.camera);
         settings.rejector.segmentation = segmentation;
         settings.rejector.overlap_flow = args.iter().any(|a| a == "--overlap-flow");
+        if let Some(threads) = value("--lk-threads").and_then(|v| v.parse().ok()) {
+            settings.rejector.lk_threads = threads;
+        }
         settings.worker = WorkerConfig {
             timeout: Duration::from_secs(10),
             ..WorkerConfig::default()
