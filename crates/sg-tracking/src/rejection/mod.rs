@@ -3,8 +3,9 @@
 //! [`DynamicFeatureRejector`] owns the previous grey image and the previous frame's dynamic
 //! boxes. For each frame:
 //!
-//! 1. pyramidal Lucas-Kanade (OpenCV `calcOpticalFlowPyrLK`) from the current keypoints into the
-//!    previous grey image: window 21x21, `maxLevel` 2 (three pyramid levels: the full image and
+//! 1. pyramidal Lucas-Kanade ([`lk`], Bouguet's scheme as OpenCV's `calcOpticalFlowPyrLK`
+//!    runs it, checked against it) from the current keypoints into the previous grey image,
+//!    after extraction or alongside it ([`RejectorSettings::overlap_flow`]): window 21x21, `maxLevel` 2 (three pyramid levels: the full image and
 //!    two halvings, the "3 levels" of the spec), 30 iterations, epsilon 0.01; the LK status is
 //!    used (failed tracks are invalid pairs);
 //! 2. border check: the tracked point must lie at least [`RejectorSettings::border`] pixels
@@ -15,7 +16,8 @@
 //! 4. with a depth image ([`DynamicFeatureRejector::reject_rgbd`], fused mode): each dynamic
 //!    box (and, for one frame, a box the detector missed) is segmented by depth
 //!    ([`segment`]: static support planes from the ring around the box, the person's layer
-//!    chosen by the head window, occluders in front of it, region growing off both; the other
+//!    chosen by the head window, occluders in front of it, region growing off both, limbs
+//!    reaching forward out of the occluder band joined to the region; the other
 //!    dynamic boxes are left out of each box's ring): keypoints on the object or on its
 //!    outline (FAST's radius) are rejected whatever their epipolar distance, background
 //!    keypoints inside the box (and keypoints there without depth) get the plain test
