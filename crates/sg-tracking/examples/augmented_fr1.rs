@@ -6,7 +6,7 @@
 //! process: the rejection stage's cost).
 //!
 //! ```text
-//! cargo run --release -p sg-tracking --example augmented_fr1 -- [--out DIR] [--seed 3] [--runs 1] [--actors 2]
+//! cargo run --release -p sg-tracking --example augmented_fr1 -- [--out DIR] [--seed 3] [--runs 1] [--actors 2] [--synchronous]
 //! ```
 
 use std::path::PathBuf;
@@ -56,6 +56,29 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         eprintln!("augmented in {:.1?}: {summary:?}", started.elapsed());
     }
     let mut settings = RunSettings::new(camera);
+    // `--synchronous`: local mapping on the tracking thread after each keyframe (every run the
+    // same), to tell the threads' timing from the rejection in the run-to-run spread.
+    if args.iter().any(|a| a == "--synchronous") {
+        settings.tracker.local_mapping = sg_tracking::LocalMappingMode::Synchronous;
+    }
+    // Segmentation overrides, for measurements (the defaults are the one setting).
+    let number = |name: &str| value(name).and_then(|v| v.parse::<f64>().ok());
+    let segmentation = &mut settings.rejector.segmentation;
+    if let Some(v) = number("--limb-reach") {
+        segmentation.limb_reach = v;
+    }
+    if let Some(v) = number("--max-limb-fraction") {
+        segmentation.max_limb_fraction = v;
+    }
+    if let Some(v) = number("--max-gap-cells") {
+        segmentation.max_gap_cells = v as u32;
+    }
+    if let Some(v) = number("--seed-side-margin") {
+        segmentation.seed_side_margin = v;
+    }
+    if let Some(v) = number("--seed-front") {
+        segmentation.seed_front = v;
+    }
     settings.worker = WorkerConfig {
         timeout: Duration::from_secs(10),
         ..WorkerConfig::default()
