@@ -107,6 +107,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let d = detector(&augmented)?;
         let sg =
             run_sequence_with_rejection(&mut augmented, &settings, Some(d), RejectionMode::Fused)?;
+        let kept: Vec<usize> = sg
+            .frames
+            .iter()
+            .map(|f| f.rejection.keypoints_after)
+            .collect();
+        eprintln!(
+            "  sg: kept {}/{} keypoints, fewest in a frame {}, frames under 500 kept {}, fit fallbacks {}, survivor fallbacks {}, detector failures {}, precision / recall against the masks {}",
+            sg.stats.keypoints_after,
+            sg.stats.keypoints_before,
+            kept.iter().min().copied().unwrap_or(0),
+            kept.iter().filter(|k| **k < 500).count(),
+            sg.stats.fit_fallbacks,
+            sg.stats.survivor_fallbacks,
+            sg.stats.detector_failures,
+            sg.stats
+                .mask
+                .as_ref()
+                .map_or("none".to_string(), |m| format!("{:.3} / {:.3}", m.precision(), m.recall())),
+        );
         let (a_clean, a_off, a_sg) = (
             ate(&clean_truth, &clean_off),
             ate(&truth, &off),
