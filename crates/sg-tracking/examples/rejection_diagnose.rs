@@ -559,29 +559,20 @@ fn diagnose(
             }
         }
         if dumps.contains(&index) {
-            let path = format!("/tmp/diagnose-{}-{index}.png", preset.name());
-            dump(
-                frame,
-                &features.keypoints,
-                &outcome,
-                &boxes,
-                &segmentation,
-                factor,
-                &path,
-                false,
-            );
-            eprintln!("wrote {path}");
-            let path = format!("/tmp/diagnose-{}-{index}-cells.png", preset.name());
-            dump(
-                frame,
-                &features.keypoints,
-                &outcome,
-                &boxes,
-                &segmentation,
-                factor,
-                &path,
-                true,
-            );
+            for (suffix, cells) in [("", false), ("-cells", true)] {
+                let path = format!("/tmp/diagnose-{}-{index}{suffix}.png", preset.name());
+                dump(
+                    frame,
+                    &features.keypoints,
+                    &outcome,
+                    &boxes,
+                    &segmentation,
+                    factor,
+                    &path,
+                    cells,
+                );
+                eprintln!("wrote {path}");
+            }
         }
         let previous = &rendered[index - 1];
         let entry = blocks.entry(index / block).or_default();

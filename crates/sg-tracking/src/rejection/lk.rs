@@ -349,34 +349,27 @@ pub fn track_parallel(
             done.push((chunk, track(settings, from, to, part)));
         }
     };
-    let mut parts: Vec<(usize, Vec<LkTrack>)> = std::thread::scope(|scope| {
+    let mut slots: Vec<Option<Vec<LkTrack>>> = vec![None; chunks];
+    std::thread::scope(|scope| {
         let helpers: Vec<_> = (1..threads).map(|_| scope.spawn(work)).collect();
-        let mut parts = work();
-        for helper in helpers {
-            // A helper that panicked loses its chunks; they are tracked again below.
-            if let Ok(more) = helper.join() {
-                parts.extend(more);
+        let mut done = work();
+        // A helper that panicked loses its chunks; they are tracked again below.
+        for more in helpers.into_iter().filter_map(|h| h.join().ok()) {
+            done.extend(more);
+        }
+        for (chunk, tracks) in done {
+            slots[chunk] = Some(tracks);
+        }
+    });
+    let mut out = Vec::with_capacity(points.len());
+    for (chunk, slot) in slots.into_iter().enumerate() {
+        match slot {
+            Some(tracks) => out.extend(tracks),
+            None => {
+                let part = &points[chunk * CHUNK..((chunk + 1) * CHUNK).min(points.len())];
+                track_into(settings, from, to, part, &mut out);
             }
         }
-        parts
-    });
-    parts.sort_by_key(|(chunk, _)| *chunk);
-    let mut out = Vec::with_capacity(points.len());
-    let mut expected = 0;
-    for (chunk, tracks) in parts {
-        // Chunks a failed helper had taken are redone on this thread.
-        while expected < chunk {
-            let part = &points[expected * CHUNK..((expected + 1) * CHUNK).min(points.len())];
-            track_into(settings, from, to, part, &mut out);
-            expected += 1;
-        }
-        out.extend(tracks);
-        expected = chunk + 1;
-    }
-    while expected < chunks {
-        let part = &points[expected * CHUNK..((expected + 1) * CHUNK).min(points.len())];
-        track_into(settings, from, to, part, &mut out);
-        expected += 1;
     }
     out
 }
@@ -412,39 +405,52 @@ pub fn track_into(
     track_body(&Scalar, settings, from, to, points, out);
 }
 
+/// The source window of one point at one level: the interpolated image and gradients, rows of
+/// `row` values (`window` rounded up to whole registers; the extra columns have zero
+/// gradients, so they add nothing to any sum).
+struct Template {
+    window: usize,
+    row: usize,
+    values: Vec<f32>,
+    x: Vec<f32>,
+    y: Vec<f32>,
+}
+
+impl Template {
+    fn new(window: usize) -> Self {
+        let row = window.div_ceil(LANES) * LANES;
+        Self {
+            window,
+            row,
+            values: vec![0.0; row * window],
+            x: vec![0.0; row * window],
+            y: vec![0.0; row * window],
+        }
+    }
+}
+
 /// The two inner loops of the tracker, per window: the template (interpolated image and
 /// gradients of the source window, and the gradient matrix) and the mismatch vector of one
 /// Gauss-Newton step.
 trait Kernel {
-    /// Fills `template`, `template_x`, `template_y` (rows of `row` values, the columns from
-    /// `window` on with zero gradients) from `level`'s window at corner `(cx, cy)` with
-    /// bilinear weights `w`; returns the sums `[gx gx, gx gy, gy gy]`.
-    #[allow(clippy::too_many_arguments)]
+    /// Fills `template` from `level`'s window at `corner` with bilinear weights `w`; returns
+    /// the sums `[gx gx, gx gy, gy gy]`.
     fn template(
         &self,
         level: &Level,
         corner: (isize, isize),
         w: &[f32; 4],
-        window: usize,
-        row: usize,
-        template: &mut [f32],
-        template_x: &mut [f32],
-        template_y: &mut [f32],
+        template: &mut Template,
     ) -> [f32; 3];
 
-    /// The sums `[(J - I) gx, (J - I) gy]` over the window of `level` at corner `(nx, ny)`
-    /// with bilinear weights `w` against the template.
-    #[allow(clippy::too_many_arguments)]
+    /// The sums `[(J - I) gx, (J - I) gy]` over the window of `level` at `corner` with
+    /// bilinear weights `w` against `template`.
     fn mismatch(
         &self,
         level: &Level,
         corner: (isize, isize),
         w: &[f32; 4],
-        window: usize,
-        row: usize,
-        template: &[f32],
-        template_x: &[f32],
-        template_y: &[f32],
+        template: &Template,
     ) -> [f32; 2];
 }
 
@@ -457,12 +463,9 @@ impl Kernel for Scalar {
         level: &Level,
         (cx, cy): (isize, isize),
         w: &[f32; 4],
-        window: usize,
-        row: usize,
-        template: &mut [f32],
-        template_x: &mut [f32],
-        template_y: &mut [f32],
+        template: &mut Template,
     ) -> [f32; 3] {
+        let (window, row) = (template.window, template.row);
         let mut a11 = [0.0f32; LANES];
         let mut a12 = [0.0f32; LANES];
         let mut a22 = [0.0f32; LANES];
@@ -470,21 +473,21 @@ impl Kernel for Scalar {
             let at = level.index(cx, cy + y as isize);
             let range = at..at + row + 1;
             let below = at + level.stride..at + level.stride + row + 1;
-            let t = &mut template[y * row..(y + 1) * row];
+            let t = &mut template.values[y * row..(y + 1) * row];
             interpolate_row(
                 t,
                 &level.image[range.clone()],
                 &level.image[below.clone()],
                 w,
             );
-            let tx = &mut template_x[y * row..(y + 1) * row];
+            let tx = &mut template.x[y * row..(y + 1) * row];
             interpolate_row(
                 tx,
                 &level.gradient_x[range.clone()],
                 &level.gradient_x[below.clone()],
                 w,
             );
-            let ty = &mut template_y[y * row..(y + 1) * row];
+            let ty = &mut template.y[y * row..(y + 1) * row];
             interpolate_row(ty, &level.gradient_y[range], &level.gradient_y[below], w);
             tx[window..].fill(0.0);
             ty[window..].fill(0.0);
@@ -504,12 +507,9 @@ impl Kernel for Scalar {
         level: &Level,
         (nx, ny): (isize, isize),
         w: &[f32; 4],
-        window: usize,
-        row: usize,
-        template: &[f32],
-        template_x: &[f32],
-        template_y: &[f32],
+        template: &Template,
     ) -> [f32; 2] {
+        let (window, row) = (template.window, template.row);
         let mut warped = [0.0f32; 64];
         let warped = &mut warped[..row.min(64)];
         let mut b1 = [0.0f32; LANES];
@@ -528,9 +528,9 @@ impl Kernel for Scalar {
                 );
                 let offset = y * row + start;
                 for (x, j) in part.iter().enumerate() {
-                    let difference = j - template[offset + x];
-                    b1[x % LANES] += difference * template_x[offset + x];
-                    b2[x % LANES] += difference * template_y[offset + x];
+                    let difference = j - template.values[offset + x];
+                    b1[x % LANES] += difference * template.x[offset + x];
+                    b2[x % LANES] += difference * template.y[offset + x];
                 }
             }
         }
@@ -543,7 +543,7 @@ mod avx2 {
     //! The kernel in AVX2 + FMA intrinsics, 8 columns of the window at a time.
     use std::arch::x86_64::*;
 
-    use super::{Kernel, Level, LANES};
+    use super::{Kernel, Level, Template, LANES};
 
     /// AVX2 + FMA kernel; construct only after checking the CPU has both.
     pub(super) struct Avx2;
@@ -572,35 +572,33 @@ mod avx2 {
         lanes.iter().sum()
     }
 
-    /// Panics unless every read of a `window` x `row` window at `corner` (one more column and
-    /// row for the interpolation) lies in `level`'s buffers.
-    fn check_bounds(level: &Level, corner: (isize, isize), window: usize, row: usize) {
+    /// Panics unless every read of `template`'s window at `corner` (one more column and row
+    /// for the interpolation) lies in `level`'s buffers and the template holds its rows.
+    fn check_bounds(level: &Level, corner: (isize, isize), template: &Template) {
+        let (window, row) = (template.window, template.row);
         let first = level.index(corner.0, corner.1);
         let last = level.index(corner.0, corner.1 + window as isize) + row + 1;
         assert!(
             first < level.image.len() && last <= level.image.len(),
             "LK window outside the padded level"
         );
+        let size = window * row;
+        assert!(row % LANES == 0 && template.values.len() >= size);
+        assert!(template.x.len() >= size && template.y.len() >= size);
     }
 
     #[target_feature(enable = "avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
     unsafe fn template(
         level: &Level,
         corner: (isize, isize),
         w: &[f32; 4],
-        window: usize,
-        row: usize,
-        template: &mut [f32],
-        template_x: &mut [f32],
-        template_y: &mut [f32],
+        template: &mut Template,
     ) -> [f32; 3] {
         // SAFETY: AVX2 and FMA are there (the caller's contract); every pointer read is
         // inside the buffers checked at the start.
         unsafe {
-            check_bounds(level, corner, window, row);
-            assert!(template.len() >= window * row && template_x.len() >= window * row);
-            assert!(template_y.len() >= window * row && row % LANES == 0);
+            check_bounds(level, corner, template);
+            let (window, row) = (template.window, template.row);
             let w = w.map(|v| _mm256_set1_ps(v));
             let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
             let (mut a11, mut a12, mut a22) = (
@@ -625,9 +623,9 @@ mod avx2 {
                         interpolate(level.gradient_y.as_ptr().add(at + c), level.stride, &w),
                     );
                     let o = y * row + c;
-                    _mm256_storeu_ps(template.as_mut_ptr().add(o), i);
-                    _mm256_storeu_ps(template_x.as_mut_ptr().add(o), gx);
-                    _mm256_storeu_ps(template_y.as_mut_ptr().add(o), gy);
+                    _mm256_storeu_ps(template.values.as_mut_ptr().add(o), i);
+                    _mm256_storeu_ps(template.x.as_mut_ptr().add(o), gx);
+                    _mm256_storeu_ps(template.y.as_mut_ptr().add(o), gy);
                     a11 = _mm256_fmadd_ps(gx, gx, a11);
                     a12 = _mm256_fmadd_ps(gx, gy, a12);
                     a22 = _mm256_fmadd_ps(gy, gy, a22);
@@ -638,23 +636,17 @@ mod avx2 {
     }
 
     #[target_feature(enable = "avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
     unsafe fn mismatch(
         level: &Level,
         corner: (isize, isize),
         w: &[f32; 4],
-        window: usize,
-        row: usize,
-        template: &[f32],
-        template_x: &[f32],
-        template_y: &[f32],
+        template: &Template,
     ) -> [f32; 2] {
         // SAFETY: AVX2 and FMA are there (the caller's contract); every pointer read is
         // inside the buffers checked at the start.
         unsafe {
-            check_bounds(level, corner, window, row);
-            assert!(template.len() >= window * row && template_x.len() >= window * row);
-            assert!(template_y.len() >= window * row && row % LANES == 0);
+            check_bounds(level, corner, template);
+            let (window, row) = (template.window, template.row);
             let w = w.map(|v| _mm256_set1_ps(v));
             let (mut b1, mut b2) = (_mm256_setzero_ps(), _mm256_setzero_ps());
             for y in 0..window {
@@ -662,15 +654,16 @@ mod avx2 {
                 for c in (0..row).step_by(LANES) {
                     let j = interpolate(level.image.as_ptr().add(at + c), level.stride, &w);
                     let o = y * row + c;
-                    let difference = _mm256_sub_ps(j, _mm256_loadu_ps(template.as_ptr().add(o)));
+                    let difference =
+                        _mm256_sub_ps(j, _mm256_loadu_ps(template.values.as_ptr().add(o)));
                     b1 = _mm256_fmadd_ps(
                         difference,
-                        _mm256_loadu_ps(template_x.as_ptr().add(o)),
+                        _mm256_loadu_ps(template.x.as_ptr().add(o)),
                         b1,
                     );
                     b2 = _mm256_fmadd_ps(
                         difference,
-                        _mm256_loadu_ps(template_y.as_ptr().add(o)),
+                        _mm256_loadu_ps(template.y.as_ptr().add(o)),
                         b2,
                     );
                 }
@@ -685,15 +678,11 @@ mod avx2 {
             level: &Level,
             corner: (isize, isize),
             w: &[f32; 4],
-            window: usize,
-            row: usize,
-            t: &mut [f32],
-            tx: &mut [f32],
-            ty: &mut [f32],
+            template: &mut Template,
         ) -> [f32; 3] {
             // SAFETY: `Avx2` is built only on CPUs with AVX2 and FMA; the reads are
             // bounds-checked against the level's buffers and the template's length.
-            unsafe { template(level, corner, w, window, row, t, tx, ty) }
+            unsafe { self::template(level, corner, w, template) }
         }
 
         fn mismatch(
@@ -701,14 +690,10 @@ mod avx2 {
             level: &Level,
             corner: (isize, isize),
             w: &[f32; 4],
-            window: usize,
-            row: usize,
-            t: &[f32],
-            tx: &[f32],
-            ty: &[f32],
+            template: &Template,
         ) -> [f32; 2] {
             // SAFETY: as for `template`.
-            unsafe { mismatch(level, corner, w, window, row, t, tx, ty) }
+            unsafe { self::mismatch(level, corner, w, template) }
         }
     }
 }
@@ -757,14 +742,10 @@ fn track_body<K: Kernel>(
 ) {
     let window = from.window;
     let half = ((window - 1) / 2) as f32;
-    // Row length rounded up to whole registers; the extra columns carry zero gradients.
-    let row = window.div_ceil(LANES) * LANES;
     let area = (window * window) as f32;
     let top = settings.max_level.min(from.levels.len() - 1);
     let epsilon_squared = settings.epsilon * settings.epsilon;
-    let mut template = vec![0.0f32; row * window];
-    let mut template_x = vec![0.0f32; row * window];
-    let mut template_y = vec![0.0f32; row * window];
+    let mut template = Template::new(window);
     let limit = window as isize;
     for point in points {
         let mut next = [0.0f32; 2];
@@ -800,16 +781,7 @@ fn track_body<K: Kernel>(
                 continue;
             }
             let w = weights(corner[0] - ix, corner[1] - iy);
-            let [a11, a12, a22] = kernel.template(
-                source,
-                (cx, cy),
-                &w,
-                window,
-                row,
-                &mut template,
-                &mut template_x,
-                &mut template_y,
-            );
+            let [a11, a12, a22] = kernel.template(source, (cx, cy), &w, &mut template);
             let (a11, a12, a22) = (a11 * MATRIX_SCALE, a12 * MATRIX_SCALE, a22 * MATRIX_SCALE);
             let determinant = a11 * a22 - a12 * a12;
             let min_eigen =
@@ -839,16 +811,7 @@ fn track_body<K: Kernel>(
                     break;
                 }
                 let w = weights(next[0] - jx, next[1] - jy);
-                let [b1, b2] = kernel.mismatch(
-                    target,
-                    (nx, ny),
-                    &w,
-                    window,
-                    row,
-                    &template,
-                    &template_x,
-                    &template_y,
-                );
+                let [b1, b2] = kernel.mismatch(target, (nx, ny), &w, &template);
                 let (b1, b2) = (
                     b1 * (INTENSITY_SCALE * MATRIX_SCALE),
                     b2 * (INTENSITY_SCALE * MATRIX_SCALE),

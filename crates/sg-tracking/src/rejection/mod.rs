@@ -484,32 +484,22 @@ impl DynamicFeatureRejector {
         let spare = self.spare_pyramid.take();
         let settings = self.settings;
         let (extracted, joined, lk_wait) = std::thread::scope(|scope| {
-            let (sender, receiver) = crossbeam_channel::unbounded::<Vec<Point2f>>();
+            let (sender, receiver) = crossbeam_channel::unbounded::<Vec<[f32; 2]>>();
             let worker = scope.spawn(move || {
                 let start = Instant::now();
-                let result = flow_pyramid(&settings, grey, spare).and_then(|pyramid| {
-                    let raw = match &previous {
-                        Some(prev) => {
-                            let mut raw = RawFlow::default();
-                            for batch in receiver.iter() {
-                                lk_batch(&settings, &pyramid, prev, &batch, &mut raw, 1)?;
-                            }
-                            Some(raw)
-                        }
-                        None => None,
-                    };
-                    Ok((pyramid, raw))
+                let pyramid = flow_pyramid(&settings, grey, spare);
+                let raw = previous.as_ref().map(|prev| {
+                    let mut raw = RawFlow::default();
+                    for batch in receiver.iter() {
+                        lk_batch(&settings, &pyramid, prev, &batch, &mut raw, 1);
+                    }
+                    raw
                 });
-                (result, start.elapsed(), previous)
+                (pyramid, raw, start.elapsed(), previous)
             });
             let extracted = tracker.extract_streaming(grey, &mut |positions| {
-                // A send fails only when the flow thread gave up (its error is reported).
-                let _ = sender.send(
-                    positions
-                        .iter()
-                        .map(|p| Point2f::new(p.x as f32, p.y as f32))
-                        .collect(),
-                );
+                // A send fails only when the flow thread panicked (reported below).
+                let _ = sender.send(positions.iter().map(|p| [p.x as f32, p.y as f32]).collect());
             });
             drop(sender);
             let wait = Instant::now();
@@ -518,7 +508,7 @@ impl DynamicFeatureRejector {
         });
         let features = extracted?;
         let flow = match joined {
-            Ok((Ok((pyramid, raw)), lk_time, previous)) => {
+            Ok((pyramid, raw, lk_time, previous)) => {
                 self.previous_pyramid = previous;
                 Some(FrameFlow {
                     pyramid,
@@ -526,13 +516,6 @@ impl DynamicFeatureRejector {
                     lk_time,
                     lk_wait,
                 })
-            }
-            Ok((Err(e), _, previous)) => {
-                self.previous_pyramid = previous;
-                tracing::warn!(
-                    "optical flow alongside extraction failed ({e}); computing it after"
-                );
-                None
             }
             Err(_) => {
                 tracing::warn!(
@@ -589,7 +572,7 @@ impl DynamicFeatureRejector {
             (_, Some(p)) => Some(p),
             (_, None) => {
                 let lk_start = Instant::now();
-                let p = flow_pyramid(&self.settings, grey, self.spare_pyramid.take())?;
+                let p = flow_pyramid(&self.settings, grey, self.spare_pyramid.take());
                 stats.lk_time += lk_start.elapsed();
                 Some(p)
             }
@@ -608,10 +591,8 @@ impl DynamicFeatureRejector {
                 (None, Some(current), Some(previous)) => {
                     let lk_start = Instant::now();
                     let mut raw = RawFlow::default();
-                    let positions: Vec<Point2f> = keypoints
-                        .iter()
-                        .map(|k| Point2f::new(k.x as f32, k.y as f32))
-                        .collect();
+                    let positions: Vec<[f32; 2]> =
+                        keypoints.iter().map(|k| [k.x as f32, k.y as f32]).collect();
                     lk_batch(
                         &self.settings,
                         current,
@@ -619,7 +600,7 @@ impl DynamicFeatureRejector {
                         &positions,
                         &mut raw,
                         self.settings.lk_threads,
-                    )?;
+                    );
                     stats.lk_time += lk_start.elapsed();
                     Some(raw)
                 }
@@ -755,7 +736,7 @@ impl DynamicFeatureRejector {
                             ))
                         })
                         .collect::<Vec<_>>(),
-                )?;
+                );
                 let with_partner: Vec<usize> = candidates
                     .into_iter()
                     .filter(|&i| previous_points[i].is_some())
@@ -1071,15 +1052,15 @@ fn flow_pyramid(
     settings: &RejectorSettings,
     grey: &GrayImage,
     spare: Option<FlowPyramid>,
-) -> RejectionResult<FlowPyramid> {
+) -> FlowPyramid {
     let settings = lk_settings(settings);
-    Ok(match spare {
+    match spare {
         Some(mut pyramid) => {
             pyramid.rebuild(grey, &settings);
             pyramid
         }
         None => lk::LkPyramid::build(grey, &settings),
-    })
+    }
 }
 
 /// Pyramidal LK of `points` (current image, raw pixels) into the previous image; appends the
@@ -1088,17 +1069,15 @@ fn lk_batch(
     settings: &RejectorSettings,
     current: &FlowPyramid,
     previous: &FlowPyramid,
-    points: &[Point2f],
+    points: &[[f32; 2]],
     out: &mut RawFlow,
     threads: usize,
-) -> RejectionResult<()> {
-    let points: Vec<[f32; 2]> = points.iter().map(|p| [p.x, p.y]).collect();
-    for track in lk::track_parallel(&lk_settings(settings), current, previous, &points, threads) {
+) {
+    for track in lk::track_parallel(&lk_settings(settings), current, previous, points, threads) {
         out.tracked
             .push(Point2f::new(track.position[0], track.position[1]));
         out.status.push(u8::from(track.found));
     }
-    Ok(())
 }
 
 /// For each `(tracked, keypoint)` pair: the tracked point (previous image) tracked back into
@@ -1110,14 +1089,14 @@ fn backward_check(
     current: &FlowPyramid,
     previous: &FlowPyramid,
     pairs: &[(Point2f, Point2f)],
-) -> RejectionResult<Vec<bool>> {
+) -> Vec<bool> {
     if pairs.is_empty() || !settings.max_forward_backward_error.is_finite() {
-        return Ok(vec![true; pairs.len()]);
+        return vec![true; pairs.len()];
     }
     let from: Vec<[f32; 2]> = pairs.iter().map(|p| [p.0.x, p.0.y]).collect();
     let back = lk::track(&lk_settings(settings), previous, current, &from);
     let limit = settings.max_forward_backward_error * settings.max_forward_backward_error;
-    Ok(pairs
+    pairs
         .iter()
         .zip(back)
         .map(|((_, keypoint), b)| {
@@ -1127,7 +1106,7 @@ fn backward_check(
             );
             b.found && dx * dx + dy * dy <= limit
         })
-        .collect())
+        .collect()
 }
 
 /// Bilinear grey value at `(x, y)`, `None` outside the image.
