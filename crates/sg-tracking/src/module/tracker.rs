@@ -120,6 +120,31 @@ pub struct TrackerSettings {
     pub reinit_after_lost: u64,
     /// Pose optimiser.
     pub pose: PoseOptimizerSettings,
+    /// Constant velocity in time rather than per frame: when the time since the last frame
+    /// differs by more than a quarter from the interval the velocity was measured over (a
+    /// dropped frame: TUM's fr1 sequences skip up to 0.16 s), the motion model predicts
+    /// `V^r` (the velocity's twist scaled by the ratio `r`, at most
+    /// [`MAX_VELOCITY_SCALE`]) instead of `V`. ORB-SLAM2 applies `V` once per frame.
+    pub motion_model_in_time: bool,
+}
+
+/// Largest ratio of the time since the last frame to the velocity's interval that the motion
+/// model extrapolates over ([`TrackerSettings::motion_model_in_time`]); longer gaps use this.
+pub const MAX_VELOCITY_SCALE: f64 = 8.0;
+
+/// The motion model's prediction of the pose change over `elapsed` seconds from a velocity
+/// measured over `interval` seconds ([`TrackerSettings::motion_model_in_time`]): `velocity`
+/// itself when the two agree within a quarter or either is not positive and finite, else
+/// `exp(r log(velocity))` with `r = elapsed / interval` capped at [`MAX_VELOCITY_SCALE`].
+pub fn velocity_over(velocity: &Isometry3<f64>, interval: f64, elapsed: f64) -> Isometry3<f64> {
+    if !(interval > 0.0 && elapsed > 0.0 && interval.is_finite() && elapsed.is_finite()) {
+        return *velocity;
+    }
+    let ratio = (elapsed / interval).min(MAX_VELOCITY_SCALE);
+    if (ratio - 1.0).abs() <= 0.25 {
+        return *velocity;
+    }
+    sg_geometry::se3::exp_se3(&(sg_geometry::se3::log_se3(velocity) * ratio))
 }
 
 impl Default for TrackerSettings {
@@ -149,6 +174,7 @@ impl Default for TrackerSettings {
             max_queued_keyframes: 3,
             reinit_after_lost: 5,
             pose: PoseOptimizerSettings::default(),
+            motion_model_in_time: true,
         }
     }
 }
@@ -228,6 +254,8 @@ pub struct Tracker {
     last_frame: Option<Frame>,
     /// `T_cl`: last frame to current frame.
     velocity: Option<Isometry3<f64>>,
+    /// Seconds between the two frames `velocity` was measured from.
+    velocity_interval: f64,
     reference_keyframe: Option<KeyFrameId>,
     last_keyframe_frame: u64,
     last_reinit_frame: Option<u64>,
@@ -324,6 +352,7 @@ impl Tracker {
             next_frame_id: 0,
             last_frame: None,
             velocity: None,
+            velocity_interval: 0.0,
             reference_keyframe: None,
             last_keyframe_frame: 0,
             last_reinit_frame: None,
@@ -953,6 +982,10 @@ impl Tracker {
                     .and_then(|l| l.camera_from_world)
                     .filter(|_| report.state != TrackingState::Lost || report.new_segment)
                     .map(|tlw| renormalized(&(tcw * tlw.inverse())));
+                self.velocity_interval = self
+                    .last_frame
+                    .as_ref()
+                    .map_or(0.0, |l| frame.timestamp - l.timestamp);
                 if report.new_segment {
                     self.velocity = None;
                 }
@@ -1022,6 +1055,15 @@ impl Tracker {
         };
         let Some(tlw) = last.camera_from_world else {
             return false;
+        };
+        let velocity = if self.settings.motion_model_in_time {
+            velocity_over(
+                &velocity,
+                self.velocity_interval,
+                frame.timestamp - last.timestamp,
+            )
+        } else {
+            velocity
         };
         frame.camera_from_world = Some(renormalized(&(velocity * tlw)));
         let mut matches = search_last_frame(frame, last, self.settings.motion_window, true);
@@ -1324,5 +1366,43 @@ impl Tracker {
             .keyframes()
             .map(|k| (k.timestamp, k.world_from_camera()))
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    fn close(a: &Isometry3<f64>, b: &Isometry3<f64>) -> bool {
+        (a.translation.vector - b.translation.vector).norm() < 1e-12
+            && a.rotation.angle_to(&b.rotation) < 1e-12
+    }
+
+    #[test]
+    fn velocity_over_scales_the_twist_by_the_time_ratio() {
+        let velocity = Isometry3::from_parts(
+            Translation3::new(0.01, -0.004, 0.02),
+            UnitQuaternion::from_scaled_axis(Vector3::new(0.003, 0.01, -0.002)),
+        );
+        // Twice the interval: the same motion twice (exp(2 xi) = exp(xi) exp(xi)).
+        assert!(close(
+            &velocity_over(&velocity, 1.0 / 30.0, 2.0 / 30.0),
+            &(velocity * velocity)
+        ));
+        // Five frames' time (a 0.16 s gap in a 30 Hz stream).
+        let five = velocity * velocity * velocity * velocity * velocity;
+        let predicted = velocity_over(&velocity, 0.032, 0.16);
+        assert!((predicted.translation.vector - five.translation.vector).norm() < 1e-12);
+        assert!(predicted.rotation.angle_to(&five.rotation) < 1e-12);
+        // Within a quarter of the interval, or without usable times: the velocity itself.
+        assert_eq!(velocity_over(&velocity, 0.033, 0.036), velocity);
+        assert_eq!(velocity_over(&velocity, 0.0, 0.033), velocity);
+        assert_eq!(velocity_over(&velocity, 0.033, -1.0), velocity);
+        assert_eq!(velocity_over(&velocity, f64::NAN, 0.033), velocity);
+        // Long gaps extrapolate at most MAX_VELOCITY_SCALE intervals.
+        let capped = velocity_over(&velocity, 0.033, 10.0);
+        let limit = velocity_over(&velocity, 1.0, MAX_VELOCITY_SCALE);
+        assert!(close(&capped, &limit));
     }
 }
