@@ -189,7 +189,14 @@ fn rejection_only(
             continue;
         };
         for (i, k) in features.keypoints.iter().enumerate() {
-            score.add(mask, k.x, k.y, outcome.keep[i], outcome.labels[i]);
+            score.add(
+                mask,
+                k.x,
+                k.y,
+                outcome.keep[i],
+                outcome.labels[i],
+                outcome.layers.get(i).copied(),
+            );
             let (on, near) = mask_membership(mask, k.x, k.y);
             if !on && !near && !outcome.keep[i] {
                 let in_region = outcome

@@ -6,7 +6,7 @@
 //! process: the rejection stage's cost).
 //!
 //! ```text
-//! cargo run --release -p sg-tracking --example augmented_fr1 -- [--out DIR] [--seed 3] [--runs 1] [--actors 2] [--synchronous]
+//! cargo run --release -p sg-tracking --example augmented_fr1 -- [--out DIR] [--seed 3] [--runs 1] [--actors 2] [--synchronous] [--oracle] [--clean-sg] [--dump DIR]
 //! ```
 
 use std::path::PathBuf;
@@ -18,11 +18,112 @@ use sg_geometry::trajectory::Trajectory;
 use sg_geometry::{RejectionMode, RgbdCameraSettings};
 use sg_sim::augment::{augment, AugmentOptions};
 use sg_tracking::rejection::{
-    run_sequence_with_rejection, DegradeSettings, DegradedDetector, RunOutput, RunSettings,
+    run_sequence_with_rejection, DegradeSettings, DegradedDetector, FrameSource, RejectionResult,
+    RunOutput, RunSettings, SourceFrame,
 };
+
+/// The augmented sequence with its dynamic masks (`masks.txt`: `timestamp masks/<file>.png`,
+/// 255 where a composited person is the nearest surface), for precision / recall and the
+/// oracle run.
+struct MaskedSequence {
+    sequence: TumSequence,
+    masks: Vec<(f64, PathBuf)>,
+}
+
+impl MaskedSequence {
+    fn open(
+        dir: &std::path::Path,
+        camera: &RgbdCameraSettings,
+    ) -> Result<Self, Box<dyn std::error::Error>> {
+        let sequence = TumSequence::open_with_settings(dir, camera)?;
+        let list = std::fs::read_to_string(dir.join("masks.txt"))?;
+        let mut masks = Vec::new();
+        for line in list
+            .lines()
+            .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        {
+            let mut fields = line.split_whitespace();
+            if let (Some(t), Some(file)) = (fields.next(), fields.next()) {
+                masks.push((t.parse::<f64>()?, dir.join(file)));
+            }
+        }
+        masks.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Ok(Self { sequence, masks })
+    }
+}
+
+impl FrameSource for MaskedSequence {
+    fn len(&self) -> usize {
+        FrameSource::len(&self.sequence)
+    }
+
+    fn frame(&mut self, index: usize) -> RejectionResult<SourceFrame> {
+        let mut frame = self.sequence.frame(index)?;
+        let i = self.masks.partition_point(|m| m.0 < frame.timestamp - 1e-4);
+        frame.dynamic_mask = self
+            .masks
+            .get(i)
+            .filter(|m| (m.0 - frame.timestamp).abs() < 1e-4)
+            .and_then(|m| image::open(&m.1).ok())
+            .map(|m| m.to_luma8());
+        Ok(frame)
+    }
+}
 
 fn ate(groundtruth: &Trajectory, output: &RunOutput) -> f64 {
     output.ate(groundtruth).unwrap_or(f64::NAN)
+}
+
+/// Writes `output`'s trajectory in TUM format (`timestamp tx ty tz qx qy qz qw`).
+fn write_tum(path: &std::path::Path, output: &RunOutput) -> std::io::Result<()> {
+    use std::fmt::Write as _;
+    let mut text = String::new();
+    for (t, pose) in &output.trajectory {
+        let (p, q) = sg_geometry::se3::isometry_to_tum(pose);
+        let _ = writeln!(
+            text,
+            "{t:.6} {:.6} {:.6} {:.6} {:.6} {:.6} {:.6} {:.6}",
+            p[0], p[1], p[2], q[0], q[1], q[2], q[3]
+        );
+    }
+    std::fs::write(path, text)
+}
+
+/// Writes one CSV row per frame: tracking state, keypoints, inliers, keyframe, rejection counts.
+fn write_frames(path: &std::path::Path, output: &RunOutput) -> std::io::Result<()> {
+    use std::fmt::Write as _;
+    let mut text = String::from(
+        "frame,timestamp,state,keypoints,inliers,keyframe,kept,dynamic,f_inliers,regions,segmented,held,on_object,fit_fallback,survivor_fallback,detections,tp,fp,fp_on_object,fn\n",
+    );
+    for f in &output.frames {
+        let r = &f.rejection;
+        let m = f.mask.unwrap_or_default();
+        let _ = writeln!(
+            text,
+            "{},{:.6},{:?},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            f.report.frame_id,
+            f.report.timestamp,
+            f.report.state,
+            f.report.keypoints,
+            f.report.inliers,
+            u8::from(f.report.keyframe),
+            r.keypoints_after,
+            r.dynamic,
+            r.fundamental_inliers,
+            r.regions,
+            r.segmented_regions,
+            r.held_regions,
+            r.on_object,
+            u8::from(r.fit_fallback),
+            u8::from(r.survivor_fallback),
+            f.detections,
+            m.true_positives,
+            m.false_positives,
+            m.false_positives_on_object,
+            m.false_negatives,
+        );
+    }
+    std::fs::write(path, text)
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -99,12 +200,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let clean_truth = clean.groundtruth().ok_or("no ground truth")?.clone();
         let clean_off =
             run_sequence_with_rejection(&mut clean, &settings, None, RejectionMode::Off)?;
-        let mut augmented = TumSequence::open_with_settings(&out, &camera)?;
-        let truth = augmented.groundtruth().ok_or("no ground truth")?.clone();
-        let d = detector(&augmented)?;
+        let mut augmented = MaskedSequence::open(&out, &camera)?;
+        let truth = augmented
+            .sequence
+            .groundtruth()
+            .ok_or("no ground truth")?
+            .clone();
+        let d = detector(&augmented.sequence)?;
         let off =
             run_sequence_with_rejection(&mut augmented, &settings, Some(d), RejectionMode::Off)?;
-        let d = detector(&augmented)?;
+        let d = detector(&augmented.sequence)?;
         let sg =
             run_sequence_with_rejection(&mut augmented, &settings, Some(d), RejectionMode::Fused)?;
         let kept: Vec<usize> = sg
@@ -113,7 +218,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .map(|f| f.rejection.keypoints_after)
             .collect();
         eprintln!(
-            "  sg: kept {}/{} keypoints, fewest in a frame {}, frames under 500 kept {}, fit fallbacks {}, survivor fallbacks {}, detector failures {}, precision / recall against the masks {}",
+            "  sg: kept {}/{} keypoints, fewest in a frame {}, frames under 500 kept {}, fit fallbacks {}, survivor fallbacks {}, detector failures {}, precision / recall against the masks {}, false positives on a segmented object {}",
             sg.stats.keypoints_after,
             sg.stats.keypoints_before,
             kept.iter().min().copied().unwrap_or(0),
@@ -125,7 +230,51 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .mask
                 .as_ref()
                 .map_or("none".to_string(), |m| format!("{:.3} / {:.3}", m.precision(), m.recall())),
+            sg.stats.mask.map_or(0, |m| m.false_positives_on_object),
         );
+        // `--clean-sg`: `sg` on the clean sequence without a detector (the geometric test alone,
+        // nothing dynamic in view): what the rejection costs a static scene.
+        if args.iter().any(|a| a == "--clean-sg") {
+            let mut clean = TumSequence::open_with_settings(&clean_dir, &camera)?;
+            let clean_sg =
+                run_sequence_with_rejection(&mut clean, &settings, None, RejectionMode::Fused)?;
+            println!(
+                "run {run}: clean sg (no detector) ATE {:.4} m, kept {}/{}",
+                ate(&clean_truth, &clean_sg),
+                clean_sg.stats.keypoints_after,
+                clean_sg.stats.keypoints_before
+            );
+        }
+        // `--oracle`: `sg` with the masks deciding which keypoints go (the rejection's ceiling).
+        if args.iter().any(|a| a == "--oracle") {
+            let mut oracle_settings = settings.clone();
+            oracle_settings.oracle = true;
+            let d = detector(&augmented.sequence)?;
+            let oracle = run_sequence_with_rejection(
+                &mut augmented,
+                &oracle_settings,
+                Some(d),
+                RejectionMode::Fused,
+            )?;
+            println!(
+                "run {run}: oracle ATE {:.4} m, kept {}/{}",
+                ate(&truth, &oracle),
+                oracle.stats.keypoints_after,
+                oracle.stats.keypoints_before
+            );
+            if let Some(dir) = value("--dump").map(PathBuf::from) {
+                std::fs::create_dir_all(&dir)?;
+                write_tum(&dir.join(format!("oracle_{run}.txt")), &oracle)?;
+                write_frames(&dir.join(format!("oracle_{run}_frames.csv")), &oracle)?;
+            }
+        }
+        if let Some(dir) = value("--dump").map(PathBuf::from) {
+            std::fs::create_dir_all(&dir)?;
+            for (name, output) in [("clean_off", &clean_off), ("off", &off), ("sg", &sg)] {
+                write_tum(&dir.join(format!("{name}_{run}.txt")), output)?;
+                write_frames(&dir.join(format!("{name}_{run}_frames.csv")), output)?;
+            }
+        }
         let (a_clean, a_off, a_sg) = (
             ate(&clean_truth, &clean_off),
             ate(&truth, &off),

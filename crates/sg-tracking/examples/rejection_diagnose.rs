@@ -219,19 +219,28 @@ fn main() {
     let dumps: Vec<usize> = value("--dump")
         .map(|l| l.split(',').filter_map(|v| v.parse().ok()).collect())
         .unwrap_or_default();
+    if let Some(dir) = value("--tum") {
+        diagnose(
+            tum_frames(std::path::Path::new(&dir), frames),
+            seed,
+            block,
+            &dumps,
+        );
+        return;
+    }
     for preset in presets {
-        diagnose(preset, frames, seed, block, cache.as_deref(), &dumps);
+        diagnose(
+            sim_frames(preset, frames, seed, cache.as_deref()),
+            seed,
+            block,
+            &dumps,
+        );
     }
 }
 
-fn diagnose(
-    preset: Preset,
-    frames: usize,
-    seed: u64,
-    block: usize,
-    cache: Option<&std::path::Path>,
-    dumps: &[usize],
-) {
+/// The frames of a sim preset (rendered, or read back from the cache) with its camera
+/// settings, names of the instance ids and annotations.
+fn sim_frames(preset: Preset, frames: usize, seed: u64, cache: Option<&std::path::Path>) -> Input {
     let options = SimOptions {
         frames: (frames > 0).then_some(frames),
         seed,
@@ -244,7 +253,6 @@ fn diagnose(
         camera,
         ..RgbdCameraSettings::tum_freiburg3()
     };
-    let factor = settings_camera.depth_map_factor;
     let mut class_of: BTreeMap<u16, String> = sim
         .world_objects()
         .into_iter()
@@ -295,6 +303,114 @@ fn diagnose(
         rendered.len(),
         start.elapsed()
     );
+    Input {
+        name: preset.name().to_string(),
+        settings_camera,
+        class_of,
+        annotations,
+        frames: rendered,
+    }
+}
+
+/// The frames of a real TUM sequence augmented with people (`sg_sim::augment`: `masks.txt`,
+/// `annotations.json` and `groundtruth.txt` beside the images). The instance ids are the
+/// mask's: `sg_sim::sim::FIRST_PERSON_ID` on a person, 0 ("scene") elsewhere; the poses are the
+/// ground truth's at the RGB timestamps; frames without a ground-truth pose or a mask are
+/// skipped.
+fn tum_frames(dir: &std::path::Path, frames: usize) -> Input {
+    let settings_camera = RgbdCameraSettings::tum_freiburg1();
+    let sequence = sg_dataset::TumSequence::open_with_settings(dir, &settings_camera)
+        .expect("the augmented sequence opens");
+    let annotations = sequence
+        .annotations()
+        .expect("annotations.json reads")
+        .expect("annotations.json exists");
+    let mut truth: Vec<(f64, nalgebra::Isometry3<f64>)> = sequence
+        .groundtruth()
+        .expect("groundtruth.txt exists")
+        .poses
+        .iter()
+        .map(|p| (p.timestamp, p.pose))
+        .collect();
+    truth.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let list = std::fs::read_to_string(dir.join("masks.txt")).expect("masks.txt reads");
+    let masks: BTreeMap<i64, std::path::PathBuf> = list
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .filter_map(|l| {
+            let mut f = l.split_whitespace();
+            let t: f64 = f.next()?.parse().ok()?;
+            Some(((t * 1e4).round() as i64, dir.join(f.next()?)))
+        })
+        .collect();
+    let person = u16::try_from(sg_sim::sim::FIRST_PERSON_ID).expect("a u16 id");
+    let count = if frames > 0 {
+        frames.min(sequence.len())
+    } else {
+        sequence.len()
+    };
+    let mut out = Vec::with_capacity(count);
+    for index in 0..count {
+        let f = sequence.load_frame(index).expect("frame loads");
+        let Some(pose) = sg_sim::augment::interpolate(&truth, f.timestamp) else {
+            continue;
+        };
+        let Some(mask) = masks
+            .get(&((f.timestamp * 1e4).round() as i64))
+            .and_then(|p| image::open(p).ok())
+            .map(|m| m.to_luma8())
+        else {
+            continue;
+        };
+        let instance_ids = mask
+            .as_raw()
+            .iter()
+            .map(|&m| if m > 127 { person } else { 0 })
+            .collect();
+        let (w, h) = (f.depth.raw.width(), f.depth.raw.height());
+        out.push(Frame {
+            timestamp: f.timestamp,
+            rgb: std::sync::Arc::new(f.rgb),
+            depth: DepthImage::new(w, h, f.depth.raw.into_raw()).expect("depth"),
+            mask,
+            instance_ids,
+            world_from_camera: pose,
+            detections: annotations.detections_at(f.timestamp).to_vec(),
+        });
+    }
+    let mut class_of = BTreeMap::new();
+    class_of.insert(0, "scene".to_string());
+    class_of.insert(person, "person".to_string());
+    Input {
+        name: dir
+            .file_name()
+            .map_or("tum".into(), |n| n.to_string_lossy().into_owned()),
+        settings_camera,
+        class_of,
+        annotations,
+        frames: out,
+    }
+}
+
+/// What [`diagnose`] runs on.
+struct Input {
+    name: String,
+    settings_camera: RgbdCameraSettings,
+    class_of: BTreeMap<u16, String>,
+    annotations: Annotations,
+    frames: Vec<Frame>,
+}
+
+fn diagnose(input: Input, seed: u64, block: usize, dumps: &[usize]) {
+    let Input {
+        name,
+        settings_camera,
+        class_of,
+        annotations,
+        frames: rendered,
+    } = input;
+    let camera = settings_camera.camera;
+    let factor = settings_camera.depth_map_factor;
     let exact = AnnotationDetector::new(annotations, ClassTable::voc()).expect("detector");
     let mut detector = DegradedDetector::new(
         exact,
@@ -560,7 +676,7 @@ fn diagnose(
         }
         if dumps.contains(&index) {
             for (suffix, cells) in [("", false), ("-cells", true)] {
-                let path = format!("/tmp/diagnose-{}-{index}{suffix}.png", preset.name());
+                let path = format!("/tmp/diagnose-{name}-{index}{suffix}.png");
                 dump(
                     frame,
                     &features.keypoints,
@@ -580,8 +696,22 @@ fn diagnose(
         let fn_before = entry.0.false_negatives;
         for (i, k) in features.keypoints.iter().enumerate() {
             let kept = outcome.keep[i];
-            score.add(&frame.mask, k.x, k.y, kept, outcome.labels[i]);
-            entry.0.add(&frame.mask, k.x, k.y, kept, outcome.labels[i]);
+            score.add(
+                &frame.mask,
+                k.x,
+                k.y,
+                kept,
+                outcome.labels[i],
+                outcome.layers.get(i).copied(),
+            );
+            entry.0.add(
+                &frame.mask,
+                k.x,
+                k.y,
+                kept,
+                outcome.labels[i],
+                outcome.layers.get(i).copied(),
+            );
             let (on, near) = mask_membership(&frame.mask, k.x, k.y);
             let p = nalgebra::Point2::new(k.x, k.y);
             let in_region = outcome.regions.iter().any(|r| r.bbox.contains(&p));
@@ -672,7 +802,7 @@ fn diagnose(
     );
     println!(
         "\n{} ({} frames): precision {:.3} recall {:.3} (tp {} fp {} fn {})",
-        preset.name(),
+        name,
         rendered.len(),
         score.precision(),
         score.recall(),

@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Isometry3;
 use sg_detect::{ClassTable, DetectionStatus, DetectionWorker, Detector, WorkerConfig};
-use sg_geometry::{FeatureLabel, RejectionMode, RgbdCameraSettings};
+use sg_geometry::{FeatureLabel, PointLayer, RejectionMode, RgbdCameraSettings};
 
 use super::{
     DynamicFeatureRejector, RejectionError, RejectionResult, RejectionStats, RejectorSettings,
@@ -147,6 +147,9 @@ pub struct MaskScore {
     pub true_positives: usize,
     /// Rejected keypoints off the mask.
     pub false_positives: usize,
+    /// Of the false positives: those the depth segmentation put on a dynamic object
+    /// ([`PointLayer::OnObject`]); the others were rejected by the epipolar test.
+    pub false_positives_on_object: usize,
     /// Kept keypoints on the mask.
     pub false_negatives: usize,
     /// Of the false negatives: those labelled unknown (flow failed outside every region).
@@ -180,7 +183,8 @@ impl MaskScore {
     }
 
     /// Adds the label of one keypoint at pixel `(x, y)` (rounded) against `mask`
-    /// (`> 127` = dynamic).
+    /// (`> 127` = dynamic); `layer` is the keypoint's segmentation layer (`None` when the
+    /// segmentation did not run).
     pub fn add(
         &mut self,
         mask: &image::GrayImage,
@@ -188,6 +192,7 @@ impl MaskScore {
         y: f64,
         kept: bool,
         label: FeatureLabel,
+        layer: Option<PointLayer>,
     ) {
         if !(x.is_finite() && y.is_finite()) {
             return;
@@ -205,9 +210,25 @@ impl MaskScore {
                 self.silhouette += 1;
                 self.silhouette_rejected += usize::from(!kept);
             }
-            (false, false, false) => self.false_positives += 1,
+            (false, false, false) => {
+                self.false_positives += 1;
+                if layer == Some(PointLayer::OnObject) {
+                    self.false_positives_on_object += 1;
+                }
+            }
             (false, false, true) => {}
         }
+    }
+
+    /// Adds `other`'s counts.
+    pub fn merge(&mut self, other: &MaskScore) {
+        self.true_positives += other.true_positives;
+        self.false_positives += other.false_positives;
+        self.false_positives_on_object += other.false_positives_on_object;
+        self.false_negatives += other.false_negatives;
+        self.false_negatives_unknown += other.false_negatives_unknown;
+        self.silhouette += other.silhouette;
+        self.silhouette_rejected += other.silhouette_rejected;
     }
 
     /// `tp / (tp + fn)`, 1 when no keypoint was on a mask.
@@ -265,6 +286,9 @@ pub struct FrameRecord {
     pub detection_status: DetectionStatus,
     /// Number of detections used.
     pub detections: usize,
+    /// The frame's keypoints scored against its dynamic mask (`None` without a mask or
+    /// before a previous frame existed).
+    pub mask: Option<MaskScore>,
 }
 
 /// Output of [`run_sequence_with_rejection`].
@@ -339,7 +363,6 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
     let mut extraction_times = Vec::new();
     let mut tracking_times = Vec::new();
     let mut score = MaskScore::default();
-    let mut scored = false;
     for index in 0..source.len() {
         let frame = source.frame(index)?;
         let frame_id = index as u64;
@@ -381,17 +404,28 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
             outcome.stats.keypoints_after = outcome.keep.iter().filter(|k| **k).count();
             outcome.stats.dynamic = outcome.stats.keypoints_before - outcome.stats.keypoints_after;
         }
+        let mut frame_score = None;
         if let (Some(mask), false) = (&frame.dynamic_mask, outcome.stats.no_previous_frame) {
             if mode != RejectionMode::Off || index > 0 {
-                scored = true;
-                for ((k, keep), label) in features
+                let mut this = MaskScore::default();
+                for (i, ((k, keep), label)) in features
                     .keypoints
                     .iter()
                     .zip(&outcome.keep)
                     .zip(&outcome.labels)
+                    .enumerate()
                 {
-                    score.add(mask, k.x, k.y, *keep, *label);
+                    this.add(
+                        mask,
+                        k.x,
+                        k.y,
+                        *keep,
+                        *label,
+                        outcome.layers.get(i).copied(),
+                    );
                 }
+                score.merge(&this);
+                frame_score = Some(this);
             }
         }
         features.retain_flagged(&outcome.keep);
@@ -414,6 +448,7 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
             rejection: outcome.stats,
             detection_status: found.status,
             detections: found.detections.len(),
+            mask: frame_score,
         });
     }
     if let Some(w) = worker {
@@ -423,7 +458,7 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
     stats.median_frame_time = median(frame_times);
     stats.median_extraction_time = median(extraction_times);
     stats.median_tracking_time = median(tracking_times);
-    stats.mask = scored.then_some(score);
+    stats.mask = frames.iter().any(|f| f.mask.is_some()).then_some(score);
     Ok(RunOutput {
         trajectory: tracker.camera_trajectory(),
         frames,
