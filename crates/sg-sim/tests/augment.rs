@@ -66,3 +66,84 @@ fn people_are_composited_by_depth_test_into_fr1_xyz() {
         "people visible in the augmented frames ({composited} pixels)"
     );
 }
+
+/// Fraction of the composited person pixels at least 0.3 m above the floor whose real surface
+/// lies less than 0.1 m behind the person (the person touches or stands inside it), over every
+/// 5th frame of an augmentation of fr1_xyz's first 120 frames with 4 actors.
+fn touching_fraction(body_radius: f64) -> (f64, usize) {
+    let source = sg_testdata::require("data/tum/fr1_xyz");
+    let out = sg_testdata::scratch_dir(&format!("sg-sim-augment-free-{body_radius}"));
+    let options = AugmentOptions {
+        actors: 4,
+        seed: 5,
+        frames: Some(120),
+        body_radius,
+        ..AugmentOptions::default()
+    };
+    augment(&source, &out, &options).expect("augment");
+    let settings = sg_geometry::RgbdCameraSettings::tum_freiburg1();
+    let real = TumSequence::open(&source).expect("source");
+    let augmented = TumSequence::open(&out).expect("output");
+    let mut truth: Vec<(f64, nalgebra::Isometry3<f64>)> = real
+        .groundtruth()
+        .expect("ground truth")
+        .poses
+        .iter()
+        .map(|p| (p.timestamp, p.pose))
+        .collect();
+    truth.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (mut body, mut touching) = (0usize, 0usize);
+    for index in (0..augmented.len()).step_by(5) {
+        let a = real.load_frame(index).expect("real frame");
+        let b = augmented.load_frame(index).expect("augmented frame");
+        let Some(mocap_from_camera) = sg_sim::augment::interpolate(&truth, a.timestamp) else {
+            continue;
+        };
+        let mask = image::open(out.join(format!("masks/{:.6}.png", a.timestamp)))
+            .expect("mask")
+            .to_luma8();
+        for (x, y, m) in mask.enumerate_pixels() {
+            let (da, db) = (
+                a.depth.raw.get_pixel(x, y)[0],
+                b.depth.raw.get_pixel(x, y)[0],
+            );
+            if m[0] != 255 || da == 0 || db == 0 {
+                continue;
+            }
+            let person = f64::from(db) / settings.depth_map_factor;
+            let surface = f64::from(da) / settings.depth_map_factor;
+            let point = mocap_from_camera
+                * settings
+                    .camera
+                    .back_project(&nalgebra::Point2::new(f64::from(x), f64::from(y)), person);
+            if point.z < 0.3 {
+                continue;
+            }
+            body += 1;
+            touching += usize::from(surface - person < 0.1);
+        }
+    }
+    (touching as f64 / body.max(1) as f64, body)
+}
+
+#[test]
+fn people_walk_in_the_free_space_of_the_real_scene() {
+    // Placed by distance alone, people stand in fr1_xyz's desk: their bodies meet the desk
+    // and the things on it at the same depth.
+    let (by_distance, seen_by_distance) = touching_fraction(0.0);
+    // Placed in the free space seen by the camera (the default), they touch little: what is
+    // left is an arm passing the desk's side, seen at a grazing angle at the image border.
+    let (free, seen_free) = touching_fraction(AugmentOptions::default().body_radius);
+    eprintln!(
+        "touching: by distance {by_distance:.4} of {seen_by_distance} px, free space {free:.4} of {seen_free} px"
+    );
+    assert!(seen_free > 2000, "people are visible ({seen_free} px)");
+    assert!(
+        free < 0.02,
+        "free-space placement touches the scene: {free:.4}"
+    );
+    assert!(
+        by_distance > 4.0 * free.max(0.002),
+        "the measure tells the placements apart: {by_distance:.4} against {free:.4}"
+    );
+}
