@@ -75,6 +75,10 @@ impl Default for LkSettings {
     }
 }
 
+/// Levels whose Gauss-Newton steps [`LkTrack::steps`] counts one by one (higher levels are
+/// counted in the last entry).
+pub const STEP_LEVELS: usize = 4;
+
 /// One result of [`track`]: where the point went in the target image, and whether LK found
 /// it (OpenCV's `status`). `position` is meaningful only when `found`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -83,6 +87,24 @@ pub struct LkTrack {
     pub position: [f32; 2],
     /// The track converged inside the image with a well-conditioned window.
     pub found: bool,
+    /// Gauss-Newton steps (mismatch evaluations) at pyramid levels `0..STEP_LEVELS` (level 0 =
+    /// full resolution; levels above the last entry add to it; saturates at 255): the work the
+    /// track took, for measurements.
+    pub steps: [u8; STEP_LEVELS],
+}
+
+impl LkTrack {
+    /// A lost track (no position, no work).
+    const LOST: Self = Self {
+        position: [f32::NAN, f32::NAN],
+        found: false,
+        steps: [0; STEP_LEVELS],
+    };
+
+    /// Gauss-Newton steps over all levels.
+    pub fn total_steps(&self) -> u32 {
+        self.steps.iter().map(|&s| u32::from(s)).sum()
+    }
 }
 
 /// One level: the image and its Scharr derivatives, `f32`, with a border of `pad` pixels
@@ -321,6 +343,23 @@ pub fn track(
     out
 }
 
+/// [`track`] from an initial guess of each point's position in `to`'s image, full-resolution
+/// pixels (OpenCV's `OPTFLOW_USE_INITIAL_FLOW`: the guess, scaled by `2^-L`, is where the top
+/// level `L` starts; the levels below refine the flow from there as without a guess). A guess
+/// that is not finite, or a `guesses` slice of another length than `points`, means the zero
+/// flow (the point itself) for that point or for all: the result is then [`track`]'s.
+pub fn track_from(
+    settings: &LkSettings,
+    from: &LkPyramid,
+    to: &LkPyramid,
+    points: &[[f32; 2]],
+    guesses: &[[f32; 2]],
+) -> Vec<LkTrack> {
+    let mut out = Vec::with_capacity(points.len());
+    track_into_from(settings, from, to, points, guesses, &mut out);
+    out
+}
+
 /// [`track`] on `threads` threads (the calling one and `threads - 1` scoped ones): the points
 /// are handed out in chunks of 32 as threads become free, so a thread that shares its core
 /// with other work takes fewer. The result is the same as [`track`]'s whatever the split.
@@ -331,11 +370,41 @@ pub fn track_parallel(
     points: &[[f32; 2]],
     threads: usize,
 ) -> Vec<LkTrack> {
+    track_parallel_impl(settings, from, to, points, None, threads)
+}
+
+/// [`track_from`] on `threads` threads, as [`track_parallel`] splits [`track`]: the same
+/// result as [`track_from`]'s whatever the split.
+pub fn track_parallel_from(
+    settings: &LkSettings,
+    from: &LkPyramid,
+    to: &LkPyramid,
+    points: &[[f32; 2]],
+    guesses: &[[f32; 2]],
+    threads: usize,
+) -> Vec<LkTrack> {
+    let guesses = (guesses.len() == points.len()).then_some(guesses);
+    track_parallel_impl(settings, from, to, points, guesses, threads)
+}
+
+/// [`track_parallel`] with optional guesses (as many as `points`).
+fn track_parallel_impl(
+    settings: &LkSettings,
+    from: &LkPyramid,
+    to: &LkPyramid,
+    points: &[[f32; 2]],
+    guesses: Option<&[[f32; 2]]>,
+    threads: usize,
+) -> Vec<LkTrack> {
     const CHUNK: usize = 32;
     let chunks = points.len().div_ceil(CHUNK);
     let threads = threads.clamp(1, chunks.max(1));
+    let range = |chunk: usize| chunk * CHUNK..((chunk + 1) * CHUNK).min(points.len());
+    let part_guesses = |chunk: usize| guesses.map(|g| &g[range(chunk)]);
     if threads == 1 {
-        return track(settings, from, to, points);
+        let mut out = Vec::with_capacity(points.len());
+        track_into_impl(settings, from, to, points, guesses, &mut out);
+        return out;
     }
     let next = std::sync::atomic::AtomicUsize::new(0);
     let work = || {
@@ -345,8 +414,16 @@ pub fn track_parallel(
             if chunk >= chunks {
                 break done;
             }
-            let part = &points[chunk * CHUNK..((chunk + 1) * CHUNK).min(points.len())];
-            done.push((chunk, track(settings, from, to, part)));
+            let mut tracks = Vec::with_capacity(CHUNK);
+            track_into_impl(
+                settings,
+                from,
+                to,
+                &points[range(chunk)],
+                part_guesses(chunk),
+                &mut tracks,
+            );
+            done.push((chunk, tracks));
         }
     };
     let mut slots: Vec<Option<Vec<LkTrack>>> = vec![None; chunks];
@@ -365,10 +442,14 @@ pub fn track_parallel(
     for (chunk, slot) in slots.into_iter().enumerate() {
         match slot {
             Some(tracks) => out.extend(tracks),
-            None => {
-                let part = &points[chunk * CHUNK..((chunk + 1) * CHUNK).min(points.len())];
-                track_into(settings, from, to, part, &mut out);
-            }
+            None => track_into_impl(
+                settings,
+                from,
+                to,
+                &points[range(chunk)],
+                part_guesses(chunk),
+                &mut out,
+            ),
         }
     }
     out
@@ -382,10 +463,32 @@ pub fn track_into(
     points: &[[f32; 2]],
     out: &mut Vec<LkTrack>,
 ) {
-    let lost = LkTrack {
-        position: [f32::NAN, f32::NAN],
-        found: false,
-    };
+    track_into_impl(settings, from, to, points, None, out);
+}
+
+/// [`track_from`], appending to `out`.
+pub fn track_into_from(
+    settings: &LkSettings,
+    from: &LkPyramid,
+    to: &LkPyramid,
+    points: &[[f32; 2]],
+    guesses: &[[f32; 2]],
+    out: &mut Vec<LkTrack>,
+) {
+    let guesses = (guesses.len() == points.len()).then_some(guesses);
+    track_into_impl(settings, from, to, points, guesses, out);
+}
+
+/// [`track_into`] with optional guesses (as many as `points`).
+fn track_into_impl(
+    settings: &LkSettings,
+    from: &LkPyramid,
+    to: &LkPyramid,
+    points: &[[f32; 2]],
+    guesses: Option<&[[f32; 2]]>,
+    out: &mut Vec<LkTrack>,
+) {
+    let lost = LkTrack::LOST;
     if from.width() != to.width()
         || from.height() != to.height()
         || from.window != to.window
@@ -398,11 +501,11 @@ pub fn track_into(
     {
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
-            track_body(&avx2::Avx2, settings, from, to, points, out);
+            track_body(&avx2::Avx2, settings, from, to, points, guesses, out);
             return;
         }
     }
-    track_body(&Scalar, settings, from, to, points, out);
+    track_body(&Scalar, settings, from, to, points, guesses, out);
 }
 
 /// The source window of one point at one level: the interpolated image and gradients, rows of
@@ -738,6 +841,7 @@ fn track_body<K: Kernel>(
     from: &LkPyramid,
     to: &LkPyramid,
     points: &[[f32; 2]],
+    guesses: Option<&[[f32; 2]]>,
     out: &mut Vec<LkTrack>,
 ) {
     let window = from.window;
@@ -747,23 +851,27 @@ fn track_body<K: Kernel>(
     let epsilon_squared = settings.epsilon * settings.epsilon;
     let mut template = Template::new(window);
     let limit = window as isize;
-    for point in points {
+    for (index, point) in points.iter().enumerate() {
         let mut next = [0.0f32; 2];
+        let mut steps = [0u8; STEP_LEVELS];
         let mut found = point[0].is_finite() && point[1].is_finite();
         if !found {
-            out.push(LkTrack {
-                position: [f32::NAN, f32::NAN],
-                found: false,
-            });
+            out.push(LkTrack::LOST);
             continue;
         }
+        // Where the top level starts, full resolution: the guess if there is a finite one.
+        let start = guesses
+            .and_then(|g| g.get(index))
+            .filter(|g| g[0].is_finite() && g[1].is_finite())
+            .unwrap_or(point);
         for level in (0..=top).rev() {
             let source = &from.levels[level];
             let target = &to.levels[level];
             let scale = 1.0 / (1u32 << level) as f32;
             let previous = [point[0] * scale, point[1] * scale];
+            let counter = &mut steps[level.min(STEP_LEVELS - 1)];
             next = if level == top {
-                previous
+                [start[0] * scale, start[1] * scale]
             } else {
                 [next[0] * 2.0, next[1] * 2.0]
             };
@@ -812,6 +920,7 @@ fn track_body<K: Kernel>(
                 }
                 let w = weights(next[0] - jx, next[1] - jy);
                 let [b1, b2] = kernel.mismatch(target, (nx, ny), &w, &template);
+                *counter = counter.saturating_add(1);
                 let (b1, b2) = (
                     b1 * (INTENSITY_SCALE * MATRIX_SCALE),
                     b2 * (INTENSITY_SCALE * MATRIX_SCALE),
@@ -838,6 +947,7 @@ fn track_body<K: Kernel>(
         out.push(LkTrack {
             position: next,
             found,
+            steps,
         });
     }
 }
@@ -1015,13 +1125,91 @@ mod tests {
         }
         // The generic code path gives the same results as the vectorised one.
         let mut generic = Vec::new();
-        track_body(&Scalar, &settings, &before, &after, &points, &mut generic);
+        track_body(
+            &Scalar,
+            &settings,
+            &before,
+            &after,
+            &points,
+            None,
+            &mut generic,
+        );
         for (a, b) in all.iter().zip(&generic) {
             assert_eq!(a.found, b.found);
             if a.found {
                 assert!((a.position[0] - b.position[0]).abs() < 1e-3);
                 assert!((a.position[1] - b.position[1]).abs() < 1e-3);
             }
+        }
+    }
+
+    #[test]
+    fn initial_guess_converges_to_the_same_track_in_fewer_steps() {
+        let settings = LkSettings::default();
+        let before = LkPyramid::build(&shifted(200, 150, 0.0, 0.0), &settings);
+        let points: Vec<[f32; 2]> = (0..5)
+            .flat_map(|i| (0..4).map(move |j| [40.0 + 30.0 * i as f32, 35.0 + 25.0 * j as f32]))
+            .collect();
+        for (dx, dy) in [(2.5, 1.25), (-6.2, 4.4), (0.37, -0.81)] {
+            let after = LkPyramid::build(&shifted(200, 150, dx, dy), &settings);
+            let zero = track(&settings, &before, &after, &points);
+            let exact: Vec<[f32; 2]> = points.iter().map(|p| [p[0] + dx, p[1] + dy]).collect();
+            let guessed = track_from(&settings, &before, &after, &points, &exact);
+            // A guess a few pixels off (at the top level about one pixel, the basin LK has).
+            let wrong: Vec<[f32; 2]> = points
+                .iter()
+                .enumerate()
+                .map(|(k, p)| {
+                    let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+                    [p[0] + dx + 3.0 * sign, p[1] + dy - 2.5 * sign]
+                })
+                .collect();
+            let misled = track_from(&settings, &before, &after, &points, &wrong);
+            let (mut zero_steps, mut guessed_steps) = (0, 0);
+            for (k, p) in points.iter().enumerate() {
+                let (z, g, m) = (zero[k], guessed[k], misled[k]);
+                assert!(z.found && g.found && m.found, "{p:?} shift ({dx}, {dy})");
+                let apart = |a: [f32; 2], b: [f32; 2]| {
+                    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+                };
+                let d = apart(z.position, g.position);
+                assert!(
+                    d < 0.01,
+                    "{p:?} shift ({dx}, {dy}): exact guess {d} px from zero guess"
+                );
+                let truth = [p[0] + dx, p[1] + dy];
+                let e = apart(m.position, truth);
+                assert!(
+                    e < 0.05,
+                    "{p:?} shift ({dx}, {dy}): wrong guess ends {e} px off"
+                );
+                zero_steps += z.total_steps();
+                guessed_steps += g.total_steps();
+                // Every level does at least one step.
+                assert!(g.steps[..3].iter().all(|&s| s >= 1), "{:?}", g.steps);
+            }
+            assert!(
+                guessed_steps < zero_steps,
+                "shift ({dx}, {dy}): {guessed_steps} steps with the exact guess, {zero_steps} without"
+            );
+        }
+        // No usable guess: the zero-guess tracks, bit for bit.
+        let after = LkPyramid::build(&shifted(200, 150, 1.3, -0.4), &settings);
+        let zero = track(&settings, &before, &after, &points);
+        assert_eq!(track_from(&settings, &before, &after, &points, &[]), zero);
+        assert_eq!(
+            track_from(&settings, &before, &after, &points, &points),
+            zero
+        );
+        let nan = vec![[f32::NAN, 0.0]; points.len()];
+        assert_eq!(track_from(&settings, &before, &after, &points, &nan), zero);
+        let exact: Vec<[f32; 2]> = points.iter().map(|p| [p[0] + 1.3, p[1] - 0.4]).collect();
+        let one = track_from(&settings, &before, &after, &points, &exact);
+        for threads in [1, 2, 3] {
+            assert_eq!(
+                track_parallel_from(&settings, &before, &after, &points, &exact, threads),
+                one
+            );
         }
     }
 
@@ -1042,8 +1230,8 @@ mod tests {
         };
         let settings = LkSettings::default();
         let mut extractor = crate::OrbExtractor::new(crate::OrbSettings::default()).unwrap();
-        let (mut compared, mut close, mut status_agree, mut total) =
-            (0usize, 0usize, 0usize, 0usize);
+        // [zero guess, initial flow]: (compared, close, status agree, total).
+        let mut counts = [(0usize, 0usize, 0usize, 0usize); 2];
         for pair in [(10, 9), (100, 98), (300, 299)] {
             let current = load(&names[pair.0]);
             let previous = load(&names[pair.1]);
@@ -1055,11 +1243,38 @@ mod tests {
                 .iter()
                 .map(|k| [k.x as f32, k.y as f32])
                 .collect();
-            let ours = track(
+            let (current_pyramid, previous_pyramid) = (
+                LkPyramid::build(&current, &settings),
+                LkPyramid::build(&previous, &settings),
+            );
+            let zero = track(&settings, &current_pyramid, &previous_pyramid, &points);
+            // A guess as the rejection stage makes one: a global motion (here the median of the
+            // zero-guess flow) with errors of up to 2 px per point.
+            let mut flows: Vec<[f32; 2]> = zero
+                .iter()
+                .zip(&points)
+                .filter(|(t, _)| t.found)
+                .map(|(t, p)| [t.position[0] - p[0], t.position[1] - p[1]])
+                .collect();
+            let median = |axis: usize, flows: &mut Vec<[f32; 2]>| {
+                flows.sort_by(|a, b| a[axis].total_cmp(&b[axis]));
+                flows[flows.len() / 2][axis]
+            };
+            let motion = [median(0, &mut flows), median(1, &mut flows)];
+            let guesses: Vec<[f32; 2]> = points
+                .iter()
+                .enumerate()
+                .map(|(k, p)| {
+                    let (ex, ey) = ((k % 5) as f32 - 2.0, (k % 3) as f32 - 1.0);
+                    [p[0] + motion[0] + ex, p[1] + motion[1] + 2.0 * ey]
+                })
+                .collect();
+            let guessed = track_from(
                 &settings,
-                &LkPyramid::build(&current, &settings),
-                &LkPyramid::build(&previous, &settings),
+                &current_pyramid,
+                &previous_pyramid,
                 &points,
+                &guesses,
             );
             let mat = |g: &GrayImage| {
                 Mat::new_rows_cols_with_data(g.height() as i32, g.width() as i32, g.data())
@@ -1068,50 +1283,66 @@ mod tests {
                     .unwrap()
             };
             let from: Vector<Point2f> = points.iter().map(|p| Point2f::new(p[0], p[1])).collect();
-            let mut to = Vector::<Point2f>::new();
-            let mut status = Vector::<u8>::new();
-            let mut errors = Vector::<f32>::new();
-            opencv::video::calc_optical_flow_pyr_lk(
-                &mat(&current),
-                &mat(&previous),
-                &from,
-                &mut to,
-                &mut status,
-                &mut errors,
-                Size::new(21, 21),
-                2,
-                TermCriteria::new(
-                    TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-                    30,
-                    0.01,
+            for (case, ours, initial) in [(0, &zero, None), (1, &guessed, Some(&guesses))] {
+                let mut to: Vector<Point2f> = initial
+                    .map(|g| g.iter().map(|p| Point2f::new(p[0], p[1])).collect())
+                    .unwrap_or_default();
+                let mut status = Vector::<u8>::new();
+                let mut errors = Vector::<f32>::new();
+                opencv::video::calc_optical_flow_pyr_lk(
+                    &mat(&current),
+                    &mat(&previous),
+                    &from,
+                    &mut to,
+                    &mut status,
+                    &mut errors,
+                    Size::new(21, 21),
+                    2,
+                    TermCriteria::new(
+                        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+                        30,
+                        0.01,
+                    )
+                    .unwrap(),
+                    if initial.is_some() {
+                        opencv::video::OPTFLOW_USE_INITIAL_FLOW
+                    } else {
+                        0
+                    },
+                    1e-4,
                 )
-                .unwrap(),
-                0,
-                1e-4,
-            )
-            .unwrap();
-            for (k, t) in ours.iter().enumerate() {
-                total += 1;
-                let theirs = status.get(k).unwrap() != 0;
-                status_agree += usize::from(theirs == t.found);
-                if theirs && t.found {
-                    compared += 1;
-                    let p = to.get(k).unwrap();
-                    let d = ((p.x - t.position[0]).powi(2) + (p.y - t.position[1]).powi(2)).sqrt();
-                    close += usize::from(d < 0.05);
+                .unwrap();
+                let (compared, close, status_agree, total) = &mut counts[case];
+                for (k, t) in ours.iter().enumerate() {
+                    *total += 1;
+                    let theirs = status.get(k).unwrap() != 0;
+                    *status_agree += usize::from(theirs == t.found);
+                    if theirs && t.found {
+                        *compared += 1;
+                        let p = to.get(k).unwrap();
+                        let d =
+                            ((p.x - t.position[0]).powi(2) + (p.y - t.position[1]).powi(2)).sqrt();
+                        *close += usize::from(d < 0.05);
+                    }
                 }
             }
         }
-        let status_rate = status_agree as f64 / total as f64;
-        let close_rate = close as f64 / compared as f64;
-        assert!(
-            compared > total / 2,
-            "{compared} of {total} tracked by both"
-        );
-        assert!(status_rate > 0.98, "status agrees on {status_rate:.3}");
-        assert!(
-            close_rate > 0.99,
-            "{close_rate:.3} within 0.05 px of OpenCV"
-        );
+        for (case, (compared, close, status_agree, total)) in counts.into_iter().enumerate() {
+            let status_rate = status_agree as f64 / total as f64;
+            let close_rate = close as f64 / compared as f64;
+            let case = ["zero guess", "initial flow"][case];
+            assert!(
+                compared > total / 2,
+                "{case}: {compared} of {total} tracked by both"
+            );
+            assert!(
+                status_rate > 0.98,
+                "{case}: status agrees on {status_rate:.3}"
+            );
+            assert!(
+                close_rate > 0.99,
+                "{case}: {close_rate:.3} within 0.05 px of OpenCV"
+            );
+        }
     }
 }
