@@ -7,8 +7,15 @@
 //! CARGO_TARGET_DIR=... cargo run --release -p sg-tracking --example ablation -- \
 //!     [--frames 300 (0 = full length)] [--seed 3] [--modes off,s,g,sg] [--runs 1] [--sg-runs 5]
 //!     [--presets walking_xyz,walking_static,...] [--oracle] [--rejection-only [--dump FRAME]]
-//!     [--overlap-flow] [--lk-threads N]
+//!     [--overlap-flow] [--lk-threads N] [--lk-guess zero,affine,affine/1,translation]
 //! ```
+//!
+//! `--lk-guess` sets [`RejectorSettings::lk_guess`] (default zero), `KIND/N` also
+//! [`RejectorSettings::lk_guess_max_level`] to `N` (default 2); a list runs each of the
+//! rejecting modes once per entry in the same process, interleaved run by run (columns
+//! `sg`, `sg:affine`, `sg:affine/1`, ...; the first entry of the list gets the plain label),
+//! and each run prints the LK's mean Gauss-Newton steps per track and level and the frames
+//! with a guess.
 //!
 //! `--overlap-flow` computes the LK flow alongside extraction instead of after it
 //! ([`RejectorSettings::overlap_flow`]): the frame time of both schedules side by side.
@@ -30,14 +37,17 @@ use sg_geometry::{PointLayer, RejectionMode};
 use sg_sim::Preset;
 use sg_tracking::rejection::runner::mask_membership;
 use sg_tracking::rejection::{
-    run_sequence_with_rejection, DynamicFeatureRejector, FrameSource, MaskScore, RejectorSettings,
-    RunSettings,
+    run_sequence_with_rejection, DynamicFeatureRejector, FlowGuess, FrameSource, MaskScore,
+    RejectorSettings, RunSettings,
 };
 use sg_tracking::{GrayImage, Tracker, TrackerSettings};
 
 #[path = "../tests/common/sim_source.rs"]
 mod sim_source;
 use sim_source::SimSource;
+
+/// One column of the table: label, mode, oracle, LK guess and its `maxLevel`.
+type Column = (String, RejectionMode, bool, (FlowGuess, i32));
 
 /// Sets one segmentation setting from a command-line value.
 type SetSegmentation = fn(&mut sg_tracking::rejection::SegmentationSettings, f64);
@@ -285,11 +295,43 @@ fn main() {
             .collect();
     }
     let segmentation = segmentations[0];
-    // (label, mode, oracle): the oracle column runs `sg` with the masks deciding.
-    let mut columns: Vec<(String, RejectionMode, bool)> =
-        modes.iter().map(|m| (m.to_string(), *m, false)).collect();
+    // (kind, maxLevel with a guess, label).
+    let guesses: Vec<(FlowGuess, i32, String)> = match value("--lk-guess") {
+        Some(list) => list
+            .split(',')
+            .map(|entry| {
+                let (kind, level) = entry.split_once('/').unwrap_or((entry, "2"));
+                let kind: FlowGuess = kind.parse().unwrap_or_else(|e| panic!("--lk-guess: {e}"));
+                let level: i32 = level
+                    .parse()
+                    .unwrap_or_else(|e| panic!("--lk-guess {entry}: {e}"));
+                (kind, level, entry.to_string())
+            })
+            .collect(),
+        None => vec![(FlowGuess::Zero, 2, "zero".to_string())],
+    };
+    // (label, mode, oracle, guess): the oracle column runs `sg` with the masks deciding.
+    let mut columns: Vec<Column> = Vec::new();
+    for m in &modes {
+        for (g, (kind, level, name)) in guesses.iter().enumerate() {
+            if *m == RejectionMode::Off && g > 0 {
+                continue;
+            }
+            let label = if g == 0 {
+                m.to_string()
+            } else {
+                format!("{m}:{name}")
+            };
+            columns.push((label, *m, false, (*kind, *level)));
+        }
+    }
     if oracle {
-        columns.push(("oracle".to_string(), RejectionMode::Fused, true));
+        columns.push((
+            "oracle".to_string(),
+            RejectionMode::Fused,
+            true,
+            (guesses[0].0, guesses[0].1),
+        ));
     }
     let runs: usize = value("--runs")
         .and_then(|v| v.parse().ok())
@@ -334,12 +376,14 @@ fn main() {
             ..WorkerConfig::default()
         };
         let mut row = Vec::new();
-        let jobs: Vec<(usize, (String, RejectionMode, bool))> = (0..runs.max(sg_runs))
+        let jobs: Vec<(usize, Column)> = (0..runs.max(sg_runs))
             .flat_map(|r| columns.iter().map(move |c| (r, c.clone())))
-            .filter(|(r, c)| *r < runs || (c.0 == "sg" && *r < sg_runs))
+            .filter(|(r, c)| *r < runs || (c.1 == RejectionMode::Fused && !c.2 && *r < sg_runs))
             .collect();
-        for (run, (label, mode, oracle)) in jobs {
+        for (run, (label, mode, oracle, guess)) in jobs {
             settings.oracle = oracle;
+            settings.rejector.lk_guess = guess.0;
+            settings.rejector.lk_guess_max_level = guess.1;
             let detector = source.detector(seed);
             let output =
                 match run_sequence_with_rejection(&mut source, &settings, Some(detector), mode) {
@@ -371,6 +415,40 @@ fn main() {
                 mask.false_negatives,
                 lk.as_secs_f64() * 1e3
             );
+            if mode != RejectionMode::Off {
+                let tracks = sum(|r| r.lk_tracks).max(1) as f64;
+                let steps: Vec<String> = (0..3)
+                    .map(|l| {
+                        let s: usize = output.frames.iter().map(|f| f.rejection.lk_steps[l]).sum();
+                        format!("L{l} {:.2}", s as f64 / tracks)
+                    })
+                    .collect();
+                let all: usize = output
+                    .frames
+                    .iter()
+                    .map(|f| f.rejection.lk_steps.iter().sum::<usize>())
+                    .sum();
+                println!(
+                    "{:<19} {label:<6} run {run} LK guess {}/{}: frames guessed {}/{} (median over frames of the median guess error {:.3} px), Gauss-Newton steps per track {} (all {:.2}), tracked again {}",
+                    preset.name(),
+                    guess.0,
+                    guess.1,
+                    output.frames.iter().filter(|f| f.rejection.lk_guessed).count(),
+                    output.frames.len(),
+                    {
+                        let mut e: Vec<f32> = output
+                            .frames
+                            .iter()
+                            .filter_map(|f| f.rejection.lk_guess_error)
+                            .collect();
+                        e.sort_by(f32::total_cmp);
+                        e.get(e.len() / 2).copied().unwrap_or(f32::NAN)
+                    },
+                    steps.join(", "),
+                    all as f64 / tracks,
+                    sum(|r| r.lk_retracked)
+                );
+            }
             let classify = median(
                 output
                     .frames
@@ -404,7 +482,7 @@ fn main() {
     for (preset, row) in table {
         let cells: Vec<String> = columns
             .iter()
-            .map(|(m, _, _)| {
+            .map(|(m, _, _, _)| {
                 let mut ates: Vec<f64> = row
                     .iter()
                     .filter(|(mm, _)| mm == m)

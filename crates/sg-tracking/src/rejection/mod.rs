@@ -120,11 +120,357 @@ pub enum RejectionError {
 /// Where each keypoint was tracked to in the previous image (raw pixels), `None` when failed.
 type TrackedPoints = Vec<Option<Point2<f64>>>;
 
-/// OpenCV's LK output for the current keypoints: position in the previous image and status.
+/// OpenCV's LK output for the current keypoints: position in the previous image and status,
+/// with the LK's work (Gauss-Newton steps per level summed over the tracks) and whether the
+/// tracks started from a motion guess.
 #[derive(Debug, Default, Clone)]
 struct RawFlow {
     tracked: Vec<Point2f>,
     status: Vec<u8>,
+    steps: [usize; lk::STEP_LEVELS],
+    guessed: bool,
+    /// Distance of each found track from its guess, pixels (with a guess).
+    guess_errors: Vec<f32>,
+    /// Tracks done again from zero with all levels ([`MAX_GUESS_DEVIATION`]).
+    retracked: usize,
+}
+
+/// Where the LK of a frame starts ([`RejectorSettings::lk_guess`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FlowGuess {
+    /// Every keypoint starts at its own position (zero flow, OpenCV's default).
+    #[default]
+    Zero,
+    /// One translation for all keypoints: the median flow of the previous frame's static
+    /// tracks.
+    Translation,
+    /// An affine map of the image fitted robustly to the previous frame's static tracks
+    /// ([`FlowMotion::fit`]).
+    Affine,
+    /// Per keypoint, the median flow of the previous frame's static tracks within
+    /// [`LOCAL_FLOW_RADIUS`] of it ([`LocalFlow`]: neighbours share the depth, so the parallax
+    /// an affine map misses is kept); the affine map where there are none. Used only when the
+    /// affine map is usable.
+    Local,
+    /// From this frame itself: every [`SAMPLE_STRIDE`]-th keypoint is tracked first from the
+    /// zero flow with all levels, an affine map fitted to those tracks ([`FlowMotion::fit`]),
+    /// and the other keypoints start from where it puts them (with
+    /// [`RejectorSettings::lk_guess_max_level`] levels). No smoothness of the motion between
+    /// frames assumed; a map that is not usable leaves the other keypoints at the zero flow.
+    Sampled,
+}
+
+/// With [`RejectorSettings::lk_guess_max_level`] below `lk_max_level`, a guessed track that
+/// is lost or ends farther than this from its guess (pixels) is tracked again from zero with
+/// all levels.
+pub const MAX_GUESS_DEVIATION: f32 = 2.0;
+
+/// One keypoint in this many is tracked first with [`FlowGuess::Sampled`].
+pub const SAMPLE_STRIDE: usize = 8;
+
+impl std::str::FromStr for FlowGuess {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "zero" | "none" => Ok(Self::Zero),
+            "translation" => Ok(Self::Translation),
+            "affine" => Ok(Self::Affine),
+            "local" => Ok(Self::Local),
+            "sampled" => Ok(Self::Sampled),
+            other => Err(format!(
+                "unknown flow guess {other:?} (zero, translation, affine, local, sampled)"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for FlowGuess {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Zero => "zero",
+            Self::Translation => "translation",
+            Self::Affine => "affine",
+            Self::Local => "local",
+            Self::Sampled => "sampled",
+        })
+    }
+}
+
+/// A 2D motion of the image between two frames, fitted to flow pairs (current pixel ->
+/// previous pixel, raw): `previous = A · current + t`. The rejection stage fits it to the
+/// tracks it kept as static and uses it to guess where the next frame's keypoints lie in this
+/// frame (at 30 fps the camera's motion, and so the static flow field, changes little from one
+/// frame to the next).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlowMotion {
+    /// Rows `[a11 a12 t1]`, `[a21 a22 t2]` (a translation has `A = I`).
+    pub matrix: [[f64; 3]; 2],
+    /// Pairs within the final inlier threshold.
+    pub inliers: usize,
+    /// Pairs the fit was given.
+    pub pairs: usize,
+    /// RMS residual of the inliers, pixels.
+    pub rms: f64,
+}
+
+/// A flow pair `(current, previous)`, raw pixels (for [`LocalFlow`], its entries are
+/// `(position, flow)`).
+pub type PixelPair = ([f64; 2], [f64; 2]);
+
+/// Radius of the neighbourhood of [`LocalFlow`], pixels.
+pub const LOCAL_FLOW_RADIUS: f64 = 8.0;
+
+/// Flow pairs (current pixel -> previous pixel, raw) bucketed on a grid for the median flow
+/// around a pixel ([`FlowGuess::Local`]).
+#[derive(Debug, Clone)]
+pub struct LocalFlow {
+    radius: f64,
+    origin: [f64; 2],
+    columns: usize,
+    rows: usize,
+    /// Start of each cell's entries in `entries` (one more than the cells).
+    starts: Vec<usize>,
+    /// (position, flow), by cell.
+    entries: Vec<PixelPair>,
+}
+
+impl LocalFlow {
+    /// The pairs (`(current, previous)`; non-finite ones left out) on cells of `radius`
+    /// pixels (at least 1).
+    pub fn new(pairs: &[PixelPair], radius: f64) -> Self {
+        let radius = if radius.is_finite() {
+            radius.max(1.0)
+        } else {
+            1.0
+        };
+        let finite: Vec<PixelPair> = pairs
+            .iter()
+            .filter(|(c, p)| c.iter().chain(p).all(|v| v.is_finite()))
+            .map(|(c, p)| (*c, [p[0] - c[0], p[1] - c[1]]))
+            .collect();
+        let origin = finite.iter().fold([f64::INFINITY; 2], |m, (c, _)| {
+            [m[0].min(c[0]), m[1].min(c[1])]
+        });
+        let far = finite.iter().fold([f64::NEG_INFINITY; 2], |m, (c, _)| {
+            [m[0].max(c[0]), m[1].max(c[1])]
+        });
+        let (columns, rows) = if finite.is_empty() {
+            (0, 0)
+        } else {
+            (
+                ((far[0] - origin[0]) / radius) as usize + 1,
+                ((far[1] - origin[1]) / radius) as usize + 1,
+            )
+        };
+        let mut field = Self {
+            radius,
+            origin,
+            columns,
+            rows,
+            starts: vec![0; columns * rows + 1],
+            entries: Vec::with_capacity(finite.len()),
+        };
+        let mut cells: Vec<(usize, PixelPair)> = finite
+            .into_iter()
+            .map(|e| (field.cell(&e.0).unwrap_or(0), e))
+            .collect();
+        cells.sort_by_key(|(cell, _)| *cell);
+        for (cell, _) in &cells {
+            field.starts[cell + 1] += 1;
+        }
+        for k in 1..field.starts.len() {
+            field.starts[k] += field.starts[k - 1];
+        }
+        field.entries = cells.into_iter().map(|(_, e)| e).collect();
+        field
+    }
+
+    /// The cell of `p`, `None` outside the grid.
+    fn cell(&self, p: &[f64; 2]) -> Option<usize> {
+        let x = ((p[0] - self.origin[0]) / self.radius).floor();
+        let y = ((p[1] - self.origin[1]) / self.radius).floor();
+        (x >= 0.0 && y >= 0.0 && (x as usize) < self.columns && (y as usize) < self.rows)
+            .then(|| y as usize * self.columns + x as usize)
+    }
+
+    /// Per-axis median flow of the pairs within the radius of `p`, `None` when there are none.
+    pub fn median_flow(&self, p: &[f64; 2]) -> Option<[f64; 2]> {
+        if self.columns == 0 || !(p[0].is_finite() && p[1].is_finite()) {
+            return None;
+        }
+        let x = ((p[0] - self.origin[0]) / self.radius).floor();
+        let y = ((p[1] - self.origin[1]) / self.radius).floor();
+        let mut near: Vec<[f64; 2]> = Vec::new();
+        for cy in (y - 1.0).max(0.0) as i64..=(y + 1.0).min(self.rows as f64 - 1.0) as i64 {
+            for cx in (x - 1.0).max(0.0) as i64..=(x + 1.0).min(self.columns as f64 - 1.0) as i64 {
+                let cell = cy as usize * self.columns + cx as usize;
+                for (q, flow) in &self.entries[self.starts[cell]..self.starts[cell + 1]] {
+                    if (q[0] - p[0]).hypot(q[1] - p[1]) <= self.radius {
+                        near.push(*flow);
+                    }
+                }
+            }
+        }
+        if near.is_empty() {
+            return None;
+        }
+        let mut axis = |a: usize| {
+            near.sort_by(|u, v| u[a].total_cmp(&v[a]));
+            near[near.len() / 2][a]
+        };
+        Some([axis(0), axis(1)])
+    }
+}
+
+/// What the LK of a frame starts from: the previous frame's motion, and with
+/// [`FlowGuess::Local`] its static flow around each keypoint.
+#[derive(Debug, Clone)]
+pub struct FlowGuide {
+    /// The global motion (used where there is no local flow).
+    pub motion: FlowMotion,
+    /// The local flow ([`FlowGuess::Local`]).
+    pub local: Option<LocalFlow>,
+}
+
+impl FlowGuide {
+    /// The guide of `kind` from `pairs` (`(current, previous)` raw pixels, the tracks kept as
+    /// static); `None` when the motion is not usable ([`FlowMotion::fit`]).
+    /// [`FlowGuess::Sampled`] needs no guide from the previous frame: `None`.
+    pub fn fit(pairs: &[PixelPair], kind: FlowGuess) -> Option<Self> {
+        if kind == FlowGuess::Sampled {
+            return None;
+        }
+        let motion = FlowMotion::fit(pairs, kind)?;
+        let local = (kind == FlowGuess::Local).then(|| LocalFlow::new(pairs, LOCAL_FLOW_RADIUS));
+        Some(Self { motion, local })
+    }
+
+    /// Where `current` (raw pixels) is guessed to lie in the other image.
+    pub fn predict(&self, current: &[f64; 2]) -> [f64; 2] {
+        match self.local.as_ref().and_then(|l| l.median_flow(current)) {
+            Some(flow) => [current[0] + flow[0], current[1] + flow[1]],
+            None => self.motion.predict(current),
+        }
+    }
+}
+
+/// Fewest inliers of a [`FlowMotion`] for it to be used as a guess.
+pub const MIN_MOTION_INLIERS: usize = 50;
+/// Smallest inlier fraction of a [`FlowMotion`] for it to be used as a guess.
+pub const MIN_MOTION_INLIER_FRACTION: f64 = 0.5;
+/// Largest RMS inlier residual of a [`FlowMotion`] for it to be used as a guess, pixels: at the
+/// top level (a quarter resolution) the guess is then within about half a pixel for most
+/// points, inside LK's basin.
+pub const MAX_MOTION_RMS: f64 = 2.0;
+
+impl FlowMotion {
+    /// Robust fit of `kind` to `pairs` (`(current, previous)` raw pixels); `None` for
+    /// [`FlowGuess::Zero`], with fewer than [`MIN_MOTION_INLIERS`] pairs, or when the fit does
+    /// not pass [`usable`](Self::usable).
+    ///
+    /// Translation: the per-axis median flow. Affine: from that translation, three rounds of
+    /// least squares on the pairs whose residual is within `max(0.5 px, 3 · 1.4826 · MAD)` of
+    /// the current model (the median absolute residual; no random sampling, so nothing to
+    /// seed). Inliers and RMS are those of the final threshold.
+    pub fn fit(pairs: &[PixelPair], kind: FlowGuess) -> Option<Self> {
+        if kind == FlowGuess::Zero || pairs.len() < MIN_MOTION_INLIERS {
+            return None;
+        }
+        let median = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let dx = median(pairs.iter().map(|(c, p)| p[0] - c[0]).collect());
+        let dy = median(pairs.iter().map(|(c, p)| p[1] - c[1]).collect());
+        let mut motion = Self {
+            matrix: [[1.0, 0.0, dx], [0.0, 1.0, dy]],
+            inliers: 0,
+            pairs: pairs.len(),
+            rms: f64::INFINITY,
+        };
+        let rounds = if kind == FlowGuess::Translation { 0 } else { 3 };
+        let mut threshold = motion.threshold(pairs);
+        for _ in 0..rounds {
+            // Normal equations of [x y 1] (centred on the inliers' mean) for both rows.
+            let inliers: Vec<&PixelPair> = pairs
+                .iter()
+                .filter(|(c, p)| motion.residual(c, p) <= threshold)
+                .collect();
+            if inliers.len() < MIN_MOTION_INLIERS {
+                break;
+            }
+            let count = inliers.len() as f64;
+            let mean = inliers.iter().fold([0.0, 0.0], |m, (c, _)| {
+                [m[0] + c[0] / count, m[1] + c[1] / count]
+            });
+            let mut normal = nalgebra::Matrix3::<f64>::zeros();
+            let mut right = [nalgebra::Vector3::<f64>::zeros(); 2];
+            for (c, p) in &inliers {
+                let row = nalgebra::Vector3::new(c[0] - mean[0], c[1] - mean[1], 1.0);
+                normal += row * row.transpose();
+                right[0] += row * p[0];
+                right[1] += row * p[1];
+            }
+            let Some(inverse) = normal.try_inverse() else {
+                break;
+            };
+            let mut matrix = [[0.0; 3]; 2];
+            for (out, r) in matrix.iter_mut().zip(&right) {
+                let a = inverse * r;
+                // Back from the centred coordinates.
+                *out = [a[0], a[1], a[2] - a[0] * mean[0] - a[1] * mean[1]];
+            }
+            if matrix.iter().flatten().any(|v| !v.is_finite()) {
+                break;
+            }
+            motion.matrix = matrix;
+            threshold = motion.threshold(pairs);
+        }
+        let residuals: Vec<f64> = pairs
+            .iter()
+            .map(|(c, p)| motion.residual(c, p))
+            .filter(|r| *r <= threshold)
+            .collect();
+        motion.inliers = residuals.len();
+        motion.rms = if residuals.is_empty() {
+            f64::INFINITY
+        } else {
+            (residuals.iter().map(|r| r * r).sum::<f64>() / residuals.len() as f64).sqrt()
+        };
+        motion.usable().then_some(motion)
+    }
+
+    /// At least [`MIN_MOTION_INLIERS`] inliers, [`MIN_MOTION_INLIER_FRACTION`] of the pairs,
+    /// an RMS residual of at most [`MAX_MOTION_RMS`] and finite coefficients.
+    pub fn usable(&self) -> bool {
+        self.inliers >= MIN_MOTION_INLIERS
+            && self.inliers as f64 >= MIN_MOTION_INLIER_FRACTION * self.pairs as f64
+            && self.rms <= MAX_MOTION_RMS
+            && self.matrix.iter().flatten().all(|v| v.is_finite())
+    }
+
+    /// Where `current` (raw pixels) lies in the other image by this motion.
+    pub fn predict(&self, current: &[f64; 2]) -> [f64; 2] {
+        let [a, b] = &self.matrix;
+        [
+            a[0] * current[0] + a[1] * current[1] + a[2],
+            b[0] * current[0] + b[1] * current[1] + b[2],
+        ]
+    }
+
+    fn residual(&self, current: &[f64; 2], previous: &[f64; 2]) -> f64 {
+        let q = self.predict(current);
+        ((q[0] - previous[0]).powi(2) + (q[1] - previous[1]).powi(2)).sqrt()
+    }
+
+    /// Inlier threshold of the current model: `max(0.5, 3 · 1.4826 · median residual)`.
+    /// (`pairs` is not empty: [`fit`](Self::fit) checked.)
+    fn threshold(&self, pairs: &[PixelPair]) -> f64 {
+        let mut r: Vec<f64> = pairs.iter().map(|(c, p)| self.residual(c, p)).collect();
+        r.sort_by(f64::total_cmp);
+        (3.0 * 1.4826 * r[r.len() / 2]).max(0.5)
+    }
 }
 
 /// The LK pyramid of a grey image ([`lk::LkPyramid`]).
@@ -185,6 +531,19 @@ pub struct RejectorSettings {
     /// Depth segmentation of dynamic boxes in the fused mode
     /// ([`DynamicFeatureRejector::reject_rgbd`] only).
     pub segmentation: SegmentationSettings,
+    /// Where the LK of each keypoint starts ([`FlowGuess`]): the zero flow, or the position
+    /// the motion of the previous frame's static tracks ([`FlowMotion`]) predicts in the
+    /// previous image ([`lk::track_parallel_from`]). The motion is used only when it passes
+    /// [`FlowMotion::usable`]; otherwise (first frame, after a fallback frame, a reset, too
+    /// few or too scattered static tracks) the frame starts from zero, and so does a keypoint
+    /// whose prediction leaves the image ([`RejectionStats::lk_guessed`] says which frames had
+    /// a guess). The forward-backward check always starts from zero.
+    pub lk_guess: FlowGuess,
+    /// LK `maxLevel` of a frame whose LK starts from a guess (2, as
+    /// [`lk_max_level`](Self::lk_max_level): the guess only moves the start; 1 or 0 skip the
+    /// coarse levels, which a good guess makes unnecessary for most tracks). At most
+    /// `lk_max_level`.
+    pub lk_guess_max_level: i32,
 }
 
 impl Default for RejectorSettings {
@@ -203,6 +562,8 @@ impl Default for RejectorSettings {
             min_region_score: 0.2,
             overlap_flow: false,
             segmentation: SegmentationSettings::default(),
+            lk_guess: FlowGuess::Zero,
+            lk_guess_max_level: 2,
         }
     }
 }
@@ -267,6 +628,22 @@ pub struct RejectionStats {
     pub classify_time: Duration,
     /// Of which: the depth segmentation of the dynamic boxes (support planes, layer, region).
     pub segment_time: Duration,
+    /// The forward LK started from the previous frame's motion ([`RejectorSettings::lk_guess`]).
+    pub lk_guessed: bool,
+    /// Inliers of the motion fitted to this frame's static tracks, the next frame's guess (0
+    /// when none was fitted or it was not usable).
+    pub motion_inliers: usize,
+    /// Median distance of the forward LK's found tracks from their guesses, pixels (`None`
+    /// without a guess).
+    pub lk_guess_error: Option<f32>,
+    /// Tracks of the forward LK.
+    pub lk_tracks: usize,
+    /// Of which: guessed tracks done again from zero with all levels
+    /// ([`MAX_GUESS_DEVIATION`]; their steps count both runs).
+    pub lk_retracked: usize,
+    /// Gauss-Newton steps of the forward LK per pyramid level (level 0 first), summed over
+    /// the tracks.
+    pub lk_steps: [usize; lk::STEP_LEVELS],
 }
 
 impl RejectionStats {
@@ -325,6 +702,8 @@ pub struct DynamicFeatureRejector {
     held_dynamic: Vec<(WeightedRegion, u32)>,
     /// The depth segmentation of the previous frame's dynamic objects.
     previous_models: Vec<ForegroundModel>,
+    /// Motion of the previous frame's static tracks, the guess of this frame's LK.
+    previous_motion: Option<FlowGuide>,
 }
 
 impl DynamicFeatureRejector {
@@ -346,6 +725,11 @@ impl DynamicFeatureRejector {
             "must be odd and >= 3",
         )?;
         check(settings.lk_max_level >= 0, "lk_max_level", "must be >= 0")?;
+        check(
+            (0..=settings.lk_max_level).contains(&settings.lk_guess_max_level),
+            "lk_guess_max_level",
+            "must be in 0..=lk_max_level",
+        )?;
         check(settings.lk_iterations >= 1, "lk_iterations", "must be >= 1")?;
         check(settings.lk_threads >= 1, "lk_threads", "must be >= 1")?;
         check(
@@ -378,6 +762,7 @@ impl DynamicFeatureRejector {
             previous_dynamic_boxes: Vec::new(),
             held_dynamic: Vec::new(),
             previous_models: Vec::new(),
+            previous_motion: None,
         })
     }
 
@@ -398,6 +783,7 @@ impl DynamicFeatureRejector {
         self.previous_dynamic_boxes.clear();
         self.held_dynamic.clear();
         self.previous_models.clear();
+        self.previous_motion = None;
     }
 
     /// Rejects the dynamic keypoints of `grey` (raw pixel keypoints) given the frame's own
@@ -483,6 +869,7 @@ impl DynamicFeatureRejector {
             .filter(|p| p.width() == grey.width() && p.height() == grey.height());
         let spare = self.spare_pyramid.take();
         let settings = self.settings;
+        let motion = self.previous_motion.clone();
         let (extracted, joined, lk_wait) = std::thread::scope(|scope| {
             let (sender, receiver) = crossbeam_channel::unbounded::<Vec<[f32; 2]>>();
             let worker = scope.spawn(move || {
@@ -491,7 +878,15 @@ impl DynamicFeatureRejector {
                 let raw = previous.as_ref().map(|prev| {
                     let mut raw = RawFlow::default();
                     for batch in receiver.iter() {
-                        lk_batch(&settings, &pyramid, prev, &batch, &mut raw, 1);
+                        lk_batch(
+                            &settings,
+                            &pyramid,
+                            prev,
+                            &batch,
+                            motion.as_ref(),
+                            &mut raw,
+                            1,
+                        );
                     }
                     raw
                 });
@@ -579,14 +974,16 @@ impl DynamicFeatureRejector {
         };
         let mut outcome = if mode == RejectionMode::Off || n == 0 {
             self.previous_models.clear();
+            self.previous_motion = None;
             RejectionOutcome::keep_all(n)
         } else if !same_size {
             stats.no_previous_frame = true;
             self.previous_models.clear();
+            self.previous_motion = None;
             RejectionOutcome::keep_all(n)
         } else {
             let flow_start = Instant::now();
-            let raw = match (raw_given.take(), &current_pyramid, &self.previous_pyramid) {
+            let mut raw = match (raw_given.take(), &current_pyramid, &self.previous_pyramid) {
                 (Some(raw), _, _) => Some(raw),
                 (None, Some(current), Some(previous)) => {
                     let lk_start = Instant::now();
@@ -598,6 +995,7 @@ impl DynamicFeatureRejector {
                         current,
                         previous,
                         &positions,
+                        self.previous_motion.as_ref(),
                         &mut raw,
                         self.settings.lk_threads,
                     );
@@ -606,6 +1004,18 @@ impl DynamicFeatureRejector {
                 }
                 _ => None,
             };
+            if let Some(raw) = &mut raw {
+                if !raw.guess_errors.is_empty() {
+                    let middle = raw.guess_errors.len() / 2;
+                    raw.guess_errors
+                        .select_nth_unstable_by(middle, f32::total_cmp);
+                    stats.lk_guess_error = Some(raw.guess_errors[middle]);
+                }
+                stats.lk_guessed = raw.guessed;
+                stats.lk_retracked = raw.retracked;
+                stats.lk_tracks = raw.tracked.len();
+                stats.lk_steps = raw.steps;
+            }
             let previous = self.previous_grey.as_ref().map(|p| p as &GrayImage);
             let (mut pairs, previous_points) = match (previous, raw) {
                 (Some(previous), Some(raw)) => {
@@ -749,6 +1159,20 @@ impl DynamicFeatureRejector {
                 }
                 stats.classify_time += fb_start.elapsed();
             }
+            // The motion of the tracks kept as static (flow valid, not straddling an object):
+            // the next frame's guess.
+            let static_pairs: Vec<PixelPair> = (0..n)
+                .filter(|&i| labels[i] == FeatureLabel::Static && pairs[i].valid)
+                .filter_map(|i| {
+                    let p = previous_points[i]?;
+                    Some(([keypoints[i].x, keypoints[i].y], [p.x, p.y]))
+                })
+                .collect();
+            self.previous_motion = FlowGuide::fit(&static_pairs, self.settings.lk_guess);
+            stats.motion_inliers = self
+                .previous_motion
+                .as_ref()
+                .map_or(0, |m| m.motion.inliers);
             RejectionOutcome {
                 keep: labels.iter().map(|l| *l != FeatureLabel::Dynamic).collect(),
                 labels,
@@ -1063,20 +1487,175 @@ fn flow_pyramid(
     }
 }
 
-/// Pyramidal LK of `points` (current image, raw pixels) into the previous image; appends the
-/// results to `out`, on `threads` threads ([`lk::track_parallel`]).
+/// Pyramidal LK of `points` (current image, raw pixels) into the previous image, from the
+/// positions `motion` predicts when given (a prediction outside the image: from the point
+/// itself); appends the results to `out`, on `threads` threads ([`lk::track_parallel_from`]).
 fn lk_batch(
     settings: &RejectorSettings,
     current: &FlowPyramid,
     previous: &FlowPyramid,
     points: &[[f32; 2]],
+    motion: Option<&FlowGuide>,
     out: &mut RawFlow,
     threads: usize,
 ) {
-    for track in lk::track_parallel(&lk_settings(settings), current, previous, points, threads) {
+    let lk_settings = lk_settings(settings);
+    let mut guessed_at = Vec::new();
+    let sampled;
+    let motion = if settings.lk_guess == FlowGuess::Sampled && points.len() >= SAMPLE_STRIDE {
+        // The sample first, from zero with all levels; its tracks are final.
+        let sample: Vec<[f32; 2]> = points.iter().step_by(SAMPLE_STRIDE).copied().collect();
+        let sample_tracks = lk::track_parallel(&lk_settings, current, previous, &sample, threads);
+        let pairs: Vec<PixelPair> = sample
+            .iter()
+            .zip(&sample_tracks)
+            .filter(|(_, t)| t.found)
+            .map(|(p, t)| {
+                (
+                    [f64::from(p[0]), f64::from(p[1])],
+                    [f64::from(t.position[0]), f64::from(t.position[1])],
+                )
+            })
+            .collect();
+        sampled = Some((sample_tracks, FlowGuide::fit(&pairs, FlowGuess::Affine)));
+        sampled.as_ref().and_then(|(_, guide)| guide.as_ref())
+    } else {
+        sampled = None;
+        motion
+    };
+    let tracks = match motion {
+        Some(motion) => {
+            let (width, height) = (
+                f64::from(previous.width()) - 1.0,
+                f64::from(previous.height()) - 1.0,
+            );
+            let in_sample = |k: usize| sampled.is_some() && k % SAMPLE_STRIDE == 0;
+            let guesses: Vec<[f32; 2]> = points
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| !in_sample(*k))
+                .map(|(_, p)| {
+                    let q = motion.predict(&[f64::from(p[0]), f64::from(p[1])]);
+                    if q[0] >= 0.0 && q[1] >= 0.0 && q[0] <= width && q[1] <= height {
+                        [q[0] as f32, q[1] as f32]
+                    } else {
+                        [f32::NAN, f32::NAN]
+                    }
+                })
+                .collect();
+            let rest: Vec<[f32; 2]> = points
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| !in_sample(*k))
+                .map(|(_, p)| *p)
+                .collect();
+            out.guessed = true;
+            guessed_at.clone_from(&guesses);
+            let guessed_settings = lk::LkSettings {
+                max_level: lk_settings
+                    .max_level
+                    .min(settings.lk_guess_max_level.max(0) as usize),
+                ..lk_settings
+            };
+            let mut rest_tracks = lk::track_parallel_from(
+                &guessed_settings,
+                current,
+                previous,
+                &rest,
+                &guesses,
+                threads,
+            );
+            // With levels skipped, a track that was lost or ended far from its guess (the
+            // guess was poor: a moving object, a depth edge) is tracked again from zero with
+            // all levels.
+            if guessed_settings.max_level < lk_settings.max_level {
+                let redo: Vec<usize> = rest_tracks
+                    .iter()
+                    .zip(&guesses)
+                    .enumerate()
+                    .filter(|(_, (t, g))| {
+                        g[0].is_finite()
+                            && (!t.found
+                                || (t.position[0] - g[0]).hypot(t.position[1] - g[1])
+                                    > MAX_GUESS_DEVIATION)
+                    })
+                    .map(|(k, _)| k)
+                    .collect();
+                let again: Vec<[f32; 2]> = redo.iter().map(|&k| rest[k]).collect();
+                let tracked_again =
+                    lk::track_parallel(&lk_settings, current, previous, &again, threads);
+                out.retracked += redo.len();
+                for (k, t) in redo.into_iter().zip(tracked_again) {
+                    let before = rest_tracks[k].steps;
+                    rest_tracks[k] = t;
+                    for (s, b) in rest_tracks[k].steps.iter_mut().zip(before) {
+                        *s = s.saturating_add(b);
+                    }
+                }
+            }
+            match &sampled {
+                // Back in the order of `points` (the sample's guesses: none).
+                Some((sample_tracks, _)) => {
+                    let (mut from_sample, mut from_rest) =
+                        (sample_tracks.iter(), rest_tracks.iter().zip(&guesses));
+                    let mut tracks = Vec::with_capacity(points.len());
+                    guessed_at.clear();
+                    for k in 0..points.len() {
+                        let next = if k % SAMPLE_STRIDE == 0 {
+                            from_sample.next().map(|t| (*t, [f32::NAN; 2]))
+                        } else {
+                            from_rest.next().map(|(t, g)| (*t, *g))
+                        };
+                        if let Some((t, g)) = next {
+                            tracks.push(t);
+                            guessed_at.push(g);
+                        }
+                    }
+                    tracks
+                }
+                None => rest_tracks,
+            }
+        }
+        None => match sampled {
+            // No usable map: the rest from zero, then back in order.
+            Some((sample_tracks, _)) => {
+                let rest: Vec<[f32; 2]> = points
+                    .iter()
+                    .enumerate()
+                    .filter(|(k, _)| k % SAMPLE_STRIDE != 0)
+                    .map(|(_, p)| *p)
+                    .collect();
+                let rest_tracks =
+                    lk::track_parallel(&lk_settings, current, previous, &rest, threads);
+                let (mut from_sample, mut from_rest) =
+                    (sample_tracks.into_iter(), rest_tracks.into_iter());
+                (0..points.len())
+                    .filter_map(|k| {
+                        if k % SAMPLE_STRIDE == 0 {
+                            from_sample.next()
+                        } else {
+                            from_rest.next()
+                        }
+                    })
+                    .collect()
+            }
+            None => lk::track_parallel(&lk_settings, current, previous, points, threads),
+        },
+    };
+    for (k, track) in tracks.iter().enumerate() {
+        if let Some(g) = guessed_at
+            .get(k)
+            .filter(|g| g[0].is_finite() && track.found)
+        {
+            out.guess_errors
+                .push((g[0] - track.position[0]).hypot(g[1] - track.position[1]));
+        }
         out.tracked
             .push(Point2f::new(track.position[0], track.position[1]));
         out.status.push(u8::from(track.found));
+        for (sum, s) in out.steps.iter_mut().zip(track.steps) {
+            *sum += usize::from(s);
+        }
     }
 }
 
@@ -1304,6 +1883,156 @@ pub fn draw_rejection(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Pairs on a grid moved by `matrix`, every `outlier_every`-th one moved 15-35 px off it
+    /// instead, and a deterministic sub-pixel noise of up to `noise` px on the rest.
+    fn motion_pairs(matrix: [[f64; 3]; 2], outlier_every: usize, noise: f64) -> Vec<PixelPair> {
+        (0..400)
+            .map(|k| {
+                let c = [20.0 + (k % 20) as f64 * 30.0, 15.0 + (k / 20) as f64 * 22.0];
+                let [a, b] = matrix;
+                let mut p = [
+                    a[0] * c[0] + a[1] * c[1] + a[2],
+                    b[0] * c[0] + b[1] * c[1] + b[2],
+                ];
+                if k % outlier_every == 0 {
+                    p[0] += 15.0 + (k % 7) as f64 * 3.0;
+                    p[1] -= 10.0 + (k % 5) as f64 * 5.0;
+                } else {
+                    p[0] += noise * ((k * 7 % 11) as f64 / 5.0 - 1.0);
+                    p[1] += noise * ((k * 5 % 13) as f64 / 6.0 - 1.0);
+                }
+                (c, p)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn flow_motion_recovers_an_affine_map_despite_outliers() {
+        // A small rotation, zoom and shift, as a camera moving at 30 fps gives.
+        let truth = [[1.004, -0.012, 3.5], [0.011, 0.997, -2.25]];
+        let pairs = motion_pairs(truth, 4, 0.0);
+        let motion = FlowMotion::fit(&pairs, FlowGuess::Affine).expect("usable");
+        for (row, expected) in motion.matrix.iter().zip(&truth) {
+            for (a, b) in row.iter().zip(expected) {
+                assert!((a - b).abs() < 1e-9, "{:?} vs {truth:?}", motion.matrix);
+            }
+        }
+        assert_eq!(motion.inliers, 300);
+        assert!(motion.rms < 1e-9);
+        // With noise: the prediction within the noise of the truth.
+        let noisy = FlowMotion::fit(&motion_pairs(truth, 4, 0.3), FlowGuess::Affine).unwrap();
+        for c in [[0.0, 0.0], [320.0, 240.0], [639.0, 479.0]] {
+            let (q, e) = (
+                noisy.predict(&c),
+                FlowMotion {
+                    matrix: truth,
+                    ..noisy
+                }
+                .predict(&c),
+            );
+            assert!(
+                (q[0] - e[0]).hypot(q[1] - e[1]) < 0.3,
+                "{c:?}: {q:?} vs {e:?}"
+            );
+        }
+        // The translation: the median flow.
+        let shift = [[1.0, 0.0, -4.0], [0.0, 1.0, 1.5]];
+        let translation =
+            FlowMotion::fit(&motion_pairs(shift, 3, 0.0), FlowGuess::Translation).expect("usable");
+        assert_eq!(translation.matrix, shift);
+    }
+
+    /// A smooth texture moved by `(dx, dy)`, `width` x `height`.
+    fn textured(width: u32, height: u32, dx: f32, dy: f32) -> GrayImage {
+        let texture = |x: f32, y: f32| {
+            128.0
+                + 50.0 * (x * 0.23).sin() * (y * 0.19).cos()
+                + 30.0 * ((x - 2.0 * y) * 0.11).sin()
+                + 20.0 * (x * 0.05 + y * 0.07).cos()
+        };
+        let data = (0..width * height)
+            .map(|i| {
+                let (x, y) = ((i % width) as f32, (i / width) as f32);
+                texture(x - dx, y - dy).round().clamp(0.0, 255.0) as u8
+            })
+            .collect();
+        GrayImage::new(width, height, data).unwrap()
+    }
+
+    #[test]
+    fn guided_lk_gives_the_zero_guess_tracks_with_less_work() {
+        let settings = RejectorSettings {
+            lk_guess_max_level: 0,
+            ..RejectorSettings::default()
+        };
+        let lk = lk_settings(&settings);
+        let current = lk::LkPyramid::build(&textured(240, 180, 0.0, 0.0), &lk);
+        let previous = lk::LkPyramid::build(&textured(240, 180, -4.6, 2.3), &lk);
+        // Enough points for a sample of MIN_MOTION_INLIERS.
+        let points: Vec<[f32; 2]> = (0..480)
+            .map(|i| [20.0 + (i % 24) as f32 * 8.3, 20.0 + (i / 24) as f32 * 7.0])
+            .collect();
+        let run = |settings: &RejectorSettings, guide: Option<&FlowGuide>| {
+            let mut raw = RawFlow::default();
+            lk_batch(settings, &current, &previous, &points, guide, &mut raw, 2);
+            raw
+        };
+        let zero = run(&RejectorSettings::default(), None);
+        let close = |a: &RawFlow, tolerance: f32| {
+            a.status == zero.status
+                && a.tracked
+                    .iter()
+                    .zip(&zero.tracked)
+                    .all(|(p, q)| (p.x - q.x).hypot(p.y - q.y) < tolerance)
+        };
+        let work = |raw: &RawFlow| raw.steps.iter().sum::<usize>();
+        assert!(zero.status.iter().all(|&s| s == 1));
+        // From this frame's sample: the same tracks with the coarse levels skipped.
+        let sampled = run(
+            &RejectorSettings {
+                lk_guess: FlowGuess::Sampled,
+                ..settings
+            },
+            None,
+        );
+        assert!(sampled.guessed);
+        assert_eq!(sampled.retracked, 0);
+        assert!(close(&sampled, 0.02));
+        assert!(
+            work(&sampled) < work(&zero) * 3 / 4,
+            "{} vs {}",
+            work(&sampled),
+            work(&zero)
+        );
+        // A guide 6 px off: every track ends far from its guess and is tracked again from
+        // zero with all levels, giving exactly the zero-guess tracks.
+        let wrong = FlowGuide {
+            motion: FlowMotion {
+                matrix: [[1.0, 0.0, -4.6 + 6.0], [0.0, 1.0, 2.3]],
+                inliers: 480,
+                pairs: 480,
+                rms: 0.0,
+            },
+            local: None,
+        };
+        let misled = run(&settings, Some(&wrong));
+        assert_eq!(misled.retracked, points.len());
+        assert!(close(&misled, 1e-6));
+    }
+
+    #[test]
+    fn flow_motion_falls_back_when_unreliable() {
+        let truth = [[1.0, 0.0, 2.0], [0.0, 1.0, -1.0]];
+        assert!(FlowMotion::fit(&motion_pairs(truth, 4, 0.0), FlowGuess::Zero).is_none());
+        // Too few pairs.
+        let pairs = motion_pairs(truth, 4, 0.0);
+        assert!(FlowMotion::fit(&pairs[..MIN_MOTION_INLIERS - 1], FlowGuess::Affine).is_none());
+        // Every pair moved off the map by a different 15-35 px: no consistent motion.
+        assert!(FlowMotion::fit(&motion_pairs(truth, 1, 0.0), FlowGuess::Affine).is_none());
+        // Flow scattered by 4 px: the residual is too large for a guess.
+        assert!(FlowMotion::fit(&motion_pairs(truth, 1000, 4.0), FlowGuess::Affine).is_none());
+    }
 
     #[test]
     fn patch_sampling_equals_per_sample_bilinear() {
