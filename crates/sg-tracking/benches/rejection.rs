@@ -2,7 +2,8 @@
 //! extractor, depth, one synthetic "person" box in the image centre so the fused rule and the
 //! depth segmentation run), next to OpenCV's `calcOpticalFlowPyrLK` alone with the same points
 //! and parameters (21x21, `maxLevel` 2, 30 iterations, eps 0.01), and our LK
-//! ([`sg_tracking::rejection::lk`], what the stage runs) alone on the same input.
+//! ([`sg_tracking::rejection::lk`], what the stage runs) alone on the same input, from the zero
+//! flow and with the stage's sampled guess ([`sg_tracking::rejection::track_guided`]).
 #![allow(missing_docs)] // criterion_group! generates undocumented items
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
@@ -10,7 +11,7 @@ use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
 use sg_detect::{BoundingBox, ClassTable, Detection};
 use sg_geometry::{RejectionMode, RgbdCameraSettings};
 use sg_tracking::rejection::lk::{self, LkPyramid, LkSettings};
-use sg_tracking::rejection::{DynamicFeatureRejector, RejectorSettings};
+use sg_tracking::rejection::{track_guided, DynamicFeatureRejector, FlowGuess, RejectorSettings};
 use sg_tracking::{DepthImage, FeatureExtractor, GrayImage, KeyPoint, OrbExtractor, OrbSettings};
 
 struct Pair {
@@ -160,6 +161,28 @@ fn rejection(c: &mut Criterion) {
                 .map(|k| [k.x as f32, k.y as f32])
                 .collect();
             lk::track(&lk_settings, &current, &previous, &points).len()
+        })
+    });
+    // The same with the stage's sampled guess and the coarse levels skipped (one thread).
+    let sampled = RejectorSettings {
+        lk_guess: FlowGuess::Sampled,
+        lk_guess_max_level: 0,
+        ..RejectorSettings::default()
+    };
+    group.bench_function("sg_lk_sampled_guess", |b| {
+        b.iter(|| {
+            k = (k + 1) % pairs.len();
+            let p = &pairs[k];
+            let current = LkPyramid::build(&p.current, &lk_settings);
+            let previous = LkPyramid::build(&p.previous, &lk_settings);
+            let points: Vec<[f32; 2]> = p
+                .keypoints
+                .iter()
+                .map(|k| [k.x as f32, k.y as f32])
+                .collect();
+            track_guided(&sampled, &current, &previous, &points, None, 1)
+                .tracks
+                .len()
         })
     });
     group.finish();

@@ -10,8 +10,9 @@
 //!     [--overlap-flow] [--lk-threads N] [--lk-guess zero,affine,affine/1,translation]
 //! ```
 //!
-//! `--lk-guess` sets [`RejectorSettings::lk_guess`] (default zero), `KIND/N` also
-//! [`RejectorSettings::lk_guess_max_level`] to `N` (default 2); a list runs each of the
+//! `--lk-guess` sets [`RejectorSettings::lk_guess`] (zero, translation, affine, local,
+//! sampled; without the flag the settings' default), `KIND/N` also
+//! [`RejectorSettings::lk_guess_max_level`] to `N` (2 when not given); a list runs each of the
 //! rejecting modes once per entry in the same process, interleaved run by run (columns
 //! `sg`, `sg:affine`, `sg:affine/1`, ...; the first entry of the list gets the plain label),
 //! and each run prints the LK's mean Gauss-Newton steps per track and level and the frames
@@ -308,7 +309,10 @@ fn main() {
                 (kind, level, entry.to_string())
             })
             .collect(),
-        None => vec![(FlowGuess::Zero, 2, "zero".to_string())],
+        None => {
+            let d = RejectorSettings::default();
+            vec![(d.lk_guess, d.lk_guess_max_level, "default".to_string())]
+        }
     };
     // (label, mode, oracle, guess): the oracle column runs `sg` with the masks deciding.
     let mut columns: Vec<Column> = Vec::new();

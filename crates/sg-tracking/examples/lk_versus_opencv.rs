@@ -7,7 +7,9 @@
 //! guess of each pair is the affine motion ([`FlowMotion`], as the rejection stage fits it)
 //! of our zero-guess tracks of the pair before; printed: the time of both variants, the mean
 //! Gauss-Newton steps per track and level, how far the guessed tracks are from the zero-guess
-//! ones, and from OpenCV's with the same initial flow.
+//! ones, and from OpenCV's with the same initial flow. Last, the rejection stage's guesses
+//! ([`track_guided`]): zero, `sampled` with 2 levels, `sampled` with 1, timed on one thread in
+//! rotating order on each pair.
 //!
 //! ```text
 //! cargo run --release -p sg-tracking --example lk_versus_opencv -- [frames (100)]
@@ -19,7 +21,7 @@ use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
 use sg_dataset::TumSequence;
 use sg_geometry::RgbdCameraSettings;
 use sg_tracking::rejection::lk::{self, LkPyramid, LkSettings, LkTrack};
-use sg_tracking::rejection::{FlowGuess, FlowMotion};
+use sg_tracking::rejection::{track_guided, FlowGuess, FlowMotion, RejectorSettings};
 use sg_tracking::{FeatureExtractor, GrayImage, OrbExtractor, OrbSettings};
 
 fn median(mut v: Vec<Duration>) -> f64 {
@@ -117,6 +119,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut fewer_differences: [Vec<f32>; 2] = [vec![], vec![]];
     let mut exact_steps = [0usize; lk::STEP_LEVELS];
     let mut paired_zero = vec![];
+    // Rejection-stage variants: zero, sampled/1, sampled/0.
+    let variants: [(FlowGuess, i32); 3] = [
+        (FlowGuess::Zero, 2),
+        (FlowGuess::Sampled, 1),
+        (FlowGuess::Sampled, 0),
+    ];
+    let mut variant_time: [Vec<Duration>; 3] = Default::default();
+    let mut variant_steps = [[0usize; lk::STEP_LEVELS]; 3];
+    let mut variant_retracked = [0usize; 3];
+    let mut variant_differences: [Vec<f32>; 3] = Default::default();
+    let mut variant_status = [0usize; 3];
+    let mut variant_tracks = 0usize;
     for index in 0..frames.min(sequence.len()) {
         let frame = sequence.load_frame(index)?;
         let (w, h) = frame.rgb.dimensions();
@@ -205,6 +219,35 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         if let (Some(previous), Some(z)) = (&previous_ours, &ours) {
+            let mut results: [Option<Vec<LkTrack>>; 3] = Default::default();
+            for turn in 0..3 {
+                let v = (index + turn) % 3;
+                let rejector = RejectorSettings {
+                    lk_guess: variants[v].0,
+                    lk_guess_max_level: variants[v].1,
+                    ..RejectorSettings::default()
+                };
+                let start = Instant::now();
+                let guided = track_guided(&rejector, &pyramid, previous, &points, None, 1);
+                variant_time[v].push(start.elapsed());
+                variant_retracked[v] += guided.retracked;
+                results[v] = Some(guided.tracks);
+            }
+            variant_tracks += points.len();
+            for (v, tracks) in results.iter().enumerate() {
+                for (a, b) in tracks.iter().flatten().zip(z) {
+                    for (s, n) in variant_steps[v].iter_mut().zip(a.steps) {
+                        *s += usize::from(n);
+                    }
+                    if a.found != b.found {
+                        variant_status[v] += 1;
+                    } else if a.found {
+                        variant_differences[v].push(
+                            (a.position[0] - b.position[0]).hypot(a.position[1] - b.position[1]),
+                        );
+                    }
+                }
+            }
             let exact: Vec<[f32; 2]> = z.iter().map(|t| t.position).collect();
             for t in lk::track_from(&settings, &pyramid, previous, &points, &exact) {
                 for (s, n) in exact_steps.iter_mut().zip(t.steps) {
@@ -304,6 +347,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     ]
     .into_iter()
     .chain(fewer_differences.iter_mut())
+    .chain(variant_differences.iter_mut())
     {
         d.sort_by(f32::total_cmp);
     }
@@ -345,8 +389,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         within(0.01),
         within(0.05)
     );
-    let per_level = |sums: &[usize; lk::STEP_LEVELS]| {
-        let tracks = step_tracks.max(1) as f64;
+    let per_level_of = |sums: &[usize; lk::STEP_LEVELS], tracks: usize| {
+        let tracks = tracks.max(1) as f64;
         format!(
             "L0 {:.2} L1 {:.2} L2 {:.2} (all {:.2})",
             sums[0] as f64 / tracks,
@@ -355,6 +399,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             sums.iter().sum::<usize>() as f64 / tracks
         )
     };
+    let per_level = |sums: &[usize; lk::STEP_LEVELS]| per_level_of(sums, step_tracks);
     println!(
         "initial flow (affine motion of the previous pair's tracks), {guessed_pairs} pairs, {step_tracks} tracks:\nmedian ms tracking  zero guess  guessed\n1 thread            {:.2}        {:.2}   (back to back, alternating order)\n2 threads           {:.2}        {:.2}   (zero guess: the 2-thread run above, same pairs)\nGauss-Newton steps per track: zero guess {}, guessed {}",
         median(paired_zero.clone()),
@@ -389,6 +434,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             median(fewer_time[slot].clone()),
             per_level(&fewer_steps[slot]),
             fewer_status[slot],
+            quantile_of(d, 0.5),
+            quantile_of(d, 0.99),
+            within_of(d, 0.05),
+        );
+    }
+    println!("the rejection stage's guesses (track_guided, 1 thread, rotating order):");
+    for (v, (kind, level)) in variants.iter().enumerate() {
+        let d = &variant_differences[v];
+        println!(
+            "  {kind}/{level}: tracking {:.2} ms, steps {}, redone {:.1} per pair; vs lk::track: status differs on {}, position difference median {:.4} px, 99th percentile {:.4} px, within 0.05 px {:.4}",
+            median(variant_time[v].clone()),
+            per_level_of(&variant_steps[v], variant_tracks),
+            variant_retracked[v] as f64 / variant_time[v].len().max(1) as f64,
+            variant_status[v],
             quantile_of(d, 0.5),
             quantile_of(d, 0.99),
             within_of(d, 0.05),

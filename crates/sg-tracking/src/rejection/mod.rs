@@ -531,18 +531,32 @@ pub struct RejectorSettings {
     /// Depth segmentation of dynamic boxes in the fused mode
     /// ([`DynamicFeatureRejector::reject_rgbd`] only).
     pub segmentation: SegmentationSettings,
-    /// Where the LK of each keypoint starts ([`FlowGuess`]): the zero flow, or the position
-    /// the motion of the previous frame's static tracks ([`FlowMotion`]) predicts in the
-    /// previous image ([`lk::track_parallel_from`]). The motion is used only when it passes
-    /// [`FlowMotion::usable`]; otherwise (first frame, after a fallback frame, a reset, too
-    /// few or too scattered static tracks) the frame starts from zero, and so does a keypoint
-    /// whose prediction leaves the image ([`RejectionStats::lk_guessed`] says which frames had
-    /// a guess). The forward-backward check always starts from zero.
+    /// Where the LK of each keypoint starts ([`FlowGuess`], [`track_guided`]): the zero flow;
+    /// the position the motion of the previous frame's static tracks predicts in the previous
+    /// image (`Translation`, `Affine`, `Local`; [`FlowMotion`]); or (`Sampled`) the position an
+    /// affine map fitted to every [`SAMPLE_STRIDE`]-th keypoint of this frame, tracked first
+    /// from zero, predicts. A motion is used only when it passes [`FlowMotion::usable`];
+    /// otherwise (first frame, after a fallback frame or a reset for the previous-frame
+    /// guesses, fewer than `SAMPLE_STRIDE · MIN_MOTION_INLIERS` keypoints for `Sampled`, too
+    /// few or too scattered tracks) the frame starts from zero, and so does a keypoint whose
+    /// prediction leaves the image ([`RejectionStats::lk_guessed`] says which frames had a
+    /// guess). The forward-backward check always starts from zero. In the overlapped schedule
+    /// ([`overlap_flow`](Self::overlap_flow)) `Sampled` works per extraction batch, most of
+    /// which are too small for it.
+    ///
+    /// Measured (README, *Speed*): the previous frame's flow predicts sg-sim's jittery camera
+    /// badly (median guess error 4 px, no fewer Gauss-Newton steps); the frame's own sample
+    /// predicts it to 0.3 px, and with the coarse levels skipped
+    /// ([`lk_guess_max_level`](Self::lk_guess_max_level) 0) the LK takes about half the steps.
     pub lk_guess: FlowGuess,
-    /// LK `maxLevel` of a frame whose LK starts from a guess (2, as
-    /// [`lk_max_level`](Self::lk_max_level): the guess only moves the start; 1 or 0 skip the
-    /// coarse levels, which a good guess makes unnecessary for most tracks). At most
-    /// `lk_max_level`.
+    /// LK `maxLevel` of a frame whose LK starts from a guess (2 = [`lk_max_level`]: the guess
+    /// only moves the start, as OpenCV's `OPTFLOW_USE_INITIAL_FLOW`; 1 or 0 skip the coarse
+    /// levels, which a good guess makes unnecessary for most tracks). Below `lk_max_level`, a
+    /// guessed track that is lost or ends farther than [`MAX_GUESS_DEVIATION`] from its guess
+    /// (a moving object, a depth edge) is tracked again from zero with all levels
+    /// ([`RejectionStats::lk_retracked`]). At most `lk_max_level`.
+    ///
+    /// [`lk_max_level`]: Self::lk_max_level
     pub lk_guess_max_level: i32,
 }
 
@@ -1487,18 +1501,35 @@ fn flow_pyramid(
     }
 }
 
-/// Pyramidal LK of `points` (current image, raw pixels) into the previous image, from the
-/// positions `motion` predicts when given (a prediction outside the image: from the point
-/// itself); appends the results to `out`, on `threads` threads ([`lk::track_parallel_from`]).
-fn lk_batch(
+/// The result of [`track_guided`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GuidedTracks {
+    /// One track per point, in order.
+    pub tracks: Vec<lk::LkTrack>,
+    /// The guess each track started from (NaN: from the point itself), empty without a guess.
+    pub guesses: Vec<[f32; 2]>,
+    /// A guess was used (a guide given, or a usable map from the sample).
+    pub guessed: bool,
+    /// Guessed tracks done again from zero with all levels ([`MAX_GUESS_DEVIATION`]).
+    pub retracked: usize,
+}
+
+/// The rejection stage's LK of `points` (current image, raw pixels) into the previous image
+/// with `settings`' [`lk_guess`](RejectorSettings::lk_guess): from the positions `motion`
+/// predicts when given (a prediction outside the image: from the point itself), or with
+/// [`FlowGuess::Sampled`] from the affine map of a sample tracked first; with
+/// [`lk_guess_max_level`](RejectorSettings::lk_guess_max_level) levels, tracks lost or
+/// ending farther than [`MAX_GUESS_DEVIATION`] from their guess redone from zero. On
+/// `threads` threads ([`lk::track_parallel_from`]); the result does not depend on them.
+pub fn track_guided(
     settings: &RejectorSettings,
-    current: &FlowPyramid,
-    previous: &FlowPyramid,
+    current: &lk::LkPyramid,
+    previous: &lk::LkPyramid,
     points: &[[f32; 2]],
     motion: Option<&FlowGuide>,
-    out: &mut RawFlow,
     threads: usize,
-) {
+) -> GuidedTracks {
+    let mut out = GuidedTracks::default();
     let lk_settings = lk_settings(settings);
     let mut guessed_at = Vec::new();
     let sampled;
@@ -1642,8 +1673,27 @@ fn lk_batch(
             None => lk::track_parallel(&lk_settings, current, previous, points, threads),
         },
     };
-    for (k, track) in tracks.iter().enumerate() {
-        if let Some(g) = guessed_at
+    out.tracks = tracks;
+    out.guesses = guessed_at;
+    out
+}
+
+/// [`track_guided`], appending the tracks, their steps and guess errors to `out`.
+fn lk_batch(
+    settings: &RejectorSettings,
+    current: &FlowPyramid,
+    previous: &FlowPyramid,
+    points: &[[f32; 2]],
+    motion: Option<&FlowGuide>,
+    out: &mut RawFlow,
+    threads: usize,
+) {
+    let guided = track_guided(settings, current, previous, points, motion, threads);
+    out.guessed |= guided.guessed;
+    out.retracked += guided.retracked;
+    for (k, track) in guided.tracks.iter().enumerate() {
+        if let Some(g) = guided
+            .guesses
             .get(k)
             .filter(|g| g[0].is_finite() && track.found)
         {
