@@ -139,7 +139,6 @@ struct RawFlow {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum FlowGuess {
     /// Every keypoint starts at its own position (zero flow, OpenCV's default).
-    #[default]
     Zero,
     /// One translation for all keypoints: the median flow of the previous frame's static
     /// tracks.
@@ -157,6 +156,8 @@ pub enum FlowGuess {
     /// and the other keypoints start from where it puts them (with
     /// [`RejectorSettings::lk_guess_max_level`] levels). No smoothness of the motion between
     /// frames assumed; a map that is not usable leaves the other keypoints at the zero flow.
+    /// The default (with `lk_guess_max_level` 0).
+    #[default]
     Sampled,
 }
 
@@ -541,15 +542,16 @@ pub struct RejectorSettings {
     /// few or too scattered tracks) the frame starts from zero, and so does a keypoint whose
     /// prediction leaves the image ([`RejectionStats::lk_guessed`] says which frames had a
     /// guess). The forward-backward check always starts from zero. In the overlapped schedule
-    /// ([`overlap_flow`](Self::overlap_flow)) `Sampled` works per extraction batch, most of
-    /// which are too small for it.
+    /// ([`overlap_flow`](Self::overlap_flow)) `Sampled` tracks after the last extraction batch
+    /// (only the pyramid overlaps extraction), so that the flow is the serial one.
     ///
     /// Measured (README, *Speed*): the previous frame's flow predicts sg-sim's jittery camera
     /// badly (median guess error 4 px, no fewer Gauss-Newton steps); the frame's own sample
     /// predicts it to 0.3 px, and with the coarse levels skipped
     /// ([`lk_guess_max_level`](Self::lk_guess_max_level) 0) the LK takes about half the steps.
     pub lk_guess: FlowGuess,
-    /// LK `maxLevel` of a frame whose LK starts from a guess (2 = [`lk_max_level`]: the guess
+    /// LK `maxLevel` of a frame whose LK starts from a guess (0, the default: the full-resolution
+    /// level only; 2 = [`lk_max_level`]: the guess
     /// only moves the start, as OpenCV's `OPTFLOW_USE_INITIAL_FLOW`; 1 or 0 skip the coarse
     /// levels, which a good guess makes unnecessary for most tracks). Below `lk_max_level`, a
     /// guessed track that is lost or ends farther than [`MAX_GUESS_DEVIATION`] from its guess
@@ -576,8 +578,8 @@ impl Default for RejectorSettings {
             min_region_score: 0.2,
             overlap_flow: false,
             segmentation: SegmentationSettings::default(),
-            lk_guess: FlowGuess::Zero,
-            lk_guess_max_level: 2,
+            lk_guess: FlowGuess::Sampled,
+            lk_guess_max_level: 0,
         }
     }
 }
@@ -891,16 +893,31 @@ impl DynamicFeatureRejector {
                 let pyramid = flow_pyramid(&settings, grey, spare);
                 let raw = previous.as_ref().map(|prev| {
                     let mut raw = RawFlow::default();
-                    for batch in receiver.iter() {
+                    if settings.lk_guess == FlowGuess::Sampled {
+                        // The sample is drawn from all keypoints: tracked once they are all
+                        // in, so that the flow is the serial schedule's.
+                        let all: Vec<[f32; 2]> = receiver.iter().flatten().collect();
                         lk_batch(
                             &settings,
                             &pyramid,
                             prev,
-                            &batch,
-                            motion.as_ref(),
+                            &all,
+                            None,
                             &mut raw,
-                            1,
+                            settings.lk_threads,
                         );
+                    } else {
+                        for batch in receiver.iter() {
+                            lk_batch(
+                                &settings,
+                                &pyramid,
+                                prev,
+                                &batch,
+                                motion.as_ref(),
+                                &mut raw,
+                                1,
+                            );
+                        }
                     }
                     raw
                 });
@@ -2013,6 +2030,7 @@ mod tests {
     #[test]
     fn guided_lk_gives_the_zero_guess_tracks_with_less_work() {
         let settings = RejectorSettings {
+            lk_guess: FlowGuess::Affine,
             lk_guess_max_level: 0,
             ..RejectorSettings::default()
         };
@@ -2028,7 +2046,14 @@ mod tests {
             lk_batch(settings, &current, &previous, &points, guide, &mut raw, 2);
             raw
         };
-        let zero = run(&RejectorSettings::default(), None);
+        let zero = run(
+            &RejectorSettings {
+                lk_guess: FlowGuess::Zero,
+                ..settings
+            },
+            None,
+        );
+        assert!(!zero.guessed);
         let close = |a: &RawFlow, tolerance: f32| {
             a.status == zero.status
                 && a.tracked
@@ -2055,7 +2080,7 @@ mod tests {
             work(&sampled),
             work(&zero)
         );
-        // A guide 6 px off: every track ends far from its guess and is tracked again from
+        // A guide from the previous frame 6 px off: every track ends far from its guess and is tracked again from
         // zero with all levels, giving exactly the zero-guess tracks.
         let wrong = FlowGuide {
             motion: FlowMotion {
