@@ -7,7 +7,12 @@
 //!    runs it, checked against it) from the current keypoints into the previous grey image,
 //!    after extraction or alongside it ([`RejectorSettings::overlap_flow`]): window 21x21, `maxLevel` 2 (three pyramid levels: the full image and
 //!    two halvings, the "3 levels" of the spec), 30 iterations, epsilon 0.01; the LK status is
-//!    used (failed tracks are invalid pairs);
+//!    used (failed tracks are invalid pairs). By default ([`RejectorSettings::lk_guess`],
+//!    [`FlowGuess::Sampled`]) every 8th keypoint is tracked so first, an affine map of the
+//!    image fitted to those tracks, and the other keypoints tracked from where it puts them on
+//!    the full-resolution level only, those lost or ending more than 2 px from the guess again
+//!    with all levels from zero ([`track_guided`]): the same flow for nearly every keypoint
+//!    in about half the Gauss-Newton steps;
 //! 2. border check: the tracked point must lie at least [`RejectorSettings::border`] pixels
 //!    inside the image (so the appearance patch fits);
 //! 3. appearance check: the mean absolute difference of the mean-removed
@@ -1537,7 +1542,8 @@ pub struct GuidedTracks {
 /// [`FlowGuess::Sampled`] from the affine map of a sample tracked first; with
 /// [`lk_guess_max_level`](RejectorSettings::lk_guess_max_level) levels, tracks lost or
 /// ending farther than [`MAX_GUESS_DEVIATION`] from their guess redone from zero. On
-/// `threads` threads ([`lk::track_parallel_from`]); the result does not depend on them.
+/// `threads` threads ([`lk::track_parallel_from`]; the sample and the redone tracks, small
+/// calls, on the calling thread); the result does not depend on them.
 pub fn track_guided(
     settings: &RejectorSettings,
     current: &lk::LkPyramid,
@@ -1553,7 +1559,9 @@ pub fn track_guided(
     let motion = if settings.lk_guess == FlowGuess::Sampled && points.len() >= SAMPLE_STRIDE {
         // The sample first, from zero with all levels; its tracks are final.
         let sample: Vec<[f32; 2]> = points.iter().step_by(SAMPLE_STRIDE).copied().collect();
-        let sample_tracks = lk::track_parallel(&lk_settings, current, previous, &sample, threads);
+        // On this thread: a second thread per small call costs more than it saves on a busy
+        // machine (the scope waits until the helper has been scheduled).
+        let sample_tracks = lk::track(&lk_settings, current, previous, &sample);
         let pairs: Vec<PixelPair> = sample
             .iter()
             .zip(&sample_tracks)
@@ -1630,8 +1638,7 @@ pub fn track_guided(
                     .map(|(k, _)| k)
                     .collect();
                 let again: Vec<[f32; 2]> = redo.iter().map(|&k| rest[k]).collect();
-                let tracked_again =
-                    lk::track_parallel(&lk_settings, current, previous, &again, threads);
+                let tracked_again = lk::track(&lk_settings, current, previous, &again);
                 out.retracked += redo.len();
                 for (k, t) in redo.into_iter().zip(tracked_again) {
                     let before = rest_tracks[k].steps;
