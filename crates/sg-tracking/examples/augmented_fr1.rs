@@ -6,7 +6,7 @@
 //! process: the rejection stage's cost).
 //!
 //! ```text
-//! cargo run --release -p sg-tracking --example augmented_fr1 -- [--out DIR] [--seed 3] [--runs 1] [--actors 2] [--synchronous] [--oracle] [--clean-sg] [--dump DIR]
+//! cargo run --release -p sg-tracking --example augmented_fr1 -- [--out DIR] [--seed 3] [--runs 1] [--actors 2] [--synchronous] [--oracle] [--clean-sg] [--lk-guess KIND] [--dump DIR]
 //! ```
 
 use std::path::PathBuf;
@@ -179,6 +179,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if let Some(v) = number("--seed-front") {
         segmentation.seed_front = v;
+    }
+    // `--lk-guess zero|sampled|...`: the LK's initial flow (`RejectorSettings::lk_guess`).
+    if let Some(kind) = value("--lk-guess") {
+        settings.rejector.lk_guess = kind.parse().map_err(|e| format!("--lk-guess: {e}"))?;
     }
     settings.worker = WorkerConfig {
         timeout: Duration::from_secs(10),
