@@ -480,6 +480,40 @@ fn main() {
                 output.stats.median_extraction_time.as_secs_f64() * 1e3,
                 output.stats.median_tracking_time.as_secs_f64() * 1e3
             );
+            // Where the frame's time goes, per frame then the median: the frame less the
+            // rejection stage, less extraction, detection wait and tracking.
+            let mut rest: Vec<f64> = output
+                .frames
+                .iter()
+                .map(|f| {
+                    (f.frame_time.as_secs_f64()
+                        - f.rejection.time.as_secs_f64()
+                        - f.extraction_time.as_secs_f64()
+                        - f.detection_wait.as_secs_f64()
+                        - f.tracking_time.as_secs_f64())
+                        * 1e3
+                })
+                .collect();
+            let mut without_stage: Vec<f64> = output
+                .frames
+                .iter()
+                .map(|f| (f.frame_time.as_secs_f64() - f.rejection.time.as_secs_f64()) * 1e3)
+                .collect();
+            let mut waits: Vec<f64> = output
+                .frames
+                .iter()
+                .map(|f| f.detection_wait.as_secs_f64() * 1e3)
+                .collect();
+            let med = |v: &mut Vec<f64>| {
+                v.sort_by(f64::total_cmp);
+                v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+            };
+            println!(
+                "    per-frame medians: frame less the stage {:.2} ms, detection wait {:.2} ms, rest (grey, scoring, retain) {:.2} ms",
+                med(&mut without_stage),
+                med(&mut waits),
+                med(&mut rest)
+            );
             row.push((label, ate));
         }
         table.push((preset, row));

@@ -289,6 +289,15 @@ pub struct FrameRecord {
     /// The frame's keypoints scored against its dynamic mask (`None` without a mask or
     /// before a previous frame existed).
     pub mask: Option<MaskScore>,
+    /// Wall time of the whole frame (grey conversion, extraction, detections, rejection,
+    /// tracking).
+    pub frame_time: Duration,
+    /// Of which: feature extraction.
+    pub extraction_time: Duration,
+    /// Of which: waiting for the frame's detections.
+    pub detection_wait: Duration,
+    /// Of which: tracking the kept features ([`Tracker::track_features`]).
+    pub tracking_time: Duration,
 }
 
 /// Output of [`run_sequence_with_rejection`].
@@ -374,7 +383,9 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
         let grey = GrayImage::from_interleaved_rgb(width, height, frame.rgb.as_raw(), true)?;
         // Overlapped with extraction when `RejectorSettings::overlap_flow` says so.
         let (mut features, flow) = rejector.extract_with_flow(&mut tracker, &grey)?;
-        extraction_times.push(start.elapsed());
+        let extraction_time = start.elapsed();
+        extraction_times.push(extraction_time);
+        let detection_start = Instant::now();
         let found = match worker.as_mut() {
             Some(w) => w.detections_for(frame_id),
             None => sg_detect::FrameDetections {
@@ -384,6 +395,7 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
                 detector_time: Duration::ZERO,
             },
         };
+        let detection_wait = detection_start.elapsed();
         if worker.is_some() && !found.is_ok() {
             stats.detector_failures += 1;
         }
@@ -431,8 +443,10 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
         features.retain_flagged(&outcome.keep);
         let tracking_start = Instant::now();
         let report = tracker.track_features(features, &frame.depth, frame.timestamp)?;
-        tracking_times.push(tracking_start.elapsed());
-        frame_times.push(start.elapsed());
+        let tracking_time = tracking_start.elapsed();
+        tracking_times.push(tracking_time);
+        let frame_time = start.elapsed();
+        frame_times.push(frame_time);
         rejection_times.push(outcome.stats.time);
         let r = &outcome.stats;
         stats.frames += 1;
@@ -449,6 +463,10 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
             detection_status: found.status,
             detections: found.detections.len(),
             mask: frame_score,
+            frame_time,
+            extraction_time,
+            detection_wait,
+            tracking_time,
         });
     }
     if let Some(w) = worker {
