@@ -6,7 +6,7 @@
 //! ```text
 //! CARGO_TARGET_DIR=... cargo run --release -p sg-tracking --example ablation -- \
 //!     [--frames 300 (0 = full length)] [--seed 3] [--modes off,s,g,sg] [--runs 1] [--sg-runs 5]
-//!     [--presets walking_xyz,walking_static,...] [--oracle] [--rejection-only [--dump FRAME]]
+//!     [--presets walking_xyz,walking_static,...] [--synchronous] [--oracle] [--rejection-only [--dump FRAME]]
 //!     [--overlap-flow] [--lk-threads N] [--lk-guess zero,affine,affine/1,translation]
 //! ```
 //!
@@ -21,6 +21,8 @@
 //! `--overlap-flow` computes the LK flow alongside extraction instead of after it
 //! ([`RejectorSettings::overlap_flow`]): the frame time of both schedules side by side.
 //! `--lk-threads N` sets [`RejectorSettings::lk_threads`] (default 2).
+//!
+//! `--synchronous` runs local mapping on the tracking thread (runs repeat exactly).
 //!
 //! `--oracle` adds a column where the ground-truth masks decide which keypoints are removed
 //! (on a person or within FAST's radius of one): the ATE a perfect rejection reaches, the floor
@@ -379,6 +381,12 @@ fn main() {
         let mut settings = RunSettings::new(source.camera);
         settings.rejector.segmentation = segmentation;
         settings.rejector.overlap_flow = args.iter().any(|a| a == "--overlap-flow");
+        // `--synchronous`: local mapping on the tracking thread after each keyframe, so every
+        // run of a column is the same (the spread between runs is then the rejection's, not
+        // the threads' timing).
+        if args.iter().any(|a| a == "--synchronous") {
+            settings.tracker.local_mapping = sg_tracking::LocalMappingMode::Synchronous;
+        }
         if let Some(threads) = value("--lk-threads").and_then(|v| v.parse().ok()) {
             settings.rejector.lk_threads = threads;
         }
