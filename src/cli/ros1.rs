@@ -516,6 +516,7 @@ pub mod live {
             save_map: None,
             load_map: None,
             localization_only: false,
+            synchronous: false,
         }
     }
 
@@ -984,6 +985,7 @@ mod tests {
             "--detector".into(),
             "none".into(),
             "--no-progress".into(),
+            "--synchronous".into(),
         ];
         if let Some(c) = config {
             argv.extend(["--config".into(), c.display().to_string()]);
@@ -1093,14 +1095,13 @@ mod tests {
             "ATE folder {ate_folder:.6} m, bag {ate_bag:.6} m; largest position difference \
              {max_difference:.6} m"
         );
-        // The input is identical (checked above, bit for bit). The trajectories still differ
-        // by the timing of the local-mapping thread (local BA finishing before or after a
-        // given frame is tracked): measured 0.9-3.2 mm here on a loaded 2-core machine, against
-        // 0.011 mm between two folder runs started alike. Exact equality needs a synchronous
-        // local-mapping setting in the system (sg-tracking has LocalMappingMode::Synchronous).
-        assert!(max_difference < 0.005, "{max_difference}");
+        // The input is identical (checked above, bit for bit) and both runs map on the
+        // tracking thread (`--synchronous`), so the trajectories are the same. With the
+        // local-mapping thread they differed by its timing: 0.9-6.3 mm on a loaded 2-core
+        // machine.
+        assert!(max_difference < 1e-9, "{max_difference}");
         assert!(
-            (ate_folder - ate_bag).abs() < 0.002,
+            (ate_folder - ate_bag).abs() < 1e-9,
             "{ate_folder} vs {ate_bag}"
         );
         // The settings derived from the bag's camera info give the folder's camera.

@@ -82,6 +82,11 @@ pub struct RunArgs {
     /// mapping (needs --load-map).
     #[arg(long, requires = "load_map")]
     pub localization_only: bool,
+    /// Local mapping on the tracking thread after each keyframe (the settings key
+    /// `Mapping.synchronous`): slower, but every run of the same input gives the same
+    /// trajectory.
+    #[arg(long)]
+    pub synchronous: bool,
 }
 
 /// The settings of a run: `--config`, else the sequence's `camera.yaml`, else the camera of
@@ -118,6 +123,9 @@ pub fn settings_for(args: &RunArgs) -> anyhow::Result<SystemSettings> {
     }
     if let Some(detector) = args.detector {
         settings.detection.detector = detector;
+    }
+    if args.synchronous {
+        settings.mapping.synchronous_local_mapping = true;
     }
     if let Some(model) = &args.model {
         settings.detection.model = Some(model.clone());
@@ -434,6 +442,7 @@ mod tests {
             save_map: None,
             load_map: None,
             localization_only: false,
+            synchronous: false,
         }
     }
 

@@ -628,6 +628,11 @@ impl System {
         let tracker_settings = TrackerSettings {
             orb: settings.orb,
             max_frames_between_keyframes: settings.camera.fps.round().max(1.0) as u64,
+            local_mapping: if settings.mapping.synchronous_local_mapping {
+                sg_tracking::LocalMappingMode::Synchronous
+            } else {
+                sg_tracking::LocalMappingMode::Thread
+            },
             ..TrackerSettings::default()
         };
         let mut tracker =

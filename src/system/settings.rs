@@ -25,6 +25,7 @@
 //! | `Octree.maxRange` | 5.0 | scan insertion max range, metres (<= 0: none) |
 //! | `Grid.minHeight` / `Grid.maxHeight` | 0.1 / 1.8 | obstacle band above the floor, metres |
 //! | `Semantic.enabled` | 1 | run the semantic object mapper on keyframes |
+//! | `Mapping.synchronous` | 0 | 1: local mapping on the tracking thread after each keyframe (slower; every run of the same input gives the same trajectory) |
 //! | `LoopClosing.enabled` | 1 | close loops (ORB-SLAM2's loop closing for RGB-D, then a global BA in the background); each correction also re-places the dense cloud, rebuilds the octree and moves the objects |
 //! | `Output.debugImages` | (none) | folder for rejection debug images (relative: inside the run folder) |
 //! | `Output.debugEvery` | 10 | write a debug image every N frames |
@@ -70,6 +71,10 @@ pub struct MappingSettings {
     /// Close loops (then a global BA in the background); each correction re-places every
     /// keyframe's cloud, rebuilds the octree and moves the objects.
     pub loop_closing: bool,
+    /// Run local mapping (keyframe insertion, local BA, culling) on the tracking thread
+    /// right after each keyframe instead of on its own thread: slower, but every run of the
+    /// same input gives the same trajectory (for tests and comparisons).
+    pub synchronous_local_mapping: bool,
 }
 
 impl Default for MappingSettings {
@@ -88,6 +93,7 @@ impl Default for MappingSettings {
             grid_max_height: 1.8,
             semantic: true,
             loop_closing: true,
+            synchronous_local_mapping: false,
         }
     }
 }
@@ -259,7 +265,7 @@ fn non_negative(path: &Path, key: &str, v: f64) -> anyhow::Result<f64> {
 }
 
 /// The sg-slam keys [`SystemSettings::from_file`] reads.
-pub const SG_SLAM_KEYS: [&str; 30] = [
+pub const SG_SLAM_KEYS: [&str; 31] = [
     "Rejection.mode",
     "Rejection.epsStd",
     "Rejection.lkWindow",
@@ -280,6 +286,7 @@ pub const SG_SLAM_KEYS: [&str; 30] = [
     "Mapping.sorMeanK",
     "Mapping.sorStdMul",
     "Mapping.queue",
+    "Mapping.synchronous",
     "Octree.resolution",
     "Octree.maxRange",
     "Grid.minHeight",
@@ -442,6 +449,9 @@ impl SystemSettings {
         }
         if let Some(v) = get("LoopClosing.enabled")? {
             m.loop_closing = v != 0.0;
+        }
+        if let Some(v) = get("Mapping.synchronous")? {
+            m.synchronous_local_mapping = v != 0.0;
         }
 
         let o = &mut settings.output;

@@ -6,7 +6,7 @@
 //! ```text
 //! CARGO_TARGET_DIR=... cargo run --release -p sg-tracking --example ablation -- \
 //!     [--frames 300 (0 = full length)] [--seed 3] [--modes off,s,g,sg] [--runs 1] [--sg-runs 5]
-//!     [--presets walking_xyz,walking_static,...] [--synchronous] [--oracle] [--rejection-only [--dump FRAME]]
+//!     [--presets walking_xyz,walking_static,...] [--synchronous] [--dump-trajectories DIR] [--oracle] [--rejection-only [--dump FRAME]]
 //!     [--overlap-flow] [--lk-threads N] [--lk-guess zero,affine,affine/1,translation]
 //! ```
 //!
@@ -413,6 +413,51 @@ fn main() {
                     }
                 };
             let ate = source.ate(&output);
+            // `--dump-trajectories DIR`: the run's trajectory and the ground truth in TUM format
+            // (`<preset>-<label>-<run>.txt`, `<preset>-groundtruth.txt`), and one CSV row per
+            // frame (keyframe, inliers, kept keypoints), to take a bad run apart.
+            if let Some(dir) = value("--dump-trajectories").map(std::path::PathBuf::from) {
+                std::fs::create_dir_all(&dir).expect("dump directory");
+                let tum = |poses: &mut dyn Iterator<Item = (f64, nalgebra::Isometry3<f64>)>| {
+                    let mut text = String::new();
+                    for (t, pose) in poses {
+                        let (p, q) = sg_geometry::se3::isometry_to_tum(&pose);
+                        text.push_str(&format!(
+                            "{t:.6} {:.6} {:.6} {:.6} {:.6} {:.6} {:.6} {:.6}\n",
+                            p[0], p[1], p[2], q[0], q[1], q[2], q[3]
+                        ));
+                    }
+                    text
+                };
+                let name = format!("{}-{}-{run}", preset.name(), label.replace([':', '/'], "_"));
+                std::fs::write(
+                    dir.join(format!("{name}.txt")),
+                    tum(&mut output.trajectory.iter().copied()),
+                )
+                .expect("trajectory write");
+                std::fs::write(
+                    dir.join(format!("{}-groundtruth.txt", preset.name())),
+                    tum(&mut source
+                        .groundtruth
+                        .poses
+                        .iter()
+                        .map(|p| (p.timestamp, p.pose))),
+                )
+                .expect("ground truth write");
+                let mut rows = String::from("frame,keyframe,inliers,kept,dynamic,frame_ms\n");
+                for f in &output.frames {
+                    rows.push_str(&format!(
+                        "{},{},{},{},{},{:.3}\n",
+                        f.report.frame_id,
+                        u8::from(f.report.keyframe),
+                        f.report.inliers,
+                        f.rejection.keypoints_after,
+                        f.rejection.dynamic,
+                        f.frame_time.as_secs_f64() * 1e3
+                    ));
+                }
+                std::fs::write(dir.join(format!("{name}.csv")), rows).expect("frames write");
+            }
             let mask = output.stats.mask.unwrap_or_default();
             let flow = median(
                 output
