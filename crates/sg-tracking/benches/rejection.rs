@@ -19,6 +19,8 @@ struct Pair {
     current: GrayImage,
     depth: DepthImage,
     keypoints: Vec<KeyPoint>,
+    /// The keypoints as our LK takes them.
+    points: Vec<[f32; 2]>,
 }
 
 fn grey(path: &std::path::Path) -> GrayImage {
@@ -46,9 +48,11 @@ fn load_pairs(count: usize) -> Vec<Pair> {
             let current = grey(&rgb[k]);
             let d = image::open(&depth[k]).expect("depth").to_luma16();
             let (w, h) = d.dimensions();
+            let keypoints = extractor.extract(&current).expect("extract").keypoints;
             Pair {
                 previous: grey(&rgb[k - 1]),
-                keypoints: extractor.extract(&current).expect("extract").keypoints,
+                points: keypoints.iter().map(|k| [k.x as f32, k.y as f32]).collect(),
+                keypoints,
                 current,
                 depth: DepthImage::new(w, h, d.into_raw()).expect("depth image"),
             }
@@ -155,12 +159,7 @@ fn rejection(c: &mut Criterion) {
             let p = &pairs[k];
             let current = LkPyramid::build(&p.current, &lk_settings);
             let previous = LkPyramid::build(&p.previous, &lk_settings);
-            let points: Vec<[f32; 2]> = p
-                .keypoints
-                .iter()
-                .map(|k| [k.x as f32, k.y as f32])
-                .collect();
-            lk::track(&lk_settings, &current, &previous, &points).len()
+            lk::track(&lk_settings, &current, &previous, &p.points).len()
         })
     });
     // The same with the stage's sampled guess and the coarse levels skipped (one thread).
@@ -175,12 +174,7 @@ fn rejection(c: &mut Criterion) {
             let p = &pairs[k];
             let current = LkPyramid::build(&p.current, &lk_settings);
             let previous = LkPyramid::build(&p.previous, &lk_settings);
-            let points: Vec<[f32; 2]> = p
-                .keypoints
-                .iter()
-                .map(|k| [k.x as f32, k.y as f32])
-                .collect();
-            track_guided(&sampled, &current, &previous, &points, None, 1)
+            track_guided(&sampled, &current, &previous, &p.points, None, 1)
                 .tracks
                 .len()
         })

@@ -418,30 +418,17 @@ fn main() {
             // frame (keyframe, inliers, kept keypoints), to take a bad run apart.
             if let Some(dir) = value("--dump-trajectories").map(std::path::PathBuf::from) {
                 std::fs::create_dir_all(&dir).expect("dump directory");
-                let tum = |poses: &mut dyn Iterator<Item = (f64, nalgebra::Isometry3<f64>)>| {
-                    let mut text = String::new();
-                    for (t, pose) in poses {
-                        let (p, q) = sg_geometry::se3::isometry_to_tum(&pose);
-                        text.push_str(&format!(
-                            "{t:.6} {:.6} {:.6} {:.6} {:.6} {:.6} {:.6} {:.6}\n",
-                            p[0], p[1], p[2], q[0], q[1], q[2], q[3]
-                        ));
-                    }
-                    text
-                };
                 let name = format!("{}-{}-{run}", preset.name(), label.replace([':', '/'], "_"));
-                std::fs::write(
+                sg_dataset::write_tum_trajectory(
                     dir.join(format!("{name}.txt")),
-                    tum(&mut output.trajectory.iter().copied()),
+                    &output.camera_trajectory(),
+                    None,
                 )
                 .expect("trajectory write");
-                std::fs::write(
+                sg_dataset::write_tum_trajectory(
                     dir.join(format!("{}-groundtruth.txt", preset.name())),
-                    tum(&mut source
-                        .groundtruth
-                        .poses
-                        .iter()
-                        .map(|p| (p.timestamp, p.pose))),
+                    &source.groundtruth,
+                    None,
                 )
                 .expect("ground truth write");
                 let mut rows = String::from("frame,keyframe,inliers,kept,dynamic,frame_ms\n");

@@ -74,21 +74,6 @@ fn ate(groundtruth: &Trajectory, output: &RunOutput) -> f64 {
     output.ate(groundtruth).unwrap_or(f64::NAN)
 }
 
-/// Writes `output`'s trajectory in TUM format (`timestamp tx ty tz qx qy qz qw`).
-fn write_tum(path: &std::path::Path, output: &RunOutput) -> std::io::Result<()> {
-    use std::fmt::Write as _;
-    let mut text = String::new();
-    for (t, pose) in &output.trajectory {
-        let (p, q) = sg_geometry::se3::isometry_to_tum(pose);
-        let _ = writeln!(
-            text,
-            "{t:.6} {:.6} {:.6} {:.6} {:.6} {:.6} {:.6} {:.6}",
-            p[0], p[1], p[2], q[0], q[1], q[2], q[3]
-        );
-    }
-    std::fs::write(path, text)
-}
-
 /// Writes one CSV row per frame: tracking state, keypoints, inliers, keyframe, rejection counts.
 fn write_frames(path: &std::path::Path, output: &RunOutput) -> std::io::Result<()> {
     use std::fmt::Write as _;
@@ -268,14 +253,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
             if let Some(dir) = value("--dump").map(PathBuf::from) {
                 std::fs::create_dir_all(&dir)?;
-                write_tum(&dir.join(format!("oracle_{run}.txt")), &oracle)?;
+                sg_dataset::write_tum_trajectory(
+                    dir.join(format!("oracle_{run}.txt")),
+                    &oracle.camera_trajectory(),
+                    None,
+                )?;
                 write_frames(&dir.join(format!("oracle_{run}_frames.csv")), &oracle)?;
             }
         }
         if let Some(dir) = value("--dump").map(PathBuf::from) {
             std::fs::create_dir_all(&dir)?;
             for (name, output) in [("clean_off", &clean_off), ("off", &off), ("sg", &sg)] {
-                write_tum(&dir.join(format!("{name}_{run}.txt")), output)?;
+                sg_dataset::write_tum_trajectory(
+                    dir.join(format!("{name}_{run}.txt")),
+                    &output.camera_trajectory(),
+                    None,
+                )?;
                 write_frames(&dir.join(format!("{name}_{run}_frames.csv")), output)?;
             }
         }

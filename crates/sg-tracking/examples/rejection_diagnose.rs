@@ -693,18 +693,10 @@ fn diagnose(input: Input, seed: u64, block: usize, dumps: &[usize]) {
         let previous = &rendered[index - 1];
         let entry = blocks.entry(index / block).or_default();
         let fp_before = entry.1.total();
-        let fn_before = entry.0.false_negatives;
+        let mut frame_score = MaskScore::default();
         for (i, k) in features.keypoints.iter().enumerate() {
             let kept = outcome.keep[i];
-            score.add(
-                &frame.mask,
-                k.x,
-                k.y,
-                kept,
-                outcome.labels[i],
-                outcome.layers.get(i).copied(),
-            );
-            entry.0.add(
+            frame_score.add(
                 &frame.mask,
                 k.x,
                 k.y,
@@ -784,9 +776,11 @@ fn diagnose(input: Input, seed: u64, block: usize, dumps: &[usize]) {
                 box_weights.entry(format!("w{weight}")).or_default()[d] += 1;
             }
         }
+        score.merge(&frame_score);
+        entry.0.merge(&frame_score);
         worst_frames.push((index, entry.1.total() - fp_before));
         if boxes.len() >= persons_in_view(frame) {
-            worst_fn.push((index, entry.0.false_negatives - fn_before));
+            worst_fn.push((index, frame_score.false_negatives));
         }
     }
     worst_frames.sort_by_key(|&(_, n)| std::cmp::Reverse(n));

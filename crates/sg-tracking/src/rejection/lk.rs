@@ -953,21 +953,22 @@ fn track_body<K: Kernel>(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
     use opencv::prelude::*;
 
     use crate::FeatureExtractor;
 
-    fn texture(x: f32, y: f32) -> f32 {
-        128.0
-            + 50.0 * (x * 0.23).sin() * (y * 0.19).cos()
-            + 30.0 * ((x - 2.0 * y) * 0.11).sin()
-            + 20.0 * ((x * 0.05 + y * 0.07).cos())
-    }
-
-    fn shifted(width: u32, height: u32, dx: f32, dy: f32) -> GrayImage {
+    /// A smooth texture moved by `(dx, dy)`, `width` x `height` (also used by the rejection
+    /// stage's tests).
+    pub(crate) fn shifted(width: u32, height: u32, dx: f32, dy: f32) -> GrayImage {
+        let texture = |x: f32, y: f32| {
+            128.0
+                + 50.0 * (x * 0.23).sin() * (y * 0.19).cos()
+                + 30.0 * ((x - 2.0 * y) * 0.11).sin()
+                + 20.0 * ((x * 0.05 + y * 0.07).cos())
+        };
         let data = (0..width * height)
             .map(|i| {
                 let (x, y) = ((i % width) as f32, (i / width) as f32);

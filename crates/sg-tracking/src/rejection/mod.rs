@@ -2017,22 +2017,7 @@ mod tests {
         assert_eq!(translation.matrix, shift);
     }
 
-    /// A smooth texture moved by `(dx, dy)`, `width` x `height`.
-    fn textured(width: u32, height: u32, dx: f32, dy: f32) -> GrayImage {
-        let texture = |x: f32, y: f32| {
-            128.0
-                + 50.0 * (x * 0.23).sin() * (y * 0.19).cos()
-                + 30.0 * ((x - 2.0 * y) * 0.11).sin()
-                + 20.0 * (x * 0.05 + y * 0.07).cos()
-        };
-        let data = (0..width * height)
-            .map(|i| {
-                let (x, y) = ((i % width) as f32, (i / width) as f32);
-                texture(x - dx, y - dy).round().clamp(0.0, 255.0) as u8
-            })
-            .collect();
-        GrayImage::new(width, height, data).unwrap()
-    }
+    use super::lk::tests::shifted as textured;
 
     #[test]
     fn guided_lk_gives_the_zero_guess_tracks_with_less_work() {

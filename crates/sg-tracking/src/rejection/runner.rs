@@ -319,15 +319,25 @@ impl RunOutput {
         &self,
         groundtruth: &sg_geometry::trajectory::Trajectory,
     ) -> sg_geometry::Result<f64> {
-        use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajectory};
-        let estimate = Trajectory::new(
+        use sg_geometry::trajectory::{evaluate, EvaluationOptions};
+        evaluate(
+            groundtruth,
+            &self.camera_trajectory(),
+            &EvaluationOptions::default(),
+        )
+        .map(|e| e.ape_translation.rmse)
+    }
+
+    /// [`trajectory`](Self::trajectory) as a [`Trajectory`](sg_geometry::trajectory::Trajectory)
+    /// (for evaluation or `sg_dataset::write_tum_trajectory`).
+    pub fn camera_trajectory(&self) -> sg_geometry::trajectory::Trajectory {
+        use sg_geometry::trajectory::{StampedPose, Trajectory};
+        Trajectory::new(
             self.trajectory
                 .iter()
                 .map(|(t, p)| StampedPose::new(*t, *p))
                 .collect(),
-        );
-        evaluate(groundtruth, &estimate, &EvaluationOptions::default())
-            .map(|e| e.ape_translation.rmse)
+        )
     }
 }
 
