@@ -6,7 +6,7 @@
 //! ```text
 //! CARGO_TARGET_DIR=... cargo run --release -p sg-tracking --example ablation -- \
 //!     [--frames 300 (0 = full length)] [--seed 3] [--modes off,s,g,sg] [--runs 1] [--sg-runs 5]
-//!     [--presets walking_xyz,walking_static,...] [--synchronous] [--dump-trajectories DIR] [--oracle] [--rejection-only [--dump FRAME]]
+//!     [--presets walking_xyz,walking_static,...] [--synchronous] [--real-time] [--weak-inliers N] [--min-new-points N] [--dump-trajectories DIR] [--oracle] [--rejection-only [--dump FRAME]]
 //!     [--overlap-flow] [--lk-threads N] [--lk-guess zero,affine,affine/1,translation]
 //! ```
 //!
@@ -23,6 +23,8 @@
 //! `--lk-threads N` sets [`RejectorSettings::lk_threads`] (default 2).
 //!
 //! `--synchronous` runs local mapping on the tracking thread (runs repeat exactly).
+//! `--real-time` feeds the frames at the pace of their timestamps, as a camera would
+//! ([`RunSettings::real_time`]): local mapping gets the time between frames it gets on a robot.
 //!
 //! `--oracle` adds a column where the ground-truth masks decide which keypoints are removed
 //! (on a person or within FAST's radius of one): the ATE a perfect rejection reaches, the floor
@@ -387,6 +389,16 @@ fn main() {
         if args.iter().any(|a| a == "--synchronous") {
             settings.tracker.local_mapping = sg_tracking::LocalMappingMode::Synchronous;
         }
+        // `--weak-inliers N`: TrackerSettings::weak_tracking_inliers (0 = ORB-SLAM2's rule).
+        if let Some(n) = value("--weak-inliers").and_then(|v| v.parse().ok()) {
+            settings.tracker.weak_tracking_inliers = n;
+        }
+        // `--min-new-points N`: TrackerSettings::min_new_points (100).
+        if let Some(n) = value("--min-new-points").and_then(|v| v.parse().ok()) {
+            settings.tracker.min_new_points = n;
+        }
+        // `--real-time`: frames at the pace of their timestamps (30 Hz), as from a camera.
+        settings.real_time = args.iter().any(|a| a == "--real-time");
         if let Some(threads) = value("--lk-threads").and_then(|v| v.parse().ok()) {
             settings.rejector.lk_threads = threads;
         }

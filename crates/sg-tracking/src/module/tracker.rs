@@ -104,6 +104,14 @@ pub struct TrackerSettings {
     pub close_untracked_min: usize,
     /// Ratio of the reference keyframe's tracked points below which a keyframe is needed (0.75).
     pub reference_ratio: f64,
+    /// Weak-tracking criterion (not in ORB-SLAM2; ORB-SLAM3 has one for monocular-inertial): a
+    /// frame tracked with fewer inliers than this needs a keyframe whatever its reference
+    /// keyframe holds and whether or not local mapping is idle. Without it a view of far
+    /// points (beyond the close depth, so each keyframe creates only
+    /// [`min_new_points`](Self::min_new_points) points) can be tracked for many frames on a few
+    /// dozen points, because the reference keyframe made there tracks as few and the ratio test
+    /// never fires. 0 turns it off (ORB-SLAM2's rule).
+    pub weak_tracking_inliers: usize,
     /// Minimum number of map points created from depth per keyframe (100).
     pub min_new_points: usize,
     /// With [`LocalMappingMode::Off`] only: cull recently created map points that are rarely
@@ -167,6 +175,7 @@ impl Default for TrackerSettings {
             close_tracked_max: 100,
             close_untracked_min: 70,
             reference_ratio: 0.75,
+            weak_tracking_inliers: 100,
             min_new_points: 100,
             cull_recent_points: true,
             local_mapping: LocalMappingMode::Thread,
@@ -1264,20 +1273,17 @@ impl Tracker {
                 }
             }
         }
-        let need_close =
-            tracked_close < s.close_tracked_max && untracked_close > s.close_untracked_min;
-        let ratio = if keyframes < 2 {
-            0.4
-        } else {
-            s.reference_ratio
-        };
         let (idle, may_insert) = self.mapping_accepts();
-        let c1a = since >= s.max_frames_between_keyframes;
-        let c1b = since >= s.min_frames_between_keyframes && idle;
-        let c1c = (inliers as f64) < 0.25 * reference_matches as f64 || need_close;
-        let c2 =
-            ((inliers as f64) < ratio * reference_matches as f64 || need_close) && inliers > 15;
-        if !((c1a || c1b || c1c) && c2) {
+        let evidence = KeyframeEvidence {
+            frames_since_keyframe: since,
+            keyframes,
+            inliers,
+            reference_tracked: reference_matches,
+            tracked_close,
+            untracked_close,
+            mapping_idle: idle,
+        };
+        if !keyframe_wanted(s, &evidence) {
             return false;
         }
         if let (false, MappingBackend::Thread(mapper)) = (idle, &self.mapping) {
@@ -1369,6 +1375,49 @@ impl Tracker {
     }
 }
 
+/// What the keyframe decision of one tracked frame looks at.
+#[derive(Debug, Clone, Copy)]
+struct KeyframeEvidence {
+    /// Frames since the last keyframe.
+    frames_since_keyframe: u64,
+    /// Keyframes in the map.
+    keyframes: usize,
+    /// The frame's pose inliers.
+    inliers: usize,
+    /// Map points the reference keyframe tracks (seen by at least 2 keyframes while the map
+    /// has at most 2, else 3).
+    reference_tracked: usize,
+    /// Keypoints nearer than the close depth that track a map point ...
+    tracked_close: usize,
+    /// ... and that do not (new points a keyframe could create).
+    untracked_close: usize,
+    /// Local mapping is idle.
+    mapping_idle: bool,
+}
+
+/// ORB-SLAM2's keyframe criterion (a keyframe is wanted when one of c1a: the frame limit,
+/// c1b: local mapping idle, c1c: weak tracking, holds, and c2: the frame tracks too few of the
+/// reference keyframe's points, or too few close points, with more than 15 inliers), with
+/// [`TrackerSettings::weak_tracking_inliers`] added to c1c and c2. Whether the keyframe can be
+/// inserted (the mapping queue) is decided apart.
+fn keyframe_wanted(s: &TrackerSettings, e: &KeyframeEvidence) -> bool {
+    let need_close =
+        e.tracked_close < s.close_tracked_max && e.untracked_close > s.close_untracked_min;
+    let ratio = if e.keyframes < 2 {
+        0.4
+    } else {
+        s.reference_ratio
+    };
+    let inliers = e.inliers as f64;
+    let reference = e.reference_tracked as f64;
+    let weak = e.inliers < s.weak_tracking_inliers;
+    let c1a = e.frames_since_keyframe >= s.max_frames_between_keyframes;
+    let c1b = e.frames_since_keyframe >= s.min_frames_between_keyframes && e.mapping_idle;
+    let c1c = inliers < 0.25 * reference || need_close || weak;
+    let c2 = (inliers < ratio * reference || need_close || weak) && e.inliers > 15;
+    (c1a || c1b || c1c) && c2
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1377,6 +1426,51 @@ mod tests {
     fn close(a: &Isometry3<f64>, b: &Isometry3<f64>) -> bool {
         (a.translation.vector - b.translation.vector).norm() < 1e-12
             && a.rotation.angle_to(&b.rotation) < 1e-12
+    }
+
+    /// Frame 165 of sg-sim walking_rpy (thread mode, before the weak-tracking criterion): a
+    /// view of far points, 74 inliers, a reference keyframe made in the same view that tracks
+    /// 70, no close points, local mapping idle.
+    fn far_view(inliers: usize) -> KeyframeEvidence {
+        KeyframeEvidence {
+            frames_since_keyframe: 6,
+            keyframes: 40,
+            inliers,
+            reference_tracked: 70,
+            tracked_close: 0,
+            untracked_close: 0,
+            mapping_idle: true,
+        }
+    }
+
+    #[test]
+    fn weak_tracking_wants_a_keyframe_that_the_reference_ratio_does_not() {
+        let orb_slam2 = TrackerSettings {
+            weak_tracking_inliers: 0,
+            ..TrackerSettings::default()
+        };
+        let ours = TrackerSettings::default();
+        assert_eq!(ours.weak_tracking_inliers, 100);
+        // 74 >= 0.75 * 70: ORB-SLAM2's ratio test does not fire, whatever mapping does.
+        assert!(!keyframe_wanted(&orb_slam2, &far_view(74)));
+        assert!(keyframe_wanted(&ours, &far_view(74)));
+        // ... also while mapping is busy (c1c), not only when it is idle (c1b).
+        let busy = KeyframeEvidence {
+            mapping_idle: false,
+            ..far_view(74)
+        };
+        assert!(!keyframe_wanted(&orb_slam2, &busy));
+        assert!(keyframe_wanted(&ours, &busy));
+        // At or above the threshold, and at 15 inliers or fewer, the rule is ORB-SLAM2's.
+        for inliers in [15, 100, 120] {
+            assert_eq!(
+                keyframe_wanted(&ours, &far_view(inliers)),
+                keyframe_wanted(&orb_slam2, &far_view(inliers)),
+                "{inliers} inliers"
+            );
+        }
+        // The ratio test itself is untouched: 50 < 0.75 * 70 wants one under both rules.
+        assert!(keyframe_wanted(&orb_slam2, &far_view(50)));
     }
 
     #[test]

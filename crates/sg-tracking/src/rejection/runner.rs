@@ -91,6 +91,12 @@ pub struct RunSettings {
     /// the run shows the ATE a perfect rejection would reach on the sequence. The rejector still
     /// runs (its time is reported); frames without a mask keep the rejector's decision.
     pub oracle: bool,
+    /// Feeds the frames at the pace of their timestamps (frame `k` is not handed to tracking
+    /// before `t_k - t_0` has passed since the first), as a camera would and as ORB-SLAM2's
+    /// TUM example does. Local mapping then has the time between frames that it has on a
+    /// robot; without it a fast tracker outruns the mapper, which changes when keyframes can be
+    /// inserted. `false` runs as fast as the frames can be tracked.
+    pub real_time: bool,
 }
 
 impl RunSettings {
@@ -102,6 +108,7 @@ impl RunSettings {
             rejector: RejectorSettings::default(),
             worker: WorkerConfig::default(),
             oracle: false,
+            real_time: false,
         }
     }
 }
@@ -382,9 +389,19 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
     let mut extraction_times = Vec::new();
     let mut tracking_times = Vec::new();
     let mut score = MaskScore::default();
+    let mut clock: Option<(Instant, f64)> = None;
     for index in 0..source.len() {
         let frame = source.frame(index)?;
         let frame_id = index as u64;
+        if settings.real_time {
+            let (run_start, first_stamp) = *clock.get_or_insert((Instant::now(), frame.timestamp));
+            // A timestamp before the first, or one that is not finite, is due at once.
+            if let Ok(due) = Duration::try_from_secs_f64(frame.timestamp - first_stamp) {
+                if let Some(due) = run_start.checked_add(due) {
+                    std::thread::sleep(due.saturating_duration_since(Instant::now()));
+                }
+            }
+        }
         if let Some(w) = worker.as_mut() {
             w.submit(frame_id, frame.timestamp, Arc::clone(&frame.rgb));
         }
