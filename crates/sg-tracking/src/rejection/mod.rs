@@ -1846,6 +1846,23 @@ fn sample_patch(image: &GrayImage, centre: &Point2<f64>, r: i32, out: &mut [f64]
     let fx = x - x0 as f64;
     let fy = y - y0 as f64;
     let d = image.data();
+    // Fast path, the patch and its right and lower neighbours inside the image (every patch
+    // the border check lets through): whole rows, no clamping, the same arithmetic.
+    if x0 - r64 >= 0 && y0 - r64 >= 0 && x0 + r64 + 1 <= w - 1 && y0 + r64 + 1 <= h - 1 {
+        let side = (2 * r64 + 1) as usize;
+        let (gx, gy) = (fx, fy);
+        for (row_out, dy) in out.chunks_exact_mut(side).zip(-r64..=r64) {
+            let start = ((y0 + dy) * w + x0 - r64) as usize;
+            let upper = &d[start..start + side + 1];
+            let lower = &d[start + w as usize..start + w as usize + side + 1];
+            for (i, value) in row_out.iter_mut().enumerate() {
+                *value = (1.0 - gy)
+                    * ((1.0 - gx) * f64::from(upper[i]) + gx * f64::from(upper[i + 1]))
+                    + gy * ((1.0 - gx) * f64::from(lower[i]) + gx * f64::from(lower[i + 1]));
+            }
+        }
+        return Some(());
+    }
     let at = |xx: i64, yy: i64| f64::from(d[(yy * w + xx) as usize]);
     let mut k = 0;
     for dy in -r64..=r64 {
