@@ -162,6 +162,36 @@ fn rejection(c: &mut Criterion) {
             lk::track(&lk_settings, &current, &previous, &p.points).len()
         })
     });
+    // The pyramid alone: ours rebuilt in place (what the stage does each frame), against
+    // OpenCV's buildOpticalFlowPyramid with derivatives (the same window, levels and borders).
+    let mut spare = LkPyramid::build(&pairs[0].current, &lk_settings);
+    group.bench_function("sg_pyramid_rebuild", |b| {
+        b.iter(|| {
+            k = (k + 1) % pairs.len();
+            spare.rebuild(&pairs[k].current, &lk_settings);
+            spare.levels()
+        })
+    });
+    group.bench_function("opencv_build_optical_flow_pyramid", |b| {
+        b.iter(|| {
+            k = (k + 1) % pairs.len();
+            let p = &pairs[k];
+            let (rows, cols) = (p.current.height() as i32, p.current.width() as i32);
+            let current = Mat::new_rows_cols_with_data(rows, cols, p.current.data()).expect("mat");
+            let mut pyramid: Vector<Mat> = Vector::new();
+            opencv::video::build_optical_flow_pyramid(
+                &current,
+                &mut pyramid,
+                Size::new(21, 21),
+                2,
+                true,
+                opencv::core::BORDER_REFLECT_101,
+                opencv::core::BORDER_CONSTANT,
+                true,
+            )
+            .expect("pyramid")
+        })
+    });
     // The same with the stage's sampled guess and the coarse levels skipped (one thread).
     let sampled = RejectorSettings {
         lk_guess: FlowGuess::Sampled,

@@ -199,11 +199,18 @@ impl Level {
     /// Scharr derivatives (reflect-101 neighbours, as OpenCV's `calcSharrDeriv`).
     fn finish(&mut self) {
         let (width, height, pad, stride) = (self.width, self.height, self.pad, self.stride);
+        // The source column of each padding column, the same for every row.
+        let left: Vec<usize> = (0..pad)
+            .map(|px| pad + reflect101(px as isize - pad as isize, width))
+            .collect();
+        let right: Vec<usize> = (0..pad)
+            .map(|px| pad + reflect101((width + px) as isize, width))
+            .collect();
         for y in 0..height {
             let row = &mut self.image[(y + pad) * stride..(y + pad + 1) * stride];
-            for px in 0..pad {
-                row[px] = row[pad + reflect101(px as isize - pad as isize, width)];
-                row[pad + width + px] = row[pad + reflect101((width + px) as isize, width)];
+            for (px, (&l, &r)) in left.iter().zip(&right).enumerate() {
+                row[px] = row[l];
+                row[pad + width + px] = row[r];
             }
         }
         for py in (0..pad).chain(pad + height..height + 2 * pad) {
@@ -211,26 +218,69 @@ impl Level {
             self.image
                 .copy_within((y + pad) * stride..(y + pad + 1) * stride, py * stride);
         }
-        let image = &self.image;
-        for y in 0..height {
-            let centre = (y + pad) * stride + pad;
-            let (up, mid, down) = (
-                &image[centre - stride - 1..centre - stride + width + 1],
-                &image[centre - 1..centre + width + 1],
-                &image[centre + stride - 1..centre + stride + width + 1],
-            );
-            let gx = &mut self.gradient_x[centre..centre + width];
-            for x in 0..width {
-                gx[x] = 3.0 * (up[x + 2] - up[x])
-                    + 10.0 * (mid[x + 2] - mid[x])
-                    + 3.0 * (down[x + 2] - down[x]);
+        let Self {
+            image,
+            gradient_x,
+            gradient_y,
+            ..
+        } = self;
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                unsafe { scharr_avx2(image, gradient_x, gradient_y, width, height, pad, stride) };
+                return;
             }
-            let gy = &mut self.gradient_y[centre..centre + width];
-            for x in 0..width {
-                gy[x] = 3.0 * (down[x] - up[x])
-                    + 10.0 * (down[x + 1] - up[x + 1])
-                    + 3.0 * (down[x + 2] - up[x + 2]);
-            }
+        }
+        scharr(image, gradient_x, gradient_y, width, height, pad, stride);
+    }
+}
+
+/// [`scharr`] compiled for AVX2 (wider registers; no FMA, so the same results).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn scharr_avx2(
+    image: &[f32],
+    gradient_x: &mut [f32],
+    gradient_y: &mut [f32],
+    width: usize,
+    height: usize,
+    pad: usize,
+    stride: usize,
+) {
+    scharr(image, gradient_x, gradient_y, width, height, pad, stride);
+}
+
+/// The Scharr derivatives of a padded level's interior (reflect-101 neighbours read from the
+/// padding), as OpenCV's `calcSharrDeriv`.
+#[inline(always)]
+fn scharr(
+    image: &[f32],
+    gradient_x: &mut [f32],
+    gradient_y: &mut [f32],
+    width: usize,
+    height: usize,
+    pad: usize,
+    stride: usize,
+) {
+    for y in 0..height {
+        let centre = (y + pad) * stride + pad;
+        let (up, mid, down) = (
+            &image[centre - stride - 1..centre - stride + width + 1],
+            &image[centre - 1..centre + width + 1],
+            &image[centre + stride - 1..centre + stride + width + 1],
+        );
+        let gx = &mut gradient_x[centre..centre + width];
+        for x in 0..width {
+            gx[x] = 3.0 * (up[x + 2] - up[x])
+                + 10.0 * (mid[x + 2] - mid[x])
+                + 3.0 * (down[x + 2] - down[x]);
+        }
+        let gy = &mut gradient_y[centre..centre + width];
+        for x in 0..width {
+            gy[x] = 3.0 * (down[x] - up[x])
+                + 10.0 * (down[x + 1] - up[x + 1])
+                + 3.0 * (down[x + 2] - up[x + 2]);
         }
     }
 }
@@ -268,11 +318,18 @@ impl LkPyramid {
         let (width, height) = (grey.width() as usize, grey.height() as usize);
         let base = &mut self.levels[0];
         base.prepare(width, height, pad);
-        for y in 0..height {
-            let source = &grey.data()[y * width..(y + 1) * width];
-            for (out, value) in base.interior_row_mut(y).iter_mut().zip(source) {
-                *out = f32::from(*value);
-            }
+        #[cfg(target_arch = "x86_64")]
+        let converted = if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            unsafe { to_float_avx2(grey, base) };
+            true
+        } else {
+            false
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let converted = false;
+        if !converted {
+            to_float(grey, base);
         }
         base.finish();
         for level in 1..count {
@@ -298,15 +355,61 @@ impl LkPyramid {
     }
 }
 
+/// [`to_float`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn to_float_avx2(grey: &GrayImage, level: &mut Level) {
+    to_float(grey, level);
+}
+
+/// `grey` into the interior of `level` (prepared for its size) as floats.
+#[inline(always)]
+fn to_float(grey: &GrayImage, level: &mut Level) {
+    let width = grey.width() as usize;
+    if width == 0 {
+        return;
+    }
+    for (y, source) in grey.data().chunks_exact(width).enumerate() {
+        for (out, value) in level.interior_row_mut(y).iter_mut().zip(source) {
+            *out = f32::from(*value);
+        }
+    }
+}
+
 /// OpenCV's `pyrDown` of `source` into `target`'s interior: 5x5 Gaussian (`[1 4 6 4 1] / 16`
 /// both ways) at every second pixel, output `((w + 1) / 2, (h + 1) / 2)`, reflect-101 borders
 /// (read from `source`'s padding, which [`Level::finish`] filled).
 fn pyr_down(source: &Level, target: &mut Level, pad: usize) {
     let (width, height) = (source.width.div_ceil(2), source.height.div_ceil(2));
     target.prepare(width, height, pad);
-    // The vertical pass over the source row's columns -2 .. w + 2, then the horizontal one.
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            unsafe { pyr_down_avx2(source, target) };
+            return;
+        }
+    }
+    pyr_down_rows(source, target);
+}
+
+/// [`pyr_down_rows`] compiled for AVX2 (no FMA, so the same results).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn pyr_down_avx2(source: &Level, target: &mut Level) {
+    pyr_down_rows(source, target);
+}
+
+/// [`pyr_down`]'s filtering into a prepared `target`.
+#[inline(always)]
+fn pyr_down_rows(source: &Level, target: &mut Level) {
+    let (width, height) = (target.width, target.height);
+    // The vertical pass over the source row's columns -2 .. w + 2, split into its even and odd
+    // columns (so that the horizontal pass reads consecutive values), then the horizontal one.
     let span = source.width + 4;
     let mut vertical = vec![0.0f32; span];
+    let mut even = vec![0.0f32; span.div_ceil(2)];
+    let mut odd = vec![0.0f32; span / 2];
     for y in 0..height {
         let rows: [&[f32]; 5] = std::array::from_fn(|k| {
             let at = source.index(-2, 2 * y as isize + k as isize - 2);
@@ -316,15 +419,20 @@ fn pyr_down(source: &Level, target: &mut Level, pad: usize) {
             vertical[x] =
                 rows[0][x] + 4.0 * rows[1][x] + 6.0 * rows[2][x] + 4.0 * rows[3][x] + rows[4][x];
         }
+        let pairs = vertical.chunks_exact(2);
+        if let [last] = pairs.remainder() {
+            even[span / 2] = *last;
+        }
+        for ((e, o), pair) in even.iter_mut().zip(odd.iter_mut()).zip(pairs) {
+            *e = pair[0];
+            *o = pair[1];
+        }
         let out = target.interior_row_mut(y);
-        for (x, value) in out.iter_mut().enumerate() {
-            let c = 2 * x;
-            *value = (vertical[c]
-                + 4.0 * vertical[c + 1]
-                + 6.0 * vertical[c + 2]
-                + 4.0 * vertical[c + 3]
-                + vertical[c + 4])
-                * (1.0 / 256.0);
+        // Output x filters source columns 2x-2 .. 2x+2, i.e. vertical[2x .. 2x+4].
+        let (e0, e1, e2) = (&even[..width], &even[1..width + 1], &even[2..width + 2]);
+        let (o0, o1) = (&odd[..width], &odd[1..width + 1]);
+        for x in 0..width {
+            out[x] = (e0[x] + 4.0 * o0[x] + 6.0 * e1[x] + 4.0 * o1[x] + e2[x]) * (1.0 / 256.0);
         }
     }
 }

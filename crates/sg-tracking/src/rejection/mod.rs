@@ -1848,7 +1848,7 @@ fn sample_patch(image: &GrayImage, centre: &Point2<f64>, r: i32, out: &mut [f64]
     let d = image.data();
     // Fast path, the patch and its right and lower neighbours inside the image (every patch
     // the border check lets through): whole rows, no clamping, the same arithmetic.
-    if x0 - r64 >= 0 && y0 - r64 >= 0 && x0 + r64 + 1 <= w - 1 && y0 + r64 + 1 <= h - 1 {
+    if x0 - r64 >= 0 && y0 - r64 >= 0 && x0 + r64 < w - 1 && y0 + r64 < h - 1 {
         let side = (2 * r64 + 1) as usize;
         let (gx, gy) = (fx, fy);
         for (row_out, dy) in out.chunks_exact_mut(side).zip(-r64..=r64) {
