@@ -162,6 +162,22 @@ fn rejection(c: &mut Criterion) {
             lk::track(&lk_settings, &current, &previous, &p.points).len()
         })
     });
+    // The depth segmentation of one person-sized box on real depth (support planes, layer,
+    // region growing): what the fused mode adds per dynamic box.
+    let segmentation = sg_tracking::rejection::SegmentationSettings::default();
+    let person_box = sg_geometry::BoundingBox::new(220.0, 120.0, 420.0, 420.0);
+    group.bench_function("segmentation_one_box", |b| {
+        b.iter(|| {
+            k = (k + 1) % pairs.len();
+            sg_tracking::rejection::segment::ForegroundModel::estimate(
+                &person_box,
+                &pairs[k].depth,
+                camera.depth_map_factor,
+                &segmentation,
+            )
+            .map_or(0, |m| m.planes.len())
+        })
+    });
     // The pyramid alone: ours rebuilt in place (what the stage does each frame), against
     // OpenCV's buildOpticalFlowPyramid with derivatives (the same window, levels and borders).
     let mut spare = LkPyramid::build(&pairs[0].current, &lk_settings);
