@@ -164,3 +164,38 @@ fn overlapped_flow_rejects_exactly_as_serial_flow() {
     // Every frame but the first has a previous image, so its flow ran on the flow thread.
     assert_eq!(overlapped_frames, serial.frames.len() - 1);
 }
+
+/// `RunSettings::real_time` hands frame k to tracking no earlier than `t_k - t_0` after the
+/// first, as a camera would: the run cannot end before the sequence's duration, and the
+/// rejection (decided per frame, not by the clock) is the same as in a free-running run.
+#[test]
+fn real_time_runs_at_the_pace_of_the_timestamps() {
+    // 30 frames, 0.97 s at 30 Hz: a free-running debug build tracks them in about 0.65 s.
+    let mut source = SimSource::render(Preset::WalkingStatic, 30, 5);
+    let stamps = source.groundtruth.timestamps();
+    let (first, last) = (stamps[0], stamps[stamps.len() - 1]);
+    let duration = Duration::from_secs_f64(last - first);
+    assert!(duration >= Duration::from_millis(900), "{duration:?}");
+    let mut run = |real_time: bool| {
+        let mut run_settings = settings(&source);
+        run_settings.real_time = real_time;
+        let detector = source_detector(&source);
+        let start = std::time::Instant::now();
+        let output = run_sequence_with_rejection(
+            &mut source,
+            &run_settings,
+            Some(detector),
+            RejectionMode::Fused,
+        )
+        .expect("sg runs");
+        (output, start.elapsed())
+    };
+    let (paced, paced_time) = run(true);
+    let (free, _) = run(false);
+    assert!(paced_time >= duration, "{paced_time:?} < {duration:?}");
+    assert_eq!(paced.frames.len(), free.frames.len());
+    for (a, b) in paced.frames.iter().zip(&free.frames) {
+        assert_eq!(a.rejection.keypoints_after, b.rejection.keypoints_after);
+        assert_eq!(a.rejection.dynamic, b.rejection.dynamic);
+    }
+}
