@@ -77,7 +77,7 @@ pub use map_file::SystemMap;
 pub use report::write_report;
 pub use settings::{
     orb_settings_from_file, DetectionSettings, DetectorChoice, MappingSettings, OutputSettings,
-    SystemSettings, SG_SLAM_KEYS,
+    SystemSettings, TrackingSettings, SG_SLAM_KEYS,
 };
 
 /// Files [`System::shutdown`] writes into the run directory.
@@ -628,6 +628,7 @@ impl System {
         let tracker_settings = TrackerSettings {
             orb: settings.orb,
             max_frames_between_keyframes: settings.camera.fps.round().max(1.0) as u64,
+            weak_tracking_inliers: settings.tracking.weak_tracking_inliers,
             local_mapping: if settings.mapping.synchronous_local_mapping {
                 sg_tracking::LocalMappingMode::Synchronous
             } else {

@@ -25,6 +25,7 @@
 //! | `Octree.maxRange` | 5.0 | scan insertion max range, metres (<= 0: none) |
 //! | `Grid.minHeight` / `Grid.maxHeight` | 0.1 / 1.8 | obstacle band above the floor, metres |
 //! | `Semantic.enabled` | 1 | run the semantic object mapper on keyframes |
+//! | `Tracking.weakInliers` | 100 | a frame tracked on fewer pose inliers wants a keyframe whatever its reference keyframe tracks (`TrackerSettings::weak_tracking_inliers`; 0: ORB-SLAM2's keyframe rule) |
 //! | `Mapping.synchronous` | 0 | 1: local mapping on the tracking thread after each keyframe (slower; every run of the same input gives the same trajectory) |
 //! | `LoopClosing.enabled` | 1 | close loops (ORB-SLAM2's loop closing for RGB-D, then a global BA in the background); each correction also re-places the dense cloud, rebuilds the octree and moves the objects |
 //! | `Output.debugImages` | (none) | folder for rejection debug images (relative: inside the run folder) |
@@ -75,6 +76,22 @@ pub struct MappingSettings {
     /// right after each keyframe instead of on its own thread: slower, but every run of the
     /// same input gives the same trajectory (for tests and comparisons).
     pub synchronous_local_mapping: bool,
+}
+
+/// Settings of the tracker that the settings file can change.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TrackingSettings {
+    /// [`sg_tracking::TrackerSettings::weak_tracking_inliers`] (100; 0: ORB-SLAM2's keyframe
+    /// rule).
+    pub weak_tracking_inliers: usize,
+}
+
+impl Default for TrackingSettings {
+    fn default() -> Self {
+        Self {
+            weak_tracking_inliers: sg_tracking::TrackerSettings::default().weak_tracking_inliers,
+        }
+    }
 }
 
 impl Default for MappingSettings {
@@ -199,6 +216,8 @@ pub struct SystemSettings {
     pub rejection: RejectorSettings,
     /// Detection thread.
     pub detection: DetectionSettings,
+    /// Tracker keyframe decision.
+    pub tracking: TrackingSettings,
     /// Mapping thread.
     pub mapping: MappingSettings,
     /// Optional outputs.
@@ -265,7 +284,7 @@ fn non_negative(path: &Path, key: &str, v: f64) -> anyhow::Result<f64> {
 }
 
 /// The sg-slam keys [`SystemSettings::from_file`] reads.
-pub const SG_SLAM_KEYS: [&str; 31] = [
+pub const SG_SLAM_KEYS: [&str; 32] = [
     "Rejection.mode",
     "Rejection.epsStd",
     "Rejection.lkWindow",
@@ -287,6 +306,7 @@ pub const SG_SLAM_KEYS: [&str; 31] = [
     "Mapping.sorStdMul",
     "Mapping.queue",
     "Mapping.synchronous",
+    "Tracking.weakInliers",
     "Octree.resolution",
     "Octree.maxRange",
     "Grid.minHeight",
@@ -300,8 +320,9 @@ pub const SG_SLAM_KEYS: [&str; 31] = [
     "ThDepth",
 ];
 
-const SG_SLAM_SECTIONS: [&str; 8] = [
+const SG_SLAM_SECTIONS: [&str; 9] = [
     "LoopClosing.",
+    "Tracking.",
     "Rejection.",
     "Detection.",
     "Mapping.",
@@ -321,6 +342,7 @@ impl SystemSettings {
             orb: OrbSettings::default(),
             rejection: RejectorSettings::default(),
             detection: DetectionSettings::default(),
+            tracking: TrackingSettings::default(),
             mapping: MappingSettings::default(),
             output: OutputSettings::default(),
             unknown_keys: Vec::new(),
@@ -453,6 +475,16 @@ impl SystemSettings {
         if let Some(v) = get("Mapping.synchronous")? {
             m.synchronous_local_mapping = v != 0.0;
         }
+        if let Some(v) = get("Tracking.weakInliers")? {
+            let v = non_negative(path, "Tracking.weakInliers", v)?;
+            if v.fract() != 0.0 || v > 1e6 {
+                bail!(
+                    "{}: Tracking.weakInliers must be an integer from 0 to 1e6, got {v}",
+                    path.display()
+                );
+            }
+            settings.tracking.weak_tracking_inliers = v as usize;
+        }
 
         let o = &mut settings.output;
         if let Some((dir, _)) = text("Output.debugImages") {
@@ -497,7 +529,8 @@ mod tests {
              ORBextractor.iniThFAST: 20\nORBextractor.minThFAST: 7\nViewer.PointSize: 2\n\
              Mapping.stride: 2\nOctree.resolution: 0.1\nMapping.strid: 3\nFoo: 1\n\
              Rejection.mode: g\nDetection.detector: none\nDetection.timeoutMs: 50\n\
-             Output.debugImages: debug\nOutput.debugEvery: 5\nRejection.maskDynamicBoxes: 1\n",
+             Output.debugImages: debug\nOutput.debugEvery: 5\nRejection.maskDynamicBoxes: 1\n\
+             Tracking.weakInliers: 0\nTracking.weakInlier: 3\n",
         )
         .expect("write");
         let s = SystemSettings::from_file(&path).expect("reads");
@@ -510,13 +543,31 @@ mod tests {
         assert_eq!(s.detection.timeout, Duration::from_millis(50));
         assert_eq!(s.output.debug_images.as_deref(), Some(Path::new("debug")));
         assert_eq!(s.output.debug_every, 5);
+        assert_eq!(s.tracking.weak_tracking_inliers, 0);
+        assert_eq!(
+            SystemSettings::new(s.camera).tracking.weak_tracking_inliers,
+            100
+        );
         assert_eq!(
             s.unknown_keys(),
-            ["Foo", "Mapping.strid", "Rejection.maskDynamicBoxes"]
+            [
+                "Foo",
+                "Mapping.strid",
+                "Rejection.maskDynamicBoxes",
+                "Tracking.weakInlier"
+            ]
         );
         std::fs::write(&path, "%YAML:1.0\nCamera.fx: 517.3\nCamera.fy: 516.5\nCamera.cx: 318.6\nCamera.cy: 255.3\nMapping.stride: 0\n").expect("write");
         let err = SystemSettings::from_file(&path).expect_err("stride 0");
         assert!(format!("{err:#}").contains("Mapping.stride"), "{err:#}");
+        for bad in ["-1", "2.5", "nan"] {
+            std::fs::write(&path, format!("%YAML:1.0\nCamera.fx: 517.3\nCamera.fy: 516.5\nCamera.cx: 318.6\nCamera.cy: 255.3\nTracking.weakInliers: {bad}\n")).expect("write");
+            let err = SystemSettings::from_file(&path).expect_err("bad weakInliers");
+            assert!(
+                format!("{err:#}").contains("Tracking.weakInliers"),
+                "{bad}: {err:#}"
+            );
+        }
         std::fs::write(&path, "%YAML:1.0\nCamera.fx: 517.3\nCamera.fy: 516.5\nCamera.cx: 318.6\nCamera.cy: 255.3\nRejection.mode: sgx\n").expect("write");
         let err = format!(
             "{:#}",
