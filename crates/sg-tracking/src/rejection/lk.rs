@@ -224,37 +224,60 @@ impl Level {
             gradient_y,
             ..
         } = self;
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU has AVX2 (checked just above).
-                unsafe { scharr_avx2(image, gradient_x, gradient_y, width, height, pad, stride) };
-                return;
-            }
-        }
         scharr(image, gradient_x, gradient_y, width, height, pad, stride);
     }
 }
 
-/// [`scharr`] compiled for AVX2 (wider registers; no FMA, so the same results).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn scharr_avx2(
-    image: &[f32],
-    gradient_x: &mut [f32],
-    gradient_y: &mut [f32],
-    width: usize,
-    height: usize,
-    pad: usize,
-    stride: usize,
-) {
-    scharr(image, gradient_x, gradient_y, width, height, pad, stride);
+/// Defines `fn $name(args)`, which runs the `#[inline(always)]` function `$body` compiled for
+/// AVX2 when the CPU has it (wider registers; no FMA, so the same floats as the plain build)
+/// and as built otherwise.
+macro_rules! with_avx2 {
+    ($(#[$attr:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) => $body:ident) => {
+        $(#[$attr])*
+        fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                unsafe fn avx2($($arg: $ty),*) {
+                    $body($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU has AVX2 (checked just above).
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $body($($arg),*)
+        }
+    };
 }
+
+with_avx2!(
+    /// [`scharr_rows`], in its AVX2 copy where available.
+    fn scharr(
+        image: &[f32],
+        gradient_x: &mut [f32],
+        gradient_y: &mut [f32],
+        width: usize,
+        height: usize,
+        pad: usize,
+        stride: usize,
+    ) => scharr_rows
+);
+
+with_avx2!(
+    /// [`to_float_rows`], in its AVX2 copy where available.
+    fn to_float(grey: &GrayImage, level: &mut Level) => to_float_rows
+);
+
+with_avx2!(
+    /// [`pyr_down_rows`], in its AVX2 copy where available.
+    fn pyr_down_filter(source: &Level, target: &mut Level) => pyr_down_rows
+);
 
 /// The Scharr derivatives of a padded level's interior (reflect-101 neighbours read from the
 /// padding), as OpenCV's `calcSharrDeriv`.
 #[inline(always)]
-fn scharr(
+fn scharr_rows(
     image: &[f32],
     gradient_x: &mut [f32],
     gradient_y: &mut [f32],
@@ -318,19 +341,7 @@ impl LkPyramid {
         let (width, height) = (grey.width() as usize, grey.height() as usize);
         let base = &mut self.levels[0];
         base.prepare(width, height, pad);
-        #[cfg(target_arch = "x86_64")]
-        let converted = if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            unsafe { to_float_avx2(grey, base) };
-            true
-        } else {
-            false
-        };
-        #[cfg(not(target_arch = "x86_64"))]
-        let converted = false;
-        if !converted {
-            to_float(grey, base);
-        }
+        to_float(grey, base);
         base.finish();
         for level in 1..count {
             let (done, rest) = self.levels.split_at_mut(level);
@@ -355,16 +366,9 @@ impl LkPyramid {
     }
 }
 
-/// [`to_float`] compiled for AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn to_float_avx2(grey: &GrayImage, level: &mut Level) {
-    to_float(grey, level);
-}
-
 /// `grey` into the interior of `level` (prepared for its size) as floats.
 #[inline(always)]
-fn to_float(grey: &GrayImage, level: &mut Level) {
+fn to_float_rows(grey: &GrayImage, level: &mut Level) {
     let width = grey.width() as usize;
     if width == 0 {
         return;
@@ -382,22 +386,7 @@ fn to_float(grey: &GrayImage, level: &mut Level) {
 fn pyr_down(source: &Level, target: &mut Level, pad: usize) {
     let (width, height) = (source.width.div_ceil(2), source.height.div_ceil(2));
     target.prepare(width, height, pad);
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            unsafe { pyr_down_avx2(source, target) };
-            return;
-        }
-    }
-    pyr_down_rows(source, target);
-}
-
-/// [`pyr_down_rows`] compiled for AVX2 (no FMA, so the same results).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn pyr_down_avx2(source: &Level, target: &mut Level) {
-    pyr_down_rows(source, target);
+    pyr_down_filter(source, target);
 }
 
 /// [`pyr_down`]'s filtering into a prepared `target`.

@@ -243,13 +243,19 @@ pub fn fit_support_planes(
     let tolerance = settings.plane_tolerance;
     let min_inliers = settings.plane_min_inliers.max(3);
     let mut rng = ChaCha8Rng::seed_from_u64(settings.plane_seed);
-    // The remaining samples as columns (u, v, 1/z), for a vectorised count.
-    let mut remaining = Columns::default();
-    for s in samples.iter().filter(|s| s.iter().all(|x| x.is_finite())) {
-        remaining.push(*s);
-    }
+    let mut remaining: Vec<[f64; 3]> = samples
+        .iter()
+        .copied()
+        .filter(|s| s.iter().all(|x| x.is_finite()))
+        .collect();
     let mut planes = Vec::new();
     while planes.len() < settings.max_planes && remaining.len() >= min_inliers {
+        let count = |p: &SupportPlane, points: &[[f64; 3]]| {
+            points
+                .iter()
+                .filter(|s| p.residual_inverse(s[0], s[1], s[2]) <= tolerance)
+                .count()
+        };
         let mut best: Option<(SupportPlane, usize)> = None;
         let m = remaining.len();
         for _ in 0..settings.plane_iterations {
@@ -259,12 +265,11 @@ pub fn fit_support_planes(
             if i == j || j == k || i == k {
                 continue;
             }
-            let Some(plane) =
-                SupportPlane::through([remaining.get(i), remaining.get(j), remaining.get(k)])
+            let Some(plane) = SupportPlane::through([remaining[i], remaining[j], remaining[k]])
             else {
                 continue;
             };
-            let n = remaining.count_within(&plane, tolerance);
+            let n = count(&plane, &remaining);
             if best.is_none_or(|(_, b)| n > b) {
                 best = Some((plane, n));
             }
@@ -272,15 +277,16 @@ pub fn fit_support_planes(
         let Some((hypothesis, _)) = best else {
             break;
         };
-        let inliers: Vec<[f64; 3]> = (0..m)
-            .map(|i| remaining.get(i))
+        let inliers: Vec<[f64; 3]> = remaining
+            .iter()
+            .copied()
             .filter(|s| hypothesis.residual_inverse(s[0], s[1], s[2]) <= tolerance)
             .collect();
         let refined = SupportPlane::least_squares(&inliers)
-            .filter(|r| remaining.count_within(r, tolerance) >= inliers.len())
+            .filter(|r| count(r, &remaining) >= inliers.len())
             .unwrap_or(hypothesis);
         let before = remaining.len();
-        remaining.retain_off(&refined, tolerance);
+        remaining.retain(|s| refined.residual_inverse(s[0], s[1], s[2]) > tolerance);
         let on_plane = before - remaining.len();
         if on_plane < min_inliers {
             break;
@@ -291,77 +297,6 @@ pub fn fit_support_planes(
         });
     }
     planes
-}
-
-/// `(u, v, 1/z)` samples stored as three columns.
-#[derive(Debug, Default)]
-struct Columns {
-    u: Vec<f64>,
-    v: Vec<f64>,
-    w: Vec<f64>,
-}
-
-impl Columns {
-    fn push(&mut self, s: [f64; 3]) {
-        self.u.push(s[0]);
-        self.v.push(s[1]);
-        self.w.push(s[2]);
-    }
-
-    fn len(&self) -> usize {
-        self.u.len()
-    }
-
-    fn get(&self, i: usize) -> [f64; 3] {
-        [self.u[i], self.v[i], self.w[i]]
-    }
-
-    /// Samples within `tolerance` of `plane` ([`SupportPlane::residual_inverse`]'s arithmetic).
-    fn count_within(&self, plane: &SupportPlane, tolerance: f64) -> usize {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU has AVX2 (checked just above).
-                return unsafe { count_within_avx2(self, plane, tolerance) };
-            }
-        }
-        count_within(self, plane, tolerance)
-    }
-
-    /// Keeps the samples farther than `tolerance` from `plane`, in order.
-    fn retain_off(&mut self, plane: &SupportPlane, tolerance: f64) {
-        let mut kept = 0;
-        for i in 0..self.len() {
-            if plane.residual_inverse(self.u[i], self.v[i], self.w[i]) > tolerance {
-                self.u[kept] = self.u[i];
-                self.v[kept] = self.v[i];
-                self.w[kept] = self.w[i];
-                kept += 1;
-            }
-        }
-        self.u.truncate(kept);
-        self.v.truncate(kept);
-        self.w.truncate(kept);
-    }
-}
-
-/// [`count_within`] compiled for AVX2 (no FMA, so the same count).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn count_within_avx2(columns: &Columns, plane: &SupportPlane, tolerance: f64) -> usize {
-    count_within(columns, plane, tolerance)
-}
-
-#[inline(always)]
-fn count_within(columns: &Columns, plane: &SupportPlane, tolerance: f64) -> usize {
-    let (a, b, c) = (plane.a, plane.b, plane.c);
-    columns
-        .u
-        .iter()
-        .zip(&columns.v)
-        .zip(&columns.w)
-        .map(|((&u, &v), &w)| usize::from((w - (a * u + b * v + c)).abs() <= tolerance))
-        .sum()
 }
 
 /// Height of the head window, as a fraction of the box height from its top edge.
