@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use sg_sim::{
-    augment, AugmentOptions, DepthNoise, Preset, SimOptions, Simulation, TrajectorySource,
+    augment, AugmentOptions, Crowd, DepthNoise, Preset, SimOptions, Simulation, TrajectorySource,
 };
 
 /// Arguments of `sg-slam sim`.
@@ -41,6 +41,10 @@ pub struct SimArgs {
     /// Add Kinect-like depth noise (seeded by --seed).
     #[arg(long)]
     pub depth_noise: bool,
+    /// How close the walkers come: `fr3` (as in the real walking sequences, the default) or
+    /// `light` (farther, in and out of view: sg-sim's walking presets before 2026-12-13).
+    #[arg(long, default_value = "fr3")]
+    pub crowd: Crowd,
 }
 
 /// Runs `sg-slam sim`.
@@ -72,6 +76,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let mut options = SimOptions::new(preset);
     options.frames = args.frames;
     options.seed = args.seed;
+    options.crowd = args.crowd;
     if args.depth_noise {
         options.depth_noise = Some(DepthNoise::kinect(args.seed));
     }

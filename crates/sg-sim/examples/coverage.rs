@@ -3,9 +3,9 @@
 //! where people cover at least a quarter / half of the image. The real fr3 walking sequences
 //! have people "often covering half of the image or more" (shared/data/README.md).
 //!
-//! `cargo run --release -p sg-sim --example coverage -- [--step K] [presets...]`
+//! `cargo run --release -p sg-sim --example coverage -- [--step K] [--crowd fr3|light] [presets...]`
 
-use sg_sim::{Preset, SimOptions, Simulation};
+use sg_sim::{Crowd, Preset, SimOptions, Simulation};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -15,6 +15,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .and_then(|i| args.get(i + 1))
         .and_then(|v| v.parse::<usize>().ok())
         .unwrap_or(5);
+    let crowd: Crowd = match args.iter().position(|a| a == "--crowd") {
+        Some(i) => args.get(i + 1).map_or("", String::as_str).parse()?,
+        None => Crowd::default(),
+    };
     let named: Vec<Preset> = args
         .iter()
         .filter(|a| !a.starts_with("--") && a.parse::<usize>().is_err())
@@ -34,7 +38,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("| preset | frames | median | p90 | max | >= 25% | >= 50% |");
     println!("|---|---|---|---|---|---|---|");
     for preset in presets {
-        let mut options = SimOptions::new(preset);
+        let mut options = SimOptions {
+            crowd,
+            ..SimOptions::new(preset)
+        };
         if let Ok(shared) = std::env::var("SG_SHARED_DIR") {
             options = options.with_shared_dir(std::path::Path::new(&shared));
         } else {

@@ -22,5 +22,6 @@ pub use noise::DepthNoise;
 pub use preset::Preset;
 pub use render::{Mapping, Material, MaterialLibrary, RenderedFrame, Renderer};
 pub use sim::{
-    ObjectBounds, SequenceSummary, SimFrame, SimOptions, Simulation, TrajectorySource, WorldObject,
+    Crowd, ObjectBounds, SequenceSummary, SimFrame, SimOptions, Simulation, TrajectorySource,
+    WorldObject,
 };

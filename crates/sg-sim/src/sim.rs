@@ -30,6 +30,77 @@ pub const FIRST_PERSON_ID: u32 = 101;
 /// Detections with fewer visible pixels than this are not annotated.
 pub const MIN_VISIBLE_PIXELS: usize = 20;
 
+/// How close the walkers of the walking presets come to the camera.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Crowd {
+    /// As in the real fr3 walking sequences, where two people walk in front of the desk "often
+    /// covering half of the image or more" (`shared/data/README.md`): looping paths 1.0-1.7 m
+    /// in front of the first camera and across its view. People cover a median 21-29% of the
+    /// image, a quarter or more in a third to three fifths of the frames, up to 46-62%
+    /// (`cargo run --release -p sg-sim --example coverage`).
+    #[default]
+    Fr3,
+    /// Paths 1.5-2.2 m in front of the first camera reaching 1.8 m to either side, in and out
+    /// of view (sg-sim's walking presets before 2026-12-13): people cover a median 12-16% of
+    /// the image, at most 29-55%.
+    Light,
+}
+
+impl Crowd {
+    /// The crowd's name (`fr3`, `light`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Crowd::Fr3 => "fr3",
+            Crowd::Light => "light",
+        }
+    }
+
+    /// Waypoints (room floor plane, m) and pauses (s) of the two walkers.
+    fn scripts(self) -> [(Vec<[f64; 2]>, Vec<f64>); 2] {
+        match self {
+            Crowd::Fr3 => [
+                (
+                    vec![[-1.2, 0.0], [0.3, 0.0], [1.1, 0.3], [0.0, 0.6]],
+                    vec![0.5, 2.0, 1.0, 1.5],
+                ),
+                (
+                    vec![[1.2, 0.5], [-0.2, 0.1], [-1.1, 0.4], [-0.4, -0.05]],
+                    vec![1.0, 2.5, 1.0, 1.0],
+                ),
+            ],
+            Crowd::Light => [
+                (
+                    vec![[-1.8, 0.5], [0.4, 0.55], [1.8, 0.8], [0.2, 1.05]],
+                    vec![0.5, 2.0, 1.0, 1.5],
+                ),
+                (
+                    vec![[1.6, 1.05], [-0.3, 0.8], [-1.8, 1.2], [-0.6, 0.45]],
+                    vec![1.0, 2.5, 1.0, 1.0],
+                ),
+            ],
+        }
+    }
+}
+
+impl std::fmt::Display for Crowd {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Crowd {
+    type Err = SimError;
+
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        [Crowd::Fr3, Crowd::Light]
+            .into_iter()
+            .find(|c| c.name() == s)
+            .ok_or_else(|| {
+                SimError::InvalidParameter(format!("unknown crowd {s:?} (known: fr3, light)"))
+            })
+    }
+}
+
 /// How a synthetic sequence is made.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimOptions {
@@ -46,6 +117,8 @@ pub struct SimOptions {
     pub poster_dir: Option<PathBuf>,
     /// Kinect-like depth noise; `None` (default) = exact depth.
     pub depth_noise: Option<DepthNoise>,
+    /// How close the walkers come (walking presets only; default [`Crowd::Fr3`]).
+    pub crowd: Crowd,
 }
 
 impl SimOptions {
@@ -58,6 +131,7 @@ impl SimOptions {
             groundtruth_dir: None,
             poster_dir: None,
             depth_noise: None,
+            crowd: Crowd::default(),
         }
     }
 
@@ -238,16 +312,7 @@ impl Simulation {
         let preset = options.preset;
         let mut people = Vec::new();
         if preset.has_walkers() {
-            let scripts = [
-                (
-                    vec![[-1.8, 0.5], [0.4, 0.55], [1.8, 0.8], [0.2, 1.05]],
-                    vec![0.5, 2.0, 1.0, 1.5],
-                ),
-                (
-                    vec![[1.6, 1.05], [-0.3, 0.8], [-1.8, 1.2], [-0.6, 0.45]],
-                    vec![1.0, 2.5, 1.0, 1.0],
-                ),
-            ];
+            let scripts = options.crowd.scripts();
             for (k, (waypoints, pauses)) in scripts.into_iter().enumerate() {
                 let waypoints = waypoints
                     .into_iter()

@@ -8,7 +8,11 @@
 //!     [--frames 300 (0 = full length)] [--seed 3] [--modes off,s,g,sg] [--runs 1] [--sg-runs 5]
 //!     [--presets walking_xyz,walking_static,...] [--synchronous] [--real-time] [--weak-inliers N] [--min-new-points N] [--dump-trajectories DIR] [--oracle] [--rejection-only [--dump FRAME]]
 //!     [--overlap-flow] [--lk-threads N] [--lk-guess zero,affine,affine/1,translation]
+//!     [--crowd fr3|light]
 //! ```
+//!
+//! `--crowd` sets how close the walkers come ([`sg_sim::Crowd`]; `fr3`, the default, as in the
+//! real walking sequences; `light`, sg-sim's farther walkers before 2026-12-13).
 //!
 //! `--lk-guess` sets [`RejectorSettings::lk_guess`] (zero, translation, affine, local,
 //! sampled; without the flag the settings' default), `KIND/N` also
@@ -356,11 +360,22 @@ fn main() {
     let sg_runs: usize = value("--sg-runs")
         .and_then(|v| v.parse().ok())
         .unwrap_or(runs);
-    println!("frames {frames}, sim seed {seed}, detector: annotations degraded (miss 10% persons, jitter 5 px, seed {seed})");
+    // `--crowd fr3|light`: how close the walkers come (sg_sim::Crowd, default fr3).
+    let crowd: sg_sim::Crowd = match value("--crowd") {
+        Some(name) => match name.parse() {
+            Ok(crowd) => crowd,
+            Err(e) => {
+                eprintln!("--crowd: {e}");
+                std::process::exit(2);
+            }
+        },
+        None => sg_sim::Crowd::default(),
+    };
+    println!("frames {frames}, sim seed {seed}, crowd {crowd}, detector: annotations degraded (miss 10% persons, jitter 5 px, seed {seed})");
     let mut table = Vec::new();
     for preset in presets {
         let render_start = std::time::Instant::now();
-        let mut source = SimSource::render(preset, frames, seed);
+        let mut source = SimSource::render_crowd(preset, frames, seed, crowd);
         eprintln!(
             "{}: rendered {} frames in {:.1?}",
             preset.name(),

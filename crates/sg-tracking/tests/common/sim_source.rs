@@ -10,7 +10,7 @@ use sg_dataset::Annotations;
 use sg_detect::{AnnotationDetector, ClassTable, Detector};
 use sg_geometry::trajectory::Trajectory;
 use sg_geometry::RgbdCameraSettings;
-use sg_sim::{Preset, SimOptions, Simulation};
+use sg_sim::{Crowd, Preset, SimOptions, Simulation};
 use sg_tracking::rejection::{
     DegradeSettings, DegradedDetector, FrameSource, RejectionResult, RunOutput, SourceFrame,
 };
@@ -32,9 +32,15 @@ pub struct SimSource {
 impl SimSource {
     /// Renders `frames` frames of `preset` with `seed` (0: the preset's full length).
     pub fn render(preset: Preset, frames: usize, seed: u64) -> Self {
+        Self::render_crowd(preset, frames, seed, Crowd::default())
+    }
+
+    /// [`SimSource::render`] with the walkers of `crowd`.
+    pub fn render_crowd(preset: Preset, frames: usize, seed: u64, crowd: Crowd) -> Self {
         let options = SimOptions {
             frames: (frames > 0).then_some(frames),
             seed,
+            crowd,
             ..SimOptions::new(preset)
         }
         .with_shared_dir(&sg_testdata::shared_dir());
