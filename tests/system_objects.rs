@@ -250,13 +250,15 @@ fn check_visible(a: &Accuracy) {
 }
 
 /// The same checks with the walkers of [`Crowd::Fr3`] (the default since 2026-12-13: people
-/// 1.0-1.7 m from the camera, a quarter of the image or more in half the frames). Not met,
-/// measured 2026-12-13: one false object, a chair 0.09 x 0.16 x 0.51 m at [0.33, 0.22, 2.54]
-/// on the desk in front of chair #5, which walkers now hide more often (cause not analysed
-/// yet); every object mapped once, median / max centre error 0.015 / 0.057 m,
-/// median size error 0.031 m, ATE 0.0067 m.
+/// 1.25-1.9 m in front of the first camera, a median 24% of walking_xyz's image). Not met,
+/// measured 2026-12-13: ATE 0.0049 m and every object mapped once, but one false object (a
+/// chair 0.35 x 0.05 x 0.01 m at [0.36, 0.28, 2.29], a sliver on the desk's front edge in front
+/// of chair #5), the monitor's map box reaching 0.6 m behind it (centre error 0.29 m against
+/// the visible surface) and the desk's 0.13 m; median centre / size error 0.019 / 0.049 m. The
+/// walkers now hide the desk and chair #5 often; the cause in the semantic mapping is not
+/// analysed yet.
 #[test]
-#[ignore = "one false chair fragment on the desk when a walker hides chair #5 (Crowd::Fr3)"]
+#[ignore = "not met with Crowd::Fr3: a false chair sliver on the desk, the monitor 0.29 m off"]
 fn walking_xyz_objects_end_to_end_fr3_crowd() {
     let (_, by_visible) = run_and_evaluate("system-objects-fr3", Crowd::Fr3);
     check_visible(&by_visible);

@@ -34,10 +34,12 @@ pub const MIN_VISIBLE_PIXELS: usize = 20;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Crowd {
     /// As in the real fr3 walking sequences, where two people walk in front of the desk "often
-    /// covering half of the image or more" (`shared/data/README.md`): looping paths 1.0-1.7 m
-    /// in front of the first camera and across its view. People cover a median 21-29% of the
-    /// image, a quarter or more in a third to three fifths of the frames, up to 46-62%
-    /// (`cargo run --release -p sg-sim --example coverage`).
+    /// covering half of the image or more" (`shared/data/README.md`), as far as the sensor's
+    /// range allows: looping paths 1.25-1.9 m in front of the first camera and across its view,
+    /// no walker's centre nearer than 0.65 m to the camera (the Kinect's 0.5 m minimum range
+    /// plus a torso's half-depth). People cover a median 19-30% of the image, a quarter or more
+    /// in 29-79% of the frames, at most 44-50% (`cargo run --release -p sg-sim --example
+    /// coverage`).
     #[default]
     Fr3,
     /// Paths 1.5-2.2 m in front of the first camera reaching 1.8 m to either side, in and out
@@ -60,11 +62,11 @@ impl Crowd {
         match self {
             Crowd::Fr3 => [
                 (
-                    vec![[-1.2, 0.0], [0.3, 0.0], [1.1, 0.3], [0.0, 0.6]],
+                    vec![[-1.0, 0.45], [0.3, 0.45], [0.9, 0.6], [0.0, 0.9]],
                     vec![0.5, 2.0, 1.0, 1.5],
                 ),
                 (
-                    vec![[1.2, 0.5], [-0.2, 0.1], [-1.1, 0.4], [-0.4, -0.05]],
+                    vec![[1.0, 0.8], [-0.2, 0.4], [-0.9, 0.7], [-0.4, 0.25]],
                     vec![1.0, 2.5, 1.0, 1.0],
                 ),
             ],

@@ -35,6 +35,10 @@ fn person_shares(sim: &Simulation, step: usize) -> Vec<f64> {
         .collect()
 }
 
+/// Every walking preset's people cover a median of at least 18% of the image (the light crowd:
+/// 12-16%), and over the four presets a quarter of the image or more in at least 40% of the
+/// frames. Half the image, which fr3 often shows, is not reached (at most 42-46%): two walkers
+/// kept within the sensor's range cannot cover it.
 #[test]
 fn walking_presets_have_people_covering_large_parts_of_the_view() {
     let mut pooled = Vec::new();
@@ -55,38 +59,42 @@ fn walking_presets_have_people_covering_large_parts_of_the_view() {
             "{}: people cover a median {median:.3} of the image",
             preset.name()
         );
-        assert!(
-            quarter >= 0.3,
-            "{}: people cover a quarter of the image in only {quarter:.2} of the frames",
-            preset.name()
-        );
         pooled.extend(shares);
     }
-    let half = pooled.iter().filter(|&&s| s >= 0.5).count();
+    let quarter = pooled.iter().filter(|&&s| s >= 0.25).count();
+    eprintln!("pooled: >= 25% in {quarter} of {} frames", pooled.len());
     assert!(
-        half * 50 >= pooled.len(),
-        "people cover half the image in {half} of {} frames",
+        quarter * 5 >= pooled.len() * 2,
+        "people cover a quarter of the image in {quarter} of {} frames",
         pooled.len()
     );
 }
 
-/// A walker's centre stays at least a shoulder half-width (0.25 m) plus 0.15 m clearance from
-/// the camera's floor position: nobody walks through the camera or the person holding it.
+/// A walker's centre stays at least 0.65 m from the camera's floor position: the Kinect's
+/// minimum range (0.5 m) plus a torso's half-depth (0.15 m), so the sensor can measure the
+/// walkers as the real one could (and nobody walks through the camera).
 #[test]
 fn walkers_keep_clear_of_the_camera() {
     for preset in WALKING {
         let sim = simulation(preset);
-        let mut nearest = f64::INFINITY;
+        let mut nearest = (f64::INFINITY, 0, 0, [0.0; 2]);
         for i in 0..sim.len() {
             let camera = sim.scene_from_camera(i).translation.vector;
             for person in sim.people() {
                 let at = person.walk_state(sim.time(i)).position;
-                nearest = nearest.min((camera.x - at[0]).hypot(camera.y - at[1]));
+                let d = (camera.x - at[0]).hypot(camera.y - at[1]);
+                if d < nearest.0 {
+                    nearest = (d, i, person.instance_id, at);
+                }
             }
         }
-        eprintln!("{}: nearest walker {nearest:.2} m", preset.name());
+        let (nearest, frame, id, at) = nearest;
+        eprintln!(
+            "{}: nearest walker {nearest:.2} m (person {id} at {at:.2?}, frame {frame})",
+            preset.name()
+        );
         assert!(
-            nearest >= 0.4,
+            nearest >= 0.65,
             "{}: a walker comes within {nearest:.2} m of the camera",
             preset.name()
         );
