@@ -265,11 +265,16 @@ pub fn orb_settings_from_file(file: &SettingsFile, path: &Path) -> anyhow::Resul
 }
 
 fn positive_int(path: &Path, key: &str, v: f64) -> anyhow::Result<usize> {
-    if v >= 1.0 && v.fract() == 0.0 && v <= 1e6 {
+    int_at_least(path, key, v, 1)
+}
+
+/// `v` as an integer from `min` to 1e6, else an error naming `key`.
+fn int_at_least(path: &Path, key: &str, v: f64, min: usize) -> anyhow::Result<usize> {
+    if v >= min as f64 && v.fract() == 0.0 && v <= 1e6 {
         Ok(v as usize)
     } else {
         bail!(
-            "{}: {key} must be a positive integer, got {v}",
+            "{}: {key} must be an integer from {min} to 1e6, got {v}",
             path.display()
         )
     }
@@ -476,14 +481,8 @@ impl SystemSettings {
             m.synchronous_local_mapping = v != 0.0;
         }
         if let Some(v) = get("Tracking.weakInliers")? {
-            let v = non_negative(path, "Tracking.weakInliers", v)?;
-            if v.fract() != 0.0 || v > 1e6 {
-                bail!(
-                    "{}: Tracking.weakInliers must be an integer from 0 to 1e6, got {v}",
-                    path.display()
-                );
-            }
-            settings.tracking.weak_tracking_inliers = v as usize;
+            settings.tracking.weak_tracking_inliers =
+                int_at_least(path, "Tracking.weakInliers", v, 0)?;
         }
 
         let o = &mut settings.output;

@@ -14,6 +14,12 @@ use sg_tracking::rejection::lk::{self, LkPyramid, LkSettings};
 use sg_tracking::rejection::{track_guided, DynamicFeatureRejector, FlowGuess, RejectorSettings};
 use sg_tracking::{DepthImage, FeatureExtractor, GrayImage, KeyPoint, OrbExtractor, OrbSettings};
 
+/// An OpenCV view of a grey image (no copy).
+fn grey_mat(image: &GrayImage) -> opencv::boxed_ref::BoxedRef<'_, Mat> {
+    Mat::new_rows_cols_with_data(image.height() as i32, image.width() as i32, image.data())
+        .expect("mat")
+}
+
 struct Pair {
     previous: GrayImage,
     current: GrayImage,
@@ -116,10 +122,8 @@ fn rejection(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % pairs.len();
             let p = &pairs[k];
-            let (rows, cols) = (p.current.height() as i32, p.current.width() as i32);
-            let current = Mat::new_rows_cols_with_data(rows, cols, p.current.data()).expect("mat");
-            let previous =
-                Mat::new_rows_cols_with_data(rows, cols, p.previous.data()).expect("mat");
+            let current = grey_mat(&p.current);
+            let previous = grey_mat(&p.previous);
             let points: Vector<Point2f> = p
                 .keypoints
                 .iter()
@@ -192,8 +196,7 @@ fn rejection(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % pairs.len();
             let p = &pairs[k];
-            let (rows, cols) = (p.current.height() as i32, p.current.width() as i32);
-            let current = Mat::new_rows_cols_with_data(rows, cols, p.current.data()).expect("mat");
+            let current = grey_mat(&p.current);
             let mut pyramid: Vector<Mat> = Vector::new();
             opencv::video::build_optical_flow_pyramid(
                 &current,

@@ -512,11 +512,11 @@ impl ForegroundModel {
             // Per extended cell, computed once for all planes: its pixel, whether it may seed
             // a plane (a ring sample, or where the grid meets the image border), whether a
             // plane may grow through it (also the box), and its cell in the box grid.
-            let ext_u: Vec<f64> = (0..ex * ey)
-                .map(|c| ext_pixel(c % ex, c / ex).0 as f64)
-                .collect();
-            let ext_v: Vec<f64> = (0..ex * ey)
-                .map(|c| ext_pixel(c % ex, c / ex).1 as f64)
+            let ext_uv: Vec<(f64, f64)> = (0..ex * ey)
+                .map(|c| {
+                    let (u, v) = ext_pixel(c % ex, c / ex);
+                    (u as f64, v as f64)
+                })
                 .collect();
             let seed_cell: Vec<bool> = (0..ex * ey)
                 .map(|c| ring_cell[c] || at_image_border(c))
@@ -532,7 +532,7 @@ impl ForegroundModel {
                 let mut cells: Vec<usize> = Vec::new();
                 for round in 0..=PLANE_REFITS {
                     let on_plane = |c: usize| {
-                        plane.residual_inverse(ext_u[c], ext_v[c], ext_w[c]) <= tolerance_w
+                        plane.residual_inverse(ext_uv[c].0, ext_uv[c].1, ext_w[c]) <= tolerance_w
                     };
                     // Seeds: the plane's ring samples, and cells where the grid meets the
                     // image border (the surface goes on beyond the image there).
