@@ -896,10 +896,11 @@ impl System {
                 }
             }
         }
+        let flow = outcome.kept_previous_points();
         features.retain_flagged(&outcome.keep);
         let mut report = self
             .tracker
-            .track_features(features, &depth_image, timestamp)
+            .track_features_with_flow(features, &depth_image, timestamp, Some(&flow))
             .with_context(|| format!("tracking frame {frame_id} (t = {timestamp})"))?;
         // The wait for the overlapped flow is the rejection stage's (in its `time`).
         report.times.orb = orb.saturating_sub(outcome.stats.lk_wait);

@@ -24,5 +24,7 @@ pub use image::{DepthImage, GrayImage};
 pub use mapping::{
     KeyFrameMappingReport, LocalMapper, LocalMapping, LocalMappingMode, LocalMappingSettings,
 };
-pub use module::tracker::{FrameReport, StageTimes, Tracker, TrackerSettings, TrackingState};
+pub use module::tracker::{
+    FirstStage, FrameReport, SearchReport, StageTimes, Tracker, TrackerSettings, TrackingState,
+};
 pub use rejection::{DynamicFeatureRejector, RejectionOutcome, RejectionStats, RejectorSettings};

@@ -25,7 +25,7 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Point2};
 use sg_geometry::RgbdCameraSettings;
 
 use crate::data::{
@@ -46,6 +46,7 @@ use crate::matching::{
     project_in_frustum, search_by_projection, search_last_frame, MapPointView, ProjectionSearch,
     TH_LOW,
 };
+use crate::module::flow_prior::{fit_flow_prior, FlowPrior, FlowPriorSettings};
 use crate::optimize::pose::optimise_frame_pose;
 use crate::optimize::{renormalized, PoseOptimizerSettings};
 use crate::place::{
@@ -134,6 +135,10 @@ pub struct TrackerSettings {
     /// `V^r` (the velocity's twist scaled by the ratio `r`, at most
     /// [`MAX_VELOCITY_SCALE`]) instead of `V`. ORB-SLAM2 applies `V` once per frame.
     pub motion_model_in_time: bool,
+    /// The optical-flow pose prior ([`crate::module::flow_prior`]) for the frames tracked with
+    /// [`Tracker::track_features_with_flow`]: the motion-model search starts from it instead
+    /// of the constant-velocity prediction when it fits. `None` turns it off.
+    pub flow_prior: Option<FlowPriorSettings>,
 }
 
 /// Largest ratio of the time since the last frame to the velocity's interval that the motion
@@ -184,6 +189,7 @@ impl Default for TrackerSettings {
             reinit_after_lost: 5,
             pose: PoseOptimizerSettings::default(),
             motion_model_in_time: true,
+            flow_prior: Some(FlowPriorSettings::default()),
         }
     }
 }
@@ -231,8 +237,46 @@ pub struct FrameReport {
     pub relocalised: Option<Relocalisation>,
     /// Estimated `T_wc` when tracked.
     pub world_from_camera: Option<Isometry3<f64>>,
+    /// How the pose was found: the first stage's prior and the matches of each stage.
+    pub search: SearchReport,
     /// Stage timings.
     pub times: StageTimes,
+}
+
+/// The first tracking stage that gave a pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FirstStage {
+    /// No stage gave a pose (lost), or the frame started a map segment.
+    #[default]
+    None,
+    /// The motion model: the last frame's points searched around the predicted pose.
+    MotionModel,
+    /// The reference keyframe's points searched around the last pose.
+    ReferenceKeyframe,
+    /// Localisation in a loaded map without a prior.
+    MapLocalisation,
+    /// Relocalisation against the keyframe database.
+    Relocalisation,
+}
+
+/// Per-frame figures of the search stages, for diagnosis (the tracker does not use them).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SearchReport {
+    /// The stage whose pose went on to the local map.
+    pub first_stage: FirstStage,
+    /// `T_cw` the motion model predicted before optimisation (when it ran): the flow prior
+    /// when it fitted, else the constant-velocity prediction.
+    pub motion_prior: Option<Isometry3<f64>>,
+    /// The optical-flow prior of this frame, when flow was given and the fit was accepted.
+    pub flow_prior: Option<FlowPrior>,
+    /// Matches of the motion-model search (the wider search's when it ran).
+    pub motion_matches: usize,
+    /// Inliers of the motion-model pose.
+    pub motion_inliers: usize,
+    /// Matches of the reference-keyframe search.
+    pub reference_matches: usize,
+    /// Matches after the local-map search (before the final optimisation).
+    pub local_map_matches: usize,
 }
 
 /// A tracked frame's pose relative to its reference keyframe (so later keyframe corrections,
@@ -874,6 +918,21 @@ impl Tracker {
         depth: &DepthImage,
         timestamp: f64,
     ) -> Result<FrameReport> {
+        self.track_features_with_flow(features, depth, timestamp, None)
+    }
+
+    /// [`track_features`](Self::track_features) with the optical flow of the features into
+    /// the last tracked frame's image: `previous_positions[i]` is where keypoint `i` lies in
+    /// that image (raw pixels; `None` where the flow failed), index-aligned with `features`.
+    /// The flow gives the motion-model search its starting pose
+    /// ([`TrackerSettings::flow_prior`]). Flow of another length than the features is ignored.
+    pub fn track_features_with_flow(
+        &mut self,
+        features: Features,
+        depth: &DepthImage,
+        timestamp: f64,
+        previous_positions: Option<&[Option<Point2<f64>>]>,
+    ) -> Result<FrameReport> {
         let start = Instant::now();
         let camera = &self.calibration.camera;
         if depth.width() != camera.width || depth.height() != camera.height {
@@ -910,9 +969,15 @@ impl Tracker {
             new_segment: false,
             relocalised: None,
             world_from_camera: None,
+            search: SearchReport::default(),
             times,
         };
 
+        if self.state == TrackingState::Ok {
+            report.search.flow_prior = previous_positions
+                .filter(|p| p.len() == frame.len())
+                .and_then(|p| self.flow_prior(&frame, p, timestamp));
+        }
         if self.state == TrackingState::NotInitialized {
             if frame.depth_count() >= self.settings.min_init_features {
                 self.start_segment(&mut frame, Isometry3::identity());
@@ -924,35 +989,55 @@ impl Tracker {
         } else {
             let t0 = Instant::now();
             let mut ok = false;
+            let search = &mut report.search;
             if self.state == TrackingState::Ok {
-                if self.velocity.is_some() {
-                    ok = self.track_motion_model(&mut frame, &mut times);
+                if self.velocity.is_some() || search.flow_prior.is_some() {
+                    ok = self.track_motion_model(&mut frame, &mut times, search);
+                    if ok {
+                        search.first_stage = FirstStage::MotionModel;
+                    }
                 }
                 if !ok {
                     ok = self.track_reference_keyframe(
                         &mut frame,
                         self.settings.reference_window,
                         &mut times,
+                        search,
                     );
+                    if ok {
+                        search.first_stage = FirstStage::ReferenceKeyframe;
+                    }
                 }
             } else {
                 ok = self.track_reference_keyframe(
                     &mut frame,
                     2.0 * self.settings.reference_window,
                     &mut times,
+                    search,
                 );
+                if ok {
+                    search.first_stage = FirstStage::ReferenceKeyframe;
+                }
                 // A loaded map (no pose yet) or localisation-only mode: localise in the map.
                 if !ok && (self.localization_only || self.last_good_pose.is_none()) {
                     ok = self.localize_in_map(&mut frame, &mut times);
+                    if ok {
+                        report.search.first_stage = FirstStage::MapLocalisation;
+                    }
                 }
                 if !ok {
                     ok = self.relocalise_frame(&mut frame, &mut report);
+                    if ok {
+                        report.search.first_stage = FirstStage::Relocalisation;
+                    }
                 }
             }
             times.matching = t0.elapsed().saturating_sub(times.pose);
             if ok {
                 let t1 = Instant::now();
-                ok = self.track_local_map(&mut frame);
+                let (tracked, matches) = self.track_local_map(&mut frame);
+                ok = tracked;
+                report.search.local_map_matches = matches;
                 times.local_map = t1.elapsed();
             }
             if ok {
@@ -1058,28 +1143,30 @@ impl Tracker {
         optimise_frame_pose(frame, &self.settings.pose)
     }
 
-    fn track_motion_model(&mut self, frame: &mut Frame, times: &mut StageTimes) -> bool {
-        let (Some(last), Some(velocity)) = (self.last_frame.as_ref(), self.velocity) else {
+    fn track_motion_model(
+        &mut self,
+        frame: &mut Frame,
+        times: &mut StageTimes,
+        search: &mut SearchReport,
+    ) -> bool {
+        let Some(last) = self.last_frame.as_ref() else {
             return false;
         };
-        let Some(tlw) = last.camera_from_world else {
+        let Some(prior) = search
+            .flow_prior
+            .map(|p| p.camera_from_world)
+            .or_else(|| self.constant_velocity_prior(frame.timestamp))
+        else {
             return false;
         };
-        let velocity = if self.settings.motion_model_in_time {
-            velocity_over(
-                &velocity,
-                self.velocity_interval,
-                frame.timestamp - last.timestamp,
-            )
-        } else {
-            velocity
-        };
-        frame.camera_from_world = Some(renormalized(&(velocity * tlw)));
+        search.motion_prior = Some(prior);
+        frame.camera_from_world = Some(prior);
         let mut matches = search_last_frame(frame, last, self.settings.motion_window, true);
         if matches < self.settings.min_motion_matches {
             frame.map_points.iter_mut().for_each(|m| *m = None);
             matches = search_last_frame(frame, last, 2.0 * self.settings.motion_window, true);
         }
+        search.motion_matches = matches;
         if matches < self.settings.min_motion_matches {
             frame.map_points.iter_mut().for_each(|m| *m = None);
             return false;
@@ -1088,7 +1175,50 @@ impl Tracker {
         let inliers = self.optimise_frame(frame);
         times.pose += t.elapsed();
         frame.discard_outliers();
+        search.motion_inliers = inliers;
         inliers >= self.settings.min_pose_inliers
+    }
+
+    /// The constant-velocity prediction of the frame at `timestamp`: the velocity applied to
+    /// the last frame's pose (scaled to the elapsed time with
+    /// [`TrackerSettings::motion_model_in_time`]). `None` without a velocity or a last pose.
+    fn constant_velocity_prior(&self, timestamp: f64) -> Option<Isometry3<f64>> {
+        let last = self.last_frame.as_ref()?;
+        let tlw = last.camera_from_world?;
+        let velocity = self.velocity?;
+        let velocity = if self.settings.motion_model_in_time {
+            velocity_over(
+                &velocity,
+                self.velocity_interval,
+                timestamp - last.timestamp,
+            )
+        } else {
+            velocity
+        };
+        Some(renormalized(&(velocity * tlw)))
+    }
+
+    /// The optical-flow prior of `frame` ([`crate::module::flow_prior`]), started from the
+    /// constant-velocity prediction (the last pose without a velocity).
+    fn flow_prior(
+        &self,
+        frame: &Frame,
+        previous_positions: &[Option<Point2<f64>>],
+        timestamp: f64,
+    ) -> Option<FlowPrior> {
+        let settings = self.settings.flow_prior?;
+        let last_from_world = self.last_frame.as_ref()?.camera_from_world?;
+        let guess = self
+            .constant_velocity_prior(timestamp)
+            .unwrap_or(last_from_world);
+        fit_flow_prior(
+            frame,
+            previous_positions,
+            &last_from_world,
+            &guess,
+            &settings,
+            &self.settings.pose,
+        )
     }
 
     fn track_reference_keyframe(
@@ -1096,6 +1226,7 @@ impl Tracker {
         frame: &mut Frame,
         window: f64,
         times: &mut StageTimes,
+        report: &mut SearchReport,
     ) -> bool {
         let Some(reference) = self.reference_keyframe else {
             return false;
@@ -1138,6 +1269,7 @@ impl Tracker {
             levels_above: 1,
         };
         let matches = search_by_projection(frame, &candidates, Some(&angles), &search);
+        report.reference_matches = matches;
         if matches < self.settings.min_reference_matches {
             return false;
         }
@@ -1148,9 +1280,11 @@ impl Tracker {
         inliers >= self.settings.min_pose_inliers
     }
 
-    fn track_local_map(&mut self, frame: &mut Frame) -> bool {
+    /// Searches the local map's points around the frame's pose and optimises it; returns
+    /// whether enough inliers remain and the matches searched with.
+    fn track_local_map(&mut self, frame: &mut Frame) -> (bool, usize) {
         let Some(pose) = frame.camera_from_world else {
-            return false;
+            return (false, 0);
         };
         let centre = pose.inverse() * nalgebra::Point3::origin();
         {
@@ -1215,6 +1349,7 @@ impl Tracker {
             ..ProjectionSearch::default()
         };
         search_by_projection(frame, &candidates, None, &search);
+        let matches = frame.map_points.iter().flatten().count();
         let inliers = self.optimise_frame(frame);
         let found: Vec<MapPointId> = frame
             .map_points
@@ -1244,7 +1379,7 @@ impl Tracker {
         } else {
             self.settings.min_local_inliers
         };
-        inliers >= needed
+        (inliers >= needed, matches)
     }
 
     fn need_new_keyframe(&self, frame: &Frame) -> bool {

@@ -696,6 +696,18 @@ pub struct RejectionOutcome {
 }
 
 impl RejectionOutcome {
+    /// The previous-image positions of the kept keypoints, index-aligned with the features
+    /// after `Features::retain_flagged(&self.keep)`: the flow
+    /// [`Tracker::track_features_with_flow`] takes.
+    pub fn kept_previous_points(&self) -> Vec<Option<Point2<f64>>> {
+        self.previous_points
+            .iter()
+            .zip(&self.keep)
+            .filter(|(_, keep)| **keep)
+            .map(|(p, _)| *p)
+            .collect()
+    }
+
     /// Every one of `n` keypoints kept, nothing computed (mode off, first frame).
     fn keep_all(n: usize) -> Self {
         Self {

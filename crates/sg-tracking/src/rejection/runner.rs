@@ -467,9 +467,15 @@ pub fn run_sequence_with_rejection<S: FrameSource + ?Sized>(
                 frame_score = Some(this);
             }
         }
+        let flow = outcome.kept_previous_points();
         features.retain_flagged(&outcome.keep);
         let tracking_start = Instant::now();
-        let report = tracker.track_features(features, &frame.depth, frame.timestamp)?;
+        let report = tracker.track_features_with_flow(
+            features,
+            &frame.depth,
+            frame.timestamp,
+            Some(&flow),
+        )?;
         let tracking_time = tracking_start.elapsed();
         tracking_times.push(tracking_time);
         let frame_time = start.elapsed();
