@@ -9,11 +9,14 @@
 //! ```text
 //! cargo run --release -p sg-tracking --example tracking_diagnose -- \
 //!     [--dataset ../shared/data/tum/fr1_xyz] [--every K] [--frames N] [--csv out.csv] \
-//!     [--worst 15] [--flow] [--no-flow-prior]
+//!     [--worst 15] [--flow] [--no-flow-prior] [--passes P]
 //! ```
 //!
-//! `--every K` plays every K-th frame (the sequence at K times its speed). Prints the ATE, the
-//! lost frames, the frames per first stage and the frames with the largest relative error.
+//! `--every K` plays every K-th frame (the sequence at K times its speed); `--passes P` plays
+//! the selected frames P times in a row (a revisit: the camera jumps back to the first pose,
+//! timestamps run on). Prints the ATE (of the first pass), the lost frames, the frames per
+//! first stage, the live keyframes after each pass and the frames with the largest relative
+//! error.
 
 use std::io::Write;
 use std::sync::Arc;
@@ -62,6 +65,7 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(usize::MAX);
     let worst: usize = value("--worst").and_then(|v| v.parse().ok()).unwrap_or(15);
+    let passes: usize = value("--passes").and_then(|v| v.parse().ok()).unwrap_or(1);
     let camera = if dataset.join("camera.yaml").exists() {
         RgbdCameraSettings::from_file(dataset.join("camera.yaml")).expect("camera.yaml")
     } else {
@@ -91,8 +95,26 @@ fn main() {
     );
     let mut rows: Vec<Row> = Vec::new();
     let mut previous: Option<(Isometry3<f64>, Option<Isometry3<f64>>)> = None;
-    for index in (0..sequence.len()).step_by(every.max(1)).take(limit) {
-        let frame = sequence.load_frame(index).expect("frame loads");
+    let indices: Vec<usize> = (0..sequence.len())
+        .step_by(every.max(1))
+        .take(limit)
+        .collect();
+    let first_t = sequence.frame_pairs()[indices[0]].rgb.timestamp;
+    let last_t = sequence.frame_pairs()[*indices.last().expect("frames")]
+        .rgb
+        .timestamp;
+    let shift = last_t - first_t + 0.5;
+    let mut keyframes_after_pass = Vec::new();
+    let schedule = (0..passes).flat_map(|k| indices.iter().map(move |&i| (k, i)));
+    let mut last_pass = 0;
+    for (pass, index) in schedule {
+        if pass != last_pass {
+            keyframes_after_pass.push(tracker.map().read().keyframe_count());
+            last_pass = pass;
+        }
+        let mut frame = sequence.load_frame(index).expect("frame loads");
+        let source_t = frame.timestamp;
+        frame.timestamp += pass as f64 * shift;
         let grey = GrayImage::from_interleaved_rgb(
             frame.rgb.width(),
             frame.rgb.height(),
@@ -130,7 +152,7 @@ fn main() {
                 .expect("tracking runs"),
         };
         let truth = groundtruth
-            .nearest(frame.timestamp, 0.02)
+            .nearest(source_t, 0.02)
             .map(|p| p.pose.inverse());
         let estimate = report.world_from_camera.map(|p| p.inverse());
         let (true_motion, predicted_motion, estimated_motion) = match (&previous, truth) {
@@ -157,10 +179,12 @@ fn main() {
             estimated_motion,
         });
     }
+    keyframes_after_pass.push(tracker.map().read().keyframe_count());
     let estimate = Trajectory::new(
         tracker
             .camera_trajectory()
             .into_iter()
+            .filter(|(t, _)| *t <= last_t + 0.01)
             .map(|(t, p)| StampedPose::new(t, p))
             .collect(),
     );
@@ -195,12 +219,13 @@ fn main() {
         writeln!(
             out,
             "frame,timestamp,state,stage,motion_matches,motion_inliers,reference_matches,\
-             local_map_matches,inliers,keyframe,true_deg,true_m,prior_err_deg,prior_err_m,\
-             est_err_deg,est_err_m"
+             local_map_matches,inliers,keyframe,reference_tracked,tracked_close,untracked_close,\
+             true_deg,true_m,prior_err_deg,prior_err_m,est_err_deg,est_err_m"
         )
         .expect("csv");
         for r in &rows {
             let s = &r.report.search;
+            let e = s.keyframe_evidence.unwrap_or_default();
             let (td, tm) = r.true_motion.map_or((f64::NAN, f64::NAN), |m| {
                 (m.rotation.angle().to_degrees(), m.translation.vector.norm())
             });
@@ -212,7 +237,7 @@ fn main() {
             let (ed, em) = err(r.estimated_motion);
             writeln!(
                 out,
-                "{},{:.6},{:?},{:?},{},{},{},{},{},{},{td:.3},{tm:.4},{pd:.3},{pm:.4},{ed:.3},{em:.4}",
+                "{},{:.6},{:?},{:?},{},{},{},{},{},{},{},{},{},{td:.3},{tm:.4},{pd:.3},{pm:.4},{ed:.3},{em:.4}",
                 r.report.frame_id,
                 r.report.timestamp,
                 r.report.state,
@@ -223,6 +248,9 @@ fn main() {
                 s.local_map_matches,
                 r.report.inliers,
                 u8::from(r.report.keyframe),
+                e.reference_tracked,
+                e.tracked_close,
+                e.untracked_close,
             )
             .expect("csv");
         }
@@ -241,6 +269,7 @@ fn main() {
         };
         e(b).total_cmp(&e(a))
     });
+    println!("live keyframes after each pass: {keyframes_after_pass:?}");
     println!("frames with the largest relative error (rotation deg / translation cm):");
     for r in by_error.iter().take(worst) {
         let t = r.true_motion.expect("truth");

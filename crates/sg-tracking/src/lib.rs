@@ -25,6 +25,7 @@ pub use mapping::{
     KeyFrameMappingReport, LocalMapper, LocalMapping, LocalMappingMode, LocalMappingSettings,
 };
 pub use module::tracker::{
-    FirstStage, FrameReport, SearchReport, StageTimes, Tracker, TrackerSettings, TrackingState,
+    FirstStage, FrameReport, KeyframeEvidence, SearchReport, StageTimes, Tracker, TrackerSettings,
+    TrackingState,
 };
 pub use rejection::{DynamicFeatureRejector, RejectionOutcome, RejectionStats, RejectorSettings};

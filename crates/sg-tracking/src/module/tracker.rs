@@ -277,6 +277,8 @@ pub struct SearchReport {
     pub reference_matches: usize,
     /// Matches after the local-map search (before the final optimisation).
     pub local_map_matches: usize,
+    /// What the keyframe decision looked at (tracked frames outside localisation-only mode).
+    pub keyframe_evidence: Option<KeyframeEvidence>,
 }
 
 /// A tracked frame's pose relative to its reference keyframe (so later keyframe corrections,
@@ -1044,7 +1046,7 @@ impl Tracker {
                 self.state = TrackingState::Ok;
                 self.lost_frames = 0;
                 let t2 = Instant::now();
-                if !self.localization_only && self.need_new_keyframe(&frame) {
+                if !self.localization_only && self.need_new_keyframe(&frame, &mut report.search) {
                     self.insert_keyframe(&mut frame);
                     report.keyframe = true;
                     report.keyframe_id = self.reference_keyframe;
@@ -1382,7 +1384,7 @@ impl Tracker {
         (inliers >= needed, matches)
     }
 
-    fn need_new_keyframe(&self, frame: &Frame) -> bool {
+    fn need_new_keyframe(&self, frame: &Frame, search: &mut SearchReport) -> bool {
         let s = &self.settings;
         let since = frame.id.saturating_sub(self.last_keyframe_frame);
         let map = self.map.read();
@@ -1418,6 +1420,7 @@ impl Tracker {
             untracked_close,
             mapping_idle: idle,
         };
+        search.keyframe_evidence = Some(evidence);
         if !keyframe_wanted(s, &evidence) {
             return false;
         }
@@ -1511,23 +1514,23 @@ impl Tracker {
 }
 
 /// What the keyframe decision of one tracked frame looks at.
-#[derive(Debug, Clone, Copy)]
-struct KeyframeEvidence {
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct KeyframeEvidence {
     /// Frames since the last keyframe.
-    frames_since_keyframe: u64,
+    pub frames_since_keyframe: u64,
     /// Keyframes in the map.
-    keyframes: usize,
+    pub keyframes: usize,
     /// The frame's pose inliers.
-    inliers: usize,
+    pub inliers: usize,
     /// Map points the reference keyframe tracks (seen by at least 2 keyframes while the map
     /// has at most 2, else 3).
-    reference_tracked: usize,
+    pub reference_tracked: usize,
     /// Keypoints nearer than the close depth that track a map point ...
-    tracked_close: usize,
+    pub tracked_close: usize,
     /// ... and that do not (new points a keyframe could create).
-    untracked_close: usize,
+    pub untracked_close: usize,
     /// Local mapping is idle.
-    mapping_idle: bool,
+    pub mapping_idle: bool,
 }
 
 /// ORB-SLAM2's keyframe criterion (a keyframe is wanted when one of c1a: the frame limit,
