@@ -1,6 +1,8 @@
 //! The `sg-slam` command-line interface: one subcommand per job (`demo`, `eval`, `run`, ...).
 //! Each subcommand lives in its own module under `src/cli/`.
 
+use std::process::ExitCode;
+
 use clap::{Parser, Subcommand};
 
 mod cli;
@@ -36,7 +38,18 @@ enum Command {
     Ros2(cli::ros2::Ros2Args),
 }
 
-fn main() -> anyhow::Result<()> {
+/// Exit status 1 with the error and its causes for a failed subcommand.
+fn status(result: anyhow::Result<()>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            cli::print_error(&e);
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn main() -> ExitCode {
     let cli = Cli::parse();
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -47,13 +60,13 @@ fn main() -> anyhow::Result<()> {
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     match cli.command {
-        Command::Demo(args) => cli::demo::run(args),
-        Command::Run(args) => cli::run::run(args),
-        Command::Eval(args) => cli::eval::run(args),
-        Command::Detect(args) => cli::detect::run(args),
-        Command::Sim(args) => cli::sim::run(args),
-        Command::Goto(args) => cli::goto::run(args),
-        Command::Ros1(args) => cli::ros1::run(args),
-        Command::Ros2(args) => cli::ros2::run(args),
+        Command::Demo(args) => status(cli::demo::run(args)),
+        Command::Run(args) => ExitCode::from(cli::run::run(args)),
+        Command::Eval(args) => status(cli::eval::run(args)),
+        Command::Detect(args) => status(cli::detect::run(args)),
+        Command::Sim(args) => status(cli::sim::run(args)),
+        Command::Goto(args) => status(cli::goto::run(args)),
+        Command::Ros1(args) => status(cli::ros1::run(args)),
+        Command::Ros2(args) => status(cli::ros2::run(args)),
     }
 }

@@ -1,6 +1,7 @@
 //! Early stop: a run stopped before the end of its sequence (the stop flag of
-//! [`system::RunOptions`], and a real SIGINT to `sg-slam run`) still writes every output, and
-//! the outputs describe exactly the frames that were tracked.
+//! [`system::RunOptions`], and a real SIGINT or SIGTERM to `sg-slam run`) still writes every
+//! output, the outputs describe exactly the frames that were tracked, and the exit status is
+//! the one of a cut-short run (3).
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;
@@ -91,8 +92,18 @@ fn stop_flag_stops_reading_and_writes_every_output() {
 
 #[test]
 fn sigint_to_sg_slam_run_writes_every_output() {
+    signal_to_sg_slam_run_writes_every_output("INT");
+}
+
+#[test]
+fn sigterm_to_sg_slam_run_writes_every_output() {
+    signal_to_sg_slam_run_writes_every_output("TERM");
+}
+
+/// Sends `signal` (a `kill -SIGNAL` name) to `sg-slam run` after 5 frames.
+fn signal_to_sg_slam_run_writes_every_output(signal: &str) {
     let sequence = sequence();
-    let run_dir = sg_testdata::scratch_dir("system-stop-sigint").join("run");
+    let run_dir = sg_testdata::scratch_dir(&format!("system-stop-sig{signal}")).join("run");
     let mut child = Command::new(env!("CARGO_BIN_EXE_sg-slam"))
         .args(["--log", "sg_slam=debug,warn", "run", "--no-progress"])
         .args(["--mode", "sg", "--detector", "annotations"])
@@ -106,7 +117,8 @@ fn sigint_to_sg_slam_run_writes_every_output() {
         .expect("sg-slam starts");
     let stderr = child.stderr.take().expect("stderr");
     let mut lines = BufReader::new(stderr).lines();
-    // Wait until the run has tracked a few frames, then send SIGINT as a terminal's Ctrl-C does.
+    // Wait until the run has tracked a few frames, then send the signal (SIGINT as a
+    // terminal's Ctrl-C does, SIGTERM as `kill`, systemd or a batch scheduler does).
     let mut seen = Vec::new();
     loop {
         let line = lines
@@ -120,7 +132,7 @@ fn sigint_to_sg_slam_run_writes_every_output() {
         }
     }
     let status = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([&format!("-{signal}"), &child.id().to_string()])
         .status()
         .expect("kill runs");
     assert!(status.success());
@@ -128,9 +140,10 @@ fn sigint_to_sg_slam_run_writes_every_output() {
     let rest: Vec<String> = lines.map_while(Result::ok).collect();
     let output = child.wait_with_output().expect("sg-slam ends");
     let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(
-        output.status.success(),
-        "status {:?}\nstdout:\n{stdout}\nstderr:\n{}\n{}",
+    assert_eq!(
+        output.status.code(),
+        Some(3),
+        "SIG{signal}: status {:?}\nstdout:\n{stdout}\nstderr:\n{}\n{}",
         output.status,
         seen.join("\n"),
         rest.join("\n")

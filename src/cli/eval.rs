@@ -78,6 +78,9 @@ pub fn options_from_args(args: &EvalArgs) -> anyhow::Result<EvaluationOptions> {
 /// Runs `sg-slam eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let options = options_from_args(&args)?;
+    if let Some(path) = &args.plot {
+        plot_format(path)?;
+    }
     let groundtruth = read_tum_trajectory(&args.groundtruth)?;
     let estimate = read_tum_trajectory(&args.estimate)?;
     let evaluation = evaluate(&groundtruth, &estimate, &options).with_context(|| {
@@ -117,30 +120,35 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Draws the plot to `path`; the backend follows the extension (`.svg`, or `.png`).
-pub fn plot(evaluation: &Evaluation, path: &Path) -> anyhow::Result<()> {
+/// The plot format of `path` from its extension: `svg` or `png`, else an error.
+fn plot_format(path: &Path) -> anyhow::Result<&'static str> {
     let extension = path
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
-    let size = (1400, 600);
     match extension.as_deref() {
-        Some("svg") => {
-            let root = SVGBackend::new(path, size).into_drawing_area();
-            draw(evaluation, &root)?;
-            root.present()
-                .with_context(|| format!("writing {}", path.display()))?;
-        }
-        Some("png") => {
-            let root = BitMapBackend::new(path, size).into_drawing_area();
-            draw(evaluation, &root)?;
-            root.present()
-                .with_context(|| format!("writing {}", path.display()))?;
-        }
+        Some("svg") => Ok("svg"),
+        Some("png") => Ok("png"),
         _ => bail!(
             "--plot {}: the file name must end in .svg or .png",
             path.display()
         ),
+    }
+}
+
+/// Draws the plot to `path`; the backend follows the extension (`.svg`, or `.png`).
+pub fn plot(evaluation: &Evaluation, path: &Path) -> anyhow::Result<()> {
+    let size = (1400, 600);
+    if plot_format(path)? == "svg" {
+        let root = SVGBackend::new(path, size).into_drawing_area();
+        draw(evaluation, &root)?;
+        root.present()
+            .with_context(|| format!("writing {}", path.display()))?;
+    } else {
+        let root = BitMapBackend::new(path, size).into_drawing_area();
+        draw(evaluation, &root)?;
+        root.present()
+            .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
 }

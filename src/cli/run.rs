@@ -10,8 +10,18 @@
 //! and, when the sequence has `groundtruth.txt`, the ATE computed by
 //! `sg_geometry::trajectory::evaluate` (the evaluator of `sg-slam eval`).
 //!
-//! Ctrl-C stops reading frames; the frames read so far are tracked and mapped and every output
-//! is written (a second Ctrl-C exits at once).
+//! Ctrl-C or SIGTERM stops reading frames; the frames read so far are tracked and mapped and
+//! every output is written (a second signal exits at once, saying which outputs were written).
+//!
+//! Before the first frame the settings are range-checked, `--out` is created and locked
+//! against other runs and the `--save-map` target is checked. Each output is written on its
+//! own (a failure loses only that file) and the map file after the others. Exit status (see
+//! [`exit_status`]): 0 for a complete run with every output written, 1 for an error (bad
+//! settings, input or output folder; nothing tracked or written), 2 for bad command-line
+//! arguments, [`EXIT_STOPPED`] for a run cut short by a signal (its outputs written),
+//! [`EXIT_NOTHING_TRACKED`] for a run that tracked no frame, [`EXIT_OUTPUTS_INCOMPLETE`] when
+//! some output could not be written (the message lists what was and was not), 130 for a second
+//! signal.
 //!
 //! Settings come from `--config` (an ORB-SLAM2 `TUM1.yaml`-style file with optional sg-slam
 //! sections, see `sg_slam::system::SystemSettings`), else from the sequence's own
@@ -27,7 +37,19 @@ use anyhow::Context;
 use clap::Args;
 use sg_dataset::settings_for_sequence_name;
 use sg_geometry::RejectionMode;
-use sg_slam::system::{self, DetectorChoice, RunOptions, RunSummary, SystemSettings, OUTPUT_FILES};
+use sg_slam::system::{
+    self, DetectorChoice, IncompleteOutputs, OutputLog, RunOptions, RunSummary, SystemSettings,
+    OUTPUT_FILES,
+};
+
+/// Exit status of a run stopped early by Ctrl-C or SIGTERM (its outputs written).
+pub const EXIT_STOPPED: u8 = 3;
+/// Exit status of a run that tracked no frame (outputs written, but empty).
+pub const EXIT_NOTHING_TRACKED: u8 = 4;
+/// Exit status of a run some of whose outputs could not be written (the others were).
+pub const EXIT_OUTPUTS_INCOMPLETE: u8 = 5;
+/// Longest `--detect-timeout-ms` (one hour, as `Detection.timeoutMs`).
+const MAX_DETECT_TIMEOUT_MS: u64 = 3_600_000;
 
 /// Arguments of `sg-slam run`.
 #[derive(Debug, Args)]
@@ -131,6 +153,10 @@ pub fn settings_for(args: &RunArgs) -> anyhow::Result<SystemSettings> {
         settings.detection.model = Some(model.clone());
     }
     if let Some(ms) = args.detect_timeout_ms {
+        anyhow::ensure!(
+            ms <= MAX_DETECT_TIMEOUT_MS,
+            "--detect-timeout-ms must be from 0 to {MAX_DETECT_TIMEOUT_MS} (one hour), got {ms}"
+        );
         settings.detection.timeout = std::time::Duration::from_millis(ms);
     }
     if let Some(dir) = &args.debug_images {
@@ -149,7 +175,17 @@ pub fn settings_for(args: &RunArgs) -> anyhow::Result<SystemSettings> {
 }
 
 /// Runs `sg-slam run`; `stop` is the flag a Ctrl-C handler sets.
+#[cfg(test)]
 pub fn run_with_stop(args: RunArgs, stop: Arc<AtomicBool>) -> anyhow::Result<RunSummary> {
+    run_with_stop_and_log(args, stop, OutputLog::new())
+}
+
+/// [`run_with_stop`] sharing `log`, the outputs written so far.
+fn run_with_stop_and_log(
+    args: RunArgs,
+    stop: Arc<AtomicBool>,
+    log: OutputLog,
+) -> anyhow::Result<RunSummary> {
     // A ROS 1 bag (TUM topic names) instead of a folder: see `sg-slam ros1 run-bag`.
     if super::ros1::is_bag(&args.dataset) {
         let out = args.out.clone();
@@ -157,8 +193,14 @@ pub fn run_with_stop(args: RunArgs, stop: Arc<AtomicBool>) -> anyhow::Result<Run
         print_summary(&summary, &out);
         return Ok(summary);
     }
-    if !args.dataset.is_dir() {
+    if !args.dataset.exists() {
         anyhow::bail!("sequence folder {} does not exist", args.dataset.display());
+    }
+    if !args.dataset.is_dir() {
+        anyhow::bail!(
+            "--dataset {} is a file, not a sequence folder (or a ROS 1 .bag)",
+            args.dataset.display()
+        );
     }
     let settings = settings_for(&args)?;
     let mode = settings.mode();
@@ -198,12 +240,20 @@ pub fn run_with_stop(args: RunArgs, stop: Arc<AtomicBool>) -> anyhow::Result<Run
             load_map: args.load_map.clone(),
             save_map: args.save_map.clone(),
             localization_only: args.localization_only,
+            output_log: Some(log),
             ..RunOptions::default()
         },
-    )?;
+    );
     bar.finish_and_clear();
-    print_summary(&summary, &args.out);
-    Ok(summary)
+    match &summary {
+        Ok(summary) => print_summary(summary, &args.out),
+        Err(e) => {
+            if let Some(incomplete) = e.downcast_ref::<IncompleteOutputs>() {
+                print_summary(&incomplete.summary, &args.out);
+            }
+        }
+    }
+    summary
 }
 
 fn print_summary(s: &RunSummary, out: &Path) {
@@ -220,7 +270,24 @@ fn print_summary(s: &RunSummary, out: &Path) {
         );
     }
     if s.stopped_early {
-        println!("stopped early (Ctrl-C) after {} frames", s.frames);
+        println!(
+            "stopped early (Ctrl-C or SIGTERM) after {} frames",
+            s.frames
+        );
+    }
+    let checks = &s.input_checks;
+    for path in &checks.truncated_images {
+        println!("skipped a truncated image: {}", path.display());
+    }
+    if checks.frames_with_invalid_depth > 0 {
+        println!(
+            "{} frames had depth beyond Tracking.maxDepth or saturated ({} pixels treated as no \
+             measurement)",
+            checks.frames_with_invalid_depth, checks.invalid_depth_pixels
+        );
+    }
+    for warning in &checks.detector_warnings {
+        println!("detector warning: {warning}");
     }
     println!("stage timing (ms per frame, wall clock, tracking thread):");
     println!("  {:<22} {:>9} {:>9}", "stage", "median", "p90");
@@ -304,7 +371,11 @@ fn print_summary(s: &RunSummary, out: &Path) {
     }
     println!("outputs in {}:", out.display());
     for name in OUTPUT_FILES {
-        println!("  {}", out.join(name).display());
+        if s.outputs.failed.iter().any(|f| f.file == name) {
+            println!("  {} NOT WRITTEN", out.join(name).display());
+        } else {
+            println!("  {}", out.join(name).display());
+        }
     }
     if let (Some(path), Some(bytes), Some(ms)) = (&m.saved, m.saved_bytes, m.save_ms) {
         println!(
@@ -314,20 +385,67 @@ fn print_summary(s: &RunSummary, out: &Path) {
     }
 }
 
-/// Runs the subcommand with a Ctrl-C handler: the first Ctrl-C stops reading frames (every
-/// output is still written), a second one exits at once.
-pub fn run(args: RunArgs) -> anyhow::Result<()> {
+/// The exit status of a finished `sg-slam run` (see the [module docs](self)).
+pub fn exit_status(result: &anyhow::Result<RunSummary>) -> u8 {
+    match result {
+        Err(e) if e.downcast_ref::<IncompleteOutputs>().is_some() => EXIT_OUTPUTS_INCOMPLETE,
+        Err(_) => 1,
+        Ok(s) if s.tracked == 0 => EXIT_NOTHING_TRACKED,
+        Ok(s) if s.stopped_early => EXIT_STOPPED,
+        Ok(_) => 0,
+    }
+}
+
+/// Runs the subcommand with a handler for Ctrl-C and SIGTERM (also SIGHUP): the first one
+/// stops reading frames (every output is still written), a second one exits at once, saying
+/// which outputs were written. Returns the exit status ([`exit_status`]); errors are printed.
+pub fn run(args: RunArgs) -> u8 {
     let stop = Arc::new(AtomicBool::new(false));
     let handler_stop = Arc::clone(&stop);
-    ctrlc::set_handler(move || {
+    let log = OutputLog::new();
+    let handler_log = log.clone();
+    let out = args.out.clone();
+    let installed = ctrlc::set_handler(move || {
         if handler_stop.swap(true, Ordering::SeqCst) {
-            eprintln!("second Ctrl-C: exiting without writing the outputs");
+            let written = handler_log.written();
+            if written.is_empty() {
+                eprintln!("second signal: exiting now; no output was written");
+            } else {
+                eprintln!(
+                    "second signal: exiting now; written into {}: {}; the rest is not",
+                    out.display(),
+                    written.join(", ")
+                );
+            }
             std::process::exit(130);
         }
-        eprintln!("Ctrl-C: stopping after the current frame and writing every output (Ctrl-C again to abort)");
+        eprintln!(
+            "signal received: stopping after the current frame and writing every output \
+             (Ctrl-C again to exit at once)"
+        );
     })
-    .context("installing the Ctrl-C handler")?;
-    run_with_stop(args, stop).map(|_| ())
+    .context("installing the Ctrl-C / SIGTERM handler");
+    if let Err(e) = installed {
+        super::print_error(&e);
+        return 1;
+    }
+    let result = run_with_stop_and_log(args, stop, log);
+    let status = exit_status(&result);
+    match &result {
+        Err(e) => super::print_error(e),
+        Ok(s) if s.tracked == 0 => eprintln!(
+            "Error: no frame was tracked ({} frames read, {} unreadable, {} lost); the outputs \
+             are empty",
+            s.frames, s.unreadable_frames, s.lost
+        ),
+        Ok(s) if s.stopped_early => eprintln!(
+            "stopped early after {} frames: the outputs hold those frames only (exit status \
+             {EXIT_STOPPED})",
+            s.frames
+        ),
+        Ok(_) => {}
+    }
+    status
 }
 
 #[cfg(test)]

@@ -65,7 +65,8 @@ pub fn sections(
     ]))
 }
 
-/// Writes the system map file; returns its size in bytes.
+/// Writes the system map file (temporary file, then rename; nothing is left under a
+/// temporary name when it fails); returns its size in bytes.
 pub fn save(
     path: &Path,
     map: &Map,
@@ -74,8 +75,11 @@ pub fn save(
     cloud: &PointCloud,
 ) -> anyhow::Result<u64> {
     let sections = sections(octree, objects_json, cloud)?;
-    persist::save(path, map, &sections)
-        .with_context(|| format!("saving the map {}", path.display()))
+    let bytes = persist::encode(map, &sections)
+        .with_context(|| format!("encoding the map {}", path.display()))?;
+    super::outputs::write_atomically(path, &bytes)
+        .with_context(|| format!("saving the map {}", path.display()))?;
+    Ok(bytes.len() as u64)
 }
 
 /// Reads a system map file. The octree gets `octree_params` (a `.ot` file carries no sensor

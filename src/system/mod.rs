@@ -35,9 +35,12 @@
 //! rebuilds the octree and the global cloud from them. Each object moves half-way between the
 //! motions of the first and the last keyframe that saw it (its extent cells with it).
 
+mod input_checks;
 pub mod map_file;
+pub mod outputs;
 mod report;
 mod settings;
+mod validate;
 
 use std::collections::{BTreeMap, VecDeque};
 use std::fmt::Write as _;
@@ -50,7 +53,6 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Context};
 use crossbeam_channel::{bounded, Receiver, Sender};
 use nalgebra::{Isometry3, Point3, Vector3};
-use sg_dataset::write_tum_trajectory;
 use sg_detect::{
     ClassTable, Detection, DetectionStatus, DetectionWorker, Detector, FrameDetections, RgbImage,
     WorkerConfig,
@@ -73,11 +75,13 @@ use sg_tracking::{
     TrackerSettings, TrackingState,
 };
 
+pub use input_checks::InputChecks;
 pub use map_file::SystemMap;
+pub use outputs::{IncompleteOutputs, OutputDir, OutputLog, OutputsReport};
 pub use report::write_report;
 pub use settings::{
     orb_settings_from_file, DetectionSettings, DetectorChoice, MappingSettings, OutputSettings,
-    SystemSettings, TrackingSettings, SG_SLAM_KEYS,
+    SystemSettings, TrackingSettings, CAMERA_KEYS, SG_SLAM_KEYS,
 };
 
 /// Files [`System::shutdown`] writes into the run directory.
@@ -418,6 +422,11 @@ pub struct RunSummary {
     pub out_dir: PathBuf,
     /// Map file loaded and saved, localisation-only mode.
     pub map_file: MapFileSummary,
+    /// Suspicious input found (truncated images, out-of-range depth, detector warnings).
+    pub input_checks: InputChecks,
+    /// The outputs written and those that could not be (`summary.json` itself is written
+    /// last, so its own entry is only in the summary a caller gets back).
+    pub outputs: OutputsReport,
 }
 
 /// The map file side of a run (`--load-map`, `--save-map`, `--localization-only`).
@@ -603,6 +612,12 @@ pub struct System {
     unreadable_frames: usize,
     save_map: Option<PathBuf>,
     map_file: MapFileSummary,
+    /// The run directory, locked (see [`OutputDir`]); prepared at [`System::shutdown`] when
+    /// not set before.
+    out: Option<OutputDir>,
+    input_checks: InputChecks,
+    /// Raw depth values above this are no measurement (`Tracking.maxDepth`).
+    max_raw_depth: u16,
 }
 
 impl System {
@@ -636,8 +651,19 @@ impl System {
             },
             ..TrackerSettings::default()
         };
-        let mut tracker =
-            Tracker::new(tracker_settings, &settings.camera).context("creating the tracker")?;
+        let mut tracker = Tracker::new(tracker_settings, &settings.camera).with_context(|| {
+            let d = &settings.camera.camera.distortion;
+            format!(
+                "creating the tracker for the camera of {} (distortion Camera.k1 {}, Camera.k2 \
+                 {}, Camera.p1 {}, Camera.p2 {}, Camera.k3 {})",
+                settings.source_name(),
+                d.k1,
+                d.k2,
+                d.p1,
+                d.p2,
+                d.k3
+            )
+        })?;
         let mut map_summary = MapFileSummary::default();
         let initial = match map {
             Some(loaded) => {
@@ -671,6 +697,17 @@ impl System {
             tracing::warn!("rejection mode `s` without a detector rejects nothing");
         }
         let detector_name = detector.as_ref().map_or("none".to_string(), |d| d.name());
+        let mut input_checks = InputChecks::default();
+        if let Some(d) = &detector {
+            input_checks.detector_warnings = d.warnings();
+        }
+        for warning in &input_checks.detector_warnings {
+            tracing::warn!("detector {detector_name}: {warning}");
+        }
+        let max_raw_depth = input_checks::max_raw_depth(
+            settings.tracking.max_depth,
+            settings.camera.depth_map_factor,
+        );
         let detector = match detector {
             Some(d) => {
                 let config = WorkerConfig {
@@ -715,6 +752,9 @@ impl System {
             unreadable_frames: 0,
             save_map: None,
             map_file: map_summary,
+            out: None,
+            input_checks,
+            max_raw_depth,
         })
     }
 
@@ -728,6 +768,12 @@ impl System {
     /// Writes the whole map ([`map_file`]) to `path` at [`System::shutdown`].
     pub fn set_save_map(&mut self, path: Option<PathBuf>) {
         self.save_map = path;
+    }
+
+    /// Uses `out` (prepared and locked before the first frame) for the outputs of
+    /// [`System::shutdown`].
+    pub fn set_output_dir(&mut self, out: OutputDir) {
+        self.out = Some(out);
     }
 
     /// Records the file a loaded map came from (for the summary).
@@ -844,9 +890,15 @@ impl System {
         frame_id: u64,
         timestamp: f64,
         rgb: Arc<RgbImage>,
-        depth: Vec<u16>,
+        mut depth: Vec<u16>,
     ) -> anyhow::Result<&FrameRecord> {
         self.started.get_or_insert_with(Instant::now);
+        self.input_checks.check_depth(
+            frame_id,
+            &mut depth,
+            self.max_raw_depth,
+            self.settings.tracking.max_depth,
+        );
         let start = Instant::now();
         let cpu_start = thread_cpu_seconds();
         let (w, h) = rgb.dimensions();
@@ -972,8 +1024,10 @@ impl System {
         groundtruth: Option<&Trajectory>,
         groundtruth_objects: Option<&serde_json::Value>,
     ) -> anyhow::Result<RunSummary> {
-        std::fs::create_dir_all(out_dir)
-            .with_context(|| format!("creating {}", out_dir.display()))?;
+        let out = match self.out.take() {
+            Some(out) if out.path() == out_dir => out,
+            _ => OutputDir::prepare(out_dir)?,
+        };
         // The last keyframes are checked for loops and a global BA still running is waited
         // for, so that the trajectory and the maps get every correction.
         self.tracker.finish_loop_closing();
@@ -1019,41 +1073,58 @@ impl System {
         };
         let camera_trajectory = to_trajectory(self.tracker.camera_trajectory());
         let keyframe_trajectory = to_trajectory(self.tracker.keyframe_trajectory());
-        if let Some(map_path) = self.save_map.clone() {
-            let t = Instant::now();
-            let bytes = map_file::save(
-                &map_path,
-                &self.tracker.map().read(),
-                &output.tree,
-                &output.objects_json,
-                &output.cloud,
-            )?;
-            self.map_file.saved = Some(map_path);
-            self.map_file.saved_bytes = Some(bytes);
-            self.map_file.save_ms = Some(t.elapsed().as_secs_f64() * 1e3);
-        }
-        let path = |name: &str| out_dir.join(name);
-        write_tum_trajectory(path("CameraTrajectory.txt"), &camera_trajectory, None)
-            .context("writing CameraTrajectory.txt")?;
-        write_tum_trajectory(path("KeyFrameTrajectory.txt"), &keyframe_trajectory, None)
-            .context("writing KeyFrameTrajectory.txt")?;
-        std::fs::write(path("objects.json"), &output.objects_json)
-            .context("writing objects.json")?;
-        output
-            .tree
-            .write_bt(path("octomap.bt"))
-            .context("writing octomap.bt")?;
-        sg_pointcloud::write_ply(
-            path("cloud.ply"),
+        let mut outputs = OutputsReport::default();
+        let write = |outputs: &mut OutputsReport, name: &str, bytes: anyhow::Result<Vec<u8>>| {
+            outputs.record(name, out.write(name, bytes));
+        };
+        write(
+            &mut outputs,
+            "CameraTrajectory.txt",
+            outputs::tum_trajectory_bytes(&camera_trajectory),
+        );
+        write(
+            &mut outputs,
+            "KeyFrameTrajectory.txt",
+            outputs::tum_trajectory_bytes(&keyframe_trajectory),
+        );
+        write(
+            &mut outputs,
+            "objects.json",
+            Ok(output.objects_json.as_bytes().to_vec()),
+        );
+        write(&mut outputs, "octomap.bt", Ok(output.tree.to_bt_bytes()));
+        let mut ply = Vec::new();
+        let ply_result = sg_pointcloud::io::write_ply_to(
+            &mut ply,
             &output.cloud,
             PlyEncoding::BinaryLittleEndian,
-        )
-        .context("writing cloud.ply")?;
-        let grid = occupancy_grid(&output.tree, &output.cloud, &self.settings.mapping)?;
-        grid.write_map_server(path("map"))
-            .context("writing map.pgm / map.yaml")?;
-        std::fs::write(path("frames.csv"), frames_csv(&self.records))
-            .context("writing frames.csv")?;
+        );
+        write(
+            &mut outputs,
+            "cloud.ply",
+            ply_result.map(|()| ply).map_err(anyhow::Error::from),
+        );
+        match occupancy_grid(&output.tree, &output.cloud, &self.settings.mapping) {
+            Ok(grid) => {
+                write(&mut outputs, "map.pgm", Ok(grid.to_pgm_bytes()));
+                write(
+                    &mut outputs,
+                    "map.yaml",
+                    Ok(grid.to_yaml("map.pgm").into_bytes()),
+                );
+            }
+            Err(e) => {
+                let e = format!("{e:#}");
+                for name in ["map.pgm", "map.yaml"] {
+                    outputs.record(name, Err(anyhow!("the 2D grid: {e}")));
+                }
+            }
+        }
+        write(
+            &mut outputs,
+            "frames.csv",
+            Ok(frames_csv(&self.records).into_bytes()),
+        );
 
         let evaluation = groundtruth.and_then(|gt| {
             match evaluate(gt, &camera_trajectory, &EvaluationOptions::default()) {
@@ -1186,28 +1257,60 @@ impl System {
             unknown_settings_keys: self.settings.unknown_keys.clone(),
             out_dir: out_dir.to_path_buf(),
             map_file: self.map_file.clone(),
+            input_checks: self.input_checks.clone(),
+            outputs: OutputsReport::default(),
         };
         summary.wall_s = self.started.map_or(0.0, |s| s.elapsed().as_secs_f64());
-        write_report(
-            &path("report.html"),
-            &report::ReportInput {
-                summary: &summary,
-                records: &self.records,
-                evaluation: evaluation.as_ref(),
-                camera_trajectory: &camera_trajectory,
-                mapping_times: &output.times,
-                objects: &output.objects,
-                groundtruth_objects,
-            },
-        )?;
+        let html = report::render_report(&report::ReportInput {
+            summary: &summary,
+            records: &self.records,
+            evaluation: evaluation.as_ref(),
+            camera_trajectory: &camera_trajectory,
+            mapping_times: &output.times,
+            objects: &output.objects,
+            groundtruth_objects,
+        });
+        write(&mut outputs, "report.html", Ok(html.into_bytes()));
+        // The map file after the run's outputs: a failure to save it loses nothing else.
+        if let Some(map_path) = self.save_map.clone() {
+            let t = Instant::now();
+            let saved = map_file::save(
+                &map_path,
+                &self.tracker.map().read(),
+                &output.tree,
+                &output.objects_json,
+                &output.cloud,
+            );
+            let name = map_path.display().to_string();
+            match saved {
+                Ok(bytes) => {
+                    self.map_file.saved = Some(map_path);
+                    self.map_file.saved_bytes = Some(bytes);
+                    self.map_file.save_ms = Some(t.elapsed().as_secs_f64() * 1e3);
+                    out.log_written(&name);
+                    outputs.record(&name, Ok(()));
+                }
+                Err(e) => outputs.record(&name, Err(e)),
+            }
+            summary.map_file = self.map_file.clone();
+        }
         summary.wall_s = self.started.map_or(0.0, |s| s.elapsed().as_secs_f64());
         summary.peak_rss_mib = memory_mib().map(|m| m.1);
-        std::fs::write(
-            path("summary.json"),
-            serde_json::to_string_pretty(&summary)?,
-        )
-        .context("writing summary.json")?;
-        Ok(summary)
+        summary.outputs = outputs.clone();
+        let json = serde_json::to_string_pretty(&summary).map_err(anyhow::Error::from);
+        outputs.record(
+            "summary.json",
+            out.write("summary.json", json.map(String::into_bytes)),
+        );
+        summary.outputs = outputs;
+        if summary.outputs.complete() {
+            Ok(summary)
+        } else {
+            Err(IncompleteOutputs {
+                summary: Box::new(summary),
+            }
+            .into())
+        }
     }
 }
 
@@ -1788,6 +1891,8 @@ pub struct RunOptions<'a> {
     /// Live map updates to this channel, with a snapshot every this many keyframes
     /// ([`System::subscribe_map_updates`]).
     pub map_updates: Option<(Sender<MapUpdate>, u64)>,
+    /// Shared with the caller: the outputs written so far.
+    pub output_log: Option<OutputLog>,
 }
 
 struct LoadedFrame {
@@ -1798,11 +1903,16 @@ struct LoadedFrame {
 }
 
 /// Runs the whole system on a TUM-layout sequence (optionally only its first frames) and
-/// writes every output into `out_dir`. Frames are decoded on a loader thread and submitted to
-/// the detector `Detection.lookahead` frames ahead (see the [module docs](self)); a frame that
-/// cannot be loaded is skipped, logged and counted. Ground truth (`groundtruth.txt`) and
+/// writes every output into `out_dir`. Before the first frame the settings are validated
+/// ([`SystemSettings::validate`]), `out_dir` is created and locked ([`OutputDir::prepare`]),
+/// the `save_map` target is checked ([`outputs::check_map_target`]) and the first frame's
+/// image size is compared with the settings' `Camera.width` x `Camera.height`. Frames are
+/// decoded on a loader thread and submitted to the detector `Detection.lookahead` frames ahead
+/// (see the [module docs](self)); a frame that cannot be loaded is skipped, logged and counted
+/// (a truncated JPEG by name in `input_checks`). Ground truth (`groundtruth.txt`) and
 /// ground-truth objects (`objects.json`) of the sequence are used for the ATE and the report
-/// when present. A relative `Output.debugImages` folder is placed inside `out_dir`.
+/// when present. A relative `Output.debugImages` folder is placed inside `out_dir`. When some
+/// output cannot be written the others still are and the error is [`IncompleteOutputs`].
 pub fn run_sequence(
     sequence_dir: &Path,
     out_dir: &Path,
@@ -1812,6 +1922,15 @@ pub fn run_sequence(
         Some(s) => s,
         None => SystemSettings::from_file(&sequence_dir.join("camera.yaml"))?,
     };
+    settings.validate()?;
+    // The places the results go to first: a run that could not write them does not start.
+    let mut out = OutputDir::prepare(out_dir)?;
+    if let Some(log) = &options.output_log {
+        out.set_log(log.clone());
+    }
+    if let Some(path) = &options.save_map {
+        outputs::check_map_target(path)?;
+    }
     if let Some(dir) = &settings.output.debug_images {
         if dir.is_relative() {
             settings.output.debug_images = Some(out_dir.join(dir));
@@ -1825,6 +1944,7 @@ pub fn run_sequence(
             sequence_dir.display()
         );
     }
+    check_first_frame_size(&sequence, &settings)?;
     let total = options
         .frames
         .map_or(sequence.len(), |n| n.min(sequence.len()));
@@ -1851,6 +1971,7 @@ pub fn run_sequence(
         None => None,
     };
     let mut system = System::with_map(settings, detector, loaded)?;
+    system.set_output_dir(out);
     if let Some(path) = &options.load_map {
         system.set_loaded_map_path(path);
     }
@@ -1860,7 +1981,8 @@ pub fn run_sequence(
         system.subscribe_map_updates(sender, snapshot_every)?;
     }
 
-    let (frame_sender, frames) = bounded::<Result<LoadedFrame, String>>(lookahead + 2);
+    let (frame_sender, frames) =
+        bounded::<Result<LoadedFrame, (usize, sg_dataset::DatasetError)>>(lookahead + 2);
     let loader_sequence = sequence.clone();
     let loader_stop = Arc::clone(&stop);
     let loader = std::thread::Builder::new()
@@ -1878,7 +2000,7 @@ pub fn run_sequence(
                         rgb: Arc::new(frame.rgb),
                         depth: frame.depth.raw.into_raw(),
                     })
-                    .map_err(|e| format!("frame {index}: {e}"));
+                    .map_err(|e| (index, e));
                 if frame_sender.send(item).is_err() {
                     break;
                 }
@@ -1905,8 +2027,11 @@ pub fn run_sequence(
                     system.submit_detection(frame.index as u64, frame.timestamp, frame.rgb.clone());
                     pending.push_back(frame);
                 }
-                Ok(Err(e)) => {
-                    tracing::warn!("{}: {e}; skipped", sequence_dir.display());
+                Ok(Err((index, e))) => {
+                    if let sg_dataset::DatasetError::TruncatedImage { path, .. } = &e {
+                        system.input_checks.truncated_images.push(path.clone());
+                    }
+                    tracing::warn!("{}: frame {index}: {e}; skipped", sequence_dir.display());
                     system.unreadable_frames += 1;
                     done += 1;
                 }
@@ -1944,6 +2069,34 @@ pub fn run_sequence(
         sequence.groundtruth(),
         groundtruth_objects.as_ref(),
     )
+}
+
+/// The first frame's colour image against the settings' image size: a mismatch would skip
+/// every frame, so it stops the run before tracking, naming the keys and the settings file.
+fn check_first_frame_size(
+    sequence: &sg_dataset::TumSequence,
+    settings: &SystemSettings,
+) -> anyhow::Result<()> {
+    let Some(first) = sequence.frame_pairs().first() else {
+        return Ok(());
+    };
+    let rgb = sg_dataset::sequence::load_rgb(&first.rgb);
+    if let Ok(image) = rgb {
+        let (w, h) = image.dimensions();
+        let c = &settings.camera.camera;
+        if (w, h) != (c.width, c.height) {
+            anyhow::bail!(
+                "the first image {} is {w}x{h} but the settings say Camera.width x \
+                 Camera.height = {}x{} ({}); no frame could be tracked. Set Camera.width: {w} \
+                 and Camera.height: {h} (and the intrinsics of that resolution)",
+                first.rgb.path.display(),
+                c.width,
+                c.height,
+                settings.source_name()
+            );
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -204,6 +204,12 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// Writes `report.html`.
 pub fn write_report(path: &Path, input: &ReportInput<'_>) -> anyhow::Result<()> {
+    std::fs::write(path, render_report(input))
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// The text of `report.html`.
+pub fn render_report(input: &ReportInput<'_>) -> String {
     let s = input.summary;
     let mut html = String::from(
         "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>sg-slam run report</title>\
@@ -463,5 +469,5 @@ pub fn write_report(path: &Path, input: &ReportInput<'_>) -> anyhow::Result<()> 
         html.push_str("</table>");
     }
     html.push_str("</body></html>\n");
-    std::fs::write(path, html).with_context(|| format!("writing {}", path.display()))
+    html
 }

@@ -26,6 +26,7 @@
 //! | `Grid.minHeight` / `Grid.maxHeight` | 0.1 / 1.8 | obstacle band above the floor, metres |
 //! | `Semantic.enabled` | 1 | run the semantic object mapper on keyframes |
 //! | `Tracking.weakInliers` | 100 | a frame tracked on fewer pose inliers wants a keyframe whatever its reference keyframe tracks (`TrackerSettings::weak_tracking_inliers`; 0: ORB-SLAM2's keyframe rule) |
+//! | `Tracking.maxDepth` | 10.0 | depth beyond this, metres, and the saturated raw value 65535 are no measurement (counted in `summary.json`) |
 //! | `Mapping.synchronous` | 0 | 1: local mapping on the tracking thread after each keyframe (slower; every run of the same input gives the same trajectory) |
 //! | `LoopClosing.enabled` | 1 | close loops (ORB-SLAM2's loop closing for RGB-D, then a global BA in the background); each correction also re-places the dense cloud, rebuilds the octree and moves the objects |
 //! | `Output.debugImages` | (none) | folder for rejection debug images (relative: inside the run folder) |
@@ -33,12 +34,20 @@
 //!
 //! Keys outside these sections and outside ORB-SLAM2's (`Camera.*`, `ORBextractor.*`,
 //! `Viewer.*`, `DepthMapFactor`, `ThDepth`) are reported by [`SystemSettings::unknown_keys`].
+//!
+//! Every number is checked against its allowed range when the file is read (the table
+//! `RANGES` of `src/system/validate.rs`: e.g. `Mapping.voxelLeaf` 0.001..10 m,
+//! `Detection.timeoutMs` 0..3600000, `Detection.lookahead` 0..64, flags 0 or 1), and the pairs
+//! `Mapping.minDepth < Mapping.maxDepth` and `Grid.minHeight < Grid.maxHeight` must agree;
+//! the error names the file, the line, the key and the range. A key given twice is an error.
 
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::time::Duration;
 
 use anyhow::{bail, Context};
+
+use super::validate;
 use sg_geometry::{OrbSettings as SettingsFile, RejectionMode, RgbdCameraSettings};
 use sg_tracking::{OrbSettings, RejectorSettings};
 
@@ -79,17 +88,21 @@ pub struct MappingSettings {
 }
 
 /// Settings of the tracker that the settings file can change.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackingSettings {
     /// [`sg_tracking::TrackerSettings::weak_tracking_inliers`] (100; 0: ORB-SLAM2's keyframe
     /// rule).
     pub weak_tracking_inliers: usize,
+    /// Depth beyond this (metres), and the saturated raw value 65535, is no measurement for
+    /// tracking and mapping (10 m).
+    pub max_depth: f64,
 }
 
 impl Default for TrackingSettings {
     fn default() -> Self {
         Self {
             weak_tracking_inliers: sg_tracking::TrackerSettings::default().weak_tracking_inliers,
+            max_depth: 10.0,
         }
     }
 }
@@ -224,72 +237,60 @@ pub struct SystemSettings {
     pub output: OutputSettings,
     /// Keys of the file that no section knows.
     pub unknown_keys: Vec<String>,
+    /// The settings file these settings were read from (`None`: built in code).
+    pub source: Option<PathBuf>,
 }
 
 /// Reads the `ORBextractor.*` keys of an ORB-SLAM2 settings file (missing keys keep
 /// ORB-SLAM2's defaults); errors name the file and key.
 pub fn orb_settings_from_file(file: &SettingsFile, path: &Path) -> anyhow::Result<OrbSettings> {
     let mut orb = OrbSettings::default();
-    let get = |key: &str| -> anyhow::Result<Option<f64>> {
-        file.get_f64(key)
-            .with_context(|| format!("{}: {key}", path.display()))
-    };
-    for (key, slot) in [
-        ("ORBextractor.nFeatures", &mut orb.features),
-        ("ORBextractor.nLevels", &mut orb.levels),
-    ] {
-        if let Some(v) = get(key)? {
-            *slot = positive_int(path, key, v)?;
-        }
+    let get = |key: &str| checked(file, path, key);
+    // The ranges of `validate::RANGES` hold: the conversions cannot overflow.
+    if let Some(v) = get("ORBextractor.nFeatures")? {
+        orb.features = v as usize;
+    }
+    if let Some(v) = get("ORBextractor.nLevels")? {
+        orb.levels = v as usize;
     }
     if let Some(v) = get("ORBextractor.scaleFactor")? {
         orb.scale_factor = v;
     }
-    for (key, slot) in [
-        ("ORBextractor.iniThFAST", &mut orb.initial_fast_threshold),
-        ("ORBextractor.minThFAST", &mut orb.min_fast_threshold),
-    ] {
-        if let Some(v) = get(key)? {
-            if !((1.0..=255.0).contains(&v) && v.fract() == 0.0) {
-                bail!(
-                    "{}: {key} must be an integer in 1..=255, got {v}",
-                    path.display()
-                );
-            }
-            *slot = v as u8;
-        }
+    if let Some(v) = get("ORBextractor.iniThFAST")? {
+        orb.initial_fast_threshold = v as u8;
+    }
+    if let Some(v) = get("ORBextractor.minThFAST")? {
+        orb.min_fast_threshold = v as u8;
+    }
+    if orb.min_fast_threshold > orb.initial_fast_threshold {
+        bail!(
+            "{}: ORBextractor.minThFAST ({}) must be at most ORBextractor.iniThFAST ({})",
+            path.display(),
+            orb.min_fast_threshold,
+            orb.initial_fast_threshold
+        );
     }
     orb.validate()
         .with_context(|| format!("ORBextractor settings in {}", path.display()))?;
     Ok(orb)
 }
 
-fn positive_int(path: &Path, key: &str, v: f64) -> anyhow::Result<usize> {
-    int_at_least(path, key, v, 1)
-}
-
-/// `v` as an integer from `min` to 1e6, else an error naming `key`.
-fn int_at_least(path: &Path, key: &str, v: f64, min: usize) -> anyhow::Result<usize> {
-    if v >= min as f64 && v.fract() == 0.0 && v <= 1e6 {
-        Ok(v as usize)
-    } else {
-        bail!(
-            "{}: {key} must be an integer from {min} to 1e6, got {v}",
-            path.display()
-        )
-    }
-}
-
-fn non_negative(path: &Path, key: &str, v: f64) -> anyhow::Result<f64> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(v)
-    } else {
-        bail!("{}: {key} must be finite and >= 0, got {v}", path.display())
-    }
+/// `key` of `file` as a number: `None` when absent; an error naming the file, the line, the
+/// key and the allowed range ([`validate::RANGES`]) when it is not a number or out of range.
+fn checked(file: &SettingsFile, path: &Path, key: &str) -> anyhow::Result<Option<f64>> {
+    let Some(v) = file
+        .get_f64(key)
+        .with_context(|| format!("{}: {key}", path.display()))?
+    else {
+        return Ok(None);
+    };
+    let line = file.get(key).map_or(0, |v| v.line);
+    let source = format!("{} line {line}", path.display());
+    validate::check_key(&source, key, v).map(Some)
 }
 
 /// The sg-slam keys [`SystemSettings::from_file`] reads.
-pub const SG_SLAM_KEYS: [&str; 32] = [
+pub const SG_SLAM_KEYS: [&str; 33] = [
     "Rejection.mode",
     "Rejection.epsStd",
     "Rejection.lkWindow",
@@ -312,6 +313,7 @@ pub const SG_SLAM_KEYS: [&str; 32] = [
     "Mapping.queue",
     "Mapping.synchronous",
     "Tracking.weakInliers",
+    "Tracking.maxDepth",
     "Octree.resolution",
     "Octree.maxRange",
     "Grid.minHeight",
@@ -323,6 +325,26 @@ pub const SG_SLAM_KEYS: [&str; 32] = [
     // Camera and depth keys that ORB-SLAM2 reads without a section.
     "DepthMapFactor",
     "ThDepth",
+];
+
+/// The ORB-SLAM2 camera keys sg-slam reads (`Camera1.*` of ORB-SLAM3 too).
+pub const CAMERA_KEYS: [&str; 16] = [
+    "Camera.fx",
+    "Camera.fy",
+    "Camera.cx",
+    "Camera.cy",
+    "Camera.k1",
+    "Camera.k2",
+    "Camera.p1",
+    "Camera.p2",
+    "Camera.k3",
+    "Camera.width",
+    "Camera.height",
+    "Camera.fps",
+    "Camera.bf",
+    "Camera.RGB",
+    "ThDepth",
+    "DepthMapFactor",
 ];
 
 const SG_SLAM_SECTIONS: [&str; 9] = [
@@ -351,6 +373,7 @@ impl SystemSettings {
             mapping: MappingSettings::default(),
             output: OutputSettings::default(),
             unknown_keys: Vec::new(),
+            source: None,
         }
     }
 
@@ -373,14 +396,16 @@ impl SystemSettings {
     pub fn from_file(path: &Path) -> anyhow::Result<Self> {
         let file = SettingsFile::from_file(path)
             .with_context(|| format!("reading settings {}", path.display()))?;
+        // The camera keys' ranges first (sg-geometry reads them with fewer limits).
+        for key in CAMERA_KEYS {
+            checked(&file, path, key)?;
+        }
         let camera = RgbdCameraSettings::from_orb_settings(&file)
             .with_context(|| format!("camera settings in {}", path.display()))?;
         let mut settings = Self::new(camera);
+        settings.source = Some(path.to_path_buf());
         settings.orb = orb_settings_from_file(&file, path)?;
-        let get = |key: &str| -> anyhow::Result<Option<f64>> {
-            file.get_f64(key)
-                .with_context(|| format!("{}: {key}", path.display()))
-        };
+        let get = |key: &str| checked(&file, path, key);
         let text = |key: &str| file.get(key).map(|v| (v.text.clone(), v.line));
 
         let r = &mut settings.rejection;
@@ -390,19 +415,19 @@ impl SystemSettings {
             })?;
         }
         if let Some(v) = get("Rejection.epsStd")? {
-            r.classifier.eps_std = non_negative(path, "Rejection.epsStd", v)?;
+            r.classifier.eps_std = v;
         }
         if let Some(v) = get("Rejection.lkWindow")? {
-            r.lk_window = positive_int(path, "Rejection.lkWindow", v)? as i32;
+            r.lk_window = v as i32;
         }
         if let Some(v) = get("Rejection.lkMaxLevel")? {
-            r.lk_max_level = non_negative(path, "Rejection.lkMaxLevel", v)? as i32;
+            r.lk_max_level = v as i32;
         }
         if let Some(v) = get("Rejection.maxPatchMad")? {
-            r.max_patch_mad = non_negative(path, "Rejection.maxPatchMad", v)?;
+            r.max_patch_mad = v;
         }
         if let Some(v) = get("Rejection.fallbackRatio")? {
-            r.classifier.fallback_ratio = non_negative(path, "Rejection.fallbackRatio", v)?;
+            r.classifier.fallback_ratio = v;
         }
         if let Some(v) = get("Rejection.overlapFlow")? {
             r.overlap_flow = v != 0.0;
@@ -418,49 +443,42 @@ impl SystemSettings {
             d.model = Some(PathBuf::from(model));
         }
         if let Some(v) = get("Detection.scoreThreshold")? {
-            if !(0.0..=1.0).contains(&v) {
-                bail!(
-                    "{}: Detection.scoreThreshold must be in [0, 1], got {v}",
-                    path.display()
-                );
-            }
             d.score_threshold = Some(v as f32);
         }
         if let Some(v) = get("Detection.threads")? {
-            d.threads = positive_int(path, "Detection.threads", v)? as i32;
+            d.threads = v as i32;
         }
         if let Some(v) = get("Detection.timeoutMs")? {
-            d.timeout =
-                Duration::from_secs_f64(non_negative(path, "Detection.timeoutMs", v)? / 1e3);
+            d.timeout = Duration::from_secs_f64(v / 1e3);
         }
         if let Some(v) = get("Detection.lookahead")? {
-            d.lookahead = non_negative(path, "Detection.lookahead", v)? as usize;
+            d.lookahead = v as usize;
         }
 
         let m = &mut settings.mapping;
         if let Some(v) = get("Mapping.stride")? {
-            m.stride = positive_int(path, "Mapping.stride", v)? as u32;
+            m.stride = v as u32;
         }
         if let Some(v) = get("Mapping.minDepth")? {
-            m.min_depth = non_negative(path, "Mapping.minDepth", v)?;
+            m.min_depth = v;
         }
         if let Some(v) = get("Mapping.maxDepth")? {
-            m.max_depth = non_negative(path, "Mapping.maxDepth", v)?;
+            m.max_depth = v;
         }
         if let Some(v) = get("Mapping.voxelLeaf")? {
-            m.voxel_leaf = non_negative(path, "Mapping.voxelLeaf", v)? as f32;
+            m.voxel_leaf = v as f32;
         }
         if let Some(v) = get("Mapping.sorMeanK")? {
-            m.sor_mean_k = positive_int(path, "Mapping.sorMeanK", v)?;
+            m.sor_mean_k = v as usize;
         }
         if let Some(v) = get("Mapping.sorStdMul")? {
-            m.sor_std_mul = non_negative(path, "Mapping.sorStdMul", v)?;
+            m.sor_std_mul = v;
         }
         if let Some(v) = get("Mapping.queue")? {
-            m.queue = positive_int(path, "Mapping.queue", v)?;
+            m.queue = v as usize;
         }
         if let Some(v) = get("Octree.resolution")? {
-            m.octree_resolution = non_negative(path, "Octree.resolution", v)?;
+            m.octree_resolution = v;
         }
         if let Some(v) = get("Octree.maxRange")? {
             m.octree_max_range = (v > 0.0).then_some(v);
@@ -481,8 +499,10 @@ impl SystemSettings {
             m.synchronous_local_mapping = v != 0.0;
         }
         if let Some(v) = get("Tracking.weakInliers")? {
-            settings.tracking.weak_tracking_inliers =
-                int_at_least(path, "Tracking.weakInliers", v, 0)?;
+            settings.tracking.weak_tracking_inliers = v as usize;
+        }
+        if let Some(v) = get("Tracking.maxDepth")? {
+            settings.tracking.max_depth = v;
         }
 
         let o = &mut settings.output;
@@ -490,7 +510,7 @@ impl SystemSettings {
             o.debug_images = Some(PathBuf::from(dir));
         }
         if let Some(v) = get("Output.debugEvery")? {
-            o.debug_every = positive_int(path, "Output.debugEvery", v)?;
+            o.debug_every = v as usize;
         }
 
         for (key, _) in file.iter() {
@@ -505,6 +525,7 @@ impl SystemSettings {
         for key in &settings.unknown_keys {
             tracing::warn!("{}: unknown key `{key}` (ignored)", path.display());
         }
+        settings.validate()?;
         Ok(settings)
     }
 }

@@ -36,6 +36,32 @@ pub enum DatasetError {
         /// 1-based line of the list file.
         line: usize,
     },
+    /// A name in a list file (rgb.txt, depth.txt, associations.txt) is a folder, not an image.
+    #[error("{}:{line}: referenced path {} is a folder, not an image file", list.display(), path.display())]
+    NotAFile {
+        /// The folder.
+        path: PathBuf,
+        /// The list file that names it.
+        list: PathBuf,
+        /// 1-based line of the list file.
+        line: usize,
+    },
+    /// A JPEG that ends before its end-of-image marker (cut short while copying or writing):
+    /// its last rows would decode as flat grey.
+    #[error(
+        "{} (listed at {}:{line}): truncated JPEG ({bytes} bytes, no end-of-image marker)",
+        path.display(), list.display()
+    )]
+    TruncatedImage {
+        /// The image file.
+        path: PathBuf,
+        /// The list file that names it.
+        list: PathBuf,
+        /// 1-based line of the list file.
+        line: usize,
+        /// Size of the file.
+        bytes: usize,
+    },
     /// An image could not be decoded or encoded.
     #[error("{} (listed at {}:{line}): {message}", path.display(), list.display())]
     Image {

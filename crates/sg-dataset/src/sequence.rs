@@ -330,6 +330,13 @@ impl TumSequence {
         }
         for frame in &frames {
             for image in [&frame.rgb, &frame.depth] {
+                if image.path.is_dir() {
+                    return Err(DatasetError::NotAFile {
+                        path: image.path.clone(),
+                        list: image.list.clone(),
+                        line: image.line,
+                    });
+                }
                 if !image.path.is_file() {
                     return Err(DatasetError::MissingFile {
                         path: image.path.clone(),
@@ -471,10 +478,31 @@ fn decode(image: &ImageRef, bytes: &[u8]) -> Result<DynamicImage> {
     })
 }
 
-/// Loads a colour image (PNG or JPEG, any colour type) as 8-bit RGB.
+/// Loads a colour image (PNG or JPEG, any colour type) as 8-bit RGB. A JPEG without its
+/// end-of-image marker ([`is_truncated_jpeg`]) is [`DatasetError::TruncatedImage`].
 pub fn load_rgb(image: &ImageRef) -> Result<RgbImage> {
     let bytes = read_file(image)?;
+    if is_truncated_jpeg(&bytes) {
+        return Err(DatasetError::TruncatedImage {
+            path: image.path.clone(),
+            list: image.list.clone(),
+            line: image.line,
+            bytes: bytes.len(),
+        });
+    }
     Ok(decode(image, &bytes)?.into_rgb8())
+}
+
+/// True for JPEG data (starting with the SOI marker `FF D8`) whose end-of-image marker
+/// `FF D9` is missing from its last 1024 bytes (writers may pad a few bytes after it; inside
+/// the entropy-coded data `FF` is always followed by `00` or a restart marker, so `FF D9` is
+/// the marker).
+pub fn is_truncated_jpeg(bytes: &[u8]) -> bool {
+    if !bytes.starts_with(&[0xFF, 0xD8]) {
+        return false;
+    }
+    let tail = &bytes[bytes.len().saturating_sub(1024).max(2)..];
+    !tail.windows(2).any(|w| w == [0xFF, 0xD9])
 }
 
 /// Loads a depth image; it must be a single-channel 16-bit PNG.
@@ -620,6 +648,36 @@ mod tests {
         assert!(err.to_string().starts_with("rgb.txt:1:"), "{err}");
         let err = parse_list_file("1.0 a\n2.0 b\n1.0 c\n", Path::new("d.txt")).unwrap_err();
         assert!(err.to_string().starts_with("d.txt:3: duplicate"), "{err}");
+    }
+
+    #[test]
+    fn truncated_jpegs_are_told_apart_from_whole_ones() {
+        let image = RgbImage::from_fn(64, 48, |x, y| image::Rgb([x as u8 * 4, y as u8 * 5, 90]));
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 90)
+            .encode_image(&image)
+            .expect("encode");
+        assert!(!is_truncated_jpeg(&jpeg));
+        let mut padded = jpeg.clone();
+        padded.extend_from_slice(&[0, 0, 0]);
+        assert!(!is_truncated_jpeg(&padded));
+        assert!(is_truncated_jpeg(&jpeg[..jpeg.len() * 2 / 3]));
+        assert!(is_truncated_jpeg(&jpeg[..jpeg.len() - 2]));
+        assert!(!is_truncated_jpeg(b"\x89PNG"));
+        // A truncated file is refused by name.
+        let dir = std::env::temp_dir().join(format!("sg-dataset-trunc-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("cut.jpg");
+        std::fs::write(&path, &jpeg[..jpeg.len() / 2]).expect("write");
+        let reference = ImageRef {
+            timestamp: 1.0,
+            path: path.clone(),
+            list: dir.join("rgb.txt"),
+            line: 4,
+        };
+        let err = load_rgb(&reference).expect_err("truncated");
+        assert!(matches!(err, DatasetError::TruncatedImage { .. }), "{err}");
+        assert!(err.to_string().contains("cut.jpg") && err.to_string().contains("truncated"));
     }
 
     #[test]

@@ -204,6 +204,12 @@ pub trait Detector: Send {
     fn name(&self) -> String {
         "detector".to_string()
     }
+
+    /// What the detector found suspicious about itself when it was loaded (e.g. NaN outputs
+    /// from damaged weights); empty when nothing.
+    fn warnings(&self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 impl<T: Detector + ?Sized> Detector for &mut T {
@@ -218,6 +224,10 @@ impl<T: Detector + ?Sized> Detector for &mut T {
     fn name(&self) -> String {
         (**self).name()
     }
+
+    fn warnings(&self) -> Vec<String> {
+        (**self).warnings()
+    }
 }
 
 impl<T: Detector + ?Sized> Detector for Box<T> {
@@ -231,6 +241,10 @@ impl<T: Detector + ?Sized> Detector for Box<T> {
 
     fn name(&self) -> String {
         (**self).name()
+    }
+
+    fn warnings(&self) -> Vec<String> {
+        (**self).warnings()
     }
 }
 

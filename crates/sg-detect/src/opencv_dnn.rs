@@ -208,6 +208,8 @@ pub struct OpenCvDetector {
     threads: i32,
     model_dir: PathBuf,
     outputs: Vector<Mat>,
+    /// NaN or infinite values in the outputs of the test forward pass of [`Self::load`].
+    non_finite_test_outputs: usize,
 }
 
 // SAFETY: a `cv::dnn::Net` and the `Mat`s it owns are plain heap objects without thread
@@ -321,6 +323,7 @@ impl OpenCvDetector {
             threads: config.threads,
             model_dir: dir.to_path_buf(),
             outputs: Vector::new(),
+            non_finite_test_outputs: 0,
         };
         // One forward pass on a blank image validates the outputs and gives the class count.
         let blank = RgbImage::from_pixel(
@@ -335,6 +338,14 @@ impl OpenCvDetector {
             )
         })?;
         let output_classes = detector.check_outputs(&model_file)?;
+        detector.non_finite_test_outputs = detector.non_finite_output_values();
+        if detector.non_finite_test_outputs > 0 {
+            tracing::warn!(
+                "{}: {}",
+                model_file.display(),
+                detector.warnings().join("; ")
+            );
+        }
         if let Some(declared) = class_count {
             if declared != output_classes {
                 return Err(DetectError::model(
@@ -498,6 +509,24 @@ impl OpenCvDetector {
             .forward(&mut self.outputs, &self.output_names)
             .map_err(cv("forward pass"))?;
         Ok(scale)
+    }
+
+    /// NaN or infinite values in the outputs of the last forward pass.
+    fn non_finite_output_values(&self) -> usize {
+        self.outputs
+            .iter()
+            .map(|output| {
+                output
+                    .data_typed::<f32>()
+                    .map_or(0, |values| values.iter().filter(|v| !v.is_finite()).count())
+            })
+            .sum()
+    }
+
+    /// NaN or infinite values the network gave on the blank test image of [`Self::load`]
+    /// (a damaged weights file; such a network detects nothing).
+    pub fn non_finite_test_outputs(&self) -> usize {
+        self.non_finite_test_outputs
     }
 
     /// Checks the shape of the outputs of the last forward pass; returns the class count.
@@ -720,6 +749,17 @@ impl Detector for OpenCvDetector {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| self.model_dir.display().to_string());
         format!("opencv-dnn:{model}")
+    }
+
+    fn warnings(&self) -> Vec<String> {
+        if self.non_finite_test_outputs == 0 {
+            return Vec::new();
+        }
+        vec![format!(
+            "the network gives {} NaN or infinite output values on a blank test image: the \
+             weights are damaged (NaN or infinite numbers) and it will detect nothing",
+            self.non_finite_test_outputs
+        )]
     }
 }
 

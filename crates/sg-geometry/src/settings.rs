@@ -83,6 +83,16 @@ impl OrbSettings {
                 .and_then(|v| v.strip_suffix('"'))
                 .or_else(|| value.strip_prefix('\'').and_then(|v| v.strip_suffix('\'')))
                 .unwrap_or(value);
+            if let Some(first) = values.get(key) {
+                let first: &SettingValue = first;
+                return Err(GeometryError::Settings {
+                    source_name: source_name.to_string(),
+                    message: format!(
+                        "line {line_no}: key `{key}` given twice (first at line {}); keep one",
+                        first.line
+                    ),
+                });
+            }
             values.insert(
                 key.to_string(),
                 SettingValue {
@@ -391,6 +401,17 @@ Viewer.KeyFrameSize: 0.05
 
         assert!(OrbSettings::parse("%YAML:1.0\njust words\n", "x").is_err());
         assert!(OrbSettings::from_file("/nonexistent/settings.yaml").is_err());
+    }
+
+    #[test]
+    fn duplicate_keys_are_refused_naming_both_lines() {
+        let err = OrbSettings::parse("%YAML:1.0\nCamera.fx: 1\nCamera.fy: 2\nCamera.fx: 3\n", "f")
+            .expect_err("duplicate");
+        let text = err.to_string();
+        assert!(
+            text.contains("line 4") && text.contains("Camera.fx") && text.contains("line 2"),
+            "{text}"
+        );
     }
 
     #[test]

@@ -264,6 +264,20 @@ pub fn umeyama(
     }
     let variance = variance * inv_n;
     let covariance = covariance * inv_n;
+    if !(variance.is_finite() && covariance.iter().all(|v| v.is_finite())) {
+        let largest = source
+            .iter()
+            .chain(target)
+            .flat_map(|p| p.iter().map(|v| v.abs()))
+            .fold(0.0, f64::max);
+        return Err(GeometryError::InvalidParameter {
+            name: "coordinates",
+            reason: format!(
+                "a coordinate of {largest:e} makes the alignment's sums overflow (squares beyond \
+                 the f64 range); are these positions in metres?"
+            ),
+        });
+    }
     let svd = covariance.svd(true, true);
     let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
         return Err(GeometryError::Degenerate(
@@ -680,7 +694,14 @@ pub fn evaluate(
     }
     let pairs = associate(reference, estimate, options.max_difference);
     if pairs.is_empty() {
-        return Err(GeometryError::NotEnoughPoints { got: 0, needed: 1 });
+        return Err(GeometryError::InvalidParameter {
+            name: "trajectories",
+            reason: format!(
+                "no pose of the estimate ({} poses) has a reference pose within {} s",
+                estimate.len(),
+                options.max_difference
+            ),
+        });
     }
     let reference_poses: Vec<Isometry3<f64>> = pairs
         .iter()
@@ -717,6 +738,18 @@ pub fn evaluate(
         .collect();
     let ape_translation = ErrorStatistics::from_errors(&ape_errors)?;
     let rpe_pairs = rpe_pairs(&timestamps, options.rpe_delta, options.rpe_all_pairs)?;
+    if rpe_pairs.is_empty() {
+        return Err(GeometryError::InvalidParameter {
+            name: "delta",
+            reason: format!(
+                "no RPE pair at a step of {:?} among the {} associated poses (APE has {} pairs); \
+                 use a smaller --delta",
+                options.rpe_delta,
+                pairs.len(),
+                pairs.len()
+            ),
+        });
+    }
     let mut rpe_translation_errors = Vec::with_capacity(rpe_pairs.len());
     let mut rpe_rotation_errors_deg = Vec::with_capacity(rpe_pairs.len());
     for &(i, j) in &rpe_pairs {
