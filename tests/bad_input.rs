@@ -346,31 +346,51 @@ fn a_truncated_jpeg_is_named_and_skipped() {
 }
 
 /// 20 frames of saturated depth (raw 65535, 13.1 m) are no measurement: the trajectory stays
-/// accurate and the frames are counted.
+/// accurate and the frames are counted. Saturated at the start, the map is not initialised
+/// on them (they are not tracked); in the middle, they are tracked on the map's points.
 #[test]
 fn saturated_depth_is_no_measurement() {
     const FRAMES: usize = 60;
-    let sequence = fr1_copy("bad-input-saturated", FRAMES);
-    std::fs::create_dir_all(sequence.join("bad")).expect("dir");
-    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(640, 480, image::Luma([65535]))
+    for (case, saturated) in [("start", 0..20), ("middle", 20..40)] {
+        let sequence = fr1_copy(&format!("bad-input-saturated-{case}"), FRAMES);
+        std::fs::create_dir_all(sequence.join("bad")).expect("dir");
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(
+            640,
+            480,
+            image::Luma([65535]),
+        )
         .save(sequence.join("bad/saturated.png"))
         .expect("png");
-    replace_entries(&sequence, "depth.txt", 20..40, "bad/saturated.png");
-    let out = sequence.parent().expect("scratch").join("out");
-    let r = run(&sequence, &out, &["--mode".as_ref(), "off".as_ref()]);
-    assert_eq!(r.code, Some(0), "{}", r.context());
-    assert!(r.stderr.contains("Tracking.maxDepth"), "{}", r.context());
-    let s = summary(&out);
-    assert_eq!(
-        s["input_checks"]["frames_with_invalid_depth"].as_u64(),
-        Some(20)
-    );
-    assert_eq!(
-        s["input_checks"]["invalid_depth_pixels"].as_u64(),
-        Some(20 * 640 * 480)
-    );
-    let ate = s["ate_rmse"].as_f64().expect("ATE");
-    assert!(ate < 0.03, "ATE {ate} m");
+        replace_entries(
+            &sequence,
+            "depth.txt",
+            saturated.clone(),
+            "bad/saturated.png",
+        );
+        let out = sequence.parent().expect("scratch").join("out");
+        let r = run(&sequence, &out, &["--mode".as_ref(), "off".as_ref()]);
+        assert_eq!(r.code, Some(0), "{case}: {}", r.context());
+        assert!(r.stderr.contains("Tracking.maxDepth"), "{}", r.context());
+        let s = summary(&out);
+        assert_eq!(
+            s["input_checks"]["frames_with_invalid_depth"].as_u64(),
+            Some(20),
+            "{case}"
+        );
+        assert_eq!(
+            s["input_checks"]["invalid_depth_pixels"].as_u64(),
+            Some(20 * 640 * 480)
+        );
+        let frames = frame_count(&sequence);
+        let tracked = s["tracked"].as_u64().expect("tracked") as usize;
+        let untracked = if saturated.start == 0 { 20 } else { 0 };
+        assert!(
+            tracked + untracked + 2 >= frames,
+            "{case}: {tracked} of {frames}"
+        );
+        let ate = s["ate_rmse"].as_f64().expect("ATE");
+        assert!(ate < 0.03, "{case}: ATE {ate} m");
+    }
 }
 
 /// A run in which every frame is unreadable tracks nothing: exit 4, said so.
@@ -385,6 +405,7 @@ fn a_run_that_tracks_nothing_exits_4() {
     let r = run(&sequence, &out, &[]);
     assert_eq!(r.code, Some(NOTHING_TRACKED), "{}", r.context());
     assert!(r.stderr.contains("no frame was tracked"), "{}", r.context());
+    assert!(!r.stdout.contains("NaN"), "{}", r.context());
     assert_eq!(summary(&out)["tracked"].as_u64(), Some(0));
 }
 

@@ -157,3 +157,63 @@ fn signal_to_sg_slam_run_writes_every_output(signal: &str) {
     assert!((5..FRAMES).contains(&frames), "{frames} frames");
     check_outputs(&run_dir, frames);
 }
+
+/// Two SIGINTs in a row: the second exits at once (130) and says what had been written.
+#[test]
+fn a_second_signal_exits_at_once_saying_what_was_written() {
+    let sequence = sequence();
+    let run_dir = sg_testdata::scratch_dir("system-stop-twice").join("run");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sg-slam"))
+        .args(["--log", "sg_slam=debug,warn", "run", "--no-progress"])
+        .args(["--mode", "g", "--detector", "none"])
+        .arg("--dataset")
+        .arg(sequence)
+        .arg("--out")
+        .arg(&run_dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("sg-slam starts");
+    let stderr = child.stderr.take().expect("stderr");
+    let mut lines = BufReader::new(stderr).lines();
+    loop {
+        let line = lines
+            .next()
+            .expect("sg-slam ended before tracking 5 frames")
+            .expect("stderr line");
+        if line.contains("tracked") && line.contains("done=5 ") {
+            break;
+        }
+    }
+    for _ in 0..2 {
+        let status = Command::new("kill")
+            .args(["-INT", &child.id().to_string()])
+            .status()
+            .expect("kill runs");
+        assert!(status.success());
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    let output = child.wait_with_output().expect("sg-slam ends");
+    let rest = rest.join("\n");
+    assert_eq!(output.status.code(), Some(130), "{rest}");
+    let said = rest
+        .lines()
+        .find(|l| l.starts_with("second signal: exiting now"))
+        .unwrap_or_else(|| panic!("no second-signal message in\n{rest}"));
+    // What it says was written is there; when it says nothing was, no output is.
+    if said.contains("no output was written") {
+        for name in OUTPUT_FILES {
+            assert!(!run_dir.join(name).exists(), "{name} exists: {said}");
+        }
+    } else {
+        let list = said
+            .split(": ")
+            .nth(2)
+            .and_then(|l| l.split("; the rest").next())
+            .unwrap_or_else(|| panic!("no list in {said}"));
+        for name in list.split(", ") {
+            assert!(run_dir.join(name).is_file(), "{name}: {said}");
+        }
+    }
+}

@@ -150,7 +150,10 @@ pub fn run_bag(
         args.dataset.display()
     );
     let total = args.frames.map_or(bag.len(), |n| n.min(bag.len()));
+    // The output folder is created and locked before the first frame.
+    let out = system::OutputDir::prepare(&args.out)?;
     let mut system = System::new(settings, detector)?;
+    system.set_output_dir(out);
     // Frames are decoded on a loader thread, two ahead, as `run_sequence` loads a folder:
     // tracking never waits for decoding, so the run keeps the folder run's timing.
     let (sender, frames) = crossbeam_channel::bounded(2);

@@ -289,10 +289,14 @@ fn print_summary(s: &RunSummary, out: &Path) {
     for warning in &checks.detector_warnings {
         println!("detector warning: {warning}");
     }
-    println!("stage timing (ms per frame, wall clock, tracking thread):");
-    println!("  {:<22} {:>9} {:>9}", "stage", "median", "p90");
-    for (name, p) in &s.stage_ms {
-        println!("  {name:<22} {:>9.2} {:>9.2}", p.median, p.p90);
+    if s.frames == 0 {
+        println!("stage timing: none (no frame was tracked)");
+    } else {
+        println!("stage timing (ms per frame, wall clock, tracking thread):");
+        println!("  {:<22} {:>9} {:>9}", "stage", "median", "p90");
+        for (name, p) in &s.stage_ms {
+            println!("  {name:<22} {:>9.2} {:>9.2}", p.median, p.p90);
+        }
     }
     if let Some(p) = &s.detection.detector_ms {
         println!(
