@@ -159,10 +159,23 @@ fn signal_to_sg_slam_run_writes_every_output(signal: &str) {
 }
 
 /// Two SIGINTs in a row: the second exits at once (130) and says what had been written.
+/// When the run finished writing before the second signal arrived (exit 3, a loaded machine),
+/// the attempt is repeated.
 #[test]
 fn a_second_signal_exits_at_once_saying_what_was_written() {
+    for attempt in 0..3 {
+        if second_signal_attempt(attempt) {
+            return;
+        }
+    }
+    panic!("the run always finished before the second signal");
+}
+
+/// One attempt of [`a_second_signal_exits_at_once_saying_what_was_written`]: false when the
+/// run ended normally before the second signal.
+fn second_signal_attempt(attempt: usize) -> bool {
     let sequence = sequence();
-    let run_dir = sg_testdata::scratch_dir("system-stop-twice").join("run");
+    let run_dir = sg_testdata::scratch_dir(&format!("system-stop-twice-{attempt}")).join("run");
     let mut child = Command::new(env!("CARGO_BIN_EXE_sg-slam"))
         .args(["--log", "sg_slam=debug,warn", "run", "--no-progress"])
         .args(["--mode", "g", "--detector", "none"])
@@ -176,26 +189,32 @@ fn a_second_signal_exits_at_once_saying_what_was_written() {
         .expect("sg-slam starts");
     let stderr = child.stderr.take().expect("stderr");
     let mut lines = BufReader::new(stderr).lines();
-    loop {
-        let line = lines
-            .next()
-            .expect("sg-slam ended before tracking 5 frames")
-            .expect("stderr line");
-        if line.contains("tracked") && line.contains("done=5 ") {
-            break;
-        }
-    }
-    for _ in 0..2 {
+    let kill = || {
         let status = Command::new("kill")
             .args(["-INT", &child.id().to_string()])
             .status()
             .expect("kill runs");
         assert!(status.success());
-        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mut sent = 0;
+    let mut rest = Vec::new();
+    for line in lines.by_ref() {
+        let line = line.expect("stderr line");
+        if sent == 0 && line.contains("tracked") && line.contains("done=5 ") {
+            kill();
+            sent = 1;
+        } else if sent == 1 && line.starts_with("signal received") {
+            // The first signal is handled: the second one now.
+            kill();
+            sent = 2;
+        }
+        rest.push(line);
     }
-    let rest: Vec<String> = lines.map_while(Result::ok).collect();
     let output = child.wait_with_output().expect("sg-slam ends");
     let rest = rest.join("\n");
+    if output.status.code() == Some(3) && !rest.contains("second signal") {
+        return false;
+    }
     assert_eq!(output.status.code(), Some(130), "{rest}");
     let said = rest
         .lines()
@@ -216,4 +235,5 @@ fn a_second_signal_exits_at_once_saying_what_was_written() {
             assert!(run_dir.join(name).is_file(), "{name}: {said}");
         }
     }
+    true
 }

@@ -8,6 +8,8 @@
 
 use std::path::PathBuf;
 
+use super::SystemSettings;
+
 /// The raw depth value a saturated sensor reports.
 pub const SATURATED_DEPTH: u16 = u16::MAX;
 
@@ -69,6 +71,34 @@ impl InputChecks {
         self.frames_with_invalid_depth += 1;
         self.invalid_depth_pixels += changed as u64;
     }
+}
+
+/// The first frame's colour image against the settings' image size: a mismatch would skip
+/// every frame, so it stops the run before tracking, naming the keys and the settings file.
+pub(super) fn check_first_frame_size(
+    sequence: &sg_dataset::TumSequence,
+    settings: &SystemSettings,
+) -> anyhow::Result<()> {
+    let Some(first) = sequence.frame_pairs().first() else {
+        return Ok(());
+    };
+    let rgb = sg_dataset::sequence::load_rgb(&first.rgb);
+    if let Ok(image) = rgb {
+        let (w, h) = image.dimensions();
+        let c = &settings.camera.camera;
+        if (w, h) != (c.width, c.height) {
+            anyhow::bail!(
+                "the first image {} is {w}x{h} but the settings say Camera.width x \
+                 Camera.height = {}x{} ({}); no frame could be tracked. Set Camera.width: {w} \
+                 and Camera.height: {h} (and the intrinsics of that resolution)",
+                first.rgb.path.display(),
+                c.width,
+                c.height,
+                settings.source_name()
+            );
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -61,8 +61,7 @@ use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajecto
 use sg_geometry::RejectionMode;
 use sg_octree::{GridProjection, GroundRemoval, OcTree, OccupancyGrid2D};
 use sg_pointcloud::{
-    DepthProjector, FrameOptions, PixelBox, PlyEncoding, PointCloud, StatisticalOutlierRemoval,
-    VoxelGrid,
+    DepthProjector, FrameOptions, PixelBox, PointCloud, StatisticalOutlierRemoval, VoxelGrid,
 };
 use sg_semantic::{Keyframe, MapperConfig, ObjectMapper, SemanticObject};
 use sg_tracking::loop_closing::{
@@ -1074,56 +1073,17 @@ impl System {
         let camera_trajectory = to_trajectory(self.tracker.camera_trajectory());
         let keyframe_trajectory = to_trajectory(self.tracker.keyframe_trajectory());
         let mut outputs = OutputsReport::default();
-        let write = |outputs: &mut OutputsReport, name: &str, bytes: anyhow::Result<Vec<u8>>| {
-            outputs.record(name, out.write(name, bytes));
-        };
-        write(
+        out.write_map_files(
+            outputs::MapFiles {
+                camera_trajectory: &camera_trajectory,
+                keyframe_trajectory: &keyframe_trajectory,
+                objects_json: &output.objects_json,
+                tree: &output.tree,
+                cloud: &output.cloud,
+                grid: occupancy_grid(&output.tree, &output.cloud, &self.settings.mapping),
+                frames_csv: frames_csv(&self.records),
+            },
             &mut outputs,
-            "CameraTrajectory.txt",
-            outputs::tum_trajectory_bytes(&camera_trajectory),
-        );
-        write(
-            &mut outputs,
-            "KeyFrameTrajectory.txt",
-            outputs::tum_trajectory_bytes(&keyframe_trajectory),
-        );
-        write(
-            &mut outputs,
-            "objects.json",
-            Ok(output.objects_json.as_bytes().to_vec()),
-        );
-        write(&mut outputs, "octomap.bt", Ok(output.tree.to_bt_bytes()));
-        let mut ply = Vec::new();
-        let ply_result = sg_pointcloud::io::write_ply_to(
-            &mut ply,
-            &output.cloud,
-            PlyEncoding::BinaryLittleEndian,
-        );
-        write(
-            &mut outputs,
-            "cloud.ply",
-            ply_result.map(|()| ply).map_err(anyhow::Error::from),
-        );
-        match occupancy_grid(&output.tree, &output.cloud, &self.settings.mapping) {
-            Ok(grid) => {
-                write(&mut outputs, "map.pgm", Ok(grid.to_pgm_bytes()));
-                write(
-                    &mut outputs,
-                    "map.yaml",
-                    Ok(grid.to_yaml("map.pgm").into_bytes()),
-                );
-            }
-            Err(e) => {
-                let e = format!("{e:#}");
-                for name in ["map.pgm", "map.yaml"] {
-                    outputs.record(name, Err(anyhow!("the 2D grid: {e}")));
-                }
-            }
-        }
-        write(
-            &mut outputs,
-            "frames.csv",
-            Ok(frames_csv(&self.records).into_bytes()),
         );
 
         let evaluation = groundtruth.and_then(|gt| {
@@ -1270,7 +1230,7 @@ impl System {
             objects: &output.objects,
             groundtruth_objects,
         });
-        write(&mut outputs, "report.html", Ok(html.into_bytes()));
+        out.write_recorded(&mut outputs, "report.html", Ok(html.into_bytes()));
         // The map file after the run's outputs: a failure to save it loses nothing else.
         if let Some(map_path) = self.save_map.clone() {
             let t = Instant::now();
@@ -1298,10 +1258,7 @@ impl System {
         summary.peak_rss_mib = memory_mib().map(|m| m.1);
         summary.outputs = outputs.clone();
         let json = serde_json::to_string_pretty(&summary).map_err(anyhow::Error::from);
-        outputs.record(
-            "summary.json",
-            out.write("summary.json", json.map(String::into_bytes)),
-        );
+        out.write_recorded(&mut outputs, "summary.json", json.map(String::into_bytes));
         summary.outputs = outputs;
         if summary.outputs.complete() {
             Ok(summary)
@@ -1944,7 +1901,7 @@ pub fn run_sequence(
             sequence_dir.display()
         );
     }
-    check_first_frame_size(&sequence, &settings)?;
+    input_checks::check_first_frame_size(&sequence, &settings)?;
     let total = options
         .frames
         .map_or(sequence.len(), |n| n.min(sequence.len()));
@@ -2069,34 +2026,6 @@ pub fn run_sequence(
         sequence.groundtruth(),
         groundtruth_objects.as_ref(),
     )
-}
-
-/// The first frame's colour image against the settings' image size: a mismatch would skip
-/// every frame, so it stops the run before tracking, naming the keys and the settings file.
-fn check_first_frame_size(
-    sequence: &sg_dataset::TumSequence,
-    settings: &SystemSettings,
-) -> anyhow::Result<()> {
-    let Some(first) = sequence.frame_pairs().first() else {
-        return Ok(());
-    };
-    let rgb = sg_dataset::sequence::load_rgb(&first.rgb);
-    if let Ok(image) = rgb {
-        let (w, h) = image.dimensions();
-        let c = &settings.camera.camera;
-        if (w, h) != (c.width, c.height) {
-            anyhow::bail!(
-                "the first image {} is {w}x{h} but the settings say Camera.width x \
-                 Camera.height = {}x{} ({}); no frame could be tracked. Set Camera.width: {w} \
-                 and Camera.height: {h} (and the intrinsics of that resolution)",
-                first.rgb.path.display(),
-                c.width,
-                c.height,
-                settings.source_name()
-            );
-        }
-    }
-    Ok(())
 }
 
 #[cfg(test)]

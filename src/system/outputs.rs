@@ -125,6 +125,18 @@ impl std::fmt::Display for IncompleteOutputs {
 
 impl std::error::Error for IncompleteOutputs {}
 
+/// The map products of a run, for [`OutputDir::write_map_files`].
+pub(super) struct MapFiles<'a> {
+    pub camera_trajectory: &'a Trajectory,
+    pub keyframe_trajectory: &'a Trajectory,
+    pub objects_json: &'a str,
+    pub tree: &'a sg_octree::OcTree,
+    pub cloud: &'a sg_pointcloud::PointCloud,
+    /// The 2D grid, or why it could not be made.
+    pub grid: anyhow::Result<sg_octree::OccupancyGrid2D>,
+    pub frames_csv: String,
+}
+
 /// A locked, writable run directory.
 #[derive(Debug)]
 pub struct OutputDir {
@@ -206,6 +218,62 @@ impl OutputDir {
         write_atomically(&self.path.join(name), &bytes)?;
         self.log.push(name);
         Ok(())
+    }
+
+    /// [`OutputDir::write`], the result recorded in `report`.
+    pub fn write_recorded(
+        &self,
+        report: &mut OutputsReport,
+        name: &str,
+        bytes: anyhow::Result<Vec<u8>>,
+    ) {
+        report.record(name, self.write(name, bytes));
+    }
+
+    /// Writes the map products of a run (each on its own, see the [module docs](self)):
+    /// `CameraTrajectory.txt`, `KeyFrameTrajectory.txt`, `objects.json`, `octomap.bt`,
+    /// `cloud.ply`, `map.pgm` + `map.yaml` and `frames.csv`.
+    pub(super) fn write_map_files(&self, files: MapFiles<'_>, report: &mut OutputsReport) {
+        self.write_recorded(
+            report,
+            "CameraTrajectory.txt",
+            tum_trajectory_bytes(files.camera_trajectory),
+        );
+        self.write_recorded(
+            report,
+            "KeyFrameTrajectory.txt",
+            tum_trajectory_bytes(files.keyframe_trajectory),
+        );
+        self.write_recorded(
+            report,
+            "objects.json",
+            Ok(files.objects_json.as_bytes().to_vec()),
+        );
+        self.write_recorded(report, "octomap.bt", Ok(files.tree.to_bt_bytes()));
+        let mut ply = Vec::new();
+        let encoded = sg_pointcloud::io::write_ply_to(
+            &mut ply,
+            files.cloud,
+            sg_pointcloud::PlyEncoding::BinaryLittleEndian,
+        );
+        self.write_recorded(
+            report,
+            "cloud.ply",
+            encoded.map(|()| ply).map_err(anyhow::Error::from),
+        );
+        match files.grid {
+            Ok(grid) => {
+                self.write_recorded(report, "map.pgm", Ok(grid.to_pgm_bytes()));
+                self.write_recorded(report, "map.yaml", Ok(grid.to_yaml("map.pgm").into_bytes()));
+            }
+            Err(e) => {
+                let e = format!("{e:#}");
+                for name in ["map.pgm", "map.yaml"] {
+                    report.record(name, Err(anyhow::anyhow!("the 2D grid: {e}")));
+                }
+            }
+        }
+        self.write_recorded(report, "frames.csv", Ok(files.frames_csv.into_bytes()));
     }
 
     /// Records `name` (a file written elsewhere, e.g. the map) in the log.
