@@ -801,27 +801,44 @@ impl System {
             });
         }
         if !culled.is_empty() {
-            if let Some(sender) = &self.sender {
-                sender
-                    .send(MappingMessage::Culled(culled))
-                    .map_err(|_| anyhow!("the mapping thread stopped"))?;
-            }
+            self.send_to_mapping(MappingMessage::Culled(culled))?;
         }
         Ok(())
     }
 
+    /// Sends `message` to the mapping thread (blocking when its queue is full); when that
+    /// thread has stopped, the error says why.
+    fn send_to_mapping(&mut self, message: MappingMessage) -> anyhow::Result<()> {
+        let sent = self.sender.as_ref().map(|s| s.send(message).is_ok());
+        if sent == Some(false) {
+            return Err(self.mapping_stopped());
+        }
+        Ok(())
+    }
+
+    /// The error of a mapping thread that stopped early (it drops its receiver only when it
+    /// returns): its own error or panic.
+    fn mapping_stopped(&mut self) -> anyhow::Error {
+        let stopped = anyhow!("the mapping thread stopped");
+        match self.mapping.take().map(JoinHandle::join) {
+            Some(Ok(Err(e))) => e.context("the mapping thread stopped"),
+            Some(Err(_)) => stopped.context("it panicked"),
+            _ => stopped,
+        }
+    }
+
     /// Sends the tracker's new map corrections to the mapping thread.
     fn forward_corrections(&mut self) -> anyhow::Result<()> {
-        let corrections = self.tracker.map_corrections();
-        if corrections.len() > self.corrections_forwarded {
-            if let Some(sender) = &self.sender {
-                for correction in &corrections[self.corrections_forwarded..] {
-                    sender
-                        .send(MappingMessage::Correction(Arc::new(correction.clone())))
-                        .map_err(|_| anyhow!("the mapping thread stopped"))?;
-                }
-            }
-            self.corrections_forwarded = corrections.len();
+        let new: Vec<Arc<MapCorrection>> = self
+            .tracker
+            .map_corrections()
+            .iter()
+            .skip(self.corrections_forwarded)
+            .map(|c| Arc::new(c.clone()))
+            .collect();
+        for correction in new {
+            self.send_to_mapping(MappingMessage::Correction(correction))?;
+            self.corrections_forwarded += 1;
         }
         Ok(())
     }
@@ -971,12 +988,8 @@ impl System {
                     keyframe_id: report.keyframe_id,
                 };
                 let keyframe_id = message.keyframe_id;
-                if let Some(sender) = &self.sender {
-                    // Blocks when the mapping thread is `queue` keyframes behind (back-pressure).
-                    sender
-                        .send(MappingMessage::Keyframe(Box::new(message)))
-                        .map_err(|_| anyhow!("the mapping thread stopped"))?;
-                }
+                // Blocks when the mapping thread is `queue` keyframes behind (back-pressure).
+                self.send_to_mapping(MappingMessage::Keyframe(Box::new(message)))?;
                 if let Some(id) = keyframe_id.filter(|_| self.settings.mapping.loop_closing) {
                     self.mapped_keyframes.push(id);
                     // Every 10 keyframes: a look under the map's read lock.
