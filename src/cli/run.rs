@@ -425,7 +425,7 @@ pub fn run(args: RunArgs) -> u8 {
         }
         eprintln!(
             "signal received: stopping after the current frame and writing every output \
-             (Ctrl-C again to exit at once)"
+             (a second Ctrl-C or SIGTERM exits at once)"
         );
     })
     .context("installing the Ctrl-C / SIGTERM handler");
