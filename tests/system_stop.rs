@@ -1,6 +1,7 @@
 //! Early stop: a run stopped before the end of its sequence (the stop flag of
-//! [`system::RunOptions`], and a real SIGINT to `sg-slam run`) still writes every output, and
-//! the outputs describe exactly the frames that were tracked.
+//! [`system::RunOptions`], and a real SIGINT or SIGTERM to `sg-slam run`) still writes every
+//! output, the outputs describe exactly the frames that were tracked, and the exit status is
+//! the one of a cut-short run (3).
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;
@@ -91,8 +92,18 @@ fn stop_flag_stops_reading_and_writes_every_output() {
 
 #[test]
 fn sigint_to_sg_slam_run_writes_every_output() {
+    signal_to_sg_slam_run_writes_every_output("INT");
+}
+
+#[test]
+fn sigterm_to_sg_slam_run_writes_every_output() {
+    signal_to_sg_slam_run_writes_every_output("TERM");
+}
+
+/// Sends `signal` (a `kill -SIGNAL` name) to `sg-slam run` after 5 frames.
+fn signal_to_sg_slam_run_writes_every_output(signal: &str) {
     let sequence = sequence();
-    let run_dir = sg_testdata::scratch_dir("system-stop-sigint").join("run");
+    let run_dir = sg_testdata::scratch_dir(&format!("system-stop-sig{signal}")).join("run");
     let mut child = Command::new(env!("CARGO_BIN_EXE_sg-slam"))
         .args(["--log", "sg_slam=debug,warn", "run", "--no-progress"])
         .args(["--mode", "sg", "--detector", "annotations"])
@@ -106,7 +117,8 @@ fn sigint_to_sg_slam_run_writes_every_output() {
         .expect("sg-slam starts");
     let stderr = child.stderr.take().expect("stderr");
     let mut lines = BufReader::new(stderr).lines();
-    // Wait until the run has tracked a few frames, then send SIGINT as a terminal's Ctrl-C does.
+    // Wait until the run has tracked a few frames, then send the signal (SIGINT as a
+    // terminal's Ctrl-C does, SIGTERM as `kill`, systemd or a batch scheduler does).
     let mut seen = Vec::new();
     loop {
         let line = lines
@@ -120,7 +132,7 @@ fn sigint_to_sg_slam_run_writes_every_output() {
         }
     }
     let status = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([&format!("-{signal}"), &child.id().to_string()])
         .status()
         .expect("kill runs");
     assert!(status.success());
@@ -128,9 +140,10 @@ fn sigint_to_sg_slam_run_writes_every_output() {
     let rest: Vec<String> = lines.map_while(Result::ok).collect();
     let output = child.wait_with_output().expect("sg-slam ends");
     let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(
-        output.status.success(),
-        "status {:?}\nstdout:\n{stdout}\nstderr:\n{}\n{}",
+    assert_eq!(
+        output.status.code(),
+        Some(3),
+        "SIG{signal}: status {:?}\nstdout:\n{stdout}\nstderr:\n{}\n{}",
         output.status,
         seen.join("\n"),
         rest.join("\n")
@@ -143,4 +156,84 @@ fn sigint_to_sg_slam_run_writes_every_output() {
     let frames = summary["frames"].as_u64().expect("frames") as usize;
     assert!((5..FRAMES).contains(&frames), "{frames} frames");
     check_outputs(&run_dir, frames);
+}
+
+/// Two SIGINTs in a row: the second exits at once (130) and says what had been written.
+/// When the run finished writing before the second signal arrived (exit 3, a loaded machine),
+/// the attempt is repeated.
+#[test]
+fn a_second_signal_exits_at_once_saying_what_was_written() {
+    for attempt in 0..3 {
+        if second_signal_attempt(attempt) {
+            return;
+        }
+    }
+    panic!("the run always finished before the second signal");
+}
+
+/// One attempt of [`a_second_signal_exits_at_once_saying_what_was_written`]: false when the
+/// run ended normally before the second signal.
+fn second_signal_attempt(attempt: usize) -> bool {
+    let sequence = sequence();
+    let run_dir = sg_testdata::scratch_dir(&format!("system-stop-twice-{attempt}")).join("run");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sg-slam"))
+        .args(["--log", "sg_slam=debug,warn", "run", "--no-progress"])
+        .args(["--mode", "g", "--detector", "none"])
+        .arg("--dataset")
+        .arg(sequence)
+        .arg("--out")
+        .arg(&run_dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("sg-slam starts");
+    let stderr = child.stderr.take().expect("stderr");
+    let mut lines = BufReader::new(stderr).lines();
+    let kill = || {
+        let status = Command::new("kill")
+            .args(["-INT", &child.id().to_string()])
+            .status()
+            .expect("kill runs");
+        assert!(status.success());
+    };
+    let mut sent = 0;
+    let mut rest = Vec::new();
+    for line in lines.by_ref() {
+        let line = line.expect("stderr line");
+        if sent == 0 && line.contains("tracked") && line.contains("done=5 ") {
+            kill();
+            sent = 1;
+        } else if sent == 1 && line.starts_with("signal received") {
+            // The first signal is handled: the second one now.
+            kill();
+            sent = 2;
+        }
+        rest.push(line);
+    }
+    let output = child.wait_with_output().expect("sg-slam ends");
+    let rest = rest.join("\n");
+    if output.status.code() == Some(3) && !rest.contains("second signal") {
+        return false;
+    }
+    assert_eq!(output.status.code(), Some(130), "{rest}");
+    let said = rest
+        .lines()
+        .find(|l| l.starts_with("second signal: exiting now"))
+        .unwrap_or_else(|| panic!("no second-signal message in\n{rest}"));
+    // What it says was written is there; when it says nothing was, no output is.
+    if said.contains("no output was written") {
+        for name in OUTPUT_FILES {
+            assert!(!run_dir.join(name).exists(), "{name} exists: {said}");
+        }
+    } else {
+        let list = said
+            .split(": ")
+            .nth(2)
+            .and_then(|l| l.split("; the rest").next())
+            .unwrap_or_else(|| panic!("no list in {said}"));
+        for name in list.split(", ") {
+            assert!(run_dir.join(name).is_file(), "{name}: {said}");
+        }
+    }
+    true
 }
