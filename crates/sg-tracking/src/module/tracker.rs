@@ -50,7 +50,8 @@ use crate::module::flow_prior::{fit_flow_prior, FlowPrior, FlowPriorSettings};
 use crate::optimize::pose::optimise_frame_pose;
 use crate::optimize::{renormalized, PoseOptimizerSettings};
 use crate::place::{
-    relocalise, KeyFrameDatabase, PlaceEntry, Relocalisation, RelocalisationSettings, Vocabulary,
+    relocalise, relocalise_against, KeyFrameDatabase, PlaceEntry, Relocalisation,
+    RelocalisationSettings, Vocabulary,
 };
 
 /// Tracking state of a frame.
@@ -140,6 +141,10 @@ pub struct TrackerSettings {
     /// of the constant-velocity prediction when it fits. `None` turns it off.
     pub flow_prior: Option<FlowPriorSettings>,
 }
+
+/// Covisible keyframes of the reference keyframe tried by the nearby relocalisation
+/// ([`FirstStage::NearbyKeyframes`]) after the reference keyframe itself.
+const NEARBY_KEYFRAMES: usize = 5;
 
 /// Largest ratio of the time since the last frame to the velocity's interval that the motion
 /// model extrapolates over ([`TrackerSettings::motion_model_in_time`]); longer gaps use this.
@@ -255,6 +260,9 @@ pub enum FirstStage {
     ReferenceKeyframe,
     /// Localisation in a loaded map without a prior.
     MapLocalisation,
+    /// Bag-of-words matching and RANSAC against the reference keyframe and its best
+    /// covisible keyframes (when the projection searches found too little).
+    NearbyKeyframes,
     /// Relocalisation against the keyframe database.
     Relocalisation,
 }
@@ -698,6 +706,43 @@ impl Tracker {
         }
     }
 
+    /// Relocalises `frame` against the reference keyframe and its best covisible keyframes
+    /// ([`relocalise_against`]); true on success (the frame's pose and matches are set).
+    fn relocalise_near(&mut self, frame: &mut Frame, report: &mut FrameReport) -> bool {
+        let Some(place) = &self.place else {
+            return false;
+        };
+        let outcome = {
+            let map = self.map.read();
+            let Some(reference) = self
+                .reference_keyframe
+                .and_then(|r| map.resolve_keyframe(r))
+            else {
+                return false;
+            };
+            let mut nearby = vec![reference];
+            if let Some(kf) = map.keyframe(reference) {
+                nearby.extend(kf.best_covisibles(NEARBY_KEYFRAMES));
+            }
+            let database = place.database.lock();
+            relocalise_against(
+                frame,
+                &nearby,
+                &database,
+                &map,
+                &place.settings,
+                &self.settings.pose,
+            )
+        };
+        let Some(r) = outcome else {
+            return false;
+        };
+        report.relocalised = Some(r);
+        self.reference_keyframe = Some(r.keyframe);
+        self.last_reinit_frame = Some(frame.id);
+        true
+    }
+
     /// True when a lost tracker should start a new map segment with this frame.
     fn reinit_due(&self, frame: &Frame) -> bool {
         if frame.depth_count() < self.settings.min_init_features {
@@ -1010,6 +1055,10 @@ impl Tracker {
                         search.first_stage = FirstStage::ReferenceKeyframe;
                     }
                 }
+                if !ok && self.relocalise_near(&mut frame, &mut report) {
+                    ok = true;
+                    report.search.first_stage = FirstStage::NearbyKeyframes;
+                }
             } else {
                 ok = self.track_reference_keyframe(
                     &mut frame,
@@ -1026,6 +1075,10 @@ impl Tracker {
                     if ok {
                         report.search.first_stage = FirstStage::MapLocalisation;
                     }
+                }
+                if !ok && self.relocalise_near(&mut frame, &mut report) {
+                    ok = true;
+                    report.search.first_stage = FirstStage::NearbyKeyframes;
                 }
                 if !ok {
                     ok = self.relocalise_frame(&mut frame, &mut report);

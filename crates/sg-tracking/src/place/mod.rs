@@ -8,6 +8,7 @@ pub mod vocabulary;
 
 pub use database::{KeyFrameDatabase, PlaceCandidate, PlaceEntry};
 pub use relocalisation::{
-    relocalise, search_by_bow, PnpSolver, Relocalisation, RelocalisationSettings,
+    relocalise, relocalise_against, search_by_bow, PnpSolver, Relocalisation,
+    RelocalisationSettings,
 };
 pub use vocabulary::{BowVector, FeatureVector, NodeId, Vocabulary, VocabularyParams, WordId};

@@ -381,14 +381,67 @@ pub fn relocalise(
         return None;
     }
     let (bow, features) = database.vocabulary().transform(&frame.descriptors);
-    let candidates = database.relocalisation_candidates(&bow, map);
+    let candidates: Vec<KeyFrameId> = database
+        .relocalisation_candidates(&bow, map)
+        .iter()
+        .map(|c| c.keyframe)
+        .collect();
+    localise_against(
+        frame,
+        &features,
+        &candidates,
+        database,
+        map,
+        settings,
+        pose_settings,
+    )
+}
+
+/// [`relocalise`] against the given keyframes, in order, instead of the database's candidates
+/// (the tracker tries its reference keyframe and its best covisible keyframes first: a fast
+/// turn or a blurred frame the projection searches could not match is most often still seen
+/// from there). At most [`RelocalisationSettings::max_candidates`] are tried.
+pub fn relocalise_against(
+    frame: &mut Frame,
+    keyframes: &[KeyFrameId],
+    database: &KeyFrameDatabase,
+    map: &Map,
+    settings: &RelocalisationSettings,
+    pose_settings: &PoseOptimizerSettings,
+) -> Option<Relocalisation> {
+    frame.map_points.iter_mut().for_each(|m| *m = None);
+    frame.outliers.iter_mut().for_each(|o| *o = false);
+    frame.camera_from_world = None;
+    if frame.is_empty() {
+        return None;
+    }
+    let (_, features) = database.vocabulary().transform(&frame.descriptors);
+    localise_against(
+        frame,
+        &features,
+        keyframes,
+        database,
+        map,
+        settings,
+        pose_settings,
+    )
+}
+
+/// Tries the candidates in order: bag-of-words matching, RANSAC, optimisation, projection of
+/// the candidate's other points (the module docs).
+fn localise_against(
+    frame: &mut Frame,
+    features: &FeatureVector,
+    candidates: &[KeyFrameId],
+    database: &KeyFrameDatabase,
+    map: &Map,
+    settings: &RelocalisationSettings,
+    pose_settings: &PoseOptimizerSettings,
+) -> Option<Relocalisation> {
     let mut rng = ChaCha8Rng::seed_from_u64(settings.seed ^ frame.id.wrapping_mul(0x9e37_79b9));
     let mut tried = 0;
-    for candidate in candidates.iter().take(settings.max_candidates) {
-        let (Some(kf), Some(entry)) = (
-            map.keyframe(candidate.keyframe),
-            database.entry(candidate.keyframe),
-        ) else {
+    for &candidate in candidates.iter().take(settings.max_candidates) {
+        let (Some(kf), Some(entry)) = (map.keyframe(candidate), database.entry(candidate)) else {
             continue;
         };
         tried += 1;
@@ -396,7 +449,7 @@ pub fn relocalise(
             kf,
             &entry.features,
             frame,
-            &features,
+            features,
             map,
             settings.bow_ratio,
         );
@@ -463,7 +516,7 @@ pub fn relocalise(
         }
         if good >= settings.min_inliers {
             return Some(Relocalisation {
-                keyframe: candidate.keyframe,
+                keyframe: candidate,
                 inliers: good,
                 candidates_tried: tried,
             });
