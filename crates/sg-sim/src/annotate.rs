@@ -29,6 +29,39 @@ pub fn silhouette_box(
     camera: &PinholeCamera,
     camera_from_scene: &Isometry3<f64>,
 ) -> Option<PixelBox> {
+    let (w, h) = (f64::from(camera.width), f64::from(camera.height));
+    silhouette_box_within(
+        parts,
+        camera,
+        camera_from_scene,
+        &[-0.5, -0.5, w - 0.5, h - 0.5],
+    )
+}
+
+/// The whole silhouette's box, also where it leaves the image (limited to one image size
+/// beyond each border), or `None` when nothing of it projects there.
+pub fn silhouette_box_beyond_image(
+    parts: &[&Primitive],
+    camera: &PinholeCamera,
+    camera_from_scene: &Isometry3<f64>,
+) -> Option<PixelBox> {
+    let (w, h) = (f64::from(camera.width), f64::from(camera.height));
+    silhouette_box_within(
+        parts,
+        camera,
+        camera_from_scene,
+        &[-w, -h, 2.0 * w, 2.0 * h],
+    )
+}
+
+/// [`silhouette_box`] clipped to `image_rect` instead of the image.
+pub fn silhouette_box_within(
+    parts: &[&Primitive],
+    camera: &PinholeCamera,
+    camera_from_scene: &Isometry3<f64>,
+    image_rect: &PixelBox,
+) -> Option<PixelBox> {
+    let image_rect = *image_rect;
     let mut b = [
         f64::INFINITY,
         f64::INFINITY,
@@ -36,8 +69,6 @@ pub fn silhouette_box(
         f64::NEG_INFINITY,
     ];
     let distorted = camera.is_distorted();
-    let (w, h) = (f64::from(camera.width), f64::from(camera.height));
-    let image_rect = [-0.5, -0.5, w - 0.5, h - 0.5];
     for part in parts {
         let mut projected: Vec<[f64; 2]> = Vec::new();
         let mut add = |p: &Point3<f64>| {
@@ -242,7 +273,8 @@ pub fn clipped_hull_box(points: &[[f64; 2]], rect: &PixelBox) -> Option<PixelBox
 
 /// Counts, on every second pixel of `pixel_box`, the samples whose ray hits any of `parts`
 /// (the unoccluded silhouette) and those where additionally `frame.label == label` (visible).
-/// `rays` are the renderer's normalised undistorted rays per pixel.
+/// Samples outside the image count in the silhouette and never as visible (a person cut by the
+/// image border is partly invisible); their rays are the pinhole model's.
 pub fn visibility(
     parts: &[&Primitive],
     label: u16,
@@ -258,18 +290,24 @@ pub fn visibility(
         .cast::<f32>();
     let origin: V3 = scene_from_camera.translation.vector.cast::<f32>();
     let (w, h) = (frame.width as i64, frame.height as i64);
-    let x0 = (pixel_box[0].ceil() as i64).clamp(0, w - 1);
-    let x1 = (pixel_box[2].floor() as i64).clamp(0, w - 1);
-    let y0 = (pixel_box[1].ceil() as i64).clamp(0, h - 1);
-    let y1 = (pixel_box[3].floor() as i64).clamp(0, h - 1);
+    let x0 = (pixel_box[0].ceil() as i64).clamp(-w, 2 * w);
+    let x1 = (pixel_box[2].floor() as i64).clamp(-w, 2 * w);
+    let y0 = (pixel_box[1].ceil() as i64).clamp(-h, 2 * h);
+    let y1 = (pixel_box[3].floor() as i64).clamp(-h, 2 * h);
     let mut total = 0;
     let mut visible = 0;
     let mut y = y0 - y0.rem_euclid(2);
     while y <= y1 {
         let mut x = x0 - x0.rem_euclid(2);
         while x <= x1 {
-            if x >= 0 && y >= 0 {
-                let p = camera.undistort_pixel(&Point2::new(x as f64, y as f64));
+            let inside = x >= 0 && y >= 0 && x < w && y < h;
+            {
+                let pixel = Point2::new(x as f64, y as f64);
+                let p = if inside {
+                    camera.undistort_pixel(&pixel)
+                } else {
+                    pixel
+                };
                 let ray = V3::new(
                     ((p.x - camera.cx) / camera.fx) as f32,
                     ((p.y - camera.cy) / camera.fy) as f32,
@@ -281,7 +319,7 @@ pub fn visibility(
                     .any(|part| part.intersect(&origin, &direction, f32::INFINITY).is_some())
                 {
                     total += 1;
-                    if frame.label[(y * w + x) as usize] == label {
+                    if inside && frame.label[(y * w + x) as usize] == label {
                         visible += 1;
                     }
                 }

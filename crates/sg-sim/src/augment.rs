@@ -32,7 +32,7 @@ use sg_dataset::{settings_for_sequence_name, AnnotatedBox, TumOptions, TumSequen
 use sg_geometry::trajectory::Trajectory;
 use sg_geometry::RgbdCameraSettings;
 
-use crate::annotate::{silhouette_box, visibility};
+use crate::annotate::{silhouette_box, silhouette_box_beyond_image, visibility};
 use crate::error::{Result, SimError};
 use crate::output::SequenceOutput;
 use crate::people::{Behaviour, Person};
@@ -333,8 +333,16 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
             let Some(b) = silhouette_box(&parts, &camera, &camera_from_mocap) else {
                 continue;
             };
-            let (total, visible) =
-                visibility(&parts, label, &rendered, &camera, &mocap_from_camera, &b);
+            let whole =
+                silhouette_box_beyond_image(&parts, &camera, &camera_from_mocap).unwrap_or(b);
+            let (total, visible) = visibility(
+                &parts,
+                label,
+                &rendered,
+                &camera,
+                &mocap_from_camera,
+                &whole,
+            );
             detections.push(AnnotatedBox {
                 class: "person".into(),
                 score: 1.0,
@@ -359,6 +367,7 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
         frames: written,
         trajectory: TrajectorySource::Replayed(source.join("groundtruth.txt")),
         unreadable_posters: 0,
+        missing_photos: Vec::new(),
     })
 }
 

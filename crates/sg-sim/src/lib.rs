@@ -7,18 +7,23 @@ pub mod loops;
 pub mod noise;
 pub mod output;
 pub mod people;
+pub mod photo;
 pub mod preset;
+pub mod recall;
 pub mod render;
 pub mod scene;
 pub mod shapes;
 pub mod sim;
+pub mod surfaces;
 pub mod texture;
 pub mod trajectory;
+pub mod wardrobe;
 
 pub use augment::{augment, AugmentOptions};
 pub use error::{Result, SimError};
 pub use loops::RoomLoop;
 pub use noise::DepthNoise;
+pub use photo::PhotoSources;
 pub use preset::Preset;
 pub use render::{Mapping, Material, MaterialLibrary, RenderedFrame, Renderer};
 pub use sim::{

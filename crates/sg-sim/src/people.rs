@@ -16,6 +16,7 @@ use crate::error::Result;
 use crate::render::{Mapping, Material, MaterialLibrary};
 use crate::shapes::{segment_pose, Primitive, Shape, V3};
 use crate::texture::{Pattern, TextureBuilder};
+use crate::wardrobe::BodyMaterials;
 
 /// One step of a walking script.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -106,25 +107,28 @@ pub struct Person {
     gesture: [f64; 6],
 }
 
-#[derive(Debug, Clone, Copy)]
-struct BodyMaterials {
-    shirt: u16,
-    trousers: u16,
-    skin: u16,
-    head: u16,
-    shoes: u16,
-}
-
 const STRIDE: f64 = 1.4;
 const TURN_RATE: f64 = 2.0;
 
 impl Person {
-    /// A person with clothes and proportions drawn from `seed`; textures go into `library`.
+    /// A person with procedural clothes and proportions drawn from `seed`; textures go into
+    /// `library`.
     pub fn new(
         instance_id: u32,
         behaviour: Behaviour,
         seed: u64,
         library: &mut MaterialLibrary,
+    ) -> Result<Self> {
+        Self::dressed(instance_id, behaviour, seed, library, None)
+    }
+
+    /// [`new`](Self::new) wearing `outfit` (photo textures, see [`crate::wardrobe`]) when given.
+    pub fn dressed(
+        instance_id: u32,
+        behaviour: Behaviour,
+        seed: u64,
+        library: &mut MaterialLibrary,
+        outfit: Option<BodyMaterials>,
     ) -> Result<Self> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e09_1e00 ^ u64::from(instance_id) << 20);
         let mut texture = |pattern: Pattern,
@@ -158,32 +162,54 @@ impl Person {
         let trouser_colour = trouser_palette[rng.random_range(0..trouser_palette.len())];
         let skin_palette = [[0.92, 0.75, 0.62], [0.75, 0.55, 0.4], [0.5, 0.35, 0.25]];
         let skin_colour = skin_palette[rng.random_range(0..skin_palette.len())];
-        let materials = BodyMaterials {
-            shirt: texture(
-                Pattern::Clothing,
-                shirt_colour,
-                Mapping::Tiled { metres: 0.45 },
-                &mut rng,
-            )?,
-            trousers: texture(
-                Pattern::Fabric,
-                trouser_colour,
-                Mapping::Tiled { metres: 0.35 },
-                &mut rng,
-            )?,
-            skin: texture(
-                Pattern::Plaster,
-                skin_colour,
-                Mapping::Tiled { metres: 0.3 },
-                &mut rng,
-            )?,
-            head: texture(Pattern::Head, skin_colour, Mapping::Stretched, &mut rng)?,
-            shoes: texture(
-                Pattern::Metal,
-                [0.15, 0.12, 0.1],
-                Mapping::Tiled { metres: 0.2 },
-                &mut rng,
-            )?,
+        let materials = match outfit {
+            Some(outfit) => {
+                // The same draws as the five procedural textures: proportions and gestures do
+                // not depend on what the person wears.
+                for _ in 0..5 {
+                    let _: u64 = rng.random();
+                }
+                outfit
+            }
+            None => {
+                let shirt = texture(
+                    Pattern::Clothing,
+                    shirt_colour,
+                    Mapping::Tiled { metres: 0.45 },
+                    &mut rng,
+                )?;
+                let trousers = texture(
+                    Pattern::Fabric,
+                    trouser_colour,
+                    Mapping::Tiled { metres: 0.35 },
+                    &mut rng,
+                )?;
+                let skin = texture(
+                    Pattern::Plaster,
+                    skin_colour,
+                    Mapping::Tiled { metres: 0.3 },
+                    &mut rng,
+                )?;
+                let head = texture(Pattern::Head, skin_colour, Mapping::Stretched, &mut rng)?;
+                let shoes = texture(
+                    Pattern::Metal,
+                    [0.15, 0.12, 0.1],
+                    Mapping::Tiled { metres: 0.2 },
+                    &mut rng,
+                )?;
+                BodyMaterials {
+                    torso: [shirt; 6],
+                    pelvis: [trousers; 6],
+                    upper_arm: shirt,
+                    forearm: skin,
+                    hand: skin,
+                    neck: skin,
+                    head,
+                    thigh: trousers,
+                    shin: trousers,
+                    shoes,
+                }
+            }
         };
         let height = rng.random_range(1.62..1.9);
         let gesture = [
@@ -505,8 +531,10 @@ impl Person {
             );
         let to_scene = |p: &Isometry3<f64>| scene_from_person * p;
         let mut out = Vec::with_capacity(16);
-        let mut push = |shape: Shape, pose: Isometry3<f64>, material: u16| {
-            out.push(Primitive::new(shape, &to_scene(&pose), material, label));
+        let mut push_faces = |shape: Shape, pose: Isometry3<f64>, faces: [u16; 6]| {
+            let mut primitive = Primitive::new(shape, &to_scene(&pose), faces[0], label);
+            primitive.materials = faces;
+            out.push(primitive);
         };
         let cuboid = |x: f64, y: f64, z: f64| Shape::Cuboid {
             half: V3::new(x as f32, y as f32, z as f32) * 0.5,
@@ -519,25 +547,25 @@ impl Person {
         let dir = |angle: f64| Vector3::new(angle.sin(), 0.0, -angle.cos());
 
         // Pelvis.
-        push(
-            cuboid(0.2 * s, 0.34 * s, 0.18 * s),
+        push_faces(
+            cuboid(0.24 * s, 0.34 * s, 0.18 * s),
             Isometry3::translation(0.0, 0.0, hip_height),
-            m.trousers,
+            m.pelvis,
         );
         // Legs.
         for (side, hip, knee) in [(1.0, hip_l, knee_l), (-1.0, hip_r, knee_r)] {
             let hip_joint = Point3::new(0.0, side * 0.095 * s, hip_height);
             let knee_joint = hip_joint + dir(hip) * thigh;
             let ankle = knee_joint + dir(hip - knee) * shin;
-            push(
+            push_faces(
                 limb(0.075 * s, thigh),
                 segment_pose(&hip_joint, &knee_joint),
-                m.trousers,
+                [m.thigh; 6],
             );
-            push(
+            push_faces(
                 limb(0.055 * s, shin),
                 segment_pose(&knee_joint, &ankle),
-                m.trousers,
+                [m.shin; 6],
             );
             let foot_pitch = if sitting {
                 0.0
@@ -548,38 +576,38 @@ impl Person {
                 Translation3::from(ankle.coords + Vector3::new(0.06 * s, 0.0, -0.03 * s)),
                 UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -foot_pitch),
             );
-            push(cuboid(0.25 * s, 0.1 * s, 0.07 * s), foot, m.shoes);
+            push_faces(cuboid(0.25 * s, 0.1 * s, 0.07 * s), foot, [m.shoes; 6]);
         }
         // Upper body.
         let up = |pose: Isometry3<f64>| person_from_upper * pose;
         let torso_bottom = hip_height + 0.09 * s;
         let torso_height = 0.50 * s;
-        push(
-            cuboid(0.22 * s, 0.38 * s, torso_height),
+        push_faces(
+            cuboid(0.26 * s, 0.38 * s, torso_height),
             up(Isometry3::translation(
                 0.0,
                 0.0,
                 torso_bottom + torso_height / 2.0,
             )),
-            m.shirt,
+            m.torso,
         );
         let neck_bottom = Point3::new(0.0, 0.0, torso_bottom + torso_height - 0.01 * s);
-        let neck_top = neck_bottom + Vector3::new(0.0, 0.0, 0.08 * s);
-        push(
+        let neck_top = neck_bottom + Vector3::new(0.0, 0.0, 0.06 * s);
+        push_faces(
             limb(0.05 * s, 0.1 * s),
             up(segment_pose(&neck_bottom, &neck_top)),
-            m.skin,
+            [m.neck; 6],
         );
         let head = Isometry3::from_parts(
-            Translation3::from(neck_top.coords + Vector3::new(0.0, 0.0, 0.085 * s)),
+            Translation3::from(neck_top.coords + Vector3::new(0.0, 0.0, 0.095 * s)),
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), head_yaw),
         );
-        push(
+        push_faces(
             Shape::Sphere {
                 radius: (0.11 * s) as f32,
             },
             up(head),
-            m.head,
+            [m.head; 6],
         );
         let upper_arm = 0.3 * s;
         let forearm = 0.27 * s;
@@ -593,23 +621,35 @@ impl Person {
                 + dir(shoulder) * upper_arm
                 + Vector3::new(0.0, side * 0.02 * s, 0.0);
             let wrist = elbow_joint + dir(shoulder + elbow) * forearm;
-            push(
+            // Deltoid: rounds the shoulder between torso and sleeve.
+            push_faces(
+                Shape::Sphere {
+                    radius: (0.065 * s) as f32,
+                },
+                up(Isometry3::translation(
+                    shoulder_joint.x,
+                    shoulder_joint.y - side * 0.02 * s,
+                    shoulder_joint.z - 0.005 * s,
+                )),
+                [m.upper_arm; 6],
+            );
+            push_faces(
                 limb(0.048 * s, upper_arm),
                 up(segment_pose(&shoulder_joint, &elbow_joint)),
-                m.shirt,
+                [m.upper_arm; 6],
             );
-            push(
+            push_faces(
                 limb(0.04 * s, forearm),
                 up(segment_pose(&elbow_joint, &wrist)),
-                m.skin,
+                [m.forearm; 6],
             );
             let hand = wrist + dir(shoulder + elbow) * (0.05 * s);
-            push(
+            push_faces(
                 Shape::Sphere {
                     radius: (0.047 * s) as f32,
                 },
                 up(Isometry3::translation(hand.x, hand.y, hand.z)),
-                m.skin,
+                [m.hand; 6],
             );
         }
         out

@@ -13,8 +13,10 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::error::Result;
+use crate::photo::PhotoCache;
 use crate::render::{Mapping, Material, MaterialLibrary};
 use crate::shapes::{Primitive, Shape, V3};
+use crate::surfaces::SurfaceMaterials;
 use crate::texture::{Pattern, Texture, TextureBuilder};
 
 /// A labelled static object: its class, instance id and exact oriented 3D box.
@@ -170,6 +172,8 @@ pub struct RoomOptions {
     /// counted in [`Room`]-building's return value); procedural posters fill the remaining
     /// frames.
     pub poster_images: Vec<PathBuf>,
+    /// Put the two desk chairs (the seats) in front of the desk instead of behind it.
+    pub chairs_in_front: bool,
 }
 
 impl Room {
@@ -177,6 +181,17 @@ impl Room {
     /// Returns the room and the number of poster images that could not be read (they are
     /// replaced by procedural posters).
     pub fn build(seed: u64, options: &RoomOptions) -> Result<(Self, usize)> {
+        Self::build_with_photos(seed, options, &mut PhotoCache::default())
+    }
+
+    /// [`build`](Self::build) with surfaces and posters from real photos read through `photos`
+    /// (see [`crate::surfaces`]; materials whose photo is missing stay procedural). Photo
+    /// posters come before `options.poster_images` and the procedural ones.
+    pub fn build_with_photos(
+        seed: u64,
+        options: &RoomOptions,
+        photos: &mut PhotoCache,
+    ) -> Result<(Self, usize)> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_0000_7007);
         // Procedural textures are specified first and built in parallel (each from its own
         // seed, so the result does not depend on scheduling); material i uses texture i.
@@ -210,14 +225,15 @@ impl Room {
         let label = add(Pattern::Poster, [0.9, 0.8, 0.2], 256, Mapping::Stretched);
         let pot = add(Pattern::Tiles, [0.7, 0.35, 0.2], 256, tiled(0.3));
         let foliage = add(Pattern::Foliage, [0.2, 0.45, 0.15], 256, tiled(0.35));
-        let mut books = Vec::new();
-        for base in [
+        let book_colours = [
             [0.6, 0.15, 0.1],
             [0.1, 0.3, 0.6],
             [0.15, 0.5, 0.2],
             [0.7, 0.6, 0.1],
             [0.4, 0.2, 0.5],
-        ] {
+        ];
+        let mut books = Vec::new();
+        for base in book_colours {
             books.push(add(Pattern::Confetti, base, 256, tiled(0.35)));
         }
         let rug = add(Pattern::Confetti, [0.6, 0.25, 0.2], 512, tiled(1.2));
@@ -247,7 +263,8 @@ impl Room {
                 tint: [1.0; 3],
             });
         }
-        let mut posters = Vec::new();
+        let real = SurfaceMaterials::load(photos, &mut library, &wall_colours, &book_colours)?;
+        let mut posters = real.posters.clone();
         let mut unreadable = 0usize;
         for path in &options.poster_images {
             match Texture::from_image_file(path) {
@@ -264,21 +281,21 @@ impl Room {
         }
         posters.extend(procedural_posters);
         let palette = Palette {
-            walls,
-            floor,
+            walls: real.walls.unwrap_or(walls),
+            floor: real.floor.unwrap_or(floor),
             ceiling,
-            wood,
-            dark_wood,
-            fabric,
-            chair,
+            wood: real.wood.unwrap_or(wood),
+            dark_wood: real.dark_wood.unwrap_or(dark_wood),
+            fabric: real.fabric.unwrap_or(fabric),
+            chair: real.chair.unwrap_or(chair),
             metal,
             screen,
             glass,
             label,
             pot,
             foliage,
-            books,
-            rug,
+            books: real.books.unwrap_or(books),
+            rug: real.rug.unwrap_or(rug),
             posters,
             whiteboard,
         };
@@ -288,7 +305,7 @@ impl Room {
             objects: Vec::new(),
             seats: Vec::new(),
         };
-        room.furnish(&palette, &mut rng);
+        room.furnish(&palette, options.chairs_in_front, &mut rng);
         Ok((room, unreadable))
     }
 
@@ -342,7 +359,7 @@ impl Room {
         }
     }
 
-    fn furnish(&mut self, p: &Palette, rng: &mut ChaCha8Rng) {
+    fn furnish(&mut self, p: &Palette, chairs_in_front: bool, rng: &mut ChaCha8Rng) {
         // Room shell: faces +x, -x, +y, -y walls, +z ceiling, -z floor.
         let shell = Primitive::new(
             Shape::Room {
@@ -412,8 +429,15 @@ impl Room {
             }
             chair
         };
-        // Chair frame: back at +y; yaw 0 = sitter faces -y (toward the camera side).
-        for (x, y, yaw) in [(-0.45, 2.25, 0.0), (0.45, 2.3, 0.1)] {
+        // Chair frame: back at +y; yaw 0 = sitter faces -y (toward the camera side). Behind the
+        // desk by default; with `chairs_in_front` the two chairs stand in front of it, turned a
+        // little toward each other, so the sitters are seen whole (the sitting preset).
+        let seats = if chairs_in_front {
+            [(-0.5, 0.92, 0.25), (0.5, 0.97, -0.25)]
+        } else {
+            [(-0.45, 2.25, 0.0), (0.45, 2.3, 0.1)]
+        };
+        for (x, y, yaw) in seats {
             self.place(Some("chair"), &chair_parts(p), x, y, 0.0, yaw, rng);
             // The sitter faces -y rotated by yaw: heading angle of -y is -pi/2.
             self.seats

@@ -11,15 +11,17 @@ use serde::Serialize;
 use sg_dataset::{tum_timestamp, AnnotatedBox, Trajectory};
 use sg_geometry::{PinholeCamera, RgbdCameraSettings};
 
-use crate::annotate::{silhouette_box, visibility};
+use crate::annotate::{silhouette_box, silhouette_box_beyond_image, visibility};
 use crate::error::{Result, SimError};
 use crate::noise::DepthNoise;
 use crate::people::{Behaviour, Person};
+use crate::photo::{PhotoCache, PhotoSources};
 use crate::preset::Preset;
 use crate::render::{MaterialLibrary, RenderedFrame, Renderer};
 use crate::scene::{Room, RoomOptions};
 use crate::shapes::Primitive;
 use crate::trajectory::{AnalyticPath, CameraPath};
+use crate::wardrobe::Wardrobe;
 
 /// Frame rate of all sequences.
 pub const FPS: f64 = 30.0;
@@ -121,6 +123,10 @@ pub struct SimOptions {
     pub depth_noise: Option<DepthNoise>,
     /// How close the walkers come (walking presets only; default [`Crowd::Fr3`]).
     pub crowd: Crowd,
+    /// Where the real photos for people's clothes, faces and hair are read from (default: the
+    /// installed packages' sample data, plus the shared directory with
+    /// [`with_shared_dir`](Self::with_shared_dir)); [`PhotoSources::none`] = procedural people.
+    pub photos: PhotoSources,
 }
 
 impl SimOptions {
@@ -134,6 +140,7 @@ impl SimOptions {
             poster_dir: None,
             depth_noise: None,
             crowd: Crowd::default(),
+            photos: PhotoSources::system(),
         }
     }
 
@@ -144,10 +151,7 @@ impl SimOptions {
         if gt.is_dir() {
             self.groundtruth_dir = Some(gt);
         }
-        let images = shared.join("data/images");
-        if images.is_dir() {
-            self.poster_dir = Some(images);
-        }
+        self.photos.shared_dir = Some(shared.to_path_buf());
         self
     }
 }
@@ -274,6 +278,8 @@ pub struct SequenceSummary {
     pub trajectory: TrajectorySource,
     /// Poster images that could not be read (replaced by procedural posters).
     pub unreadable_posters: usize,
+    /// Photo files that could not be read (their textures are procedural).
+    pub missing_photos: Vec<PathBuf>,
 }
 
 /// A synthetic sequence, ready to render frame by frame.
@@ -290,6 +296,7 @@ pub struct Simulation {
     frames: usize,
     source: TrajectorySource,
     unreadable_posters: usize,
+    missing_photos: Vec<PathBuf>,
 }
 
 fn jitter(rng: &mut ChaCha8Rng, p: [f64; 2], amount: f64) -> [f64; 2] {
@@ -308,8 +315,27 @@ impl Simulation {
             .as_deref()
             .map(Room::poster_images_in)
             .unwrap_or_default();
-        let (room, unreadable_posters) = Room::build(options.seed, &RoomOptions { poster_images })?;
+        let mut photos = PhotoCache::new(options.photos.clone());
+        let room_options = RoomOptions {
+            poster_images,
+            chairs_in_front: options.preset == Preset::SittingStatic,
+        };
+        let (room, unreadable_posters) =
+            Room::build_with_photos(options.seed, &room_options, &mut photos)?;
         let mut library = room.library.clone();
+        let wardrobe = Wardrobe::load(&mut photos);
+        let missing_photos = photos.missing().to_vec();
+        if !missing_photos.is_empty() {
+            tracing::warn!(
+                "sg-sim: cannot read {} photo file(s), their textures are procedural: {}",
+                missing_photos.len(),
+                missing_photos
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0x00b0_d1e5);
         let preset = options.preset;
         let mut people = Vec::new();
@@ -330,11 +356,14 @@ impl Simulation {
                     pauses,
                     start_offset: rng.random_range(0.0..3.0) + 4.0 * k as f64,
                 };
-                people.push(Person::new(
+                let seed: u64 = rng.random();
+                let outfit = wardrobe.dress(seed, &mut library)?;
+                people.push(Person::dressed(
                     FIRST_PERSON_ID + k as u32,
                     behaviour,
-                    rng.random(),
+                    seed,
                     &mut library,
+                    outfit,
                 )?);
             }
         } else if preset == Preset::SittingStatic {
@@ -344,16 +373,19 @@ impl Simulation {
                     seat_height,
                     yaw,
                 };
-                people.push(Person::new(
+                let seed: u64 = rng.random();
+                let outfit = wardrobe.dress(seed, &mut library)?;
+                people.push(Person::dressed(
                     FIRST_PERSON_ID + k as u32,
                     behaviour,
-                    rng.random(),
+                    seed,
                     &mut library,
+                    outfit,
                 )?);
             }
         }
         let (start, target) = match preset {
-            Preset::SittingStatic => ([0.0, 0.2], Point3::new(0.0, 2.25, 0.9)),
+            Preset::SittingStatic => ([0.0, -0.9], Point3::new(0.0, 1.6, 0.8)),
             _ => ([0.0, -1.0], Point3::new(0.0, 1.6, 0.8)),
         };
         let gt_file = options
@@ -407,7 +439,13 @@ impl Simulation {
             frames,
             source,
             unreadable_posters,
+            missing_photos,
         })
+    }
+
+    /// Photo files that were configured but could not be read (procedural textures instead).
+    pub fn missing_photos(&self) -> &[PathBuf] {
+        &self.missing_photos
     }
 
     /// Number of frames.
@@ -605,8 +643,16 @@ impl Simulation {
             let Some(b) = silhouette_box(&parts, &camera, &camera_from_scene) else {
                 continue;
             };
-            let (total, visible) =
-                visibility(&parts, label, &rendered, &camera, &scene_from_camera, &b);
+            let whole =
+                silhouette_box_beyond_image(&parts, &camera, &camera_from_scene).unwrap_or(b);
+            let (total, visible) = visibility(
+                &parts,
+                label,
+                &rendered,
+                &camera,
+                &scene_from_camera,
+                &whole,
+            );
             let fraction = if total > 0 {
                 (visible as f64 / total as f64).min(1.0)
             } else {
@@ -702,6 +748,7 @@ impl Simulation {
             frames: self.frames,
             trajectory: self.source.clone(),
             unreadable_posters: self.unreadable_posters,
+            missing_photos: self.missing_photos.clone(),
         })
     }
 }
