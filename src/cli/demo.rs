@@ -1,7 +1,8 @@
 //! `sg-slam demo`: the whole system on built-in synthetic data. Renders an sg-sim `walking_xyz`
-//! sequence (people walking, exact ground truth, annotation boxes), runs [`sg_slam::system`]
-//! with the annotation detector, prints ATE against ground truth, objects found against the
-//! simulator's objects, timing, and where every output is.
+//! sequence (people dressed in real photographs walking, exact ground truth, annotation boxes),
+//! prints the shipped CNN's person recall against the simulator's truth, runs
+//! [`sg_slam::system`] with the annotation detector, prints ATE against ground truth, objects
+//! found against the simulator's objects, timing, and where every output is.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -43,6 +44,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let options = SimOptions {
         frames: Some(args.frames),
         seed: args.seed,
+        // The demo's own output folder: a rerun replaces the previous sequence.
+        overwrite: true,
         ..SimOptions::new(Preset::WalkingXyz)
     }
     .with_shared_dir(&shared);
@@ -59,6 +62,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         .with_context(|| format!("writing {}", sequence_dir.display()))?;
     bar.finish_and_clear();
     let render_s = started.elapsed().as_secs_f64();
+
+    print_detector_recall(&sequence_dir);
 
     let detector = AnnotationDetector::open(&sequence_dir.join("annotations.json"))?;
     println!("running SG-SLAM (tracking, detection, mapping threads)");
@@ -127,4 +132,71 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         run_dir.join("report.html").display()
     );
     Ok(())
+}
+
+/// Runs the shipped CNN on every 5th frame of the rendered sequence and prints its person
+/// recall against the simulator's annotations (see `sg_sim::recall`).
+#[cfg(feature = "opencv-dnn")]
+fn print_detector_recall(sequence_dir: &std::path::Path) {
+    match detector_recall(sequence_dir) {
+        Ok((counts, model)) => println!(
+            "detector {model} on every 5th frame: person recall {:.3} ({} of {} people with \
+             visible fraction >= 0.6 and box >= 150 px, IoU >= 0.5), {:.3} labelled as another \
+             class, {:.3} false persons per frame",
+            counts.recall(),
+            counts.found,
+            counts.people,
+            counts.mislabelled_share(),
+            counts.false_per_frame()
+        ),
+        Err(e) => println!("detector recall: not measured ({e:#})"),
+    }
+}
+
+#[cfg(not(feature = "opencv-dnn"))]
+fn print_detector_recall(_sequence_dir: &std::path::Path) {
+    println!("detector recall: not measured (built without the opencv-dnn feature)");
+}
+
+#[cfg(feature = "opencv-dnn")]
+fn detector_recall(
+    sequence_dir: &std::path::Path,
+) -> anyhow::Result<(sg_sim::recall::RecallCounts, String)> {
+    use sg_detect::locate::{ModelSearch, DEFAULT_MODEL_NAME};
+    use sg_detect::opencv_dnn::{DnnConfig, OpenCvDetector};
+    use sg_detect::{DetectionInput, Detector};
+    use sg_sim::recall::{RecallCounts, RecallCriteria, ScoredBox};
+    let dir = ModelSearch::new(DEFAULT_MODEL_NAME).find()?;
+    let mut detector = OpenCvDetector::load(&dir, &DnnConfig::default())?;
+    let truth = sg_dataset::Annotations::read(sequence_dir.join("annotations.json"))?;
+    let list = std::fs::read_to_string(sequence_dir.join("rgb.txt"))?;
+    let mut counts = RecallCounts::default();
+    let frames = list
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty());
+    for (index, line) in frames.enumerate().step_by(5) {
+        let mut fields = line.split_whitespace();
+        let (Some(t), Some(file)) = (fields.next(), fields.next()) else {
+            continue;
+        };
+        let timestamp: f64 = t.parse()?;
+        let image = sg_detect::load_rgb_image(&sequence_dir.join(file))?;
+        let found = detector.detect(&DetectionInput::new(index as u64, timestamp, &image))?;
+        let boxes: Vec<ScoredBox> = found
+            .iter()
+            .map(|d| ScoredBox {
+                class: d.label.clone(),
+                score: f64::from(d.score),
+                rect: [d.bbox.x, d.bbox.y, d.bbox.right(), d.bbox.bottom()],
+            })
+            .collect();
+        counts.add_frame(
+            truth.detections_at(timestamp),
+            &[],
+            &boxes,
+            image.dimensions(),
+            &RecallCriteria::default(),
+        );
+    }
+    Ok((counts, DEFAULT_MODEL_NAME.to_string()))
 }

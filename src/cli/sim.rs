@@ -38,9 +38,16 @@ pub struct SimArgs {
     /// Ignore shared data: built-in analytic trajectory and procedural posters only.
     #[arg(long)]
     pub builtin: bool,
-    /// Add Kinect-like depth noise (seeded by --seed).
+    /// Add Kinect-like depth noise (seeded by --seed); the presets with people have it (and
+    /// motion blur, exposure changes) by default.
     #[arg(long)]
     pub depth_noise: bool,
+    /// An ideal sensor: exact depth, no motion blur, constant exposure.
+    #[arg(long)]
+    pub ideal_sensor: bool,
+    /// Replace a sequence already in --out (otherwise such a folder is refused).
+    #[arg(long)]
+    pub overwrite: bool,
     /// How close the walkers come: `fr3` (as in the real walking sequences, the default) or
     /// `light` (farther, in and out of view: sg-sim's walking presets before 2026-12-13).
     #[arg(long, default_value = "fr3")]
@@ -49,13 +56,22 @@ pub struct SimArgs {
 
 /// Runs `sg-slam sim`.
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
+    let shared = args
+        .shared_dir
+        .clone()
+        .or_else(|| std::env::var_os("SG_SHARED_DIR").map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from("../shared"));
     if let Some(source) = &args.augment {
-        let options = AugmentOptions {
+        let mut options = AugmentOptions {
             actors: args.actors,
             seed: args.seed,
             frames: args.frames,
+            overwrite: args.overwrite,
             ..AugmentOptions::default()
         };
+        if !args.builtin {
+            options.photos.shared_dir = Some(shared.clone());
+        }
         let summary = augment(source, &args.out, &options).with_context(|| {
             format!(
                 "augmenting {} into {}",
@@ -77,15 +93,14 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     options.frames = args.frames;
     options.seed = args.seed;
     options.crowd = args.crowd;
+    options.overwrite = args.overwrite;
+    if args.ideal_sensor {
+        options.sensor = sg_sim::Sensor::ideal();
+    }
     if args.depth_noise {
         options.depth_noise = Some(DepthNoise::kinect(args.seed));
     }
     if !args.builtin {
-        let shared = args
-            .shared_dir
-            .clone()
-            .or_else(|| std::env::var_os("SG_SHARED_DIR").map(PathBuf::from))
-            .unwrap_or_else(|| PathBuf::from("../shared"));
         options = options.with_shared_dir(&shared);
     }
     let simulation = Simulation::new(options)?;

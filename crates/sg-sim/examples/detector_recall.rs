@@ -3,7 +3,10 @@
 //! preset and seed.
 //!
 //! `cargo run --release -p sg-sim --example detector_recall -- [--frames 150] [--stride 5]
-//! [--seeds 11,12] [--presets walking_xyz,...] [--dump DIR]`
+//! [--seeds 11,12] [--presets walking_xyz,...] [--ideal-sensor] [--exposure S] [--dump DIR]`
+//!
+//! `--ideal-sensor`: no motion blur, gain changes or depth noise (the presets' default sensor
+//! is a Kinect, see `sg_sim::sensor`).
 //!
 //! Needs the model `mobilenetv2-yolov3-nano-voc` in `$SG_SHARED_DIR/models` (default
 //! `../shared`); the real fr3 camera paths are replayed when `$SG_SHARED_DIR/data` is there.
@@ -13,7 +16,7 @@ use std::path::PathBuf;
 use sg_detect::opencv_dnn::{DnnConfig, OpenCvDetector};
 use sg_detect::{DetectionInput, Detector};
 use sg_sim::recall::{RecallCounts, RecallCriteria, ScoredBox};
-use sg_sim::{Preset, SimOptions, Simulation};
+use sg_sim::{Preset, Sensor, SimOptions, Simulation};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -38,6 +41,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(str::parse)
         .collect::<Result<_, _>>()?;
     let dump = value("--dump").map(PathBuf::from);
+    let ideal = args.iter().any(|a| a == "--ideal-sensor");
+    let exposure: Option<f64> = value("--exposure").map(|v| v.parse()).transpose()?;
     let shared =
         PathBuf::from(std::env::var("SG_SHARED_DIR").unwrap_or_else(|_| "../shared".into()));
     let model = shared.join("models/mobilenetv2-yolov3-nano-voc");
@@ -55,6 +60,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 ..SimOptions::new(preset)
             }
             .with_shared_dir(&shared);
+            let options = if ideal {
+                SimOptions {
+                    sensor: Sensor::ideal(),
+                    ..options
+                }
+            } else {
+                options
+            };
+            let mut options = options;
+            if let Some(e) = exposure {
+                options.sensor.exposure = e;
+            }
             let sim = Simulation::new(options)?;
             for index in (0..sim.len()).step_by(stride.max(1)) {
                 let frame = sim.frame(index);

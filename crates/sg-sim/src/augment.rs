@@ -36,8 +36,10 @@ use crate::annotate::{silhouette_box, silhouette_box_beyond_image, visibility};
 use crate::error::{Result, SimError};
 use crate::output::SequenceOutput;
 use crate::people::{Behaviour, Person};
+use crate::photo::{PhotoCache, PhotoSources};
 use crate::render::{MaterialLibrary, Renderer};
 use crate::sim::{SequenceSummary, TrajectorySource, FIRST_PERSON_ID, MIN_VISIBLE_PIXELS};
+use crate::wardrobe::Wardrobe;
 
 /// How to augment a sequence.
 #[derive(Debug, Clone, PartialEq)]
@@ -59,6 +61,10 @@ pub struct AugmentOptions {
     /// Farthest walking line tried (metres in front of the first camera); when no line up to
     /// here has a free walk, the person walks the preferred line.
     pub max_distance: f64,
+    /// Replace a sequence already in the output folder (default: refuse to).
+    pub overwrite: bool,
+    /// Where the photos for the people's clothes, faces and hair are read from.
+    pub photos: PhotoSources,
 }
 
 /// Real surface points lower than this above the floor (the floor itself, cables, feet) do not
@@ -106,6 +112,8 @@ impl Default for AugmentOptions {
             floor_height: 0.0,
             body_radius: 0.2,
             max_distance: 4.0,
+            overwrite: false,
+            photos: PhotoSources::system(),
         }
     }
 }
@@ -201,6 +209,21 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
         None
     };
     let mut library = MaterialLibrary::default();
+    let mut photos = PhotoCache::new(options.photos.clone());
+    let wardrobe = Wardrobe::load(&mut photos);
+    if !photos.missing().is_empty() {
+        tracing::warn!(
+            "sg-sim augment: cannot read {} photo file(s), people are procedural where they are \
+             used: {}",
+            photos.missing().len(),
+            photos
+                .missing()
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     let mut people = Vec::new();
     for k in 0..options.actors {
         let preferred = 1.3 + 0.5 * (k % 3) as f64 + rng.random_range(-0.1..0.1);
@@ -235,7 +258,14 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
             }
         }
         let speed = rng.random_range(0.7..1.1);
-        let end_pauses = [rng.random_range(0.3..1.5), rng.random_range(0.3..1.5)];
+        // Every second person stands still a while at the first end of its walk (long enough
+        // for its features to become map points), then walks off.
+        let stands = k % 2 == 1;
+        let end_pauses = if stands {
+            [rng.random_range(5.0..9.0), rng.random_range(0.3..1.5)]
+        } else {
+            [rng.random_range(0.3..1.5), rng.random_range(0.3..1.5)]
+        };
         // Back and forth along the route (the walk's polyline is closed): out through every
         // waypoint, back through the inner ones; pauses at the two ends only.
         let mut waypoints = route.clone();
@@ -253,17 +283,27 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
             waypoints,
             speed,
             pauses,
-            start_offset: rng.random_range(0.0..4.0),
+            // Standing people are in their stand at the sequence's start (the walk's last phase is
+            // the pause at its first waypoint).
+            start_offset: if stands {
+                -end_pauses[0]
+            } else {
+                rng.random_range(0.0..4.0)
+            },
         };
-        people.push(Person::new(
+        let seed: u64 = rng.random();
+        let outfit = wardrobe.dress(seed, &mut library)?;
+        people.push(Person::dressed(
             FIRST_PERSON_ID + k as u32,
             behaviour,
-            rng.random(),
+            seed,
             &mut library,
+            outfit,
         )?);
     }
     let renderer = Renderer::new(camera);
-    let mut output = SequenceOutput::create(out, &camera, camera.width, camera.height)?;
+    let mut output =
+        SequenceOutput::create(out, &camera, camera.width, camera.height, options.overwrite)?;
     let mut written = 0;
     for (index, pair) in pairs.iter().enumerate().take(count) {
         let Some(mocap_from_camera) = interpolate(&samples, pair.rgb.timestamp) else {
@@ -361,6 +401,13 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
         output.write_frame(pair.rgb.timestamp, &rgb, &depth, &mask, detections)?;
         written += 1;
     }
+    // A real sequence's static objects are unknown: the list is empty (the people are in the
+    // annotations and masks).
+    let name = source
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    output.write_objects(&[], &format!("{name} augmented"))?;
     let root: PathBuf = output.finish(&groundtruth)?;
     Ok(SequenceSummary {
         root,

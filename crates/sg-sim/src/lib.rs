@@ -12,6 +12,7 @@ pub mod preset;
 pub mod recall;
 pub mod render;
 pub mod scene;
+pub mod sensor;
 pub mod shapes;
 pub mod sim;
 pub mod surfaces;
@@ -26,6 +27,7 @@ pub use noise::DepthNoise;
 pub use photo::PhotoSources;
 pub use preset::Preset;
 pub use render::{Mapping, Material, MaterialLibrary, RenderedFrame, Renderer};
+pub use sensor::Sensor;
 pub use sim::{
     Crowd, ObjectBounds, SequenceSummary, SimFrame, SimOptions, Simulation, TrajectorySource,
     WorldObject,

@@ -54,12 +54,37 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> SimError + '_ {
 impl SequenceOutput {
     /// Creates (or reuses) the directory `root` and checks it is writable; writes
     /// `camera.yaml` for `camera`.
-    pub fn create(root: &Path, camera: &PinholeCamera, width: u32, height: u32) -> Result<Self> {
+    ///
+    /// A directory that already holds a sequence (`rgb.txt`) is refused unless `overwrite`;
+    /// with `overwrite` its previous frames, masks and lists are removed first.
+    pub fn create(
+        root: &Path,
+        camera: &PinholeCamera,
+        width: u32,
+        height: u32,
+        overwrite: bool,
+    ) -> Result<Self> {
         if root.exists() && !root.is_dir() {
             return Err(SimError::OutputDir {
                 path: root.to_path_buf(),
                 reason: "exists and is not a directory".into(),
             });
+        }
+        if root.join("rgb.txt").exists() {
+            if !overwrite {
+                return Err(SimError::OutputDir {
+                    path: root.to_path_buf(),
+                    reason: "already holds a sequence (rgb.txt); choose another folder or ask \
+                             to overwrite it"
+                        .into(),
+                });
+            }
+            for dir in ["rgb", "depth", "masks"] {
+                let d = root.join(dir);
+                if d.is_dir() {
+                    std::fs::remove_dir_all(&d).map_err(io(&d))?;
+                }
+            }
         }
         std::fs::create_dir_all(root).map_err(|e| SimError::OutputDir {
             path: root.to_path_buf(),

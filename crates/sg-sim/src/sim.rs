@@ -19,6 +19,7 @@ use crate::photo::{PhotoCache, PhotoSources};
 use crate::preset::Preset;
 use crate::render::{MaterialLibrary, RenderedFrame, Renderer};
 use crate::scene::{Room, RoomOptions};
+use crate::sensor::{apply_gain, exposure_gain, motion_blur, Pinhole, Sensor};
 use crate::shapes::Primitive;
 use crate::trajectory::{AnalyticPath, CameraPath};
 use crate::wardrobe::Wardrobe;
@@ -127,6 +128,11 @@ pub struct SimOptions {
     /// installed packages' sample data, plus the shared directory with
     /// [`with_shared_dir`](Self::with_shared_dir)); [`PhotoSources::none`] = procedural people.
     pub photos: PhotoSources,
+    /// How the RGB-D sensor degrades the rendering (default: [`Sensor::kinect`] for the presets
+    /// with people, [`Sensor::ideal`] for `static`).
+    pub sensor: Sensor,
+    /// Replace a sequence already in the output folder (default: refuse to).
+    pub overwrite: bool,
 }
 
 impl SimOptions {
@@ -141,6 +147,12 @@ impl SimOptions {
             depth_noise: None,
             crowd: Crowd::default(),
             photos: PhotoSources::system(),
+            sensor: if preset.has_walkers() || preset == Preset::SittingStatic {
+                Sensor::kinect()
+            } else {
+                Sensor::ideal()
+            },
+            overwrite: false,
         }
     }
 
@@ -605,9 +617,10 @@ impl Simulation {
     pub fn frame(&self, index: usize) -> SimFrame {
         let (primitives, first_person) = self.primitives(index);
         let scene_from_camera = self.scene_from_camera(index);
-        let rendered = self
+        let mut rendered = self
             .renderer
             .render(&primitives, &self.library, &scene_from_camera);
+        self.expose(index, &mut rendered);
         let camera = *self.camera();
         let camera_from_scene = scene_from_camera.inverse();
         let mut pixel_counts = std::collections::HashMap::<u16, usize>::new();
@@ -677,6 +690,62 @@ impl Simulation {
         self.finish_frame(index, rendered, detections, &person_labels)
     }
 
+    /// Applies the sensor's motion blur and exposure gain to a rendered frame's colour.
+    fn expose(&self, index: usize, rendered: &mut RenderedFrame) {
+        let sensor = self.options.sensor;
+        let t = self.time(index);
+        if sensor.exposure > 0.0 {
+            let half = 0.5 * sensor.exposure;
+            let (start, centre, end) = (
+                self.path.pose(t - half),
+                self.path.pose(t),
+                self.path.pose(t + half),
+            );
+            let velocities: Vec<(u16, Vector3<f64>)> = self
+                .people
+                .iter()
+                .map(|p| {
+                    let (a, b) = (p.walk_state(t - half), p.walk_state(t + half));
+                    let v = Vector3::new(
+                        b.position[0] - a.position[0],
+                        b.position[1] - a.position[1],
+                        0.0,
+                    ) / sensor.exposure;
+                    (u16::try_from(p.instance_id).unwrap_or(u16::MAX), v)
+                })
+                .collect();
+            let velocity = |label: u16| {
+                velocities
+                    .iter()
+                    .find(|(l, _)| *l == label)
+                    .map(|(_, v)| *v)
+            };
+            let c = self.camera();
+            motion_blur(
+                &mut rendered.rgb,
+                rendered.width,
+                rendered.height,
+                &rendered.depth,
+                &rendered.label,
+                &Pinhole {
+                    fx: c.fx,
+                    fy: c.fy,
+                    cx: c.cx,
+                    cy: c.cy,
+                },
+                [&start, &centre, &end],
+                sensor.exposure,
+                &velocity,
+            );
+        }
+        if sensor.gain_variation > 0.0 {
+            apply_gain(
+                &mut rendered.rgb,
+                exposure_gain(t, sensor.gain_variation, self.options.seed),
+            );
+        }
+    }
+
     fn finish_frame(
         &self,
         index: usize,
@@ -686,7 +755,13 @@ impl Simulation {
     ) -> SimFrame {
         let (w, h) = (rendered.width as u32, rendered.height as u32);
         let mut depth_noisy = rendered.depth.clone();
-        if let Some(noise) = &self.options.depth_noise {
+        let noise = self.options.depth_noise.or_else(|| {
+            self.options
+                .sensor
+                .depth_noise
+                .then(|| DepthNoise::kinect(self.options.seed))
+        });
+        if let Some(noise) = &noise {
             noise.apply(
                 &mut depth_noisy,
                 rendered.width,
@@ -729,6 +804,7 @@ impl Simulation {
             self.camera(),
             self.camera().width,
             self.camera().height,
+            self.options.overwrite,
         )?;
         for index in 0..self.frames {
             let frame = self.frame(index);

@@ -103,7 +103,7 @@ impl SurfaceMaterials {
         if let Some(wall) = cache.crop(&WALL) {
             let mut walls = [0u16; 4];
             for (w, &colour) in walls.iter_mut().zip(wall_colours) {
-                *w = tile_material(library, &recoloured(&wall, colour), 0.6)?;
+                *w = tile_material(library, &recoloured(&wall, colour), 1.4)?;
             }
             out.walls = Some(walls);
         }
