@@ -5,7 +5,8 @@
 #    the root package) and clang/libclang (the `opencv` crate generates its bindings with it);
 #  - PCL (`pcl-sys`, the reference peer of sg-pointcloud);
 #  - liboctomap + octomap-tools (`octomap-sys`, the reference peer of sg-octree);
-#  - pkg-config and a C++ compiler for the small C++ shims.
+#  - pkg-config and a C++ compiler for the small C++ shims;
+#  - opencv-doc and python3-skimage: sample photos sg-sim textures its people and rooms with.
 #
 # Safe to run many times: when every package is already installed it does nothing and needs
 # no network. Set SG_SKIP_SYSTEM_DEPS=1 to skip it entirely (e.g. on a machine you manage).
@@ -22,6 +23,9 @@ packages=(
   libpcl-dev
   liboctomap-dev octomap-tools
   python3-opencv
+  # sg-sim: real photographs its people and rooms are textured with (OpenCV's sample data in
+  # opencv-doc, scikit-image's in python3-skimage), read at run time.
+  opencv-doc python3-skimage
   # sg-ros tests: Debian's ROS 1 (rosbag writes test bags; roscore / rostopic / rospy are
   # the real peers) with the message packages they decode.
   python3-rosbag python3-sensor-msgs python3-geometry-msgs python3-nav-msgs
