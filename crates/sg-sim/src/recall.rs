@@ -2,14 +2,14 @@
 //! visible people, the share of them labelled as another class, and false persons per frame.
 //!
 //! Detection boxes are clipped to the image first (`[-0.5, w - 0.5] x [-0.5, h - 0.5]`, as the
-//! annotations are). A *scored* person has `visible_fraction >= min_visible` and an annotated (amodal, clipped)
-//! box at least `min_height` pixels high. It is *found* when a `person` detection overlaps its
-//! annotated box with IoU >= `iou` (each detection counts once, best score first); it is
-//! *mislabelled* when it is not found but a detection of another class overlaps it so. A
-//! `person` detection is *false* when it overlaps no annotated person (any visibility) with IoU
-//! >= `iou`, against either the annotated or the visible box, and lies mostly (more than half
-//! of its area) outside every annotated person's box: a box on a person, however poorly fitted,
-//! is a localisation error (a missed person), not a hallucinated one.
+//! annotations are). A *scored* person has `visible_fraction >= min_visible` and an annotated
+//! (amodal, clipped) box at least `min_height` pixels high. It is *found* when a `person`
+//! detection overlaps its annotated box with IoU >= `iou` (each detection counts once, best
+//! score first); it is *mislabelled* when it is not found but a detection of another class
+//! overlaps it so. A `person` detection is *false* when its IoU with every annotated person
+//! (any visibility, annotated or visible box) is below `iou` and it lies mostly (more than half
+//! of its area) outside every annotated person's box: a box on a person, however poorly
+//! fitted, is a localisation error (a missed person), not a hallucinated one.
 
 use sg_dataset::AnnotatedBox;
 
