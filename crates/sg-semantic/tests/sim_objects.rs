@@ -41,9 +41,12 @@ struct Degradation {
 }
 
 fn render(preset: Preset, frames: usize) -> (Simulation, Vec<SimFrame>) {
+    // The checks are on exact input: the ideal sensor (the presets' default since sg-sim's
+    // Kinect model is noisy depth, motion blur and gain changes).
     let options = SimOptions {
         frames: Some(frames),
         seed: 3,
+        sensor: sg_sim::Sensor::ideal(),
         ..SimOptions::new(preset)
     }
     .with_shared_dir(&sg_testdata::shared_dir());
