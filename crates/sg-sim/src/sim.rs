@@ -11,15 +11,18 @@ use serde::Serialize;
 use sg_dataset::{tum_timestamp, AnnotatedBox, Trajectory};
 use sg_geometry::{PinholeCamera, RgbdCameraSettings};
 
-use crate::annotate::{silhouette_box, visibility};
+use crate::annotate::{silhouette_box, silhouette_box_beyond_image, visibility};
 use crate::error::{Result, SimError};
 use crate::noise::DepthNoise;
 use crate::people::{Behaviour, Person};
+use crate::photo::{PhotoCache, PhotoSources};
 use crate::preset::Preset;
 use crate::render::{MaterialLibrary, RenderedFrame, Renderer};
 use crate::scene::{Room, RoomOptions};
+use crate::sensor::{apply_gain, exposure_gain, motion_blur, Pinhole, Sensor};
 use crate::shapes::Primitive;
 use crate::trajectory::{AnalyticPath, CameraPath};
+use crate::wardrobe::Wardrobe;
 
 /// Frame rate of all sequences.
 pub const FPS: f64 = 30.0;
@@ -121,6 +124,15 @@ pub struct SimOptions {
     pub depth_noise: Option<DepthNoise>,
     /// How close the walkers come (walking presets only; default [`Crowd::Fr3`]).
     pub crowd: Crowd,
+    /// Where the real photos for people's clothes, faces and hair are read from (default: the
+    /// installed packages' sample data, plus the shared directory with
+    /// [`with_shared_dir`](Self::with_shared_dir)); [`PhotoSources::none`] = procedural people.
+    pub photos: PhotoSources,
+    /// How the RGB-D sensor degrades the rendering (default: [`Sensor::kinect`] for the presets
+    /// with people, [`Sensor::ideal`] for `static`).
+    pub sensor: Sensor,
+    /// Replace a sequence already in the output folder (default: refuse to).
+    pub overwrite: bool,
 }
 
 impl SimOptions {
@@ -134,6 +146,13 @@ impl SimOptions {
             poster_dir: None,
             depth_noise: None,
             crowd: Crowd::default(),
+            photos: PhotoSources::system(),
+            sensor: if preset.has_walkers() || preset == Preset::SittingStatic {
+                Sensor::kinect()
+            } else {
+                Sensor::ideal()
+            },
+            overwrite: false,
         }
     }
 
@@ -144,10 +163,7 @@ impl SimOptions {
         if gt.is_dir() {
             self.groundtruth_dir = Some(gt);
         }
-        let images = shared.join("data/images");
-        if images.is_dir() {
-            self.poster_dir = Some(images);
-        }
+        self.photos.shared_dir = Some(shared.to_path_buf());
         self
     }
 }
@@ -274,6 +290,8 @@ pub struct SequenceSummary {
     pub trajectory: TrajectorySource,
     /// Poster images that could not be read (replaced by procedural posters).
     pub unreadable_posters: usize,
+    /// Photo files that could not be read (their textures are procedural).
+    pub missing_photos: Vec<PathBuf>,
 }
 
 /// A synthetic sequence, ready to render frame by frame.
@@ -290,6 +308,7 @@ pub struct Simulation {
     frames: usize,
     source: TrajectorySource,
     unreadable_posters: usize,
+    missing_photos: Vec<PathBuf>,
 }
 
 fn jitter(rng: &mut ChaCha8Rng, p: [f64; 2], amount: f64) -> [f64; 2] {
@@ -308,8 +327,27 @@ impl Simulation {
             .as_deref()
             .map(Room::poster_images_in)
             .unwrap_or_default();
-        let (room, unreadable_posters) = Room::build(options.seed, &RoomOptions { poster_images })?;
+        let mut photos = PhotoCache::new(options.photos.clone());
+        let room_options = RoomOptions {
+            poster_images,
+            chairs_in_front: options.preset == Preset::SittingStatic,
+        };
+        let (room, unreadable_posters) =
+            Room::build_with_photos(options.seed, &room_options, &mut photos)?;
         let mut library = room.library.clone();
+        let wardrobe = Wardrobe::load(&mut photos);
+        let missing_photos = photos.missing().to_vec();
+        if !missing_photos.is_empty() {
+            tracing::warn!(
+                "sg-sim: cannot read {} photo file(s), their textures are procedural: {}",
+                missing_photos.len(),
+                missing_photos
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0x00b0_d1e5);
         let preset = options.preset;
         let mut people = Vec::new();
@@ -330,11 +368,14 @@ impl Simulation {
                     pauses,
                     start_offset: rng.random_range(0.0..3.0) + 4.0 * k as f64,
                 };
-                people.push(Person::new(
+                let seed: u64 = rng.random();
+                let outfit = wardrobe.dress(seed, &mut library)?;
+                people.push(Person::dressed(
                     FIRST_PERSON_ID + k as u32,
                     behaviour,
-                    rng.random(),
+                    seed,
                     &mut library,
+                    outfit,
                 )?);
             }
         } else if preset == Preset::SittingStatic {
@@ -344,16 +385,19 @@ impl Simulation {
                     seat_height,
                     yaw,
                 };
-                people.push(Person::new(
+                let seed: u64 = rng.random();
+                let outfit = wardrobe.dress(seed, &mut library)?;
+                people.push(Person::dressed(
                     FIRST_PERSON_ID + k as u32,
                     behaviour,
-                    rng.random(),
+                    seed,
                     &mut library,
+                    outfit,
                 )?);
             }
         }
         let (start, target) = match preset {
-            Preset::SittingStatic => ([0.0, 0.2], Point3::new(0.0, 2.25, 0.9)),
+            Preset::SittingStatic => ([0.0, -0.9], Point3::new(0.0, 1.6, 0.8)),
             _ => ([0.0, -1.0], Point3::new(0.0, 1.6, 0.8)),
         };
         let gt_file = options
@@ -407,7 +451,13 @@ impl Simulation {
             frames,
             source,
             unreadable_posters,
+            missing_photos,
         })
+    }
+
+    /// Photo files that were configured but could not be read (procedural textures instead).
+    pub fn missing_photos(&self) -> &[PathBuf] {
+        &self.missing_photos
     }
 
     /// Number of frames.
@@ -567,9 +617,10 @@ impl Simulation {
     pub fn frame(&self, index: usize) -> SimFrame {
         let (primitives, first_person) = self.primitives(index);
         let scene_from_camera = self.scene_from_camera(index);
-        let rendered = self
+        let mut rendered = self
             .renderer
             .render(&primitives, &self.library, &scene_from_camera);
+        self.expose(index, &mut rendered);
         let camera = *self.camera();
         let camera_from_scene = scene_from_camera.inverse();
         let mut pixel_counts = std::collections::HashMap::<u16, usize>::new();
@@ -605,8 +656,16 @@ impl Simulation {
             let Some(b) = silhouette_box(&parts, &camera, &camera_from_scene) else {
                 continue;
             };
-            let (total, visible) =
-                visibility(&parts, label, &rendered, &camera, &scene_from_camera, &b);
+            let whole =
+                silhouette_box_beyond_image(&parts, &camera, &camera_from_scene).unwrap_or(b);
+            let (total, visible) = visibility(
+                &parts,
+                label,
+                &rendered,
+                &camera,
+                &scene_from_camera,
+                &whole,
+            );
             let fraction = if total > 0 {
                 (visible as f64 / total as f64).min(1.0)
             } else {
@@ -631,6 +690,62 @@ impl Simulation {
         self.finish_frame(index, rendered, detections, &person_labels)
     }
 
+    /// Applies the sensor's motion blur and exposure gain to a rendered frame's colour.
+    fn expose(&self, index: usize, rendered: &mut RenderedFrame) {
+        let sensor = self.options.sensor;
+        let t = self.time(index);
+        if sensor.exposure > 0.0 {
+            let half = 0.5 * sensor.exposure;
+            let (start, centre, end) = (
+                self.path.pose(t - half),
+                self.path.pose(t),
+                self.path.pose(t + half),
+            );
+            let velocities: Vec<(u16, Vector3<f64>)> = self
+                .people
+                .iter()
+                .map(|p| {
+                    let (a, b) = (p.walk_state(t - half), p.walk_state(t + half));
+                    let v = Vector3::new(
+                        b.position[0] - a.position[0],
+                        b.position[1] - a.position[1],
+                        0.0,
+                    ) / sensor.exposure;
+                    (u16::try_from(p.instance_id).unwrap_or(u16::MAX), v)
+                })
+                .collect();
+            let velocity = |label: u16| {
+                velocities
+                    .iter()
+                    .find(|(l, _)| *l == label)
+                    .map(|(_, v)| *v)
+            };
+            let c = self.camera();
+            motion_blur(
+                &mut rendered.rgb,
+                rendered.width,
+                rendered.height,
+                &rendered.depth,
+                &rendered.label,
+                &Pinhole {
+                    fx: c.fx,
+                    fy: c.fy,
+                    cx: c.cx,
+                    cy: c.cy,
+                },
+                [&start, &centre, &end],
+                sensor.exposure,
+                &velocity,
+            );
+        }
+        if sensor.gain_variation > 0.0 {
+            apply_gain(
+                &mut rendered.rgb,
+                exposure_gain(t, sensor.gain_variation, self.options.seed),
+            );
+        }
+    }
+
     fn finish_frame(
         &self,
         index: usize,
@@ -640,7 +755,13 @@ impl Simulation {
     ) -> SimFrame {
         let (w, h) = (rendered.width as u32, rendered.height as u32);
         let mut depth_noisy = rendered.depth.clone();
-        if let Some(noise) = &self.options.depth_noise {
+        let noise = self.options.depth_noise.or_else(|| {
+            self.options
+                .sensor
+                .depth_noise
+                .then(|| DepthNoise::kinect(self.options.seed))
+        });
+        if let Some(noise) = &noise {
             noise.apply(
                 &mut depth_noisy,
                 rendered.width,
@@ -683,6 +804,7 @@ impl Simulation {
             self.camera(),
             self.camera().width,
             self.camera().height,
+            self.options.overwrite,
         )?;
         for index in 0..self.frames {
             let frame = self.frame(index);
@@ -702,6 +824,7 @@ impl Simulation {
             frames: self.frames,
             trajectory: self.source.clone(),
             unreadable_posters: self.unreadable_posters,
+            missing_photos: self.missing_photos.clone(),
         })
     }
 }
