@@ -374,12 +374,6 @@ pub fn relocalise(
     settings: &RelocalisationSettings,
     pose_settings: &PoseOptimizerSettings,
 ) -> Option<Relocalisation> {
-    frame.map_points.iter_mut().for_each(|m| *m = None);
-    frame.outliers.iter_mut().for_each(|o| *o = false);
-    frame.camera_from_world = None;
-    if frame.is_empty() {
-        return None;
-    }
     let (bow, features) = database.vocabulary().transform(&frame.descriptors);
     let candidates: Vec<KeyFrameId> = database
         .relocalisation_candidates(&bow, map)
@@ -409,12 +403,6 @@ pub fn relocalise_against(
     settings: &RelocalisationSettings,
     pose_settings: &PoseOptimizerSettings,
 ) -> Option<Relocalisation> {
-    frame.map_points.iter_mut().for_each(|m| *m = None);
-    frame.outliers.iter_mut().for_each(|o| *o = false);
-    frame.camera_from_world = None;
-    if frame.is_empty() {
-        return None;
-    }
     let (_, features) = database.vocabulary().transform(&frame.descriptors);
     localise_against(
         frame,
@@ -438,6 +426,12 @@ fn localise_against(
     settings: &RelocalisationSettings,
     pose_settings: &PoseOptimizerSettings,
 ) -> Option<Relocalisation> {
+    frame.map_points.iter_mut().for_each(|m| *m = None);
+    frame.outliers.iter_mut().for_each(|o| *o = false);
+    frame.camera_from_world = None;
+    if frame.is_empty() {
+        return None;
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(settings.seed ^ frame.id.wrapping_mul(0x9e37_79b9));
     let mut tried = 0;
     for &candidate in candidates.iter().take(settings.max_candidates) {
