@@ -144,6 +144,9 @@ fn run_and_evaluate(name: &str, crowd: Crowd) -> (Accuracy, Accuracy) {
         frames: Some(FRAMES),
         seed: 3,
         crowd,
+        // The checks were set on exact input; the default Kinect-like sensor (noise, holes,
+        // blur) is the semantic issue's next target.
+        sensor: sg_sim::Sensor::ideal(),
         ..SimOptions::new(Preset::WalkingXyz)
     }
     .with_shared_dir(&sg_testdata::shared_dir());
