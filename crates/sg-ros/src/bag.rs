@@ -1,19 +1,25 @@
 //! ROS 1 bag files (format 2.0), read without ROS: [`Bag`] indexes the connections and
-//! messages of a bag in one pass over its record headers (message data stays on disk and is
-//! read on demand), and [`RgbdBag`] pairs its colour and depth images as TUM's
-//! `associate.py` pairs `rgb.txt` and `depth.txt`, so that `sg-slam run` can track a bag.
+//! messages of a bag in one pass over its record headers, and [`RgbdBag`] pairs its colour and
+//! depth images as TUM's `associate.py` pairs `rgb.txt` and `depth.txt`, so that `sg-slam run`
+//! can track a bag.
 //!
 //! The format: the line `#ROSBAG V2.0\n`, then records `u32 header_len, header, u32 data_len,
 //! data`, a header being fields `u32 len, name=value`; the field `op` gives the record kind:
-//! `0x03` bag header, `0x05` chunk (records inside, uncompressed or bz2/lz4), `0x07`
-//! connection (topic, type, md5sum, definition in its data), `0x02` message data (connection
-//! id and receive time), `0x04` index data and `0x06` chunk info (skipped: one pass over the
-//! chunks finds every message, so a bag that was never closed, with no index, reads too).
-//! Compressed chunks are reported as an error naming `rosbag decompress`.
+//! `0x03` bag header, `0x05` chunk (records inside, stored as they are or compressed with bz2
+//! or lz4: the header's `compression` is `none`, `bz2` or `lz4`, its `size` the records'
+//! length), `0x07` connection (topic, type, md5sum, definition in its data), `0x02` message
+//! data (connection id and receive time), `0x04` index data and `0x06` chunk info (skipped: one
+//! pass over the chunks finds every message, so a bag that was never closed, with no index,
+//! reads too).
+//!
+//! Message data stays on disk and is read on demand: from the file for an uncompressed chunk;
+//! a compressed chunk (bz2: a bzip2 stream; lz4: an LZ4 frame, as `roslz4` writes it) is
+//! decompressed when the bag is indexed and again when one of its messages is read, the last
+//! few chunks read being kept decompressed. Any other compression is an error naming the chunk.
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::io::{BufReader, Cursor, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use crate::convert::{camera_from_info, depth_from_image, rgb_from_image};
@@ -27,6 +33,9 @@ const OP_CHUNK: u8 = 0x05;
 const OP_CONNECTION: u8 = 0x07;
 /// Largest record header accepted (headers are a few hundred bytes).
 const MAX_HEADER: u32 = 1 << 20;
+/// Decompressed chunks kept for reads (the colour and depth images of one frame lie in the
+/// same chunk or in neighbouring ones).
+const CHUNK_CACHE: usize = 4;
 
 /// A connection (one topic with one type) of a bag.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -41,6 +50,85 @@ pub struct Connection {
     pub md5sum: String,
 }
 
+/// How the records of a chunk are stored (the chunk header's `compression`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Compression {
+    /// `none`: as they are.
+    None,
+    /// `bz2`: one bzip2 stream.
+    Bz2,
+    /// `lz4`: one LZ4 frame (`roslz4`).
+    Lz4,
+}
+
+impl Compression {
+    fn parse(name: &[u8]) -> Option<Self> {
+        match name {
+            b"none" => Some(Self::None),
+            b"bz2" => Some(Self::Bz2),
+            b"lz4" => Some(Self::Lz4),
+            _ => None,
+        }
+    }
+
+    /// The name a chunk header gives it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Bz2 => "bz2",
+            Self::Lz4 => "lz4",
+        }
+    }
+
+    /// `data` decompressed; an error unless it is exactly `size` bytes.
+    fn decompress(self, data: &[u8], size: u32) -> std::result::Result<Vec<u8>, String> {
+        // Read one byte past `size` at most, so that a chunk that inflates beyond its header's
+        // size is caught without inflating all of it.
+        let limit = u64::from(size) + 1;
+        let mut out = Vec::with_capacity((size as usize).min(1 << 26));
+        let read = match self {
+            Self::None => {
+                out.extend_from_slice(data);
+                Ok(data.len())
+            }
+            Self::Bz2 => bzip2::read::BzDecoder::new(data)
+                .take(limit)
+                .read_to_end(&mut out),
+            Self::Lz4 => lz4_flex::frame::FrameDecoder::new(data)
+                .take(limit)
+                .read_to_end(&mut out),
+        };
+        read.map_err(|e| format!("its {} data do not decompress: {e}", self.name()))?;
+        if out.len() != size as usize {
+            return Err(format!(
+                "its {} data decompress to {}{} bytes, its header says {size}",
+                self.name(),
+                if out.len() > size as usize {
+                    "more than "
+                } else {
+                    ""
+                },
+                out.len().min(size as usize),
+            ));
+        }
+        Ok(out)
+    }
+}
+
+/// A chunk record of a bag.
+#[derive(Debug, Clone, Copy)]
+struct Chunk {
+    /// Byte offset of the record in the file.
+    record: u64,
+    /// Byte offset of its (compressed) data in the file.
+    data: u64,
+    /// Length of the data in the file.
+    len: u32,
+    /// Length of the records it holds (the header's `size`).
+    size: u32,
+    compression: Compression,
+}
+
 /// Where one message lies in the bag.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MessageRef {
@@ -48,10 +136,14 @@ pub struct MessageRef {
     pub connection: u32,
     /// Time the recorder received it.
     pub time: Time,
-    /// Byte offset of the message data in the file.
+    /// Byte offset of the message data: in the file, or in the decompressed records of its
+    /// chunk when `chunk` is set.
     pub offset: u64,
     /// Data length.
     pub len: u32,
+    /// The compressed chunk that holds the message (an index into the bag's chunks, see
+    /// [`Bag::chunk_compressions`]); `None` when the data lie in the file at `offset`.
+    pub chunk: Option<u32>,
 }
 
 /// An indexed ROS 1 bag (see the [module docs](self)).
@@ -61,6 +153,28 @@ pub struct Bag {
     file: BufReader<File>,
     connections: BTreeMap<u32, Connection>,
     messages: Vec<MessageRef>,
+    chunks: Vec<Chunk>,
+    /// Decompressed chunks by index, the most recently read last.
+    cache: Vec<(u32, Vec<u8>)>,
+}
+
+/// The connections, messages and chunks found by [`Indexer::scan`].
+struct Indexer<'a> {
+    path: &'a Path,
+    connections: BTreeMap<u32, Connection>,
+    messages: Vec<MessageRef>,
+    chunks: Vec<Chunk>,
+}
+
+/// Where the records being scanned lie.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Place {
+    /// In the file, at the top level.
+    Top,
+    /// In the file, inside an uncompressed chunk.
+    InFileChunk,
+    /// In the decompressed records of chunk `.0`.
+    Decompressed(u32),
 }
 
 fn fields(header: &[u8]) -> Result<BTreeMap<String, Vec<u8>>> {
@@ -113,6 +227,206 @@ fn field_str(f: &BTreeMap<String, Vec<u8>>, name: &str) -> Result<String> {
         .ok_or_else(|| RosError::Malformed(format!("record without `{name}`")))
 }
 
+fn bag_error(path: &Path, reason: String) -> RosError {
+    RosError::Bag {
+        path: path.to_path_buf(),
+        reason,
+    }
+}
+
+/// Names chunk `index` (its compression and where its record starts) for an error message.
+fn chunk_name(index: u32, chunk: &Chunk) -> String {
+    format!(
+        "chunk {index} ({}, record at byte {})",
+        chunk.compression.name(),
+        chunk.record
+    )
+}
+
+impl Indexer<'_> {
+    fn error(&self, place: Place, offset: u64, reason: &str) -> RosError {
+        let reason = match place {
+            Place::Top | Place::InFileChunk => format!("at byte {offset}: {reason}"),
+            Place::Decompressed(k) => match self.chunks.get(k as usize) {
+                Some(c) => format!(
+                    "{}: at byte {offset} of its records: {reason}",
+                    chunk_name(k, c)
+                ),
+                None => format!("chunk {k}: at byte {offset} of its records: {reason}"),
+            },
+        };
+        bag_error(self.path, reason)
+    }
+
+    fn read_u32<R: Read>(&self, r: &mut R, place: Place, at: u64) -> Result<u32> {
+        let mut b = [0u8; 4];
+        r.read_exact(&mut b)
+            .map_err(|_| self.error(place, at, "record cut off (truncated bag?)"))?;
+        Ok(u32::from_le_bytes(b))
+    }
+
+    /// Reads the records of `r` in `[start, end)`; chunks are allowed at the top level only.
+    fn scan<R: Read + Seek>(
+        &mut self,
+        r: &mut R,
+        start: u64,
+        end: u64,
+        place: Place,
+    ) -> Result<()> {
+        let mut pos = start;
+        r.seek(SeekFrom::Start(pos))
+            .map_err(|_| self.error(place, pos, "cannot seek"))?;
+        while pos < end {
+            if place == Place::Top && end - pos < 4 {
+                break;
+            }
+            let header_len = self.read_u32(r, place, pos)?;
+            if header_len > MAX_HEADER || u64::from(header_len) + 8 > end - pos {
+                return Err(self.error(
+                    place,
+                    pos,
+                    &format!("record header of {header_len} bytes"),
+                ));
+            }
+            let mut header = vec![0u8; header_len as usize];
+            r.read_exact(&mut header)
+                .map_err(|_| self.error(place, pos, "record header cut off"))?;
+            let data_len = self.read_u32(r, place, pos)?;
+            let data_start = pos + 8 + u64::from(header_len);
+            if u64::from(data_len) > end - data_start {
+                let whole = if place == Place::Top { "file" } else { "chunk" };
+                return Err(self.error(
+                    place,
+                    pos,
+                    &format!(
+                        "record data of {data_len} bytes overruns the {whole} (truncated bag?)"
+                    ),
+                ));
+            }
+            let f = fields(&header).map_err(|e| self.error(place, pos, &e.to_string()))?;
+            let op = f.get("op").and_then(|v| v.first().copied());
+            let next = data_start + u64::from(data_len);
+            match op {
+                Some(OP_CHUNK) if place == Place::Top => {
+                    self.chunk(r, &f, pos, data_start, data_len)?;
+                }
+                Some(OP_CONNECTION) => {
+                    let id = field_u32(&f, "conn")
+                        .map_err(|e| self.error(place, pos, &e.to_string()))?;
+                    let mut data = vec![0u8; data_len as usize];
+                    r.read_exact(&mut data)
+                        .map_err(|_| self.error(place, pos, "connection cut off"))?;
+                    let c = fields(&data).map_err(|e| self.error(place, pos, &e.to_string()))?;
+                    let topic = field_str(&f, "topic")
+                        .or_else(|_| field_str(&c, "topic"))
+                        .map_err(|e| self.error(place, pos, &e.to_string()))?;
+                    let connection = Connection {
+                        id,
+                        topic,
+                        message_type: field_str(&c, "type").unwrap_or_default(),
+                        md5sum: field_str(&c, "md5sum").unwrap_or_default(),
+                    };
+                    self.connections.insert(id, connection);
+                }
+                Some(OP_MESSAGE) => {
+                    let connection = field_u32(&f, "conn")
+                        .map_err(|e| self.error(place, pos, &e.to_string()))?;
+                    let time = match f.get("time") {
+                        Some(v) if v.len() == 8 => Time {
+                            sec: i32::from_le_bytes([v[0], v[1], v[2], v[3]]),
+                            nanosec: u32::from_le_bytes([v[4], v[5], v[6], v[7]]),
+                        },
+                        _ => {
+                            return Err(self.error(place, pos, "message without an 8-byte `time`"))
+                        }
+                    };
+                    self.messages.push(MessageRef {
+                        connection,
+                        time,
+                        offset: data_start,
+                        len: data_len,
+                        chunk: match place {
+                            Place::Decompressed(k) => Some(k),
+                            Place::Top | Place::InFileChunk => None,
+                        },
+                    });
+                }
+                Some(OP_BAG_HEADER) | Some(_) => {}
+                None => return Err(self.error(place, pos, "record without `op`")),
+            }
+            pos = next;
+            r.seek(SeekFrom::Start(pos))
+                .map_err(|_| self.error(place, pos, "cannot seek"))?;
+        }
+        Ok(())
+    }
+
+    /// Indexes the records of the chunk record at `pos` (its header fields `f`, its data of
+    /// `data_len` bytes at `data_start` in `r`).
+    fn chunk<R: Read + Seek>(
+        &mut self,
+        r: &mut R,
+        f: &BTreeMap<String, Vec<u8>>,
+        pos: u64,
+        data_start: u64,
+        data_len: u32,
+    ) -> Result<()> {
+        let index = u32::try_from(self.chunks.len())
+            .map_err(|_| self.error(Place::Top, pos, "more than 2^32 chunks"))?;
+        let name = f.get("compression").map(Vec::as_slice).unwrap_or_default();
+        let compression = Compression::parse(name).ok_or_else(|| {
+            self.error(
+                Place::Top,
+                pos,
+                &format!(
+                    "chunk {index} is compressed with {:?}; this reader reads none, bz2 and lz4 \
+                     chunks (`rosbag decompress` rewrites the bag uncompressed)",
+                    String::from_utf8_lossy(name)
+                ),
+            )
+        })?;
+        let size = match compression {
+            Compression::None => data_len,
+            _ => field_u32(f, "size").map_err(|e| {
+                self.error(
+                    Place::Top,
+                    pos,
+                    &format!("{} chunk {index}: {e}", compression.name()),
+                )
+            })?,
+        };
+        self.chunks.push(Chunk {
+            record: pos,
+            data: data_start,
+            len: data_len,
+            size,
+            compression,
+        });
+        if compression == Compression::None {
+            return self.scan(
+                r,
+                data_start,
+                data_start + u64::from(data_len),
+                Place::InFileChunk,
+            );
+        }
+        let mut data = vec![0u8; data_len as usize];
+        r.read_exact(&mut data)
+            .map_err(|_| self.error(Place::Top, pos, "chunk data cut off"))?;
+        let records = compression.decompress(&data, size).map_err(|e| {
+            let chunk = &self.chunks[index as usize];
+            bag_error(self.path, format!("{}: {e}", chunk_name(index, chunk)))
+        })?;
+        drop(data);
+        self.scan(
+            &mut Cursor::new(&records),
+            0,
+            records.len() as u64,
+            Place::Decompressed(index),
+        )
+    }
+}
+
 impl Bag {
     /// Opens and indexes a bag.
     pub fn open(path: impl AsRef<Path>) -> Result<Self> {
@@ -123,126 +437,42 @@ impl Bag {
         };
         let file = File::open(&path).map_err(io)?;
         let size = file.metadata().map_err(io)?.len();
-        let mut bag = Self {
-            path: path.clone(),
-            file: BufReader::with_capacity(1 << 16, file),
+        let mut file = BufReader::with_capacity(1 << 16, file);
+        let mut magic = [0u8; 13];
+        file.read_exact(&mut magic)
+            .map_err(|_| bag_error(&path, "at byte 0: shorter than the bag magic line".into()))?;
+        if magic != MAGIC {
+            return Err(bag_error(
+                &path,
+                "at byte 0: not a ROS bag v2.0 (magic line `#ROSBAG V2.0` missing)".into(),
+            ));
+        }
+        let mut indexer = Indexer {
+            path: &path,
             connections: BTreeMap::new(),
             messages: Vec::new(),
+            chunks: Vec::new(),
         };
-        let mut magic = [0u8; 13];
-        bag.file
-            .read_exact(&mut magic)
-            .map_err(|_| bag.error(0, "shorter than the bag magic line"))?;
-        if magic != MAGIC {
-            return Err(bag.error(0, "not a ROS bag v2.0 (magic line `#ROSBAG V2.0` missing)"));
-        }
-        bag.scan(13, size, true)?;
-        bag.messages.sort_by_key(|m| (m.time.as_nanos(), m.offset));
-        Ok(bag)
+        indexer.scan(&mut file, 13, size, Place::Top)?;
+        let Indexer {
+            connections,
+            mut messages,
+            chunks,
+            ..
+        } = indexer;
+        messages.sort_by_key(|m| (m.time.as_nanos(), storage_order(&chunks, m)));
+        Ok(Self {
+            path,
+            file,
+            connections,
+            messages,
+            chunks,
+            cache: Vec::new(),
+        })
     }
 
     fn error(&self, offset: u64, reason: &str) -> RosError {
-        RosError::Bag {
-            path: self.path.clone(),
-            reason: format!("at byte {offset}: {reason}"),
-        }
-    }
-
-    fn read_u32(&mut self, at: u64) -> Result<u32> {
-        let mut b = [0u8; 4];
-        self.file
-            .read_exact(&mut b)
-            .map_err(|_| self.error(at, "record cut off (truncated bag?)"))?;
-        Ok(u32::from_le_bytes(b))
-    }
-
-    /// Reads records in `[start, end)`; `top` allows chunks.
-    fn scan(&mut self, start: u64, end: u64, top: bool) -> Result<()> {
-        let mut pos = start;
-        self.file
-            .seek(SeekFrom::Start(pos))
-            .map_err(|_| self.error(pos, "cannot seek"))?;
-        while pos < end {
-            if top && end - pos < 4 {
-                break;
-            }
-            let header_len = self.read_u32(pos)?;
-            if header_len > MAX_HEADER || u64::from(header_len) + 8 > end - pos {
-                return Err(self.error(pos, &format!("record header of {header_len} bytes")));
-            }
-            let mut header = vec![0u8; header_len as usize];
-            self.file
-                .read_exact(&mut header)
-                .map_err(|_| self.error(pos, "record header cut off"))?;
-            let data_len = self.read_u32(pos)?;
-            let data_start = pos + 8 + u64::from(header_len);
-            if u64::from(data_len) > end - data_start {
-                return Err(self.error(
-                    pos,
-                    &format!("record data of {data_len} bytes overruns the file (truncated bag?)"),
-                ));
-            }
-            let f = fields(&header).map_err(|e| self.error(pos, &e.to_string()))?;
-            let op = f.get("op").and_then(|v| v.first().copied());
-            let next = data_start + u64::from(data_len);
-            match op {
-                Some(OP_CHUNK) if top => {
-                    let compression = field_str(&f, "compression").unwrap_or_default();
-                    if compression != "none" {
-                        return Err(self.error(
-                            pos,
-                            &format!(
-                                "chunk compressed with {compression:?}; run `rosbag decompress` \
-                                 on the bag first"
-                            ),
-                        ));
-                    }
-                    self.scan(data_start, next, false)?;
-                }
-                Some(OP_CONNECTION) => {
-                    let id = field_u32(&f, "conn").map_err(|e| self.error(pos, &e.to_string()))?;
-                    let mut data = vec![0u8; data_len as usize];
-                    self.file
-                        .read_exact(&mut data)
-                        .map_err(|_| self.error(pos, "connection cut off"))?;
-                    let c = fields(&data).map_err(|e| self.error(pos, &e.to_string()))?;
-                    let topic = field_str(&f, "topic")
-                        .or_else(|_| field_str(&c, "topic"))
-                        .map_err(|e| self.error(pos, &e.to_string()))?;
-                    let connection = Connection {
-                        id,
-                        topic,
-                        message_type: field_str(&c, "type").unwrap_or_default(),
-                        md5sum: field_str(&c, "md5sum").unwrap_or_default(),
-                    };
-                    self.connections.insert(id, connection);
-                }
-                Some(OP_MESSAGE) => {
-                    let connection =
-                        field_u32(&f, "conn").map_err(|e| self.error(pos, &e.to_string()))?;
-                    let time = match f.get("time") {
-                        Some(v) if v.len() == 8 => Time {
-                            sec: i32::from_le_bytes([v[0], v[1], v[2], v[3]]),
-                            nanosec: u32::from_le_bytes([v[4], v[5], v[6], v[7]]),
-                        },
-                        _ => return Err(self.error(pos, "message without an 8-byte `time`")),
-                    };
-                    self.messages.push(MessageRef {
-                        connection,
-                        time,
-                        offset: data_start,
-                        len: data_len,
-                    });
-                }
-                Some(OP_BAG_HEADER) | Some(_) => {}
-                None => return Err(self.error(pos, "record without `op`")),
-            }
-            pos = next;
-            self.file
-                .seek(SeekFrom::Start(pos))
-                .map_err(|_| self.error(pos, "cannot seek"))?;
-        }
-        Ok(())
+        bag_error(&self.path, format!("at byte {offset}: {reason}"))
     }
 
     /// The bag's path.
@@ -258,6 +488,11 @@ impl Bag {
     /// Every message, by receive time.
     pub fn messages(&self) -> &[MessageRef] {
         &self.messages
+    }
+
+    /// The compression of each chunk, in file order (empty for a bag without chunks).
+    pub fn chunk_compressions(&self) -> Vec<Compression> {
+        self.chunks.iter().map(|c| c.compression).collect()
     }
 
     /// Messages on `topic`, by receive time.
@@ -285,23 +520,72 @@ impl Bag {
 
     /// A message's bytes (ROS 1 wire format).
     pub fn read(&mut self, m: &MessageRef) -> Result<Vec<u8>> {
-        let mut data = vec![0u8; m.len as usize];
-        self.file
-            .seek(SeekFrom::Start(m.offset))
-            .and_then(|_| self.file.read_exact(&mut data))
-            .map_err(|_| self.error(m.offset, "message data unreadable"))?;
-        Ok(data)
+        self.read_prefix(m, m.len as usize)
+    }
+
+    /// The decompressed records of chunk `k` (decompressed again unless cached).
+    fn chunk_records(&mut self, k: u32) -> Result<&[u8]> {
+        if let Some(i) = self.cache.iter().position(|c| c.0 == k) {
+            let entry = self.cache.remove(i);
+            self.cache.push(entry);
+        } else {
+            let Some(&chunk) = self.chunks.get(k as usize) else {
+                return Err(bag_error(
+                    &self.path,
+                    format!("chunk {k} of a bag with {} chunks", self.chunks.len()),
+                ));
+            };
+            let mut data = vec![0u8; chunk.len as usize];
+            self.file
+                .seek(SeekFrom::Start(chunk.data))
+                .and_then(|_| self.file.read_exact(&mut data))
+                .map_err(|_| self.error(chunk.record, "chunk data unreadable"))?;
+            let records = chunk
+                .compression
+                .decompress(&data, chunk.size)
+                .map_err(|e| bag_error(&self.path, format!("{}: {e}", chunk_name(k, &chunk))))?;
+            if self.cache.len() >= CHUNK_CACHE {
+                self.cache.remove(0);
+            }
+            self.cache.push((k, records));
+        }
+        match self.cache.last() {
+            Some((_, records)) => Ok(records),
+            None => Err(bag_error(&self.path, format!("chunk {k} not cached"))),
+        }
     }
 
     /// The first `n` bytes of a message (at most its length).
     fn read_prefix(&mut self, m: &MessageRef, n: usize) -> Result<Vec<u8>> {
         let n = n.min(m.len as usize);
-        let mut data = vec![0u8; n];
-        self.file
-            .seek(SeekFrom::Start(m.offset))
-            .and_then(|_| self.file.read_exact(&mut data))
-            .map_err(|_| self.error(m.offset, "message data unreadable"))?;
-        Ok(data)
+        match m.chunk {
+            None => {
+                let mut data = vec![0u8; n];
+                self.file
+                    .seek(SeekFrom::Start(m.offset))
+                    .and_then(|_| self.file.read_exact(&mut data))
+                    .map_err(|_| self.error(m.offset, "message data unreadable"))?;
+                Ok(data)
+            }
+            Some(k) => {
+                let data = usize::try_from(m.offset).ok().and_then(|start| {
+                    Some(self.chunk_records(k).ok()?.get(start..start + n)?.to_vec())
+                });
+                data.ok_or_else(|| {
+                    let name = self
+                        .chunks
+                        .get(k as usize)
+                        .map_or_else(|| format!("chunk {k}"), |c| chunk_name(k, c));
+                    bag_error(
+                        &self.path,
+                        format!(
+                            "{name}: message data at byte {} of its records unreadable",
+                            m.offset
+                        ),
+                    )
+                })
+            }
+        }
     }
 
     /// The header stamp of a message whose type starts with a `std_msgs/Header`.
@@ -314,6 +598,26 @@ impl Bag {
             sec: i32::from_le_bytes([b[4], b[5], b[6], b[7]]),
             nanosec: u32::from_le_bytes([b[8], b[9], b[10], b[11]]),
         })
+    }
+
+    /// The header stamps of `refs` (as [`Bag::header_stamp`]), read in file order so that
+    /// each compressed chunk is decompressed once.
+    pub fn header_stamps(&mut self, refs: &[MessageRef]) -> Result<Vec<Time>> {
+        let mut order: Vec<usize> = (0..refs.len()).collect();
+        order.sort_by_key(|&i| storage_order(&self.chunks, &refs[i]));
+        let mut out = vec![Time::default(); refs.len()];
+        for i in order {
+            out[i] = self.header_stamp(&refs[i])?;
+        }
+        Ok(out)
+    }
+}
+
+/// A message's place in the file: its chunk's data offset (compressed chunks) or its own.
+fn storage_order(chunks: &[Chunk], m: &MessageRef) -> (u64, u64) {
+    match m.chunk.and_then(|k| chunks.get(k as usize)) {
+        Some(c) => (c.data, m.offset),
+        None => (m.offset, 0),
     }
 }
 
@@ -388,10 +692,13 @@ impl RgbdBag {
             }
         }
         let stamped = |bag: &mut Bag, topic: &str| -> Result<Vec<(MessageRef, f64)>> {
-            bag.messages_on(topic)
+            let refs = bag.messages_on(topic);
+            let stamps = bag.header_stamps(&refs)?;
+            Ok(refs
                 .into_iter()
-                .map(|m| Ok((m, bag.header_stamp(&m)?.as_secs_f64())))
-                .collect()
+                .zip(stamps)
+                .map(|(m, t)| (m, t.as_secs_f64()))
+                .collect())
         };
         let rgb = stamped(&mut bag, &topics.rgb)?;
         let depth = stamped(&mut bag, &topics.depth)?;
@@ -537,17 +844,36 @@ mod tests {
         let err = Bag::open(write("magic.bag", b"#ROSBAG V1.2\n")).expect_err("magic");
         assert!(err.to_string().contains("v2.0"), "{err}");
         let conn = 0u32.to_le_bytes();
-        let mut bytes = MAGIC.to_vec();
-        bytes.extend(record(
-            &[
-                ("op", &[OP_CHUNK]),
-                ("compression", b"bz2"),
-                ("size", &conn),
-            ],
-            &[0; 8],
-        ));
-        let err = Bag::open(write("bz2.bag", &bytes)).expect_err("bz2");
-        assert!(err.to_string().contains("rosbag decompress"), "{err}");
+        // A compression this reader does not know names the chunk and where it starts.
+        let chunk_of = |compression: &[u8], size: u32, data: &[u8]| {
+            let mut bytes = MAGIC.to_vec();
+            bytes.extend(record(
+                &[
+                    ("op", &[OP_CHUNK]),
+                    ("compression", compression),
+                    ("size", &size.to_le_bytes()),
+                ],
+                data,
+            ));
+            bytes
+        };
+        let err = Bag::open(write("zstd.bag", &chunk_of(b"zstd", 8, &[0; 8]))).expect_err("zstd");
+        let text = err.to_string();
+        assert!(text.contains("zstd.bag"), "{text}");
+        assert!(text.contains("at byte 13: chunk 0"), "{text}");
+        assert!(text.contains("\"zstd\""), "{text}");
+        assert!(text.contains("rosbag decompress"), "{text}");
+        // Data that are not what the header says they are name the chunk.
+        for (name, file) in [(&b"bz2"[..], "bz2.bag"), (&b"lz4"[..], "lz4.bag")] {
+            let err = Bag::open(write(file, &chunk_of(name, 8, &[0; 8]))).expect_err("garbage");
+            let text = err.to_string();
+            let want = format!(
+                "chunk 0 ({}, record at byte 13)",
+                String::from_utf8_lossy(name)
+            );
+            assert!(text.contains(&want), "{text}");
+            assert!(text.contains("do not decompress"), "{text}");
+        }
         let mut bytes = MAGIC.to_vec();
         let msg = record(
             &[("op", &[OP_MESSAGE]), ("conn", &conn), ("time", &[0; 8])],
