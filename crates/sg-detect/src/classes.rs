@@ -478,13 +478,11 @@ fn relocate_config_error(error: DetectError, path: Option<&Path>) -> DetectError
 }
 
 fn parse_yaml(yaml: &str, path: Option<&Path>) -> Result<ClassTableYaml, DetectError> {
-    serde_yaml::from_str(yaml).map_err(|e| {
-        let location = e
-            .location()
-            .map(|l| format!("line {}, column {}: ", l.line(), l.column()))
-            .unwrap_or_default();
-        DetectError::config(path, format!("{location}{e}"))
-    })
+    let mut options = serde_saphyr::Options::default();
+    // A one-line message (with the line and column) rather than a source snippet.
+    options.with_snippet = false;
+    serde_saphyr::from_str_with_options(yaml, options)
+        .map_err(|e| DetectError::config(path, e.to_string()))
 }
 
 /// Schema of the class-table YAML.

@@ -81,7 +81,11 @@ pub fn read_map_with_frame(
         path: yaml_path.to_path_buf(),
         message,
     };
-    let extra: ExtraKeys = serde_yaml::from_str(&text).map_err(|e| yaml_error(e.to_string()))?;
+    let mut options = serde_saphyr::Options::default();
+    // A one-line message (with the line and column) rather than a source snippet.
+    options.with_snippet = false;
+    let extra: ExtraKeys = serde_saphyr::from_str_with_options(&text, options)
+        .map_err(|e| yaml_error(e.to_string()))?;
     if let Some(mode) = extra.mode.as_deref().filter(|m| *m != "trinary") {
         return Err(yaml_error(format!(
             "mode \"{mode}\" is not supported (only trinary)"

@@ -173,6 +173,15 @@ fn bad_files_are_errors_naming_the_file() {
         "image: map.pgm\nresolution: 0.05\norigin: [0, 0, 0]\ngrid_from_world: [1, 2]\n",
         "grid_from_world",
     );
+    // A key of the wrong type and a YAML syntax error name the line.
+    refused(
+        "image: map.pgm\nresolution: 0.05\norigin: [0, 0, 0]\ngrid_from_world: {a: 1}\n",
+        "line 4",
+    );
+    refused(
+        "image: map.pgm\nresolution: 0.05\nmode: [trinary\norigin: [0, 0, 0]\n",
+        "invalid map YAML",
+    );
     // sg-semantic's file with the centre key misspelt.
     write_objects(dir.path());
     let text = std::fs::read_to_string(dir.path().join("objects.json")).expect("json");
