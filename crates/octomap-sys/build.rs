@@ -3,6 +3,11 @@
 fn main() {
     println!("cargo:rerun-if-changed=shim/octomap_shim.cpp");
     println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-env-changed=DOCS_RS");
+    // docs.rs has no liboctomap; documentation needs no native code (nothing is linked).
+    if std::env::var_os("DOCS_RS").is_some() {
+        return;
+    }
     let library = match pkg_config::Config::new()
         .atleast_version("1.9")
         .cargo_metadata(false)
