@@ -269,6 +269,15 @@ fn main() {
         };
         e(b).total_cmp(&e(a))
     });
+    let mut fit_times: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.report.search.flow_prior.is_some())
+        .map(|r| r.report.times.flow_prior.as_secs_f64() * 1e3)
+        .collect();
+    fit_times.sort_by(f64::total_cmp);
+    if let Some(median) = fit_times.get(fit_times.len() / 2) {
+        println!("flow prior fit: median {median:.3} ms per frame");
+    }
     println!("live keyframes after each pass: {keyframes_after_pass:?}");
     println!("frames with the largest relative error (rotation deg / translation cm):");
     for r in by_error.iter().take(worst) {

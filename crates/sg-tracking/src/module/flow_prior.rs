@@ -33,6 +33,9 @@ pub struct FlowPriorSettings {
     pub min_inliers: usize,
     /// Share of the flow pairs with depth that must be inliers (0.5).
     pub min_inlier_ratio: f64,
+    /// Flow pairs with depth used at most: above it every k-th pair is kept, evenly over the
+    /// keypoints (300; the pose has 6 degrees of freedom, the cost grows with the pairs).
+    pub max_pairs: usize,
 }
 
 impl Default for FlowPriorSettings {
@@ -40,6 +43,7 @@ impl Default for FlowPriorSettings {
         Self {
             min_inliers: 30,
             min_inlier_ratio: 0.5,
+            max_pairs: 300,
         }
     }
 }
@@ -69,7 +73,7 @@ pub fn fit_flow_prior(
 ) -> Option<FlowPrior> {
     let camera = &frame.calibration.camera;
     let sigma2 = &frame.calibration.pyramid.level_sigma2;
-    let observations: Vec<PoseObservation> = previous_positions
+    let mut observations: Vec<PoseObservation> = previous_positions
         .iter()
         .enumerate()
         .filter_map(|(i, previous)| {
@@ -91,6 +95,10 @@ pub fn fit_flow_prior(
             })
         })
         .collect();
+    if settings.max_pairs > 0 && observations.len() > settings.max_pairs {
+        let stride = observations.len().div_ceil(settings.max_pairs);
+        observations = observations.into_iter().step_by(stride).collect();
+    }
     if observations.len() < settings.min_inliers {
         return None;
     }
@@ -212,8 +220,10 @@ mod tests {
     fn refuses_flow_that_does_not_fit_one_motion() {
         let (frame, positions) = scene(&motion(), 2);
         let identity = Isometry3::identity();
+        // Every pair, so that half of those fitted are wrong.
         let settings = FlowPriorSettings {
             min_inlier_ratio: 0.6,
+            max_pairs: 0,
             ..FlowPriorSettings::default()
         };
         let prior = fit_flow_prior(

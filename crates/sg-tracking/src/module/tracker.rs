@@ -204,6 +204,8 @@ impl Default for TrackerSettings {
 pub struct StageTimes {
     /// Feature extraction.
     pub orb: Duration,
+    /// The optical-flow pose prior's fit ([`crate::module::flow_prior`]).
+    pub flow_prior: Duration,
     /// Frame construction and first-stage matching (motion model / reference keyframe).
     pub matching: Duration,
     /// First-stage pose optimisation.
@@ -1021,9 +1023,11 @@ impl Tracker {
         };
 
         if self.state == TrackingState::Ok {
+            let t = Instant::now();
             report.search.flow_prior = previous_positions
                 .filter(|p| p.len() == frame.len())
                 .and_then(|p| self.flow_prior(&frame, p, timestamp));
+            times.flow_prior = t.elapsed();
         }
         if self.state == TrackingState::NotInitialized {
             if frame.depth_count() >= self.settings.min_init_features {
