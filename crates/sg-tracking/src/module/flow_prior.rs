@@ -208,9 +208,10 @@ mod tests {
         let error = truth.inverse() * prior.camera_from_world;
         assert!(error.translation.vector.norm() < 1e-6, "{error:?}");
         assert!(error.rotation.angle() < 1e-6, "{error:?}");
-        assert_eq!(prior.pairs, 500);
+        // 500 pairs, every 2nd kept; a third of those corrupted.
+        assert_eq!(prior.pairs, 250);
         assert!(
-            prior.inliers >= 330 && prior.inliers <= 334,
+            prior.inliers >= 160 && prior.inliers <= 170,
             "{}",
             prior.inliers
         );
