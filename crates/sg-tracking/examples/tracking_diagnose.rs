@@ -25,11 +25,14 @@ use nalgebra::Isometry3;
 use sg_dataset::TumSequence;
 use sg_geometry::trajectory::{evaluate, EvaluationOptions, StampedPose, Trajectory};
 use sg_geometry::RejectionMode;
+
+#[path = "../tests/common/fr1.rs"]
+mod fr1;
 use sg_geometry::RgbdCameraSettings;
 use sg_tracking::place::{RelocalisationSettings, Vocabulary};
 use sg_tracking::{
-    DepthImage, DynamicFeatureRejector, FirstStage, FrameReport, GrayImage, LocalMappingMode,
-    RejectorSettings, Tracker, TrackerSettings, TrackingState,
+    DynamicFeatureRejector, FirstStage, FrameReport, LocalMappingMode, RejectorSettings, Tracker,
+    TrackerSettings, TrackingState,
 };
 
 /// Rotation angle (degrees) and translation norm (metres) of `a^-1 b`.
@@ -112,22 +115,8 @@ fn main() {
             keyframes_after_pass.push(tracker.map().read().keyframe_count());
             last_pass = pass;
         }
-        let mut frame = sequence.load_frame(index).expect("frame loads");
-        let source_t = frame.timestamp;
-        frame.timestamp += pass as f64 * shift;
-        let grey = GrayImage::from_interleaved_rgb(
-            frame.rgb.width(),
-            frame.rgb.height(),
-            frame.rgb.as_raw(),
-            true,
-        )
-        .expect("grey");
-        let depth = DepthImage::new(
-            frame.depth.width(),
-            frame.depth.height(),
-            frame.depth.raw.as_raw().clone(),
-        )
-        .expect("depth");
+        let (grey, depth, source_t) = fr1::images(&sequence, index);
+        let timestamp = source_t + pass as f64 * shift;
         let report = match rejector.as_mut() {
             Some(rejector) => {
                 let mut features = tracker.extract(&grey).expect("features");
@@ -144,11 +133,11 @@ fn main() {
                 let flow = outcome.kept_previous_points();
                 features.retain_flagged(&outcome.keep);
                 tracker
-                    .track_features_with_flow(features, &depth, frame.timestamp, Some(&flow))
+                    .track_features_with_flow(features, &depth, timestamp, Some(&flow))
                     .expect("tracking runs")
             }
             None => tracker
-                .track_rgbd(&grey, &depth, frame.timestamp)
+                .track_rgbd(&grey, &depth, timestamp)
                 .expect("tracking runs"),
         };
         let truth = groundtruth
