@@ -100,23 +100,37 @@ fn sigterm_to_sg_slam_run_writes_every_output() {
     signal_to_sg_slam_run_writes_every_output("TERM");
 }
 
-/// Sends `signal` (a `kill -SIGNAL` name) to `sg-slam run` after 5 frames.
-fn signal_to_sg_slam_run_writes_every_output(signal: &str) {
-    let sequence = sequence();
-    let run_dir = sg_testdata::scratch_dir(&format!("system-stop-sig{signal}")).join("run");
+/// Starts `sg-slam run` on `sequence` into `run_dir` with its log on a pipe; returns the child
+/// and the log's lines.
+fn spawn_run(
+    sequence: &std::path::Path,
+    run_dir: &std::path::Path,
+    mode: &str,
+    detector: &str,
+) -> (
+    std::process::Child,
+    std::io::Lines<BufReader<std::process::ChildStderr>>,
+) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_sg-slam"))
         .args(["--log", "sg_slam=debug,warn", "run", "--no-progress"])
-        .args(["--mode", "sg", "--detector", "annotations"])
+        .args(["--mode", mode, "--detector", detector])
         .arg("--dataset")
         .arg(sequence)
         .arg("--out")
-        .arg(&run_dir)
+        .arg(run_dir)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("sg-slam starts");
     let stderr = child.stderr.take().expect("stderr");
-    let mut lines = BufReader::new(stderr).lines();
+    (child, BufReader::new(stderr).lines())
+}
+
+/// Sends `signal` (a `kill -SIGNAL` name) to `sg-slam run` after 5 frames.
+fn signal_to_sg_slam_run_writes_every_output(signal: &str) {
+    let sequence = sequence();
+    let run_dir = sg_testdata::scratch_dir(&format!("system-stop-sig{signal}")).join("run");
+    let (child, mut lines) = spawn_run(sequence, &run_dir, "sg", "annotations");
     // Wait until the run has tracked a few frames, then send the signal (SIGINT as a
     // terminal's Ctrl-C does, SIGTERM as `kill`, systemd or a batch scheduler does).
     let mut seen = Vec::new();
@@ -176,19 +190,7 @@ fn a_second_signal_exits_at_once_saying_what_was_written() {
 fn second_signal_attempt(attempt: usize) -> bool {
     let sequence = sequence();
     let run_dir = sg_testdata::scratch_dir(&format!("system-stop-twice-{attempt}")).join("run");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_sg-slam"))
-        .args(["--log", "sg_slam=debug,warn", "run", "--no-progress"])
-        .args(["--mode", "g", "--detector", "none"])
-        .arg("--dataset")
-        .arg(sequence)
-        .arg("--out")
-        .arg(&run_dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("sg-slam starts");
-    let stderr = child.stderr.take().expect("stderr");
-    let mut lines = BufReader::new(stderr).lines();
+    let (child, mut lines) = spawn_run(sequence, &run_dir, "g", "none");
     let kill = || {
         let status = Command::new("kill")
             .args(["-INT", &child.id().to_string()])
