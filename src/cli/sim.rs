@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use sg_sim::{
-    augment, AugmentOptions, Crowd, DepthNoise, Preset, SimOptions, Simulation, TrajectorySource,
+    augment, AugmentOptions, Crowd, DepthNoise, Placement, Preset, SimOptions, Simulation,
+    TrajectorySource,
 };
 
 /// Arguments of `sg-slam sim`.
@@ -31,6 +32,12 @@ pub struct SimArgs {
     /// Number of people composited into an augmented sequence.
     #[arg(long, default_value_t = 2)]
     pub actors: usize,
+    /// Augmented sequence: the people walk 0.8-2.5 m in front of the first camera and are
+    /// pasted over the real frames with their own depth (the TUM walking benchmark's
+    /// distances). Default: they walk on floor the real scene leaves free, drawn only where
+    /// nearer than the real surface.
+    #[arg(long, requires = "augment")]
+    pub in_front: bool,
     /// Shared data directory (real fr3 ground truths are replayed and its photos used as
     /// posters when present). Default: $SG_SHARED_DIR, else ../shared.
     #[arg(long)]
@@ -49,7 +56,7 @@ pub struct SimArgs {
     #[arg(long)]
     pub overwrite: bool,
     /// How close the walkers come: `fr3` (as in the real walking sequences, the default) or
-    /// `light` (farther, in and out of view: sg-sim's walking presets before 2026-12-13).
+    /// `light` (farther, in and out of view).
     #[arg(long, default_value = "fr3")]
     pub crowd: Crowd,
 }
@@ -67,6 +74,11 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
             seed: args.seed,
             frames: args.frames,
             overwrite: args.overwrite,
+            placement: if args.in_front {
+                Placement::in_front()
+            } else {
+                Placement::FreeFloor
+            },
             ..AugmentOptions::default()
         };
         if !args.builtin {

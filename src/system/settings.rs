@@ -9,6 +9,7 @@
 //! | `Rejection.lkWindow` / `Rejection.lkMaxLevel` | 21 / 2 | LK window side and top pyramid level (2 = 3 levels) |
 //! | `Rejection.maxPatchMad` | 25 | appearance check: largest mean absolute patch difference, grey levels |
 //! | `Rejection.fallbackRatio` | 0.1 | keep everything when fewer than this fraction of `nFeatures` survive |
+//! | `Rejection.holdFrames` | 1 | frames a person region is carried forward (moved with its flow) when the detector misses it |
 //! | `Rejection.overlapFlow` | 0 | 1: compute the LK flow on a second thread during ORB extraction (same result; slower on 2 cores while local mapping runs) |
 //! | `Detection.detector` | `auto` | `model` (CNN), `annotations` (the sequence's `annotations.json`), `none`; `auto`: annotations when the sequence has them, else the model |
 //! | `Detection.model` | (search path) | model directory or name for `model` |
@@ -290,7 +291,7 @@ fn checked(file: &SettingsFile, path: &Path, key: &str) -> anyhow::Result<Option
 }
 
 /// The sg-slam keys [`SystemSettings::from_file`] reads.
-pub const SG_SLAM_KEYS: [&str; 33] = [
+pub const SG_SLAM_KEYS: [&str; 34] = [
     "Rejection.mode",
     "Rejection.epsStd",
     "Rejection.lkWindow",
@@ -298,6 +299,7 @@ pub const SG_SLAM_KEYS: [&str; 33] = [
     "Rejection.maxPatchMad",
     "Rejection.fallbackRatio",
     "Rejection.overlapFlow",
+    "Rejection.holdFrames",
     "Detection.detector",
     "Detection.model",
     "Detection.scoreThreshold",
@@ -431,6 +433,9 @@ impl SystemSettings {
         }
         if let Some(v) = get("Rejection.overlapFlow")? {
             r.overlap_flow = v != 0.0;
+        }
+        if let Some(v) = get("Rejection.holdFrames")? {
+            r.segmentation.hold_frames = v as u32;
         }
 
         let d = &mut settings.detection;

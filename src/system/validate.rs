@@ -76,6 +76,7 @@ pub(super) const RANGES: &[(&str, Range)] = &[
     ("Rejection.maxPatchMad", Range::AboveUpTo(0.0, 255.0)),
     ("Rejection.fallbackRatio", Range::Closed(0.0, 1.0)),
     ("Rejection.overlapFlow", Range::Flag),
+    ("Rejection.holdFrames", Range::Int(0.0, 300.0)),
     ("Detection.scoreThreshold", Range::Closed(0.0, 1.0)),
     ("Detection.threads", Range::Int(1.0, 256.0)),
     (
@@ -172,6 +173,10 @@ impl SystemSettings {
             ("Rejection.lkMaxLevel", f64::from(r.lk_max_level)),
             ("Rejection.maxPatchMad", r.max_patch_mad),
             ("Rejection.fallbackRatio", r.classifier.fallback_ratio),
+            (
+                "Rejection.holdFrames",
+                f64::from(r.segmentation.hold_frames),
+            ),
             (
                 "Detection.scoreThreshold",
                 d.score_threshold.map_or(0.5, f64::from),

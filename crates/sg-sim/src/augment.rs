@@ -65,6 +65,38 @@ pub struct AugmentOptions {
     pub overwrite: bool,
     /// Where the photos for the people's clothes, faces and hair are read from.
     pub photos: PhotoSources,
+    /// Where the people walk and how they are drawn over the real frames.
+    pub placement: Placement,
+}
+
+/// Where the composited people walk.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Placement {
+    /// On floor the real scene leaves free (see the module documentation), drawn only where
+    /// they are nearer than the real surface: a scene a camera could see.
+    FreeFloor,
+    /// Close in front of the first camera, from `nearest` to `farthest` metres (the people
+    /// spread evenly over that range), drawn over the real frame with their own depth, as
+    /// people cut out of photographs and pasted in front of the scene. This is the dynamic
+    /// benchmark of the TUM walking sequences: people 0.8-2.5 m away who cover a large share
+    /// of the image, although in a room like fr1_xyz's such a person stands inside the desk.
+    InFront {
+        /// Distance of the nearest person's walking line (metres).
+        nearest: f64,
+        /// Distance of the farthest person's walking line (metres).
+        farthest: f64,
+    },
+}
+
+impl Placement {
+    /// People 0.8-2.5 m in front of the first camera (as in the TUM walking sequences),
+    /// pasted over the scene.
+    pub const fn in_front() -> Self {
+        Self::InFront {
+            nearest: 0.8,
+            farthest: 2.5,
+        }
+    }
 }
 
 /// Real surface points lower than this above the floor (the floor itself, cables, feet) do not
@@ -114,7 +146,31 @@ impl Default for AugmentOptions {
             max_distance: 4.0,
             overwrite: false,
             photos: PhotoSources::system(),
+            placement: Placement::FreeFloor,
         }
+    }
+}
+
+/// Horizontal half-width of the view per metre of distance (a TUM Kinect: 320 px / 517 px).
+const VIEW_HALF_WIDTH_PER_METRE: f64 = 0.62;
+
+/// The walk of a person placed in front of the camera, on the line through `centre` across
+/// the first view (`across`: a unit floor vector) at `distance`: a walker crosses the whole
+/// view and back; a stander stands inside the view, then walks out of it and back.
+fn in_front_route(
+    centre: Vector3<f64>,
+    across: Vector3<f64>,
+    distance: f64,
+    stands: bool,
+) -> Vec<[f64; 2]> {
+    let at = |offset: f64| {
+        let p = centre + across * (offset * distance * VIEW_HALF_WIDTH_PER_METRE);
+        [p.x, p.y]
+    };
+    if stands {
+        vec![at(0.25), at(2.0)]
+    } else {
+        vec![at(-1.4), at(1.4)]
     }
 }
 
@@ -187,7 +243,18 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0x0a06_3e47);
     let camera = settings.camera;
     let factor = settings.depth_map_factor;
-    let occupancy = if options.body_radius > 0.0 {
+    let in_front = match options.placement {
+        Placement::FreeFloor => None,
+        Placement::InFront { nearest, farthest } => {
+            if !(nearest > 0.0 && farthest >= nearest && farthest.is_finite()) {
+                return Err(SimError::InvalidParameter(format!(
+                    "in-front placement needs 0 < nearest <= farthest, got {nearest}..{farthest}"
+                )));
+            }
+            Some((nearest, farthest))
+        }
+    };
+    let occupancy = if options.body_radius > 0.0 && in_front.is_none() {
         let stride = (count / OCCUPANCY_SAMPLE_FRAMES).max(1);
         let mut grid = FloorGrid::new(c0.x, c0.y);
         for index in (0..count).step_by(stride) {
@@ -226,7 +293,19 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
     }
     let mut people = Vec::new();
     for k in 0..options.actors {
-        let preferred = 1.3 + 0.5 * (k % 3) as f64 + rng.random_range(-0.1..0.1);
+        let preferred = match in_front {
+            // Spread over the range; the jitter keeps two people off the same line.
+            Some((nearest, farthest)) => {
+                let share = if options.actors > 1 {
+                    k as f64 / (options.actors - 1) as f64
+                } else {
+                    0.5
+                };
+                let jitter = rng.random_range(-0.05..0.05);
+                (nearest + share * (farthest - nearest) + jitter).clamp(nearest, farthest)
+            }
+            None => 1.3 + 0.5 * (k % 3) as f64 + rng.random_range(-0.1..0.1),
+        };
         let half_width = 0.9 + 0.25 * k as f64 + rng.random_range(0.0..0.3);
         let side = if k % 2 == 0 { 1.0 } else { -1.0 };
         let line = |distance: f64| {
@@ -242,6 +321,14 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
         // from near an end of the nearest line (from the preferred distance outwards) that has
         // one.
         let mut route = vec![a, b];
+        if in_front.is_some() {
+            route = in_front_route(
+                c0 + forward * preferred,
+                right * side,
+                preferred,
+                k % 2 == 1,
+            );
+        }
         if let Some((grid, clear)) = &occupancy {
             let mut distance = preferred;
             while distance <= options.max_distance.max(preferred) + 1e-9 {
@@ -344,7 +431,8 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
                 0
             };
             let real_metres = f64::from(real) / factor;
-            if real == 0 || f64::from(rendered.depth[i]) < real_metres {
+            let pasted = in_front.is_some() && person_raw > 0;
+            if pasted || real == 0 || f64::from(rendered.depth[i]) < real_metres {
                 let (x, y) = ((i % w as usize) as u32, (i / w as usize) as u32);
                 rgb.put_pixel(
                     x,

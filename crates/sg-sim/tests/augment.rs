@@ -1,7 +1,7 @@
 //! Augmenting the real fr1/xyz sequence with people (needs the shared data).
 
 use sg_dataset::{Annotations, TumSequence};
-use sg_sim::{augment, AugmentOptions};
+use sg_sim::{augment, AugmentOptions, Placement};
 
 #[test]
 fn people_are_composited_by_depth_test_into_fr1_xyz() {
@@ -145,5 +145,81 @@ fn people_walk_in_the_free_space_of_the_real_scene() {
     assert!(
         by_distance > 4.0 * free.max(0.002),
         "the measure tells the placements apart: {by_distance:.4} against {free:.4}"
+    );
+}
+
+#[test]
+fn people_in_front_are_pasted_with_their_own_depth_at_their_distances() {
+    let source = sg_testdata::require("data/tum/fr1_xyz");
+    let out = sg_testdata::scratch_dir("sg-sim-augment-in-front");
+    let (nearest, farthest) = (0.8, 2.5);
+    let options = AugmentOptions {
+        actors: 3,
+        seed: 4,
+        frames: Some(60),
+        placement: Placement::InFront { nearest, farthest },
+        ..AugmentOptions::default()
+    };
+    augment(&source, &out, &options).expect("augment");
+    let settings = sg_geometry::RgbdCameraSettings::tum_freiburg1();
+    let real = TumSequence::open(&source).expect("source");
+    let augmented = TumSequence::open(&out).expect("output");
+    let mut truth: Vec<(f64, nalgebra::Isometry3<f64>)> = real
+        .groundtruth()
+        .expect("ground truth")
+        .poses
+        .iter()
+        .map(|p| (p.timestamp, p.pose))
+        .collect();
+    truth.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let first = sg_sim::augment::interpolate(&truth, real.load_frame(0).unwrap().timestamp)
+        .expect("first pose");
+    // The walking lines lie `nearest..farthest` in front of the first camera along its
+    // horizontal viewing direction; a body point is within a body's half depth and a walker's
+    // reach of its line, so its horizontal distance ahead of the first camera is bounded.
+    let forward = first.rotation * nalgebra::Vector3::z();
+    let forward = nalgebra::Vector3::new(forward.x, forward.y, 0.0).normalize();
+    let (mut person_pixels, mut pasted_over_nearer, mut covered) = (0usize, 0usize, 0usize);
+    for index in (0..augmented.len()).step_by(6) {
+        let a = real.load_frame(index).expect("real frame");
+        let b = augmented.load_frame(index).expect("augmented frame");
+        let mocap_from_camera = sg_sim::augment::interpolate(&truth, a.timestamp).expect("pose");
+        let mask = image::open(out.join(format!("masks/{:.6}.png", a.timestamp)))
+            .expect("mask")
+            .to_luma8();
+        for (x, y, m) in mask.enumerate_pixels() {
+            let (da, db) = (
+                a.depth.raw.get_pixel(x, y)[0],
+                b.depth.raw.get_pixel(x, y)[0],
+            );
+            if m[0] != 255 {
+                assert_eq!(da, db, "unmasked depth unchanged at {x},{y}");
+                assert_eq!(a.rgb.get_pixel(x, y), b.rgb.get_pixel(x, y));
+                continue;
+            }
+            covered += 1;
+            assert!(db > 0, "a pasted person has depth at {x},{y}");
+            let depth = f64::from(db) / settings.depth_map_factor;
+            let point = mocap_from_camera
+                * settings
+                    .camera
+                    .back_project(&nalgebra::Point2::new(f64::from(x), f64::from(y)), depth);
+            let ahead = (point.coords - first.translation.vector).dot(&forward);
+            assert!(
+                ahead > nearest - 0.45 && ahead < farthest + 0.45,
+                "pixel {x},{y} of frame {index}: a person {ahead:.2} m ahead of the first camera"
+            );
+            person_pixels += 1;
+            pasted_over_nearer += usize::from(da > 0 && da < db);
+        }
+    }
+    assert!(
+        covered > 20_000,
+        "people are visible ({covered} px in 10 frames)"
+    );
+    // Pasted, not depth-tested: in fr1_xyz's room the desk is nearer than some of them.
+    assert!(
+        pasted_over_nearer > 0,
+        "some of {person_pixels} person pixels lie over a nearer real surface"
     );
 }
