@@ -36,6 +36,7 @@
 //! motions of the first and the last keyframe that saw it (its extent cells with it).
 
 mod input_checks;
+mod masks;
 pub mod map_file;
 pub mod outputs;
 mod report;
@@ -51,6 +52,8 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
+use masks::{DynamicMasks, MaskTotals};
+use sg_tracking::rejection::MaskScore;
 use crossbeam_channel::{bounded, Receiver, Sender};
 use nalgebra::{Isometry3, Point3, Vector3};
 use sg_detect::{
@@ -226,6 +229,9 @@ pub struct FrameRecord {
     pub detection_wait: Duration,
     /// Time the tracking thread waited for the frame to be loaded (set by [`run_sequence`]).
     pub load_wait: Duration,
+    /// The rejection scored against the frame's ground-truth dynamic mask
+    /// ([`System::track_with_mask`]; `None` without a mask).
+    pub mask_score: Option<MaskScore>,
 }
 
 impl FrameRecord {
@@ -323,7 +329,11 @@ pub struct RejectionTotals {
     pub detector_failures: usize,
     /// Per-frame time of the rejection stage, ms.
     pub time_ms: Option<Percentiles>,
+    /// The rejected keypoints scored against the sequence's ground-truth dynamic masks
+    /// (`masks.txt`, as sg-sim writes them), over the frames that have one.
+    pub against_masks: Option<MaskTotals>,
 }
+
 
 /// Counters of the detection thread over a run.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
@@ -906,7 +916,23 @@ impl System {
         frame_id: u64,
         timestamp: f64,
         rgb: Arc<RgbImage>,
+        depth: Vec<u16>,
+    ) -> anyhow::Result<&FrameRecord> {
+        self.track_with_mask(frame_id, timestamp, rgb, depth, None)
+    }
+
+    /// [`track`](Self::track) with the frame's ground-truth dynamic mask (`> 127` where a
+    /// moving object is the nearest surface, as sg-sim writes `masks/`): the rejected
+    /// keypoints are scored against it ([`FrameRecord::mask_score`]). The mask is for scoring
+    /// only and does not change what is tracked; one of another size than the frame is
+    /// ignored.
+    pub fn track_with_mask(
+        &mut self,
+        frame_id: u64,
+        timestamp: f64,
+        rgb: Arc<RgbImage>,
         mut depth: Vec<u16>,
+        mask: Option<&image::GrayImage>,
     ) -> anyhow::Result<&FrameRecord> {
         self.started.get_or_insert_with(Instant::now);
         self.input_checks.check_depth(
@@ -964,6 +990,24 @@ impl System {
                 }
             }
         }
+        let mask_score = mask.filter(|m| m.dimensions() == (w, h)).map(|mask| {
+            let mut score = MaskScore::default();
+            for (i, k) in features.keypoints.iter().enumerate() {
+                score.add(
+                    mask,
+                    k.x,
+                    k.y,
+                    outcome.keep[i],
+                    outcome
+                        .labels
+                        .get(i)
+                        .copied()
+                        .unwrap_or(sg_geometry::FeatureLabel::Static),
+                    outcome.layers.get(i).copied(),
+                );
+            }
+            score
+        });
         let flow = outcome.kept_previous_points();
         features.retain_flagged(&outcome.keep);
         let mut report = self
@@ -1012,6 +1056,7 @@ impl System {
             detector_time: found.detector_time,
             detection_wait,
             load_wait: Duration::ZERO,
+            mask_score,
         });
         self.last_tracked = Some(Instant::now());
         if self.records.len() % 100 == 1 {
@@ -1168,6 +1213,7 @@ impl System {
                 0
             },
             time_ms: (!records.is_empty()).then(|| stage(&|r| r.rejection.time)),
+            against_masks: MaskTotals::of(records),
         };
         let ran: Vec<f64> = records
             .iter()
@@ -1297,10 +1343,16 @@ fn frames_csv(records: &[FrameRecord]) -> String {
          appearance_rejected,regions,f_inliers,no_previous_frame,fit_fallback,survivor_fallback,\
          detections,detection_status,keypoints_with_depth,inliers,keyframe,new_segment,\
          load_wait_ms,orb_ms,detection_wait_ms,detector_ms,rejection_ms,lk_ms,lk_wait_ms,\
-         classify_ms,matching_ms,pose_ms,local_map_ms,keyframe_ms,tracking_ms\n",
+         classify_ms,matching_ms,pose_ms,local_map_ms,keyframe_ms,tracking_ms,mask_tp,mask_fp,\
+         mask_fn\n",
     );
     for r in records {
         let (t, j) = (&r.report.times, &r.rejection);
+        let mask = |count: fn(&MaskScore) -> usize| {
+            r.mask_score
+                .as_ref()
+                .map_or(String::new(), |m| count(m).to_string())
+        };
         let status = match &r.detection_status {
             DetectionStatus::Ok => "ok",
             DetectionStatus::Failed { .. } => "failed",
@@ -1312,7 +1364,7 @@ fn frames_csv(records: &[FrameRecord]) -> String {
         };
         let _ = writeln!(
             csv,
-            "{},{},{:?},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3}",
+            "{},{},{:?},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{},{}",
             r.frame_id,
             r.report.timestamp,
             r.report.state,
@@ -1346,6 +1398,9 @@ fn frames_csv(records: &[FrameRecord]) -> String {
             ms(t.local_map),
             ms(t.keyframe),
             ms(t.total),
+            mask(|m| m.true_positives),
+            mask(|m| m.false_positives),
+            mask(|m| m.false_negatives),
         );
     }
     csv
@@ -1871,6 +1926,7 @@ struct LoadedFrame {
     timestamp: f64,
     rgb: Arc<RgbImage>,
     depth: Vec<u16>,
+    mask: Option<image::GrayImage>,
 }
 
 /// Runs the whole system on a TUM-layout sequence (optionally only its first frames) and
@@ -1955,6 +2011,7 @@ pub fn run_sequence(
     let (frame_sender, frames) =
         bounded::<Result<LoadedFrame, (usize, sg_dataset::DatasetError)>>(lookahead + 2);
     let loader_sequence = sequence.clone();
+    let masks = DynamicMasks::open(sequence_dir);
     let loader_stop = Arc::clone(&stop);
     let loader = std::thread::Builder::new()
         .name("sg-loader".into())
@@ -1967,6 +2024,7 @@ pub fn run_sequence(
                     .load_frame(index)
                     .map(|frame| LoadedFrame {
                         index,
+                        mask: masks.load(frame.timestamp),
                         timestamp: frame.timestamp,
                         rgb: Arc::new(frame.rgb),
                         depth: frame.depth.raw.into_raw(),
@@ -2016,7 +2074,13 @@ pub fn run_sequence(
         let Some(frame) = pending.pop_front() else {
             break;
         };
-        if let Err(e) = system.track(frame.index as u64, frame.timestamp, frame.rgb, frame.depth) {
+        if let Err(e) = system.track_with_mask(
+            frame.index as u64,
+            frame.timestamp,
+            frame.rgb,
+            frame.depth,
+            frame.mask.as_ref(),
+        ) {
             result = Err(e);
             break;
         }
