@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use sg_sim::{
-    augment, AugmentOptions, Crowd, DepthNoise, Placement, Preset, SimOptions, Simulation,
-    TrajectorySource,
+    augment, AugmentOptions, Compositing, Crowd, DepthNoise, Placement, Preset, SimOptions,
+    Simulation, TrajectorySource,
 };
 
 /// Arguments of `sg-slam sim`.
@@ -32,12 +32,15 @@ pub struct SimArgs {
     /// Number of people composited into an augmented sequence.
     #[arg(long, default_value_t = 2)]
     pub actors: usize,
-    /// Augmented sequence: the people walk 0.8-2.5 m in front of the first camera and are
-    /// pasted over the real frames with their own depth (the TUM walking benchmark's
-    /// distances). Default: they walk on floor the real scene leaves free, drawn only where
-    /// nearer than the real surface.
+    /// Augmented sequence: the people walk 0.8-2.5 m in front of the first camera (the TUM
+    /// walking sequences' distances), drawn where nearer than the real surface. Default: they
+    /// walk on floor the real scene leaves free.
     #[arg(long, requires = "augment")]
     pub in_front: bool,
+    /// With --in-front: the people are pasted over the real frames with their own depth, as
+    /// cut-outs of photographs would be, also where the real surface is nearer.
+    #[arg(long, requires = "in_front")]
+    pub paste: bool,
     /// Shared data directory (real fr3 ground truths are replayed and its photos used as
     /// posters when present). Default: $SG_SHARED_DIR, else ../shared.
     #[arg(long)]
@@ -75,7 +78,11 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
             frames: args.frames,
             overwrite: args.overwrite,
             placement: if args.in_front {
-                Placement::in_front()
+                Placement::in_front(if args.paste {
+                    Compositing::Paste
+                } else {
+                    Compositing::DepthTest
+                })
             } else {
                 Placement::FreeFloor
             },

@@ -41,7 +41,11 @@ impl DynamicMasks {
             let mut fields = line.split_whitespace();
             match (fields.next().map(str::parse::<f64>), fields.next()) {
                 (Some(Ok(t)), Some(file)) if t.is_finite() => entries.push((t, dir.join(file))),
-                _ => tracing::warn!("{} line {}: not `timestamp file`; skipped", list.display(), number + 1),
+                _ => tracing::warn!(
+                    "{} line {}: not `timestamp file`; skipped",
+                    list.display(),
+                    number + 1
+                ),
             }
         }
         entries.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -83,8 +87,13 @@ pub struct MaskTotals {
     pub true_positives: usize,
     /// Rejected keypoints off every mask (silhouette corners apart).
     pub false_positives: usize,
+    /// Of which: put on a dynamic object by the depth segmentation (the others were rejected
+    /// by the epipolar test or for lacking a flow inside a dynamic box).
+    pub false_positives_on_object: usize,
     /// Kept keypoints on a mask.
     pub false_negatives: usize,
+    /// Of which: labelled unknown (their flow failed outside every region).
+    pub false_negatives_unknown: usize,
     /// `tp / (tp + fp)`.
     pub precision: f64,
     /// `tp / (tp + fn)`.
@@ -103,7 +112,9 @@ impl MaskTotals {
             frames,
             true_positives: total.true_positives,
             false_positives: total.false_positives,
+            false_positives_on_object: total.false_positives_on_object,
             false_negatives: total.false_negatives,
+            false_negatives_unknown: total.false_negatives_unknown,
             precision: total.precision(),
             recall: total.recall(),
         })

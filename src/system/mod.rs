@@ -36,8 +36,8 @@
 //! motions of the first and the last keyframe that saw it (its extent cells with it).
 
 mod input_checks;
-mod masks;
 pub mod map_file;
+mod masks;
 pub mod outputs;
 mod report;
 mod settings;
@@ -52,9 +52,8 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
-use masks::{DynamicMasks, MaskTotals};
-use sg_tracking::rejection::MaskScore;
 use crossbeam_channel::{bounded, Receiver, Sender};
+use masks::{DynamicMasks, MaskTotals};
 use nalgebra::{Isometry3, Point3, Vector3};
 use sg_detect::{
     ClassTable, Detection, DetectionStatus, DetectionWorker, Detector, FrameDetections, RgbImage,
@@ -71,6 +70,7 @@ use sg_tracking::loop_closing::{
     CorrectionCause, KeyFrameCorrection, LoopClosingSettings, MapCorrection,
 };
 use sg_tracking::place::{RelocalisationSettings, Vocabulary};
+use sg_tracking::rejection::MaskScore;
 use sg_tracking::KeyFrameId;
 use sg_tracking::{
     DepthImage, DynamicFeatureRejector, FrameReport, GrayImage, RejectionStats, Tracker,
@@ -333,7 +333,6 @@ pub struct RejectionTotals {
     /// (`masks.txt`, as sg-sim writes them), over the frames that have one.
     pub against_masks: Option<MaskTotals>,
 }
-
 
 /// Counters of the detection thread over a run.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]

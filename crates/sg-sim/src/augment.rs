@@ -76,25 +76,40 @@ pub enum Placement {
     /// they are nearer than the real surface: a scene a camera could see.
     FreeFloor,
     /// Close in front of the first camera, from `nearest` to `farthest` metres (the people
-    /// spread evenly over that range), drawn over the real frame with their own depth, as
-    /// people cut out of photographs and pasted in front of the scene. This is the dynamic
-    /// benchmark of the TUM walking sequences: people 0.8-2.5 m away who cover a large share
-    /// of the image, although in a room like fr1_xyz's such a person stands inside the desk.
+    /// spread evenly over that range), as in the TUM walking sequences: people 0.8-2.5 m
+    /// away who cover a large share of the image. In a room like fr1_xyz's, whose desk is
+    /// 0.8-1.2 m from the camera, such people stand in or behind the desk.
     InFront {
         /// Distance of the nearest person's walking line (metres).
         nearest: f64,
         /// Distance of the farthest person's walking line (metres).
         farthest: f64,
+        /// How they are drawn over the real frames.
+        compositing: Compositing,
     },
+}
+
+/// How people placed [`Placement::InFront`] are drawn over a real frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Compositing {
+    /// Where they are nearer than the real surface: the desk and monitors occlude a person
+    /// behind them, as a camera would see it.
+    DepthTest,
+    /// Over everything, with their own depth, as people cut out of photographs and pasted in
+    /// front of the scene: a person behind the desk is drawn over it, with a depth farther
+    /// than the desk's around it (no camera sees that; depth-based methods meet it in
+    /// composites).
+    Paste,
 }
 
 impl Placement {
     /// People 0.8-2.5 m in front of the first camera (as in the TUM walking sequences),
-    /// pasted over the scene.
-    pub const fn in_front() -> Self {
+    /// drawn with `compositing`.
+    pub const fn in_front(compositing: Compositing) -> Self {
         Self::InFront {
             nearest: 0.8,
             farthest: 2.5,
+            compositing,
         }
     }
 }
@@ -245,13 +260,17 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
     let factor = settings.depth_map_factor;
     let in_front = match options.placement {
         Placement::FreeFloor => None,
-        Placement::InFront { nearest, farthest } => {
+        Placement::InFront {
+            nearest,
+            farthest,
+            compositing,
+        } => {
             if !(nearest > 0.0 && farthest >= nearest && farthest.is_finite()) {
                 return Err(SimError::InvalidParameter(format!(
                     "in-front placement needs 0 < nearest <= farthest, got {nearest}..{farthest}"
                 )));
             }
-            Some((nearest, farthest))
+            Some((nearest, farthest, compositing))
         }
     };
     let occupancy = if options.body_radius > 0.0 && in_front.is_none() {
@@ -295,7 +314,7 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
     for k in 0..options.actors {
         let preferred = match in_front {
             // Spread over the range; the jitter keeps two people off the same line.
-            Some((nearest, farthest)) => {
+            Some((nearest, farthest, _)) => {
                 let share = if options.actors > 1 {
                     k as f64 / (options.actors - 1) as f64
                 } else {
@@ -431,7 +450,7 @@ pub fn augment(source: &Path, out: &Path, options: &AugmentOptions) -> Result<Se
                 0
             };
             let real_metres = f64::from(real) / factor;
-            let pasted = in_front.is_some() && person_raw > 0;
+            let pasted = matches!(in_front, Some((_, _, Compositing::Paste))) && person_raw > 0;
             if pasted || real == 0 || f64::from(rendered.depth[i]) < real_metres {
                 let (x, y) = ((i % w as usize) as u32, (i / w as usize) as u32);
                 rgb.put_pixel(

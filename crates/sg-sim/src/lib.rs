@@ -20,7 +20,7 @@ pub mod texture;
 pub mod trajectory;
 pub mod wardrobe;
 
-pub use augment::{augment, AugmentOptions, Placement};
+pub use augment::{augment, AugmentOptions, Compositing, Placement};
 pub use error::{Result, SimError};
 pub use loops::RoomLoop;
 pub use noise::DepthNoise;

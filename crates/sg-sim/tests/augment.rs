@@ -1,7 +1,7 @@
 //! Augmenting the real fr1/xyz sequence with people (needs the shared data).
 
 use sg_dataset::{Annotations, TumSequence};
-use sg_sim::{augment, AugmentOptions, Placement};
+use sg_sim::{augment, AugmentOptions, Compositing, Placement};
 
 #[test]
 fn people_are_composited_by_depth_test_into_fr1_xyz() {
@@ -157,7 +157,11 @@ fn people_in_front_are_pasted_with_their_own_depth_at_their_distances() {
         actors: 3,
         seed: 4,
         frames: Some(60),
-        placement: Placement::InFront { nearest, farthest },
+        placement: Placement::InFront {
+            nearest,
+            farthest,
+            compositing: Compositing::Paste,
+        },
         ..AugmentOptions::default()
     };
     augment(&source, &out, &options).expect("augment");

@@ -64,6 +64,7 @@
 //! See `examples/ablation.rs` (the thesis's Table 3-8 on the sg-sim presets) and
 //! `examples/augmented_fr1.rs`; the measured numbers are in the project's closing notes.
 
+pub mod carry;
 pub mod degrade;
 pub mod lk;
 pub mod runner;
@@ -1267,17 +1268,27 @@ impl DynamicFeatureRejector {
             .filter(|(_, &d)| d)
             .map(|(r, _)| *r)
             .collect();
-        // Previous dynamic regions the detector missed in this frame.
+        // Previous dynamic regions the detector missed in this frame, moved with their
+        // object's flow.
         let held: Vec<(WeightedRegion, u32)> = self
             .held_dynamic
             .iter()
-            .filter(|(r, age)| {
-                *age < seg.hold_frames
-                    && !current.iter().any(|c| {
-                        iou(&dilate(&c.bbox, seg.margin), &dilate(&r.bbox, seg.margin)) > 0.3
-                    })
+            .filter(|(_, age)| *age < seg.hold_frames)
+            .map(|(r, age)| {
+                let bbox = carry::carried_box(
+                    &r.bbox,
+                    keypoints,
+                    previous_points,
+                    &self.previous_models,
+                    f64::from(seg.stride),
+                );
+                (WeightedRegion { bbox, ..*r }, age + 1)
             })
-            .map(|(r, age)| (*r, age + 1))
+            .filter(|(r, _)| {
+                !current
+                    .iter()
+                    .any(|c| iou(&dilate(&c.bbox, seg.margin), &dilate(&r.bbox, seg.margin)) > 0.3)
+            })
             .collect();
         let mut models = Vec::new();
         // Every dynamic box (current and held, dilated): the support-plane ring of one object
