@@ -57,3 +57,88 @@ fn median(values: &mut [f64]) -> f64 {
     values.select_nth_unstable_by(middle, f64::total_cmp);
     values[middle]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rejection::segment::SegmentationSettings;
+    use crate::DepthImage;
+
+    fn keypoint(x: f64, y: f64) -> KeyPoint {
+        KeyPoint {
+            x,
+            y,
+            angle: 0.0,
+            octave: 0,
+            response: 0.0,
+        }
+    }
+
+    /// A person column at 2 m (x 80-120, y 30-170) in front of a wall at 4 m, and its model.
+    fn person() -> (BoundingBox, ForegroundModel) {
+        let (w, h) = (200u32, 200u32);
+        let data = (0..h)
+            .flat_map(|v| (0..w).map(move |u| (u, v)))
+            .map(|(u, v)| {
+                if (80..120).contains(&u) && (30..=170).contains(&v) {
+                    10000
+                } else {
+                    20000
+                }
+            })
+            .collect();
+        let depth = DepthImage::new(w, h, data).expect("depth");
+        let bbox = BoundingBox::new(40.0, 20.0, 160.0, 180.0);
+        let model =
+            ForegroundModel::estimate(&bbox, &depth, 5000.0, &SegmentationSettings::default())
+                .expect("model");
+        (bbox, model)
+    }
+
+    #[test]
+    fn a_held_box_moves_with_the_flow_of_its_object_not_the_background() {
+        let (bbox, model) = person();
+        let mut keypoints = Vec::new();
+        let mut previous = Vec::new();
+        // Ten tracks on the person moved by (+6, -2); twenty background tracks inside the box
+        // that did not move (a static camera).
+        for k in 0..10 {
+            let p = Point2::new(90.0 + 2.0 * k as f64, 60.0 + 8.0 * k as f64);
+            previous.push(Some(p));
+            keypoints.push(keypoint(p.x + 6.0, p.y - 2.0));
+        }
+        for k in 0..20 {
+            let p = Point2::new(45.0 + (k % 2) as f64 * 100.0, 30.0 + 7.0 * k as f64);
+            previous.push(Some(p));
+            keypoints.push(keypoint(p.x, p.y));
+        }
+        previous.push(None);
+        keypoints.push(keypoint(100.0, 100.0));
+        let moved = carried_box(&bbox, &keypoints, &previous, &[model], 4.0);
+        assert_eq!(
+            (moved.x_min, moved.y_min, moved.x_max, moved.y_max),
+            (
+                bbox.x_min + 6.0,
+                bbox.y_min - 2.0,
+                bbox.x_max + 6.0,
+                bbox.y_max - 2.0
+            )
+        );
+    }
+
+    #[test]
+    fn a_held_box_with_too_few_object_tracks_stays() {
+        let (bbox, model) = person();
+        let previous: Vec<_> = (0..MIN_CARRY_TRACKS - 1)
+            .map(|k| Some(Point2::new(100.0, 40.0 + 10.0 * k as f64)))
+            .collect();
+        let keypoints: Vec<_> = previous
+            .iter()
+            .map(|p| keypoint(p.unwrap().x + 9.0, p.unwrap().y))
+            .collect();
+        assert_eq!(
+            carried_box(&bbox, &keypoints, &previous, &[model], 4.0),
+            bbox
+        );
+    }
+}
