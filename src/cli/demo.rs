@@ -1,8 +1,10 @@
 //! `sg-slam demo`: the whole system on built-in synthetic data. Renders an sg-sim `walking_xyz`
 //! sequence (people dressed in real photographs walking, exact ground truth, annotation boxes),
 //! prints the shipped CNN's person recall against the simulator's truth, runs
-//! [`sg_slam::system`] with the annotation detector, prints ATE against ground truth, objects
-//! found against the simulator's objects, timing, and where every output is.
+//! [`sg_slam::system`] with that CNN (or, with `--detector annotations`, the simulator's boxes
+//! as a perfect detector), prints ATE against ground truth and the rejected keypoints' precision
+//! and recall against the simulator's masks, objects found against the simulator's objects,
+//! timing, and where every output is.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -10,9 +12,9 @@ use std::sync::Arc;
 
 use anyhow::Context;
 use clap::Args;
-use sg_detect::AnnotationDetector;
+use sg_detect::{AnnotationDetector, Detector};
 use sg_sim::{Preset, SimOptions, Simulation};
-use sg_slam::system::{self, OUTPUT_FILES};
+use sg_slam::system::{self, DetectorChoice, SystemSettings, OUTPUT_FILES};
 
 /// Arguments of `sg-slam demo`.
 #[derive(Debug, Args)]
@@ -30,6 +32,11 @@ pub struct DemoArgs {
     /// $SG_SHARED_DIR, else ../shared.
     #[arg(long)]
     pub shared_dir: Option<PathBuf>,
+    /// Detector of the run: `model` (the shipped CNN, what a user runs) or `annotations` (the
+    /// simulator's boxes: a perfect detector). Default: model when built with the
+    /// `opencv-dnn` feature, else annotations.
+    #[arg(long, value_name = "model|annotations")]
+    pub detector: Option<DetectorChoice>,
 }
 
 /// Runs the demo.
@@ -65,8 +72,29 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
 
     print_detector_recall(&sequence_dir);
 
-    let detector = AnnotationDetector::open(&sequence_dir.join("annotations.json"))?;
-    println!("running SG-SLAM (tracking, detection, mapping threads)");
+    let choice = args.detector.unwrap_or(if cfg!(feature = "opencv-dnn") {
+        DetectorChoice::Model
+    } else {
+        DetectorChoice::Annotations
+    });
+    let (settings, detector): (Option<SystemSettings>, Option<Box<dyn Detector>>) = match choice
+    {
+        DetectorChoice::Model => {
+            let camera = sequence_dir.join("camera.yaml");
+            let mut settings = SystemSettings::from_file(&camera)
+                .with_context(|| format!("reading {}", camera.display()))?;
+            settings.detection.detector = DetectorChoice::Model;
+            (Some(settings), None)
+        }
+        DetectorChoice::Annotations => (
+            None,
+            Some(Box::new(AnnotationDetector::open(
+                &sequence_dir.join("annotations.json"),
+            )?)),
+        ),
+        other => anyhow::bail!("--detector {other}: the demo runs `model` or `annotations`"),
+    };
+    println!("running SG-SLAM with --detector {choice} (tracking, detection, mapping threads)");
     let bar = indicatif::ProgressBar::new(args.frames as u64);
     let progress = |done: usize, _total: usize| bar.set_position(done as u64);
     let stop = Arc::new(AtomicBool::new(false));
@@ -82,7 +110,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         &sequence_dir,
         &run_dir,
         system::RunOptions {
-            detector: Some(Box::new(detector)),
+            settings,
+            detector,
             progress: Some(&progress),
             stop: Some(stop),
             ..system::RunOptions::default()
@@ -97,6 +126,13 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     match summary.ate_rmse {
         Some(ate) => println!("ATE RMSE against ground truth: {ate:.4} m"),
         None => println!("ATE: not computed"),
+    }
+    if let Some(m) = &summary.rejection.against_masks {
+        println!(
+            "rejected keypoints against the simulator's person masks: precision {:.3}, recall {:.3} \
+             ({} frames)",
+            m.precision, m.recall, m.frames
+        );
     }
     let database = sg_semantic::ObjectDatabase::load(
         &run_dir.join("objects.json"),

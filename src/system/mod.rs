@@ -53,7 +53,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
 use crossbeam_channel::{bounded, Receiver, Sender};
-use masks::{DynamicMasks, MaskTotals};
+pub use masks::MaskTotals;
+use masks::DynamicMasks;
 use nalgebra::{Isometry3, Point3, Vector3};
 use sg_detect::{
     ClassTable, Detection, DetectionStatus, DetectionWorker, Detector, FrameDetections, RgbImage,
