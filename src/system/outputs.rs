@@ -261,10 +261,20 @@ impl OutputDir {
             "cloud.ply",
             encoded.map(|()| ply).map_err(anyhow::Error::from),
         );
-        match files.grid {
-            Ok(grid) => {
-                self.write_recorded(report, "map.pgm", Ok(grid.to_pgm_bytes()));
-                self.write_recorded(report, "map.yaml", Ok(grid.to_yaml("map.pgm").into_bytes()));
+        // The grid along `map`'s axes, as the live `/map` message carries it, so map_server
+        // loads the cells the node publishes (see `sg_ros::map_grid`).
+        let grid = files.grid.and_then(|grid| {
+            sg_ros::map_grid::grid_in_map(&grid, &sg_ros::map_from_world())
+                .map_err(anyhow::Error::from)
+        });
+        match grid {
+            Ok(in_map) => {
+                self.write_recorded(report, "map.pgm", Ok(in_map.grid.to_pgm_bytes()));
+                self.write_recorded(
+                    report,
+                    "map.yaml",
+                    Ok(sg_ros::map_grid::map_server_yaml(&in_map, "map.pgm").into_bytes()),
+                );
             }
             Err(e) => {
                 let e = format!("{e:#}");

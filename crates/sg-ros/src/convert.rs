@@ -347,22 +347,30 @@ pub fn object_markers(objects: &[SemanticObject], stamp: Time, frames: &Frames) 
     MarkerArray { markers }
 }
 
-/// The 2D grid as a `nav_msgs/OccupancyGrid` in `map`: the cells as they are (row-major, row 0
-/// at the origin, -1 unknown, 0 free, 100 occupied), the origin pose of cell (0, 0)'s corner
-/// carried from the grid's frame into `map`.
+/// The 2D grid as a `nav_msgs/OccupancyGrid` in `map`: the cells along `map`'s axes
+/// ([`crate::map_grid::grid_in_map`], the grid `map.yaml` + `map.pgm` hold; row-major, row 0
+/// at the origin, -1 unknown, 0 free, 100 occupied), the origin the `map` pose of cell
+/// (0, 0)'s corner. A grid whose up axis is not `map`'s z keeps its cells and gets the full
+/// origin pose.
 pub fn occupancy_grid(grid: &OccupancyGrid2D, stamp: Time, frames: &Frames) -> OccupancyGrid {
-    let corner_in_grid = Isometry3::translation(grid.origin.x, grid.origin.y, 0.0);
-    let map_from_grid = map_from_world() * grid.grid_from_world.inverse();
+    let (cells, origin) = match crate::map_grid::grid_in_map(grid, &map_from_world()) {
+        Ok(in_map) => (in_map.grid, in_map.origin_in_map),
+        Err(_) => {
+            let corner_in_grid = Isometry3::translation(grid.origin.x, grid.origin.y, 0.0);
+            let map_from_grid = map_from_world() * grid.grid_from_world.inverse();
+            (grid.clone(), map_from_grid * corner_in_grid)
+        }
+    };
     OccupancyGrid {
         header: Header::new(stamp, &frames.map),
         info: MapMetaData {
             map_load_time: stamp,
-            resolution: grid.resolution as f32,
-            width: grid.width as u32,
-            height: grid.height as u32,
-            origin: pose_from_isometry(&(map_from_grid * corner_in_grid)),
+            resolution: cells.resolution as f32,
+            width: cells.width as u32,
+            height: cells.height as u32,
+            origin: pose_from_isometry(&origin),
         },
-        data: grid.cells.clone(),
+        data: cells.cells,
     }
 }
 
@@ -700,22 +708,22 @@ mod tests {
         grid.grid_from_world = projection.grid_from_world;
         grid.set(1, 2, 100);
         let msg = occupancy_grid(&grid, Time::default(), &Frames::default());
-        assert_eq!((msg.info.width, msg.info.height), (4, 3));
-        assert_eq!(msg.data[2 * 4 + 1], 100);
-        // The corner is at grid (-1, 2, 0): world x = -1 (left), z = 2 (ahead), y = 1.2 (the
-        // floor, 1.2 m below the camera): map (2, 1, -1.2).
+        // Grid x (world right) is map -y, grid y (world ahead) map x: the cells turn by -90
+        // degrees about z, 4 x 3 becomes 3 wide and 4 high, along map's axes.
+        assert_eq!((msg.info.width, msg.info.height), (3, 4));
+        // Cell (1, 2): grid x in [-0.95, -0.9] (world x, map y in [0.9, 0.95]), grid y in
+        // [2.1, 2.15] (world z, map x).
+        assert_eq!(msg.data.iter().filter(|&&v| v == 100).count(), 1);
+        assert_eq!(msg.data[2 * 3 + 2], 100);
+        // The grid spans world x in [-1, -0.8] (map y in [0.8, 1]), z in [2, 2.15] (map x), at
+        // the floor 1.2 m below the camera: the lower-left corner is map (2, 0.8, -1.2).
         let o = msg.info.origin.position;
         assert!(
-            close(o.x, 2.0) && close(o.y, 1.0) && close(o.z, -1.2),
+            close(o.x, 2.0) && close(o.y, 0.8) && close(o.z, -1.2),
             "{o:?}"
         );
-        // Grid x (world right) is map -y: the origin's rotation is -90 degrees about z.
         let rot = isometry_from_pose(&msg.info.origin).expect("rotation");
-        let x_axis = rot.rotation * Vector3::x();
-        assert!(
-            (x_axis - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-12,
-            "{x_axis}"
-        );
+        assert!(rot.rotation.angle() < 1e-12, "{rot}");
     }
 
     #[test]

@@ -4,6 +4,7 @@ pub mod bag;
 pub mod base;
 pub mod convert;
 pub mod error;
+pub mod map_grid;
 pub mod master;
 #[cfg(feature = "mcap")]
 pub mod mcap_out;

@@ -175,6 +175,19 @@ pub fn system_grid_projection(cloud: &PointCloud) -> Result<GridProjection> {
     )?)
 }
 
+/// The 2D grid of a run directory's `map.yaml` (+ its PGM) with its `grid_from_world`: the
+/// file's own key, or for a file without it the frame [`system_grid_projection`] gives
+/// `cloud`.
+pub fn read_run_grid(yaml: &Path, cloud: &PointCloud) -> Result<OccupancyGrid2D> {
+    let (mut grid, frame) = sg_robot::mapio::read_map_with_frame(yaml)
+        .map_err(|e| RosError::Config(format!("the 2D grid: {e}")))?;
+    grid.grid_from_world = match frame {
+        Some(frame) => frame,
+        None => system_grid_projection(cloud)?.grid_from_world,
+    };
+    Ok(grid)
+}
+
 /// Writes the outputs of the run directory `run_dir` (`CameraTrajectory.txt`, `cloud.ply`,
 /// `objects.json`, `map.yaml` + `map.pgm`, `octomap.bt`) as an MCAP file: per camera pose a
 /// `PoseStamped` and a `/tf` `map -> camera` at the pose's time; at the first pose's time the
@@ -257,8 +270,7 @@ pub fn write_run_mcap(
     }
     let grid_path = run_dir.join("map.yaml");
     if let (true, Some(cloud)) = (grid_path.is_file(), cloud.as_ref()) {
-        let mut grid = OccupancyGrid2D::read_map_server(&grid_path)?;
-        grid.grid_from_world = system_grid_projection(cloud)?.grid_from_world;
+        let grid = read_run_grid(&grid_path, cloud)?;
         stats.grid_cells = grid.cells.len();
         w.write(
             &topics.grid,

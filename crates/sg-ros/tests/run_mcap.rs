@@ -1,8 +1,8 @@
 //! `write_run_mcap` on a run directory laid out as sg-slam's system writes it (trajectory,
 //! cloud.ply, octomap.bt, map.yaml/pgm from the same octree and cloud): Python's
 //! mcap-ros2-support decodes it, the poses are the trajectory's in `map` axes, the cloud and
-//! OctoMap are the files', and the grid's origin (rebuilt from cloud.ply, since map.yaml keeps
-//! only the in-plane origin) is the one of the grid the system built.
+//! OctoMap are the files', and the grid (map.yaml's origin and its `grid_from_world` key, which
+//! carries the floor height) is the one of the grid the system built, along map's axes.
 
 #![cfg(feature = "mcap")]
 
@@ -55,7 +55,15 @@ fn a_run_directory_becomes_a_decodable_mcap() {
     tree.write_bt(run.join("octomap.bt")).expect("bt");
     let projection = system_grid_projection(&cloud).expect("projection");
     let (grid, _) = OccupancyGrid2D::from_map(&tree, &projection).expect("grid");
-    grid.write_map_server(run.join("map")).expect("map");
+    // As the system writes the grid: along map's axes, with its frame key.
+    let in_map =
+        sg_ros::map_grid::grid_in_map(&grid, &sg_ros::map_from_world()).expect("grid in map");
+    std::fs::write(run.join("map.pgm"), in_map.grid.to_pgm_bytes()).expect("map.pgm");
+    std::fs::write(
+        run.join("map.yaml"),
+        sg_ros::map_grid::map_server_yaml(&in_map, "map.pgm"),
+    )
+    .expect("map.yaml");
     let trajectory = Trajectory::new(
         (0..5)
             .map(|k| {
@@ -117,7 +125,7 @@ fn a_run_directory_becomes_a_decodable_mcap() {
     let g = on("/sg_slam/map")[0];
     let o = &g["info"]["origin"]["position"];
     let e = expected.info.origin.position;
-    // Within the 6 decimals map.yaml keeps of the in-plane origin.
+    // map.yaml keeps the in-plane origin exactly (shortest round-trip decimals).
     let close = |v: &serde_json::Value, x: f64| v.as_f64().is_some_and(|v| (v - x).abs() < 1e-6);
     assert!(
         close(&o["x"], e.x) && close(&o["y"], e.y) && close(&o["z"], e.z),
@@ -131,7 +139,8 @@ fn a_run_directory_becomes_a_decodable_mcap() {
         .iter()
         .map(|v| v.as_i64().expect("cell") as i8)
         .collect();
-    assert_eq!(cells, grid.cells);
+    assert_eq!(cells, expected.data);
+    assert_eq!(cells, in_map.grid.cells);
     assert!(grid.count(100) > 0, "the box is an obstacle");
     let octomap = on("/sg_slam/octomap")[0];
     assert_eq!(
