@@ -308,7 +308,7 @@ pub mod live {
     use clap::Args;
     use sg_geometry::trajectory::Trajectory;
     use sg_ros::convert::{self, Frames};
-    use sg_ros::mcap_out::system_grid_projection;
+    use sg_ros::mcap_out::read_run_grid;
     use sg_ros::msg::{TfMessage, Time};
     use sg_ros::node::{InputKind, InputMessage, Output, OutputSink, PeerEvent};
     use sg_ros::sync::{ApproximateSync, SyncStats};
@@ -377,6 +377,10 @@ pub mod live {
         /// How often the peer (ROS 1 master) is looked at, ms.
         #[arg(long, default_value_t = 1000)]
         pub peer_poll_ms: u64,
+        /// Local mapping on the tracking thread after each keyframe (as `sg-slam run
+        /// --synchronous`): the same input stream gives the same trajectory every run.
+        #[arg(long)]
+        pub synchronous: bool,
     }
 
     /// What a live node did.
@@ -519,7 +523,7 @@ pub mod live {
             save_map: None,
             load_map: None,
             localization_only: false,
-            synchronous: false,
+            synchronous: args.synchronous,
         }
     }
 
@@ -935,9 +939,7 @@ pub mod live {
         };
         let grid_path = run_dir.join("map.yaml");
         let grid = if grid_path.is_file() && !cloud.is_empty() {
-            let mut grid = sg_octree::OccupancyGrid2D::read_map_server(&grid_path)?;
-            grid.grid_from_world = system_grid_projection(&cloud)?.grid_from_world;
-            Some(grid)
+            Some(read_run_grid(&grid_path, &cloud)?)
         } else {
             None
         };
@@ -1469,6 +1471,7 @@ mod ros1_node_tests {
             "--detector",
             "annotations",
             "--no-progress",
+            "--synchronous",
         ])
         .expect("run arguments")
         .run;
@@ -1502,6 +1505,9 @@ mod ros1_node_tests {
                 "/camera/rgb/image_color",
                 "--maps-every",
                 "2",
+                "--config",
+                &sequence.join("camera.yaml").display().to_string(),
+                "--synchronous",
             ],
         );
         let stop = Arc::new(AtomicBool::new(false));
@@ -1609,10 +1615,10 @@ mod ros1_node_tests {
              vs folder {live_vs_folder:.6} m; ATE folder {ate_folder:.6} node {ate_node:.6} \
              live {ate_live:.6} m"
         );
-        // Same input bit for bit (the bag test); the difference is the local-mapping thread's
-        // timing (local BA finishing before or after a frame is tracked), which grows with the
-        // machine's load: measured 0.9 mm at load ~12 on 2 cores, 5.5 mm at load ~14 with the
-        // other system tests of this binary running. The accuracy check is the ATE below.
+        // Same input bit for bit (the bag test) and both runs map on the tracking thread
+        // (`--synchronous`): measured 0 m. The bound stays above 0 for the detection thread,
+        // whose answers are waited for with a timeout (`Detection.timeout_ms`) that a loaded
+        // machine can exceed; the accuracy check is the ATE below.
         assert!(node_vs_folder < 0.01, "{node_vs_folder}");
         assert!(
             (ate_folder - ate_node).abs() < 0.002,

@@ -152,8 +152,11 @@ pub fn run(args: Ros2Args) -> anyhow::Result<()> {
 mod ros2_node_tests {
     //! `sg-slam ros2 node` against a real DDS peer: Python's `cyclonedds` (PyPI, installed by
     //! scripts/install-system-deps.sh) publishes an sg-sim sequence as sensor_msgs/Image +
-    //! CameraInfo on rt/camera/... and receives our PoseStamped and PointCloud2 on
-    //! rt/sg_slam/... with the ROS 2 type names. Run with
+    //! CameraInfo on rt/camera/... (as a camera driver does: best-effort, volatile; or
+    //! reliable with a transient-local camera info) and receives our PoseStamped and
+    //! PointCloud2 on rt/sg_slam/... with the ROS 2 type names. The node and the folder run
+    //! map on the tracking thread (`--synchronous`), so their trajectories are compared
+    //! exactly. Run with
     //! `cargo test -p sg-slam --features ros2 ros2_node_tests`.
 
     use std::path::Path;
@@ -163,7 +166,10 @@ mod ros2_node_tests {
 
     use super::super::ros1::live::{run_ros2_node, NodeArgs};
 
-    fn node_args(out: &Path, idle_timeout: f64) -> NodeArgs {
+    /// The node's arguments: no detector, the sequence's settings (`camera.yaml`, as the
+    /// folder run reads them) and local mapping on the tracking thread (`--synchronous`, as
+    /// the folder run), so the node's trajectory depends on its input only.
+    fn node_args(out: &Path, idle_timeout: f64, config: &Path) -> NodeArgs {
         #[derive(clap::Parser)]
         struct Cli {
             #[command(flatten)]
@@ -179,6 +185,9 @@ mod ros2_node_tests {
             &idle_timeout.to_string(),
             "--linger",
             "3",
+            "--config",
+            &config.display().to_string(),
+            "--synchronous",
         ])
         .expect("node arguments")
         .node
@@ -189,6 +198,7 @@ mod ros2_node_tests {
     /// reference: the trajectory of the folder run (`sg-slam run`, no detector).
     struct Prepared {
         folder: sg_dataset::TumSequence,
+        config: std::path::PathBuf,
         frames_dir: std::path::PathBuf,
         folder_traj: sg_geometry::trajectory::Trajectory,
     }
@@ -252,6 +262,7 @@ mod ros2_node_tests {
             "--detector",
             "none",
             "--no-progress",
+            "--synchronous",
         ])
         .expect("run arguments")
         .run;
@@ -259,6 +270,7 @@ mod ros2_node_tests {
             .expect("folder run");
         Prepared {
             folder,
+            config: sequence.join("camera.yaml"),
             frames_dir,
             folder_traj: read_trajectory(&folder_out),
         }
@@ -268,18 +280,33 @@ mod ros2_node_tests {
         sg_dataset::read_tum_trajectory(run_dir.join("CameraTrajectory.txt")).expect("trajectory")
     }
 
+    /// How the peer publishes the camera topics.
+    #[derive(Clone, Copy)]
+    enum PeerQos {
+        /// As a camera driver: best-effort, volatile images and a volatile camera info with
+        /// every frame.
+        Driver,
+        /// Reliable images and one transient-local camera info.
+        Reliable,
+    }
+
     /// The cyclonedds peer (`ros2_peer.py`) on `domain` sending `range` (all frames when
     /// `None`; `crash`: it ends without leaving the domain).
     fn start_peer(
         domain: u16,
         frames_dir: &Path,
+        qos: PeerQos,
         range: Option<(usize, usize)>,
         crash: bool,
     ) -> std::process::Child {
         let script =
             Path::new(env!("CARGO_MANIFEST_DIR")).join("crates/sg-ros/tests/py/ros2_peer.py");
         let mut command = Command::new("python3");
-        command.arg(&script).args([
+        command.arg(&script);
+        if let PeerQos::Reliable = qos {
+            command.arg("--reliable");
+        }
+        command.args([
             &domain.to_string(),
             &frames_dir.display().to_string(),
             "10",
@@ -374,15 +401,16 @@ mod ros2_node_tests {
         let dir = sg_testdata::scratch_dir("ros2-live-node");
         let Prepared {
             folder,
+            config,
             frames_dir,
             folder_traj,
         } = prepare(&dir, 40);
         // A domain of this test process only (not shared with another test run at once).
         let domain = 100 + (std::process::id() % 100) as u16;
-        let peer = start_peer(domain, &frames_dir, None, false);
+        let peer = start_peer(domain, &frames_dir, PeerQos::Driver, None, false);
         let node_out = dir.join("out_node");
         let summary = run_ros2_node(
-            &node_args(&node_out, 4.0),
+            &node_args(&node_out, 4.0, &config),
             domain,
             Arc::new(AtomicBool::new(false)),
         )
@@ -428,9 +456,9 @@ mod ros2_node_tests {
             "ROS 2 node vs folder run: largest position difference {largest_node:.6} m, live \
              poses vs folder {largest_live:.6} m"
         );
-        // The input is the folder's (32FC1 metres back to DepthMapFactor units exactly); the
-        // run differs by the local-mapping thread's timing, as the ROS 1 bag test bounds it.
-        assert!(largest_node < 0.005, "{largest_node}");
+        // The input is the folder's (32FC1 metres back to DepthMapFactor units exactly, the
+        // same settings) and both map on the tracking thread: the same trajectory.
+        assert!(largest_node < 1e-9, "{largest_node}");
         // Live poses are tracking poses before the local BA refines them: compared by ATE.
 
         // Clouds: a keyframe cloud, and last the system's global cloud as in cloud.ply.
@@ -453,20 +481,33 @@ mod ros2_node_tests {
         let dir = sg_testdata::scratch_dir("ros2-peer-restart");
         let Prepared {
             folder,
+            config,
             frames_dir,
             folder_traj,
         } = prepare(&dir, 40);
         let domain = 100 + ((std::process::id() + 50) % 100) as u16;
         let half = folder.len() / 2;
-        let first = start_peer(domain, &frames_dir, Some((0, half)), true);
+        let first = start_peer(
+            domain,
+            &frames_dir,
+            PeerQos::Reliable,
+            Some((0, half)),
+            true,
+        );
         let node_out = dir.join("out_node");
         // Long enough an idle timeout to bridge the new peer's start and discovery.
-        let args = node_args(&node_out, 12.0);
+        let args = node_args(&node_out, 12.0, &config);
         let node = std::thread::spawn(move || {
             run_ros2_node(&args, domain, Arc::new(AtomicBool::new(false)))
         });
         let got_first = peer_output(first);
-        let second = start_peer(domain, &frames_dir, Some((half, folder.len())), false);
+        let second = start_peer(
+            domain,
+            &frames_dir,
+            PeerQos::Reliable,
+            Some((half, folder.len())),
+            false,
+        );
         let summary = node.join().expect("node thread").expect("ROS 2 node");
         eprintln!("{}", summary.describe());
         std::fs::write(frames_dir.join("done"), b"").expect("done");
@@ -510,6 +551,15 @@ mod ros2_node_tests {
             (ate_folder - ate_node).abs() < 0.002,
             "{ate_folder} vs {ate_node}"
         );
+        // Every frame came, and both map on the tracking thread: the very same trajectory.
+        assert_eq!(node_traj.timestamps(), stamps);
+        let largest = folder_traj
+            .poses
+            .iter()
+            .zip(&node_traj.poses)
+            .map(|(a, b)| (a.pose.translation.vector - b.pose.translation.vector).norm())
+            .fold(0.0f64, f64::max);
+        assert!(largest < 1e-9, "{largest}");
         // The final maps reached the new peer.
         assert_final_cloud(&got_second, &node_out);
         std::fs::remove_dir_all(&dir).ok();

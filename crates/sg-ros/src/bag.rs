@@ -518,6 +518,21 @@ impl Bag {
             .map(|c| c.message_type.as_str())
     }
 
+    /// Where message `m` lies, for an error message: its topic and its chunk (or byte).
+    pub fn describe(&self, m: &MessageRef) -> String {
+        let topic = self
+            .connections
+            .get(&m.connection)
+            .map_or("an unknown connection", |c| c.topic.as_str());
+        match m
+            .chunk
+            .and_then(|k| self.chunks.get(k as usize).map(|c| (k, c)))
+        {
+            Some((k, chunk)) => format!("on {topic} in {}", chunk_name(k, chunk)),
+            None => format!("on {topic} at byte {}", m.offset),
+        }
+    }
+
     /// A message's bytes (ROS 1 wire format).
     pub fn read(&mut self, m: &MessageRef) -> Result<Vec<u8>> {
         self.read_prefix(m, m.len as usize)
@@ -780,6 +795,10 @@ impl RgbdBag {
             )));
         };
         let path = self.bag.path.clone();
+        let (rgb_place, depth_place) = (
+            format!("colour {}", self.bag.describe(&rgb_ref)),
+            format!("depth {}", self.bag.describe(&depth_ref)),
+        );
         let context = |what: &str, e: RosError| RosError::Bag {
             path: path.clone(),
             reason: format!("frame {index} (t = {timestamp:.6}) {what}: {e}"),
@@ -787,12 +806,12 @@ impl RgbdBag {
         let data = self.bag.read(&rgb_ref)?;
         let rgb = Image::from_ros1(&data)
             .and_then(|m| rgb_from_image(&m))
-            .map_err(|e| context("colour", e))?;
+            .map_err(|e| context(&rgb_place, e))?;
         let data = self.bag.read(&depth_ref)?;
-        let depth_msg = Image::from_ros1(&data).map_err(|e| context("depth", e))?;
+        let depth_msg = Image::from_ros1(&data).map_err(|e| context(&depth_place, e))?;
         if (depth_msg.width, depth_msg.height) != rgb.dimensions() {
             return Err(context(
-                "depth",
+                &depth_place,
                 RosError::Unsupported(format!(
                     "depth {}x{} is not the colour size {}x{} (not registered)",
                     depth_msg.width,
@@ -803,7 +822,7 @@ impl RgbdBag {
             ));
         }
         let (depth, invalid_depth) =
-            depth_from_image(&depth_msg, depth_map_factor).map_err(|e| context("depth", e))?;
+            depth_from_image(&depth_msg, depth_map_factor).map_err(|e| context(&depth_place, e))?;
         Ok(BagFrame {
             timestamp,
             rgb,

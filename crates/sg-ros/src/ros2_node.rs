@@ -9,7 +9,9 @@
 //! and `/tf_static` are reliable and transient-local (keep last 1, the ROS 2 "latched"
 //! idiom), so a late subscriber asking for transient-local gets the last one.
 //!
-//! In: `sensor_msgs/Image` (colour, depth) and `sensor_msgs/CameraInfo` subscriptions,
+//! In: `sensor_msgs/Image` (colour, depth) and `sensor_msgs/CameraInfo` subscriptions
+//! (best-effort, volatile: they match camera drivers' `SensorDataQoS` images and volatile
+//! camera info, and reliable or transient-local publishers too),
 //! decoded by serde mirrors of the ROS 2 types and handed to a channel as
 //! [`InputMessage`]s (re-encoded as CDR, read back by this crate's readers).
 
@@ -85,6 +87,17 @@ fn volatile_qos() -> QosProfile {
         .reliability_reliable(WhenFull::DEFAULT)
         .durability(Durability::Volatile)
         .history(History::KeepLast { depth: 10 })
+}
+
+/// The inputs' subscriptions (images, camera info): best-effort and volatile, the weakest
+/// offer a reader can ask for, so they match camera drivers (ROS 2 `SensorDataQoS`:
+/// best-effort, volatile; camera info volatile) as well as reliable or transient-local
+/// publishers (DDS matches a writer whose offer is at least the reader's request).
+fn input_qos(depth: usize) -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability_best_effort()
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth })
 }
 
 fn latched_qos() -> QosProfile {
@@ -286,13 +299,8 @@ impl Ros2Node {
             .new_node(node_name, NodeOptions::new().enable_rosout(false))
             .map_err(|e| dds_error("node", e))?;
         let publisher = Ros2Publisher::new(&mut node, topics, cmd_vel)?;
-        let sensor_qos = QosProfile::subscription_default()
-            .reliability_reliable(WhenFull::DEFAULT)
-            .history(History::KeepLast { depth: 100 });
-        let info_qos = QosProfile::subscription_default()
-            .reliability_reliable(WhenFull::DEFAULT)
-            .durability(Durability::TransientLocal)
-            .history(History::KeepLast { depth: 1 });
+        let sensor_qos = input_qos(100);
+        let info_qos = input_qos(10);
         let subscribe = |topic: &str, qos: QosProfile, type_name: MessageTypeName| {
             let t = node
                 .create_topic(&ros2_name(topic)?, type_name, &qos)

@@ -186,3 +186,39 @@ fn a_damaged_compressed_chunk_names_the_chunk() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A colour image in an encoding the reader does not know is an error naming the frame, the
+/// topic and the compressed chunk that holds it.
+#[test]
+fn an_unknown_encoding_names_the_topic_and_the_chunk() {
+    let dir = sg_testdata::scratch_dir("sg-ros-bag-encoding");
+    let path = dir.join("yuv.bag");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/write_compressed_bag.py");
+    let out = Command::new("/usr/bin/python3")
+        .arg(&script)
+        .arg(&path)
+        .arg("bz2")
+        .arg("yuv444")
+        .output()
+        .expect("Debian's python3 runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut bag = RgbdBag::open(&path, &RgbdTopics::default(), 0.02).expect("pairs");
+    assert!(!bag.is_empty());
+    let err = bag.load_frame(0, 5000.0).expect_err("unknown encoding");
+    let text = err.to_string();
+    for part in [
+        "yuv.bag",
+        "frame 0",
+        "/camera/rgb/image_color",
+        "chunk ",
+        "(bz2, record at byte ",
+        "yuv444",
+    ] {
+        assert!(text.contains(part), "{part:?} in {text}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -5,11 +5,16 @@ names with its camera info, and records what sg-slam's ROS 2 node publishes: eve
 first keyframe cloud and the global cloud (transient-local, as the node offers it). Prints one
 JSON object.
 
+The inputs are published as a camera driver does (RealSense `realsense2_camera`, OpenNI
+`openni2_camera` on ROS 2): images with `SensorDataQoS` (best-effort, volatile, keep last 5)
+and a camera info with every colour image (volatile). With `--reliable` they are published
+reliable instead (keep last 100), the camera info once, transient-local (a "latched" info).
+
 With FIRST LAST only frames FIRST..LAST-1 are sent; with `crash` the peer prints what it got
 1.5 s after its last frame and ends at once, without leaving the domain (a crashed process:
 the node is not told, its remote readers and writers just stop answering).
 
-usage: ros2_peer.py DOMAIN FRAMES_DIR RATE_HZ SECONDS [FIRST LAST [crash]]"""
+usage: ros2_peer.py [--reliable] DOMAIN FRAMES_DIR RATE_HZ SECONDS [FIRST LAST [crash]]"""
 import json
 import os
 import struct
@@ -135,22 +140,31 @@ def cloud_summary(m):
 
 
 def main():
-    domain, frames_dir, rate, seconds = (int(sys.argv[1]), sys.argv[2], float(sys.argv[3]),
-                                         float(sys.argv[4]))
+    argv = [a for a in sys.argv[1:] if a != "--reliable"]
+    driver_qos = "--reliable" not in sys.argv[1:]
+    domain, frames_dir, rate, seconds = (int(argv[0]), argv[1], float(argv[2]), float(argv[3]))
     meta = json.load(open(frames_dir + "/frames.json"))
-    first = int(sys.argv[5]) if len(sys.argv) > 5 else 0
-    last = int(sys.argv[6]) if len(sys.argv) > 6 else len(meta["frames"])
-    crash = len(sys.argv) > 7 and sys.argv[7] == "crash"
+    first = int(argv[4]) if len(argv) > 4 else 0
+    last = int(argv[5]) if len(argv) > 5 else len(meta["frames"])
+    crash = len(argv) > 6 and argv[6] == "crash"
     dp = DomainParticipant(domain)
     xcdr1 = Policy.DataRepresentation(use_cdrv0_representation=True)
     reliable = Policy.Reliability.Reliable(max_blocking_time=1_000_000_000)
-    sensor_qos = Qos(reliable, Policy.History.KeepLast(100), Policy.Durability.Volatile, xcdr1)
     latched_qos = Qos(reliable, Policy.History.KeepLast(1), Policy.Durability.TransientLocal,
                       xcdr1)
     out_qos = Qos(reliable, Policy.History.KeepLast(1000), Policy.Durability.Volatile, xcdr1)
+    if driver_qos:
+        # rclcpp::SensorDataQoS(): best-effort, volatile, keep last 5.
+        sensor_qos = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(5),
+                         Policy.Durability.Volatile, xcdr1)
+        info_qos = sensor_qos
+    else:
+        sensor_qos = Qos(reliable, Policy.History.KeepLast(100), Policy.Durability.Volatile,
+                         xcdr1)
+        info_qos = latched_qos
     rgb_w = DataWriter(dp, Topic(dp, "rt/camera/rgb/image_color", Image), qos=sensor_qos)
     depth_w = DataWriter(dp, Topic(dp, "rt/camera/depth/image", Image), qos=sensor_qos)
-    info_w = DataWriter(dp, Topic(dp, "rt/camera/rgb/camera_info", CameraInfo), qos=latched_qos)
+    info_w = DataWriter(dp, Topic(dp, "rt/camera/rgb/camera_info", CameraInfo), qos=info_qos)
     pose_r = DataReader(dp, Topic(dp, "rt/sg_slam/pose", PoseStamped), qos=out_qos)
     kf_r = DataReader(dp, Topic(dp, "rt/sg_slam/keyframe_cloud", PointCloud2), qos=out_qos)
     cloud_r = DataReader(dp, Topic(dp, "rt/sg_slam/cloud", PointCloud2), qos=latched_qos)
@@ -196,6 +210,9 @@ def main():
         hdr = Header(stamp=stamp(f["t"]), frame_id="camera")
         rgb = open("%s/%s.rgb" % (frames_dir, f["name"]), "rb").read()
         depth = open("%s/%s.depth" % (frames_dir, f["name"]), "rb").read()
+        if driver_qos:
+            info.header = hdr
+            info_w.write(info)
         rgb_w.write(Image(header=hdr, height=h, width=w, encoding="rgb8", is_bigendian=0,
                           step=w * 3, data=rgb))
         depth_w.write(Image(header=hdr, height=h, width=w, encoding="32FC1", is_bigendian=0,

@@ -1,9 +1,9 @@
 """Writes a small RGB-D bag with Debian's python3-rosbag and prints, one JSON line per
 message, what rosbag itself reads back from it.
 
-usage: write_compressed_bag.py OUT.bag none|bz2|lz4
+usage: write_compressed_bag.py OUT.bag none|bz2|lz4 [COLOUR_ENCODING]
 
-The bag holds FRAMES colour images (rgb8, WIDTH x HEIGHT, pixel (x, y) of frame i =
+The bag holds FRAMES colour images (rgb8 unless COLOUR_ENCODING is given, WIDTH x HEIGHT, pixel (x, y) of frame i =
 ((x + i) % 256, (y * 3) % 256, (x + y + 7 * i) % 256)), as many 32FC1 depth images (metres =
 0.5 + 0.01 * (x + y) + i, NaN where (x + y + i) % 11 == 0), a camera info per frame and a
 std_msgs/String per frame, every message at its own receive time. A chunk threshold of 4 KiB
@@ -26,6 +26,7 @@ T0 = 1305031102.0
 
 def main():
     out, compression = sys.argv[1], sys.argv[2]
+    colour_encoding = sys.argv[3] if len(sys.argv) > 3 else "rgb8"
     ys, xs = np.mgrid[0:HEIGHT, 0:WIDTH]
     bag = rosbag.Bag(out, "w", compression=compression, chunk_threshold=4096)
     try:
@@ -37,7 +38,7 @@ def main():
             msg.header.stamp = stamp
             msg.header.frame_id = "camera_rgb_optical_frame"
             msg.height, msg.width = HEIGHT, WIDTH
-            msg.encoding = "rgb8"
+            msg.encoding = colour_encoding
             msg.step = WIDTH * 3
             msg.data = rgb.astype(np.uint8).tobytes()
             bag.write("/camera/rgb/image_color", msg, stamp)
