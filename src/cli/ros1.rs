@@ -381,6 +381,29 @@ pub mod live {
         /// --synchronous`): the same input stream gives the same trajectory every run.
         #[arg(long)]
         pub synchronous: bool,
+        /// The robot's base frame (REP 105 `base_link`): TF goes `map -> BASE` per frame and
+        /// `BASE -> camera` static (`--camera-mounting`) instead of `map -> camera`.
+        #[arg(long, value_name = "FRAME")]
+        pub base_frame: Option<String>,
+        /// The camera's mounting on the base: `x,y,z,roll,pitch,yaw` of the camera body frame
+        /// (x forward, y left, z up) in the base frame, metres and radians, as a URDF joint
+        /// (default 0,0,0,0,0,0; needs --base-frame).
+        #[arg(long, value_name = "X,Y,Z,R,P,Y", allow_hyphen_values = true)]
+        pub camera_mounting: Option<String>,
+    }
+
+    impl NodeArgs {
+        /// The camera's mounting on `--base-frame` (None without a base frame).
+        pub fn mounting(&self) -> anyhow::Result<Option<sg_ros::mounting::Mounting>> {
+            match (&self.base_frame, &self.camera_mounting) {
+                (None, None) => Ok(None),
+                (None, Some(_)) => anyhow::bail!("--camera-mounting needs --base-frame"),
+                (Some(base), mounting) => Ok(Some(sg_ros::mounting::Mounting::from_xyz_rpy(
+                    base,
+                    mounting.as_deref().unwrap_or("0,0,0,0,0,0"),
+                )?)),
+            }
+        }
     }
 
     /// What a live node did.
@@ -599,6 +622,7 @@ pub mod live {
     ) -> anyhow::Result<NodeSummary> {
         let frames_names = args.names.frames();
         frames_names.validate()?;
+        let mounting = args.mounting()?;
         std::fs::create_dir_all(&args.out)
             .with_context(|| format!("creating {}", args.out.display()))?;
         let mut summary = NodeSummary::default();
@@ -771,9 +795,11 @@ pub mod live {
                 let t = Time::from_secs_f64(stamp);
                 if !first_stamp_sent {
                     first_stamp_sent = true;
-                    let world = TfMessage {
-                        transforms: vec![convert::world_transform(t, &frames_names)],
-                    };
+                    let mut transforms = vec![convert::world_transform(t, &frames_names)];
+                    if let Some(m) = &mounting {
+                        transforms.push(m.camera_transform(t, &frames_names));
+                    }
+                    let world = TfMessage { transforms };
                     publish(sink, &mut summary, Output::TfStatic(&world));
                 }
                 let Some(pose) = pose else { continue };
@@ -784,8 +810,12 @@ pub mod live {
                     Output::Pose(&convert::pose_stamped(&pose, t, &frames_names)),
                 );
                 summary.poses_published += 1;
+                let to_camera = match &mounting {
+                    Some(m) => m.base_transform(&pose, t, &frames_names),
+                    None => convert::camera_transform(&pose, t, &frames_names),
+                };
                 let tf = TfMessage {
-                    transforms: vec![convert::camera_transform(&pose, t, &frames_names)],
+                    transforms: vec![to_camera],
                 };
                 publish(sink, &mut summary, Output::Tf(&tf));
                 if keyframe {

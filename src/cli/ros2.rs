@@ -169,13 +169,13 @@ mod ros2_node_tests {
     /// The node's arguments: no detector, the sequence's settings (`camera.yaml`, as the
     /// folder run reads them) and local mapping on the tracking thread (`--synchronous`, as
     /// the folder run), so the node's trajectory depends on its input only.
-    fn node_args(out: &Path, idle_timeout: f64, config: &Path) -> NodeArgs {
+    fn node_args(out: &Path, idle_timeout: f64, config: &Path, extra: &[&str]) -> NodeArgs {
         #[derive(clap::Parser)]
         struct Cli {
             #[command(flatten)]
             node: NodeArgs,
         }
-        <Cli as clap::Parser>::try_parse_from([
+        let mut argv: Vec<String> = [
             "sg-slam-node",
             "--out",
             &out.display().to_string(),
@@ -188,9 +188,14 @@ mod ros2_node_tests {
             "--config",
             &config.display().to_string(),
             "--synchronous",
-        ])
-        .expect("node arguments")
-        .node
+        ]
+        .iter()
+        .map(|a| a.to_string())
+        .collect();
+        argv.extend(extra.iter().map(|a| a.to_string()));
+        <Cli as clap::Parser>::try_parse_from(argv)
+            .expect("node arguments")
+            .node
     }
 
     /// An sg-sim walking_xyz sequence of `frames` frames in `dir`, its raw frames for the
@@ -389,6 +394,66 @@ mod ros2_node_tests {
         assert_eq!(first[3].as_u64(), Some(u64::from(packed)));
     }
 
+    fn isometry(t: &serde_json::Value) -> nalgebra::Isometry3<f64> {
+        nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(f(&t["p"][0]), f(&t["p"][1]), f(&t["p"][2])),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                f(&t["q"][3]),
+                f(&t["q"][0]),
+                f(&t["q"][1]),
+                f(&t["q"][2]),
+            )),
+        )
+    }
+
+    /// REP 105 with `--base-frame base_link`: `map -> base_link` on /tf per frame and the
+    /// mounting `base_link -> camera` on /tf_static; looked up through the tree, `map ->
+    /// camera` at each stamp is the pose the node published for that frame.
+    fn assert_tf_tree(got: &serde_json::Value) {
+        let statics = got["tf_static"].as_array().expect("tf_static");
+        let mounting = statics
+            .iter()
+            .find(|t| t["parent"] == "base_link")
+            .expect("base_link -> camera on /tf_static");
+        assert_eq!(mounting["child"], "camera_rgb_optical_frame");
+        assert!(statics
+            .iter()
+            .any(|t| t["parent"] == "map" && t["child"] == "sg_world"));
+        let base_from_camera = isometry(mounting);
+        // The mounting as given: 0.5 m above the base, 0.1 m ahead, the optical axis pitched
+        // down by 0.2 rad.
+        let axis = base_from_camera.rotation * nalgebra::Vector3::z();
+        assert!(
+            (base_from_camera.translation.vector - nalgebra::Vector3::new(0.1, 0.0, 0.5)).norm()
+                < 1e-12
+        );
+        assert!((axis - nalgebra::Vector3::new(0.2f64.cos(), 0.0, -(0.2f64.sin()))).norm() < 1e-12);
+        let tf = got["tf"].as_array().expect("tf");
+        let poses = got["poses"].as_array().expect("poses");
+        assert_eq!(tf.len(), poses.len(), "one map -> base_link per pose");
+        for pose in poses {
+            let stamp = f(&pose["stamp"]);
+            let to_base = tf
+                .iter()
+                .find(|t| (f(&t["stamp"]) - stamp).abs() < 1e-9)
+                .expect("a transform at the pose's stamp");
+            assert_eq!(
+                (&to_base["parent"], &to_base["child"]),
+                (&"map".into(), &"base_link".into())
+            );
+            let looked_up = isometry(to_base) * base_from_camera;
+            let published = isometry(pose);
+            assert!(
+                (looked_up.translation.vector - published.translation.vector).norm() < 1e-9,
+                "at {stamp}"
+            );
+            assert!(
+                looked_up.rotation.angle_to(&published.rotation) < 1e-9,
+                "at {stamp}"
+            );
+        }
+    }
+
     fn f(v: &serde_json::Value) -> f64 {
         v.as_f64().expect("number")
     }
@@ -410,7 +475,17 @@ mod ros2_node_tests {
         let peer = start_peer(domain, &frames_dir, PeerQos::Driver, None, false);
         let node_out = dir.join("out_node");
         let summary = run_ros2_node(
-            &node_args(&node_out, 4.0, &config),
+            &node_args(
+                &node_out,
+                4.0,
+                &config,
+                &[
+                    "--base-frame",
+                    "base_link",
+                    "--camera-mounting",
+                    "0.1,0,0.5,0,0.2,0",
+                ],
+            ),
             domain,
             Arc::new(AtomicBool::new(false)),
         )
@@ -461,6 +536,8 @@ mod ros2_node_tests {
         assert!(largest_node < 1e-9, "{largest_node}");
         // Live poses are tracking poses before the local BA refines them: compared by ATE.
 
+        assert_tf_tree(&got);
+
         // Clouds: a keyframe cloud, and last the system's global cloud as in cloud.ply.
         let kf = &got["keyframe_cloud"];
         assert_eq!(kf["frame_id"], "map");
@@ -496,7 +573,7 @@ mod ros2_node_tests {
         );
         let node_out = dir.join("out_node");
         // Long enough an idle timeout to bridge the new peer's start and discovery.
-        let args = node_args(&node_out, 12.0, &config);
+        let args = node_args(&node_out, 12.0, &config, &[]);
         let node = std::thread::spawn(move || {
             run_ros2_node(&args, domain, Arc::new(AtomicBool::new(false)))
         });

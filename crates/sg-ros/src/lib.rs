@@ -8,6 +8,7 @@ pub mod map_grid;
 pub mod master;
 #[cfg(feature = "mcap")]
 pub mod mcap_out;
+pub mod mounting;
 pub mod msg;
 pub mod node;
 #[cfg(feature = "ros1")]

@@ -2,8 +2,8 @@
 (topics rt/<name>, types pkg::msg::dds_::Type_, XCDR1). Publishes an RGB-D sequence (raw frames
 written by the test: NNNNNN.rgb rgb8, NNNNNN.depth 32FC1 metres, frames.json) on the TUM topic
 names with its camera info, and records what sg-slam's ROS 2 node publishes: every pose, the
-first keyframe cloud and the global cloud (transient-local, as the node offers it). Prints one
-JSON object.
+first keyframe cloud, the global cloud (transient-local, as the node offers it) and every
+transform of rt/tf and rt/tf_static (transient-local). Prints one JSON object.
 
 The inputs are published as a camera driver does (RealSense `realsense2_camera`, OpenNI
 `openni2_camera` on ROS 2): images with `SensorDataQoS` (best-effort, volatile, keep last 5)
@@ -106,6 +106,31 @@ class PoseStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
 
 
 @dataclass
+class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
+    x: float64
+    y: float64
+    z: float64
+
+
+@dataclass
+class Transform(IdlStruct, typename="geometry_msgs::msg::dds_::Transform_"):
+    translation: Vector3
+    rotation: Quaternion
+
+
+@dataclass
+class TransformStamped(IdlStruct, typename="geometry_msgs::msg::dds_::TransformStamped_"):
+    header: Header
+    child_frame_id: str
+    transform: Transform
+
+
+@dataclass
+class TFMessage(IdlStruct, typename="tf2_msgs::msg::dds_::TFMessage_"):
+    transforms: sequence[TransformStamped]
+
+
+@dataclass
 class PointField(IdlStruct, typename="sensor_msgs::msg::dds_::PointField_"):
     name: str
     offset: uint32
@@ -168,7 +193,16 @@ def main():
     pose_r = DataReader(dp, Topic(dp, "rt/sg_slam/pose", PoseStamped), qos=out_qos)
     kf_r = DataReader(dp, Topic(dp, "rt/sg_slam/keyframe_cloud", PointCloud2), qos=out_qos)
     cloud_r = DataReader(dp, Topic(dp, "rt/sg_slam/cloud", PointCloud2), qos=latched_qos)
-    got = {"poses": [], "clouds": []}
+    tf_r = DataReader(dp, Topic(dp, "rt/tf", TFMessage), qos=out_qos)
+    tf_static_r = DataReader(dp, Topic(dp, "rt/tf_static", TFMessage), qos=latched_qos)
+    got = {"poses": [], "clouds": [], "tf": [], "tf_static": []}
+
+    def transforms(m, into):
+        for tr in m.transforms:
+            t, q = tr.transform.translation, tr.transform.rotation
+            into.append({"parent": tr.header.frame_id, "child": tr.child_frame_id,
+                         "stamp": tr.header.stamp.sec + tr.header.stamp.nanosec * 1e-9,
+                         "p": [t.x, t.y, t.z], "q": [q.x, q.y, q.z, q.w]})
 
     def drain():
         # Invalid samples (no data: the node's writers going away) are skipped.
@@ -185,6 +219,12 @@ def main():
         for m in cloud_r.take(N=10):
             if hasattr(m, "fields"):
                 got["clouds"].append(cloud_summary(m))
+        for m in tf_r.take(N=1000):
+            if hasattr(m, "transforms"):
+                transforms(m, got["tf"])
+        for m in tf_static_r.take(N=10):
+            if hasattr(m, "transforms"):
+                transforms(m, got["tf_static"])
 
     # Discovery: wait until the node's readers match our writers and its writers our readers.
     deadline = time.time() + seconds
