@@ -29,7 +29,7 @@ packages=(
   # sg-ros tests: Debian's ROS 1 (rosbag writes test bags, roslz4 their lz4 chunks;
   # roscore / rostopic / rospy are the real peers) with the message packages they decode.
   python3-rosbag python3-roslz4 python3-sensor-msgs python3-geometry-msgs python3-nav-msgs
-  python3-visualization-msgs python3-tf2-msgs
+  python3-visualization-msgs python3-tf2-msgs python3-tf2-ros
   python3-pip
   # sg-ros feature `ros1`: rosmaster (the test's peer) and the .msg files rosrust_msg builds
   # from (ROSRUST_MSG_PATH=/usr/share).

@@ -1428,7 +1428,12 @@ mod ros1_node_tests {
         let until = if until_stdin { "stdin" } else { "octomap" };
         let mut child = ros_command("/usr/bin/python3", master_uri, home)
             .arg(&script)
-            .args(["/sg_slam", &seconds.to_string(), until])
+            .args([
+                "/sg_slam",
+                &seconds.to_string(),
+                until,
+                "camera_rgb_optical_frame",
+            ])
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
@@ -1538,6 +1543,10 @@ mod ros1_node_tests {
                 "--config",
                 &sequence.join("camera.yaml").display().to_string(),
                 "--synchronous",
+                "--base-frame",
+                "base_link",
+                "--camera-mounting",
+                "0.05,0.02,0.6,0,0.25,-0.1",
             ],
         );
         let stop = Arc::new(AtomicBool::new(false));
@@ -1610,6 +1619,19 @@ mod ros1_node_tests {
             })
             .collect();
         let received = sg_geometry::trajectory::Trajectory::new(received);
+        // tf2 (Debian's python3-tf2-ros) looks up map -> camera through map -> base_link
+        // (/tf) and the mounting base_link -> camera (/tf_static): every pose's own transform.
+        let looked_up = got["tf2"].as_array().expect("tf2 lookups");
+        assert_eq!(looked_up.len(), poses.len());
+        for (t, p) in looked_up.iter().zip(poses) {
+            assert!(t.get("error").is_none(), "tf2: {t}");
+            assert!((f(&t["stamp"]) - f(&p["stamp"])).abs() < 1e-6);
+            for k in 0..3 {
+                assert!((f(&t["p"][k]) - f(&p["p"][k])).abs() < 1e-9, "{t} vs {p}");
+            }
+            let dot: f64 = (0..4).map(|k| f(&t["q"][k]) * f(&p["q"][k])).sum();
+            assert!(dot.abs() > 1.0 - 1e-12, "{t} vs {p}");
+        }
         let read = |d: &Path| {
             sg_dataset::read_tum_trajectory(d.join("CameraTrajectory.txt")).expect("trajectory")
         };

@@ -107,6 +107,7 @@ fn ros_error(context: &str, e: impl std::fmt::Display) -> RosError {
 pub struct Ros1Publisher {
     pose: Publisher<RawMessage>,
     tf: Publisher<RawMessage>,
+    tf_static: Publisher<RawMessage>,
     path: Publisher<RawMessage>,
     cloud: Publisher<RawMessage>,
     keyframe_cloud: Publisher<RawMessage>,
@@ -157,6 +158,8 @@ impl Ros1Publisher {
         Ok(Self {
             pose: advertise::<geometry_msgs::PoseStamped>(&topics.pose)?,
             tf: advertise::<tf2_msgs::TFMessage>(&topics.tf)?,
+            // Latched, as tf2_ros's static broadcaster: a listener started later gets it.
+            tf_static: latched::<tf2_msgs::TFMessage>(&topics.tf_static)?,
             path: latched::<nav_msgs::Path>(&topics.path)?,
             cloud: latched::<sensor_msgs::PointCloud2>(&topics.cloud)?,
             keyframe_cloud: advertise::<sensor_msgs::PointCloud2>(&topics.keyframe_cloud)?,
@@ -180,6 +183,11 @@ impl Ros1Publisher {
     /// Publishes TF.
     pub fn tf(&self, m: &TfMessage) -> Result<()> {
         send(&self.tf, m)
+    }
+
+    /// Publishes static transforms (latched).
+    pub fn tf_static(&self, m: &TfMessage) -> Result<()> {
+        send(&self.tf_static, m)
     }
 
     /// Publishes the path.
@@ -240,6 +248,7 @@ pub struct Ros1Node {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum LatchedKind {
+    TfStatic,
     Path,
     Cloud,
     Objects,
@@ -289,6 +298,7 @@ impl Ros1Node {
         let publisher = Ros1Publisher::new(&self.topics, &self.cmd_vel)?;
         for (kind, bytes) in &self.latched {
             let p = match kind {
+                LatchedKind::TfStatic => &publisher.tf_static,
                 LatchedKind::Path => &publisher.path,
                 LatchedKind::Cloud => &publisher.cloud,
                 LatchedKind::Objects => &publisher.objects,
@@ -320,7 +330,12 @@ impl OutputSink for Ros1Node {
         };
         match output {
             Output::Pose(m) => p.pose(m),
-            Output::Tf(m) | Output::TfStatic(m) => p.tf(m),
+            Output::Tf(m) => p.tf(m),
+            Output::TfStatic(m) => {
+                p.tf_static(m)?;
+                self.latch(LatchedKind::TfStatic, m.to_ros1());
+                Ok(())
+            }
             Output::KeyframeCloud(m) => p.keyframe_cloud(m),
             Output::Path(m) => {
                 p.path(m)?;

@@ -5,7 +5,11 @@ each topic, and how many poses had come when the first OctoMap came. Exits at th
 (UNTIL = octomap) once an OctoMap came, or (UNTIL = stdin) once a line comes on standard input;
 prints one JSON object.
 
-usage: ros1_node_listen.py PREFIX SECONDS [octomap|stdin]"""
+With a CAMERA_FRAME, a tf2 listener (Debian's python3-tf2-ros) keeps /tf and /tf_static, and
+at the end `map -> CAMERA_FRAME` is looked up at every pose's stamp ("tf2": the transform, or
+the lookup's error).
+
+usage: ros1_node_listen.py PREFIX SECONDS [octomap|stdin] [CAMERA_FRAME]"""
 import json
 import struct
 import sys
@@ -96,6 +100,11 @@ rospy.Subscriber(prefix + "/cloud", PointCloud2, cloud)
 rospy.Subscriber(prefix + "/objects", MarkerArray, markers)
 rospy.Subscriber(prefix + "/map", OccupancyGrid, grid)
 rospy.Subscriber(prefix + "/octomap", rospy.AnyMsg, octomap)
+camera_frame = sys.argv[4] if len(sys.argv) > 4 else None
+if camera_frame:
+    import tf2_ros
+    tf_buffer = tf2_ros.Buffer(cache_time=rospy.Duration(3600))
+    tf_listener = tf2_ros.TransformListener(tf_buffer)
 print(json.dumps({"ready": True}))
 sys.stdout.flush()
 until = sys.argv[3] if len(sys.argv) > 3 else "octomap"
@@ -108,6 +117,16 @@ while not ended.is_set() and rospy.get_time() < deadline:
         rospy.sleep(1.0)  # the latched outputs published just before the OctoMap
         break
     rospy.sleep(0.05)
+if camera_frame:
+    got["tf2"] = []
+    for p in got["poses"]:
+        try:
+            tr = tf_buffer.lookup_transform("map", camera_frame, rospy.Time.from_sec(p["stamp"]))
+            t, q = tr.transform.translation, tr.transform.rotation
+            got["tf2"].append({"stamp": tr.header.stamp.to_sec(), "p": [t.x, t.y, t.z],
+                               "q": [q.x, q.y, q.z, q.w]})
+        except Exception as e:  # tf2's lookup errors: recorded, the test names them
+            got["tf2"].append({"error": str(e)})
 print(json.dumps(got))
 sys.stdout.flush()
 rospy.signal_shutdown("done")
