@@ -25,12 +25,17 @@ fi
 if [ "${SG_ROS_FEATURE_TESTS:-0}" != "1" ]; then
   exec cargo test --workspace --no-fail-fast
 fi
-# SG_ROS_FEATURE_TESTS=1: also the ROS 1 / ROS 2 node tests against real peers (they start
-# rosmaster, rosbag, rospy and a cyclonedds peer themselves and fail when one is missing).
-# Off by default: the feature build adds about 24 min cold on a loaded 2-core machine.
+# SG_ROS_FEATURE_TESTS=1 (.ci/run sets it): also the ROS 1 / ROS 2 node tests against real
+# peers (they start rosmaster, rosbag play, rospy with tf2 and a cyclonedds peer themselves and
+# fail when one is missing). The feature build adds about 20 min on a loaded 2-core machine
+# (the ROS crates cold, the workspace built), the tests about 3-4 min; docs/benchmarks.md.
 status=0
+start=$(date +%s)
 cargo test --workspace --no-fail-fast || status=$?
+echo "== workspace tests: $(($(date +%s) - start)) s"
+start=$(date +%s)
 ROSRUST_MSG_PATH=/usr/share cargo test --no-fail-fast -p sg-ros -p sg-slam \
   --features sg-ros/ros1,sg-ros/ros2,sg-slam/ros1,sg-slam/ros2 --lib --bins --test ros1_master --test goto_ros \
   -- ros || status=$?
+echo "== ROS feature build and tests: $(($(date +%s) - start)) s"
 exit "$status"
