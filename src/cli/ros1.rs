@@ -308,7 +308,7 @@ pub mod live {
     use clap::Args;
     use sg_geometry::trajectory::Trajectory;
     use sg_ros::convert::{self, Frames};
-    use sg_ros::mcap_out::system_grid_projection;
+    use sg_ros::mcap_out::read_run_grid;
     use sg_ros::msg::{TfMessage, Time};
     use sg_ros::node::{InputKind, InputMessage, Output, OutputSink, PeerEvent};
     use sg_ros::sync::{ApproximateSync, SyncStats};
@@ -377,6 +377,33 @@ pub mod live {
         /// How often the peer (ROS 1 master) is looked at, ms.
         #[arg(long, default_value_t = 1000)]
         pub peer_poll_ms: u64,
+        /// Local mapping on the tracking thread after each keyframe (as `sg-slam run
+        /// --synchronous`): the same input stream gives the same trajectory every run.
+        #[arg(long)]
+        pub synchronous: bool,
+        /// The robot's base frame (REP 105 `base_link`): TF goes `map -> BASE` per frame and
+        /// `BASE -> camera` static (`--camera-mounting`) instead of `map -> camera`.
+        #[arg(long, value_name = "FRAME")]
+        pub base_frame: Option<String>,
+        /// The camera's mounting on the base: `x,y,z,roll,pitch,yaw` of the camera body frame
+        /// (x forward, y left, z up) in the base frame, metres and radians, as a URDF joint
+        /// (default 0,0,0,0,0,0; needs --base-frame).
+        #[arg(long, value_name = "X,Y,Z,R,P,Y", allow_hyphen_values = true)]
+        pub camera_mounting: Option<String>,
+    }
+
+    impl NodeArgs {
+        /// The camera's mounting on `--base-frame` (None without a base frame).
+        pub fn mounting(&self) -> anyhow::Result<Option<sg_ros::mounting::Mounting>> {
+            match (&self.base_frame, &self.camera_mounting) {
+                (None, None) => Ok(None),
+                (None, Some(_)) => anyhow::bail!("--camera-mounting needs --base-frame"),
+                (Some(base), mounting) => Ok(Some(sg_ros::mounting::Mounting::from_xyz_rpy(
+                    base,
+                    mounting.as_deref().unwrap_or("0,0,0,0,0,0"),
+                )?)),
+            }
+        }
     }
 
     /// What a live node did.
@@ -519,7 +546,7 @@ pub mod live {
             save_map: None,
             load_map: None,
             localization_only: false,
-            synchronous: false,
+            synchronous: args.synchronous,
         }
     }
 
@@ -595,6 +622,7 @@ pub mod live {
     ) -> anyhow::Result<NodeSummary> {
         let frames_names = args.names.frames();
         frames_names.validate()?;
+        let mounting = args.mounting()?;
         std::fs::create_dir_all(&args.out)
             .with_context(|| format!("creating {}", args.out.display()))?;
         let mut summary = NodeSummary::default();
@@ -767,9 +795,11 @@ pub mod live {
                 let t = Time::from_secs_f64(stamp);
                 if !first_stamp_sent {
                     first_stamp_sent = true;
-                    let world = TfMessage {
-                        transforms: vec![convert::world_transform(t, &frames_names)],
-                    };
+                    let mut transforms = vec![convert::world_transform(t, &frames_names)];
+                    if let Some(m) = &mounting {
+                        transforms.push(m.camera_transform(t, &frames_names));
+                    }
+                    let world = TfMessage { transforms };
                     publish(sink, &mut summary, Output::TfStatic(&world));
                 }
                 let Some(pose) = pose else { continue };
@@ -780,8 +810,12 @@ pub mod live {
                     Output::Pose(&convert::pose_stamped(&pose, t, &frames_names)),
                 );
                 summary.poses_published += 1;
+                let to_camera = match &mounting {
+                    Some(m) => m.base_transform(&pose, t, &frames_names),
+                    None => convert::camera_transform(&pose, t, &frames_names),
+                };
                 let tf = TfMessage {
-                    transforms: vec![convert::camera_transform(&pose, t, &frames_names)],
+                    transforms: vec![to_camera],
                 };
                 publish(sink, &mut summary, Output::Tf(&tf));
                 if keyframe {
@@ -935,9 +969,7 @@ pub mod live {
         };
         let grid_path = run_dir.join("map.yaml");
         let grid = if grid_path.is_file() && !cloud.is_empty() {
-            let mut grid = sg_octree::OccupancyGrid2D::read_map_server(&grid_path)?;
-            grid.grid_from_world = system_grid_projection(&cloud)?.grid_from_world;
-            Some(grid)
+            Some(read_run_grid(&grid_path, &cloud)?)
         } else {
             None
         };
@@ -1396,7 +1428,12 @@ mod ros1_node_tests {
         let until = if until_stdin { "stdin" } else { "octomap" };
         let mut child = ros_command("/usr/bin/python3", master_uri, home)
             .arg(&script)
-            .args(["/sg_slam", &seconds.to_string(), until])
+            .args([
+                "/sg_slam",
+                &seconds.to_string(),
+                until,
+                "camera_rgb_optical_frame",
+            ])
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
@@ -1469,6 +1506,7 @@ mod ros1_node_tests {
             "--detector",
             "annotations",
             "--no-progress",
+            "--synchronous",
         ])
         .expect("run arguments")
         .run;
@@ -1502,6 +1540,13 @@ mod ros1_node_tests {
                 "/camera/rgb/image_color",
                 "--maps-every",
                 "2",
+                "--config",
+                &sequence.join("camera.yaml").display().to_string(),
+                "--synchronous",
+                "--base-frame",
+                "base_link",
+                "--camera-mounting",
+                "0.05,0.02,0.6,0,0.25,-0.1",
             ],
         );
         let stop = Arc::new(AtomicBool::new(false));
@@ -1574,6 +1619,19 @@ mod ros1_node_tests {
             })
             .collect();
         let received = sg_geometry::trajectory::Trajectory::new(received);
+        // tf2 (Debian's python3-tf2-ros) looks up map -> camera through map -> base_link
+        // (/tf) and the mounting base_link -> camera (/tf_static): every pose's own transform.
+        let looked_up = got["tf2"].as_array().expect("tf2 lookups");
+        assert_eq!(looked_up.len(), poses.len());
+        for (t, p) in looked_up.iter().zip(poses) {
+            assert!(t.get("error").is_none(), "tf2: {t}");
+            assert!((f(&t["stamp"]) - f(&p["stamp"])).abs() < 1e-6);
+            for k in 0..3 {
+                assert!((f(&t["p"][k]) - f(&p["p"][k])).abs() < 1e-9, "{t} vs {p}");
+            }
+            let dot: f64 = (0..4).map(|k| f(&t["q"][k]) * f(&p["q"][k])).sum();
+            assert!(dot.abs() > 1.0 - 1e-12, "{t} vs {p}");
+        }
         let read = |d: &Path| {
             sg_dataset::read_tum_trajectory(d.join("CameraTrajectory.txt")).expect("trajectory")
         };
@@ -1609,10 +1667,10 @@ mod ros1_node_tests {
              vs folder {live_vs_folder:.6} m; ATE folder {ate_folder:.6} node {ate_node:.6} \
              live {ate_live:.6} m"
         );
-        // Same input bit for bit (the bag test); the difference is the local-mapping thread's
-        // timing (local BA finishing before or after a frame is tracked), which grows with the
-        // machine's load: measured 0.9 mm at load ~12 on 2 cores, 5.5 mm at load ~14 with the
-        // other system tests of this binary running. The accuracy check is the ATE below.
+        // Same input bit for bit (the bag test) and both runs map on the tracking thread
+        // (`--synchronous`): measured 0 m. The bound stays above 0 for the detection thread,
+        // whose answers are waited for with a timeout (`Detection.timeout_ms`) that a loaded
+        // machine can exceed; the accuracy check is the ATE below.
         assert!(node_vs_folder < 0.01, "{node_vs_folder}");
         assert!(
             (ate_folder - ate_node).abs() < 0.002,

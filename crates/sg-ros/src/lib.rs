@@ -4,9 +4,11 @@ pub mod bag;
 pub mod base;
 pub mod convert;
 pub mod error;
+pub mod map_grid;
 pub mod master;
 #[cfg(feature = "mcap")]
 pub mod mcap_out;
+pub mod mounting;
 pub mod msg;
 pub mod node;
 #[cfg(feature = "ros1")]
