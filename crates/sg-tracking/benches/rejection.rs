@@ -1,16 +1,20 @@
 //! The rejection stage on consecutive fr1_xyz frames (1000 ORB keypoints of this crate's
 //! extractor, depth, one synthetic "person" box in the image centre so the fused rule and the
-//! depth segmentation run), next to OpenCV's `calcOpticalFlowPyrLK` alone with the same points
-//! and parameters (21x21, `maxLevel` 2, 30 iterations, eps 0.01), and our LK
-//! ([`sg_tracking::rejection::lk`], what the stage runs) alone on the same input, from the zero
-//! flow and with the stage's sampled guess ([`sg_tracking::rejection::track_guided`]).
+//! depth segmentation run); then `lk_alone_1_thread` and `lk_alone_2_thread`: our LK
+//! ([`sg_tracking::rejection::lk`], what the stage runs) and OpenCV's `calcOpticalFlowPyrLK` on
+//! the same input, the same work and the same thread count (`common/lk_peer.rs`, shared with
+//! `examples/lk_versus_opencv.rs`), and ours with the stage's sampled guess
+//! ([`sg_tracking::rejection::track_guided`]).
 #![allow(missing_docs)] // criterion_group! generates undocumented items
 
+#[path = "common/lk_peer.rs"]
+mod lk_peer;
+
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
+use opencv::core::{Mat, Size, Vector};
 use sg_detect::{BoundingBox, ClassTable, Detection};
 use sg_geometry::{RejectionMode, RgbdCameraSettings};
-use sg_tracking::rejection::lk::{self, LkPyramid, LkSettings};
+use sg_tracking::rejection::lk::{LkPyramid, LkSettings};
 use sg_tracking::rejection::{track_guided, DynamicFeatureRejector, FlowGuess, RejectorSettings};
 use sg_tracking::{DepthImage, FeatureExtractor, GrayImage, KeyPoint, OrbExtractor, OrbSettings};
 
@@ -25,8 +29,6 @@ struct Pair {
     current: GrayImage,
     depth: DepthImage,
     keypoints: Vec<KeyPoint>,
-    /// The keypoints as our LK takes them.
-    points: Vec<[f32; 2]>,
 }
 
 fn grey(path: &std::path::Path) -> GrayImage {
@@ -57,7 +59,6 @@ fn load_pairs(count: usize) -> Vec<Pair> {
             let keypoints = extractor.extract(&current).expect("extract").keypoints;
             Pair {
                 previous: grey(&rgb[k - 1]),
-                points: keypoints.iter().map(|k| [k.x as f32, k.y as f32]).collect(),
                 keypoints,
                 current,
                 depth: DepthImage::new(w, h, d.into_raw()).expect("depth image"),
@@ -118,54 +119,11 @@ fn rejection(c: &mut Criterion) {
             )
         });
     }
-    group.bench_function("opencv_lk_alone", |b| {
-        b.iter(|| {
-            k = (k + 1) % pairs.len();
-            let p = &pairs[k];
-            let current = grey_mat(&p.current);
-            let previous = grey_mat(&p.previous);
-            let points: Vector<Point2f> = p
-                .keypoints
-                .iter()
-                .map(|k| Point2f::new(k.x as f32, k.y as f32))
-                .collect();
-            let mut tracked: Vector<Point2f> = Vector::new();
-            let mut status: Vector<u8> = Vector::new();
-            let mut errors: Vector<f32> = Vector::new();
-            let criteria = TermCriteria::new(
-                TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-                30,
-                0.01,
-            )
-            .expect("criteria");
-            opencv::video::calc_optical_flow_pyr_lk(
-                &current,
-                &previous,
-                &points,
-                &mut tracked,
-                &mut status,
-                &mut errors,
-                Size::new(21, 21),
-                2,
-                criteria,
-                0,
-                1e-4,
-            )
-            .expect("lk");
-            tracked.len()
-        })
-    });
-    // Ours on the same points (both pyramids built in the call, as OpenCV's call above does).
+    group.finish();
+    lk_alone(c);
+    let mut group = c.benchmark_group("rejection_fr1_xyz");
+    group.sample_size(30);
     let lk_settings = LkSettings::default();
-    group.bench_function("sg_lk_alone", |b| {
-        b.iter(|| {
-            k = (k + 1) % pairs.len();
-            let p = &pairs[k];
-            let current = LkPyramid::build(&p.current, &lk_settings);
-            let previous = LkPyramid::build(&p.previous, &lk_settings);
-            lk::track(&lk_settings, &current, &previous, &p.points).len()
-        })
-    });
     // The depth segmentation of one person-sized box on real depth (support planes, layer,
     // region growing): what the fused mode adds per dynamic box.
     let segmentation = sg_tracking::rejection::SegmentationSettings::default();
@@ -211,24 +169,54 @@ fn rejection(c: &mut Criterion) {
             .expect("pyramid")
         })
     });
-    // The same with the stage's sampled guess and the coarse levels skipped (one thread).
+    // Ours with the stage's sampled guess and the coarse levels skipped (one thread), on the
+    // input and work of `lk_alone` (the current frame's pyramid rebuilt, the previous one kept).
     let sampled = RejectorSettings {
         lk_guess: FlowGuess::Sampled,
         lk_guess_max_level: 0,
         ..RejectorSettings::default()
     };
+    let lk_pairs = lk_peer::load_pairs();
     group.bench_function("sg_lk_sampled_guess", |b| {
         b.iter(|| {
-            k = (k + 1) % pairs.len();
-            let p = &pairs[k];
-            let current = LkPyramid::build(&p.current, &lk_settings);
-            let previous = LkPyramid::build(&p.previous, &lk_settings);
-            track_guided(&sampled, &current, &previous, &p.points, None, 1)
+            k = (k + 1) % lk_pairs.len();
+            let p = &lk_pairs[k];
+            spare.rebuild(&p.current, &lk_settings);
+            track_guided(&sampled, &spare, &p.sg_previous, &p.points, None, 1)
                 .tracks
                 .len()
         })
     });
     group.finish();
+}
+
+/// Our LK against OpenCV's on the same input, work and thread count ([`lk_peer`]): one group
+/// per thread count, so a filter on `lk_alone` runs them all.
+fn lk_alone(c: &mut Criterion) {
+    let pairs = lk_peer::load_pairs();
+    let mut scratch = lk_peer::Scratch::new(&pairs);
+    println!("lk_alone: {}", lk_peer::describe());
+    let default_threads = opencv::core::get_num_threads().expect("threads").max(1) as usize;
+    for threads in [1usize, 2] {
+        let mut group = c.benchmark_group(format!("lk_alone_{threads}_thread"));
+        group.sample_size(30);
+        let mut k = 0;
+        lk_peer::set_opencv_threads(threads);
+        group.bench_function("opencv", |b| {
+            b.iter(|| {
+                k = (k + 1) % pairs.len();
+                lk_peer::opencv_step(&pairs[k], &mut scratch)
+            })
+        });
+        group.bench_function("sg", |b| {
+            b.iter(|| {
+                k = (k + 1) % pairs.len();
+                lk_peer::sg_step(&pairs[k], &mut scratch, threads).len()
+            })
+        });
+        group.finish();
+    }
+    lk_peer::set_opencv_threads(default_threads);
 }
 
 criterion_group!(benches, rejection);

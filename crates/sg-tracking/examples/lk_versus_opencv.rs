@@ -1,7 +1,10 @@
-//! Our pyramidal LK ([`sg_tracking::rejection::lk`]) and OpenCV's `calcOpticalFlowPyrLK`
-//! side by side on the same fr1_xyz frame pairs and the same ORB keypoints (21x21, 3 levels,
-//! 30 iterations, epsilon 0.01): median time of the pyramid build and of the tracking, OpenCV
-//! with its thread pool (2 threads here) and with one thread, and how far the tracks differ.
+//! Our pyramidal LK ([`sg_tracking::rejection::lk`]) and OpenCV's `calcOpticalFlowPyrLK`.
+//!
+//! First the timing, the same measurement as `cargo bench --bench rejection -- lk_alone`
+//! (`benches/common/lk_peer.rs`, shared: the same pairs, keypoints, parameters and work, 1 and
+//! 2 threads on both sides), here as medians of `rounds` rounds over the pairs, the two sides
+//! alternating in order. Then, on the consecutive pairs of the first `frames` frames (same ORB
+//! keypoints, 21x21, 3 levels, 30 iterations, epsilon 0.01), how far the tracks differ.
 //!
 //! Also with an initial flow (OpenCV's `OPTFLOW_USE_INITIAL_FLOW`, [`lk::track_from`]): the
 //! guess of each pair is the affine motion ([`FlowMotion`], as the rejection stage fits it)
@@ -12,8 +15,11 @@
 //! rotating order on each pair.
 //!
 //! ```text
-//! cargo run --release -p sg-tracking --example lk_versus_opencv -- [frames (100)]
+//! cargo run --release -p sg-tracking --example lk_versus_opencv -- [frames (100)] [rounds (10)]
 //! ```
+
+#[path = "../benches/common/lk_peer.rs"]
+mod lk_peer;
 
 use std::time::{Duration, Instant};
 
@@ -87,20 +93,56 @@ fn opencv_lk(
     Ok((levels, tracked, status, pyramid_time, start.elapsed()))
 }
 
+/// The timing of `lk_peer`: median ms per call of ours and OpenCV's at each thread count.
+fn peer_timing(rounds: usize) {
+    let pairs = lk_peer::load_pairs();
+    let mut scratch = lk_peer::Scratch::new(&pairs);
+    let default_threads = opencv::core::get_num_threads().map_or(1, |t| t.max(1) as usize);
+    println!("LK timing, {}", lk_peer::describe());
+    println!(
+        "{} calls per side and thread count; median ms per call (pyramid of k + tracking)",
+        rounds * pairs.len()
+    );
+    println!("threads  ours   OpenCV  OpenCV/ours");
+    for threads in [1usize, 2] {
+        lk_peer::set_opencv_threads(threads);
+        let (mut ours, mut theirs) = (vec![], vec![]);
+        for round in 0..rounds {
+            for (index, pair) in pairs.iter().enumerate() {
+                for ours_first in [(round + index) % 2 == 0, (round + index) % 2 != 0] {
+                    let start = Instant::now();
+                    if ours_first {
+                        std::hint::black_box(lk_peer::sg_step(pair, &mut scratch, threads));
+                        ours.push(start.elapsed());
+                    } else {
+                        std::hint::black_box(lk_peer::opencv_step(pair, &mut scratch));
+                        theirs.push(start.elapsed());
+                    }
+                }
+            }
+        }
+        let (a, b) = (median(ours), median(theirs));
+        println!("{threads}        {a:.2}   {b:.2}   {:.2}", b / a);
+    }
+    lk_peer::set_opencv_threads(default_threads);
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let frames: usize = std::env::args()
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(100);
+    let rounds: usize = std::env::args()
+        .nth(2)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(10);
+    peer_timing(rounds);
     let camera = RgbdCameraSettings::tum_freiburg1();
     let sequence =
         TumSequence::open_with_settings(sg_testdata::require("data/tum/fr1_xyz"), &camera)?;
     let mut extractor = OrbExtractor::new(OrbSettings::default())?;
     let settings = LkSettings::default();
-    let default_threads = opencv::core::get_num_threads()?;
-    let (mut ours_pyramid, mut ours_track, mut ours_parallel) = (vec![], vec![], vec![]);
-    let (mut cv_pyramid, mut cv_track) = (vec![], vec![]);
-    let (mut cv1_pyramid, mut cv1_track) = (vec![], vec![]);
+    let (mut ours_track, mut ours_parallel) = (vec![], vec![]);
     let (mut differences, mut status_differ, mut total) = (Vec::new(), 0usize, 0usize);
     let mut previous_ours: Option<LkPyramid> = None;
     let mut spare: Option<LkPyramid> = None;
@@ -140,7 +182,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let cv_points: Vector<Point2f> = points.iter().map(|p| Point2f::new(p[0], p[1])).collect();
 
         // The buffers of the pyramid before the previous one are reused, as the rejector does.
-        let start = Instant::now();
         let pyramid = match spare.take() {
             Some(mut p) => {
                 p.rebuild(&grey, &settings);
@@ -148,7 +189,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             None => LkPyramid::build(&grey, &settings),
         };
-        let built = start.elapsed();
         let start = Instant::now();
         let ours = previous_ours
             .as_ref()
@@ -311,19 +351,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             FlowMotion::fit(&pairs, FlowGuess::Affine)
         });
 
-        opencv::core::set_num_threads(1)?;
-        let (_, _, _, p1, t1) = opencv_lk(&grey, &previous_cv, &cv_points, None)?;
-        opencv::core::set_num_threads(default_threads)?;
-        let (levels, cv_tracked, cv_status, p2, t2) =
+        let (levels, cv_tracked, cv_status, _, _) =
             opencv_lk(&grey, &previous_cv, &cv_points, None)?;
         if let Some(ours) = ours {
-            ours_pyramid.push(built);
             ours_track.push(tracked);
             ours_parallel.push(tracked_parallel);
-            cv1_pyramid.push(p1);
-            cv1_track.push(t1);
-            cv_pyramid.push(p2);
-            cv_track.push(t2);
             for (k, t) in ours.iter().enumerate() {
                 total += 1;
                 let found = cv_status.get(k)? != 0;
@@ -363,24 +395,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let quantile = |q: f64| quantile_of(&differences, q);
     let within = |d: f32| within_of(&differences, d);
     println!(
-        "fr1_xyz, {} frame pairs, {} tracks (ORB keypoints, 21x21, 3 levels, 30 it, eps 0.01)",
+        "accuracy on the consecutive pairs of the first frames: fr1_xyz, {} frame pairs, {} tracks (ORB keypoints, 21x21, 3 levels, 30 it, eps 0.01; OpenCV at its default threads)",
         ours_track.len(),
         total
-    );
-    println!(
-        "median ms   pyramid  track  total\nours (1 thread)    {:.2}  {:.2}  {:.2}\nours (2 threads)   {:.2}  {:.2}  {:.2}\nOpenCV 1 thread    {:.2}  {:.2}  {:.2}\nOpenCV {default_threads} threads    {:.2}  {:.2}  {:.2}",
-        median(ours_pyramid.clone()),
-        median(ours_track.clone()),
-        median(ours_pyramid.iter().zip(&ours_track).map(|(a, b)| *a + *b).collect()),
-        median(ours_pyramid.clone()),
-        median(ours_parallel.clone()),
-        median(ours_pyramid.iter().zip(&ours_parallel).map(|(a, b)| *a + *b).collect()),
-        median(cv1_pyramid.clone()),
-        median(cv1_track.clone()),
-        median(cv1_pyramid.iter().zip(&cv1_track).map(|(a, b)| *a + *b).collect()),
-        median(cv_pyramid.clone()),
-        median(cv_track.clone()),
-        median(cv_pyramid.iter().zip(&cv_track).map(|(a, b)| *a + *b).collect()),
     );
     println!(
         "status differs on {status_differ} of {total} tracks; position difference where both found: median {:.4} px, 99th percentile {:.4} px, within 0.01 px {:.4}, within 0.05 px {:.4}",
