@@ -1,6 +1,9 @@
 //! ORB extraction: this crate's ORB-SLAM2-style extractor next to OpenCV's own `cv::ORB`
 //! (1000 features, 8 levels, scale 1.2, Harris score, FAST threshold 20, the settings of
-//! `../shared/tools/anchor-opencv-frontend.py`) on the same fr1_xyz frames.
+//! `../shared/tools/anchor-opencv-frontend.py`) on the same 10 fr1_xyz frames (every 20th from
+//! the first, grey by OpenCV's conversion), with OpenCV's thread pool (which both use: ours
+//! runs its resizing, FAST and blurring through OpenCV) set to the same count for both, one
+//! group per count: `orb_fr1_xyz_1_thread`, `orb_fr1_xyz_2_thread`.
 #![allow(missing_docs)] // criterion_group! generates undocumented items
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -49,33 +52,43 @@ fn orb(c: &mut Criterion) {
         20,
     )
     .expect("cv::ORB");
-    let mut group = c.benchmark_group("orb_fr1_xyz");
-    group.sample_size(30);
-    let mut k = 0;
-    group.bench_function("sg_tracking_orb_slam2_style", |b| {
-        b.iter(|| {
-            k = (k + 1) % frames.len();
-            ours.extract(&frames[k].1).expect("extract").len()
-        })
-    });
-    group.bench_function("opencv_orb", |b| {
-        b.iter(|| {
-            k = (k + 1) % frames.len();
-            let mut keypoints = Vector::new();
-            let mut descriptors = Mat::default();
-            opencv_orb
-                .detect_and_compute(
-                    &frames[k].0,
-                    &opencv::core::no_array(),
-                    &mut keypoints,
-                    &mut descriptors,
-                    false,
-                )
-                .expect("detect");
-            keypoints.len()
-        })
-    });
-    group.finish();
+    let default_threads = opencv::core::get_num_threads().expect("threads");
+    println!(
+        "orb: same {} frames and settings for both (1000 features, 8 levels, 1.2, FAST 20), \
+         OpenCV's pool at the group's thread count for both",
+        frames.len()
+    );
+    for threads in [1, 2] {
+        opencv::core::set_num_threads(threads).expect("setNumThreads");
+        let mut group = c.benchmark_group(format!("orb_fr1_xyz_{threads}_thread"));
+        group.sample_size(30);
+        let mut k = 0;
+        group.bench_function("sg_tracking_orb_slam2_style", |b| {
+            b.iter(|| {
+                k = (k + 1) % frames.len();
+                ours.extract(&frames[k].1).expect("extract").len()
+            })
+        });
+        group.bench_function("opencv_orb", |b| {
+            b.iter(|| {
+                k = (k + 1) % frames.len();
+                let mut keypoints = Vector::new();
+                let mut descriptors = Mat::default();
+                opencv_orb
+                    .detect_and_compute(
+                        &frames[k].0,
+                        &opencv::core::no_array(),
+                        &mut keypoints,
+                        &mut descriptors,
+                        false,
+                    )
+                    .expect("detect");
+                keypoints.len()
+            })
+        });
+        group.finish();
+    }
+    opencv::core::set_num_threads(default_threads).expect("setNumThreads");
 }
 
 criterion_group!(benches, orb);

@@ -125,11 +125,16 @@ pub struct OrbExtractor {
     features_per_level: Vec<usize>,
     /// The BRIEF pattern rotated to each of [`ANGLE_BINS`] orientations.
     rotated_pattern: Vec<Vec<RotatedPair>>,
+    /// [`Self::rotated_pattern`] as offsets from the centre in a level of `offsets_step`
+    /// columns (recomputed when the level width changes).
+    pattern_offsets: Vec<Vec<(isize, isize)>>,
+    offsets_step: usize,
     /// `u_max[v]`: half-width of the circular orientation patch at row offset `v`.
     u_max: Vec<i32>,
     /// Reused level images (index 0 = input copy).
     levels: Vec<Mat>,
-    blurred: Mat,
+    /// Reused blurred level images.
+    blurred: Vec<Mat>,
 }
 
 impl std::fmt::Debug for OrbExtractor {
@@ -154,9 +159,11 @@ impl OrbExtractor {
             pyramid: ScalePyramid::new(settings.levels, settings.scale_factor),
             features_per_level: settings.features_per_level(),
             rotated_pattern: rotate_pattern(&brief_pattern()),
+            pattern_offsets: Vec::new(),
+            offsets_step: 0,
             u_max,
             levels: Vec::new(),
-            blurred: Mat::default(),
+            blurred: Vec::new(),
         })
     }
 
@@ -224,16 +231,27 @@ impl OrbExtractor {
             let cy = ((f64::from(y) / cell_h) as i32).clamp(0, n_rows - 1);
             (cy * n_cols + cx) as usize
         };
+        // Positions in one call (OpenCV's keypoints are boxed objects); the responses are
+        // FAST's scores, computed here from the image as `cv::FAST` computes them.
+        let step = cols as usize;
+        let data = level_image.data_bytes()?;
+        let score_at = |x: f32, y: f32| -> f32 {
+            let centre =
+                (y as usize + min_border as usize) * step + x as usize + min_border as usize;
+            f32::from(fast_score(data, step, centre))
+        };
+        let mut positions: Vector<core::Point2f> = Vector::new();
+        core::KeyPoint::convert_def(&keypoints, &mut positions)?;
         let mut occupied = vec![false; (n_cols * n_rows) as usize];
+        let mut weak: Vector<core::KeyPoint> = Vector::new();
         // ROI coordinates of every corner.
-        let mut found: Vec<Corner> = Vec::with_capacity(keypoints.len() + 64);
-        for kp in keypoints.iter() {
-            let pt = kp.pt();
+        let mut found: Vec<Corner> = Vec::with_capacity(positions.len() + 64);
+        for pt in positions.as_slice() {
             occupied[cell_of(pt.x, pt.y)] = true;
             found.push(Corner {
                 x: pt.x,
                 y: pt.y,
-                response: kp.response(),
+                response: score_at(pt.x, pt.y),
             });
         }
         // Cells without a corner at the initial threshold: FAST again at the minimum threshold
@@ -252,21 +270,24 @@ impl OrbExtractor {
                     continue;
                 }
                 let cell_roi = Mat::roi(&roi, Rect::new(x0, y0, x1 - x0, y1 - y0))?;
-                let mut weak: Vector<core::KeyPoint> = Vector::new();
+                weak.clear();
                 opencv::features2d::fast(
                     &cell_roi,
                     &mut weak,
                     i32::from(self.settings.min_fast_threshold),
                     true,
                 )?;
-                for kp in weak.iter() {
-                    let pt = kp.pt();
+                if weak.is_empty() {
+                    continue;
+                }
+                core::KeyPoint::convert_def(&weak, &mut positions)?;
+                for pt in positions.as_slice() {
                     let (x, y) = (pt.x + x0 as f32, pt.y + y0 as f32);
                     if cell_of(x, y) == cell {
                         found.push(Corner {
                             x,
                             y,
-                            response: kp.response(),
+                            response: score_at(x, y),
                         });
                     }
                 }
@@ -293,22 +314,28 @@ impl OrbExtractor {
 
     /// Orientation (degrees, `[0, 360)`) from the intensity centroid around `(x, y)`.
     fn orientation(&self, data: &[u8], step: usize, x: i32, y: i32) -> f64 {
-        let mut m01: i64 = 0;
-        let mut m10: i64 = 0;
         let centre = y as usize * step + x as usize;
-        for v in -HALF_PATCH..=HALF_PATCH {
-            let half = self.u_max[v.unsigned_abs() as usize];
-            let row_centre = (centre as isize + v as isize * step as isize) as usize;
-            let row = &data[row_centre - half as usize..=row_centre + half as usize];
-            let mut row_sum: i32 = 0;
-            let mut row_moment: i32 = 0;
-            for (k, &value) in row.iter().enumerate() {
-                let value = i32::from(value);
-                row_moment += (k as i32 - half) * value;
-                row_sum += value;
+        // The centre row, then rows v and -v together: m10 takes u (p(u, v) + p(u, -v)), m01
+        // takes v (p(u, v) - p(u, -v)); integer sums, so the order does not matter.
+        let half = HALF_PATCH as usize;
+        let row = &data[centre - half..=centre + half];
+        let mut m10: i64 = 0;
+        for (k, &value) in row.iter().enumerate() {
+            m10 += (k as i64 - half as i64) * i64::from(value);
+        }
+        let mut m01: i64 = 0;
+        for v in 1..=HALF_PATCH as usize {
+            let half = self.u_max[v] as usize;
+            let below = &data[centre + v * step - half..=centre + v * step + half];
+            let above = &data[centre - v * step - half..=centre - v * step + half];
+            let (mut row_moment, mut row_difference) = (0i32, 0i32);
+            for (k, (&b, &a)) in below.iter().zip(above).enumerate() {
+                let (b, a) = (i32::from(b), i32::from(a));
+                row_moment += (k as i32 - half as i32) * (b + a);
+                row_difference += b - a;
             }
             m10 += i64::from(row_moment);
-            m01 += i64::from(v) * i64::from(row_sum);
+            m01 += v as i64 * i64::from(row_difference);
         }
         let angle = (m01 as f64).atan2(m10 as f64).to_degrees();
         if angle < 0.0 {
@@ -318,16 +345,33 @@ impl OrbExtractor {
         }
     }
 
+    /// The pattern offsets for levels of `step` columns.
+    fn prepare_offsets(&mut self, step: usize) {
+        if self.offsets_step == step && !self.pattern_offsets.is_empty() {
+            return;
+        }
+        let step = step as isize;
+        let linear = |(dx, dy): (i8, i8)| isize::from(dy) * step + isize::from(dx);
+        self.pattern_offsets = self
+            .rotated_pattern
+            .iter()
+            .map(|pairs| pairs.iter().map(|&(a, b)| (linear(a), linear(b))).collect())
+            .collect();
+        self.offsets_step = step as usize;
+    }
+
     /// Steered BRIEF on the blurred level image, with the pattern rotated to the nearest of
     /// [`ANGLE_BINS`] precomputed orientations (the ORB paper's lookup table, here 5° steps).
-    fn describe(&self, data: &[u8], step: usize, x: i32, y: i32, angle_deg: f64) -> Descriptor {
+    /// `offsets` is [`Self::pattern_offsets`] for the level's step.
+    fn describe_with(
+        offsets: &[Vec<(isize, isize)>],
+        data: &[u8],
+        centre: usize,
+        angle_deg: f64,
+    ) -> Descriptor {
         let bin = ((angle_deg * ANGLE_BINS as f64 / 360.0).round() as usize) % ANGLE_BINS;
-        let offsets = &self.rotated_pattern[bin];
-        let centre = (y as isize) * step as isize + x as isize;
-        let step = step as isize;
-        let at = |(dx, dy): (i8, i8)| -> u8 {
-            data[(centre + isize::from(dy) * step + isize::from(dx)) as usize]
-        };
+        let offsets = &offsets[bin];
+        let at = |o: isize| -> u8 { data[(centre as isize + o) as usize] };
         let mut bytes = [0u8; 32];
         for (byte, pairs) in bytes.iter_mut().zip(offsets.chunks_exact(8)) {
             let mut b = 0u8;
@@ -338,6 +382,66 @@ impl OrbExtractor {
         }
         Descriptor(bytes)
     }
+
+    /// Steered BRIEF of the keypoint at `(x, y)` of a level of `step` columns.
+    #[cfg(test)]
+    fn describe(&mut self, data: &[u8], step: usize, x: i32, y: i32, angle_deg: f64) -> Descriptor {
+        self.prepare_offsets(step);
+        let centre = y as usize * step + x as usize;
+        Self::describe_with(&self.pattern_offsets, data, centre, angle_deg)
+    }
+}
+
+/// The Bresenham circle of radius 3 FAST-9 tests, in order around the centre.
+const FAST_CIRCLE: [(isize, isize); 16] = [
+    (0, 3),
+    (1, 3),
+    (2, 2),
+    (3, 1),
+    (3, 0),
+    (3, -1),
+    (2, -2),
+    (1, -3),
+    (0, -3),
+    (-1, -3),
+    (-2, -2),
+    (-3, -1),
+    (-3, 0),
+    (-3, 1),
+    (-2, 2),
+    (-1, 3),
+];
+
+/// The FAST-9 score of the corner at `centre` (index into `data`, a level of `step` columns):
+/// the largest `t` such that 9 contiguous circle pixels are all brighter than the centre by
+/// more than `t`, or all darker by more than `t` (`cv::FAST`'s response for a corner found at
+/// any threshold below it). Every circle pixel must lie in `data`.
+fn fast_score(data: &[u8], step: usize, centre: usize) -> u8 {
+    let v = i16::from(data[centre]);
+    // The differences around the circle, wrapped to 24 entries so that every arc of 9 is a
+    // contiguous slice; the extremes of 3 consecutive entries, then of 3 such triples.
+    let mut d = [0i16; 24];
+    for (k, &(dx, dy)) in FAST_CIRCLE.iter().enumerate() {
+        let at = (centre as isize + dy * step as isize + dx) as usize;
+        d[k] = v - i16::from(data[at]);
+    }
+    for k in 16..24 {
+        d[k] = d[k - 16];
+    }
+    let mut low = [0i16; 22];
+    let mut high = [0i16; 22];
+    for k in 0..22 {
+        low[k] = d[k].min(d[k + 1]).min(d[k + 2]);
+        high[k] = d[k].max(d[k + 1]).max(d[k + 2]);
+    }
+    let mut best: i16 = 0;
+    for k in 0..16 {
+        // Darker by more than t on the arc: min(d) > t; brighter: min(-d) = -max(d) > t.
+        let darker = low[k].min(low[k + 3]).min(low[k + 6]);
+        let brighter = -(high[k].max(high[k + 3]).max(high[k + 6]));
+        best = best.max(darker).max(brighter);
+    }
+    (best - 1).clamp(0, 255) as u8
 }
 
 /// A test pair rotated to one orientation: integer `(dx, dy)` offsets of its two points.
@@ -361,62 +465,78 @@ fn rotate_pattern(pattern: &[TestPair]) -> Vec<Vec<RotatedPair>> {
         .collect()
 }
 
-/// A quadtree node over a rectangle, holding corner indices.
+/// A quadtree node over a rectangle; its corner indices are `members[start..end]` of the
+/// tree's shared index buffer.
+#[derive(Clone, Copy)]
 struct Node {
     x0: f32,
     x1: f32,
     y0: f32,
     y1: f32,
-    members: Vec<usize>,
+    start: usize,
+    end: usize,
 }
 
 impl Node {
-    fn can_split(&self) -> bool {
-        self.members.len() > 1 && (self.x1 - self.x0) > 1.0 && (self.y1 - self.y0) > 1.0
+    fn len(&self) -> usize {
+        self.end - self.start
     }
 
-    fn split(self, corners: &[Corner]) -> Vec<Node> {
+    fn can_split(&self) -> bool {
+        self.len() > 1 && (self.x1 - self.x0) > 1.0 && (self.y1 - self.y0) > 1.0
+    }
+
+    /// The non-empty children (top-left, top-right, bottom-left, bottom-right) into `out`; the
+    /// node's members are regrouped in place by child (in their order), `scratch` a buffer.
+    fn split_into(
+        self,
+        corners: &[Corner],
+        members: &mut [u32],
+        scratch: &mut Vec<u32>,
+        out: &mut Vec<Node>,
+    ) {
         let xm = 0.5 * (self.x0 + self.x1);
         let ym = 0.5 * (self.y0 + self.y1);
-        let mut children = [
-            Node {
-                x0: self.x0,
-                x1: xm,
-                y0: self.y0,
-                y1: ym,
-                members: Vec::new(),
-            },
-            Node {
-                x0: xm,
-                x1: self.x1,
-                y0: self.y0,
-                y1: ym,
-                members: Vec::new(),
-            },
-            Node {
-                x0: self.x0,
-                x1: xm,
-                y0: ym,
-                y1: self.y1,
-                members: Vec::new(),
-            },
-            Node {
-                x0: xm,
-                x1: self.x1,
-                y0: ym,
-                y1: self.y1,
-                members: Vec::new(),
-            },
-        ];
-        for &i in &self.members {
-            let c = &corners[i];
-            let k = usize::from(c.x >= xm) + 2 * usize::from(c.y >= ym);
-            children[k].members.push(i);
+        let span = &mut members[self.start..self.end];
+        let child_of = |i: u32| {
+            let c = &corners[i as usize];
+            usize::from(c.x >= xm) + 2 * usize::from(c.y >= ym)
+        };
+        let mut counts = [0usize; 4];
+        for &i in span.iter() {
+            counts[child_of(i)] += 1;
         }
-        children
-            .into_iter()
-            .filter(|n| !n.members.is_empty())
-            .collect()
+        let mut offsets = [0usize; 4];
+        for k in 1..4 {
+            offsets[k] = offsets[k - 1] + counts[k - 1];
+        }
+        scratch.clear();
+        scratch.extend_from_slice(span);
+        let mut fill = offsets;
+        for &i in scratch.iter() {
+            let k = child_of(i);
+            span[fill[k]] = i;
+            fill[k] += 1;
+        }
+        let bounds = [
+            (self.x0, xm, self.y0, ym),
+            (xm, self.x1, self.y0, ym),
+            (self.x0, xm, ym, self.y1),
+            (xm, self.x1, ym, self.y1),
+        ];
+        for (k, &(x0, x1, y0, y1)) in bounds.iter().enumerate() {
+            if counts[k] > 0 {
+                let start = self.start + offsets[k];
+                out.push(Node {
+                    x0,
+                    x1,
+                    y0,
+                    y1,
+                    start,
+                    end: start + counts[k],
+                });
+            }
+        }
     }
 }
 
@@ -434,7 +554,25 @@ fn distribute_quadtree(
     let height = (y1 - y0).max(1.0);
     let initial = ((width / height).round() as usize).max(1);
     let step = width / initial as f32;
+    // The initial columns' members, grouped by column in corner order.
+    let column_of = |c: &Corner| (((c.x - x0) / step) as usize).min(initial - 1);
+    let mut counts = vec![0usize; initial];
+    for c in corners {
+        counts[column_of(c)] += 1;
+    }
+    let mut starts = vec![0usize; initial + 1];
+    for k in 0..initial {
+        starts[k + 1] = starts[k] + counts[k];
+    }
+    let mut members = vec![0u32; corners.len()];
+    let mut fill = starts.clone();
+    for (i, c) in corners.iter().enumerate() {
+        let k = column_of(c);
+        members[fill[k]] = i as u32;
+        fill[k] += 1;
+    }
     let mut nodes: Vec<Node> = (0..initial)
+        .filter(|&k| counts[k] > 0)
         .map(|k| Node {
             x0: x0 + step * k as f32,
             x1: if k + 1 == initial {
@@ -444,14 +582,12 @@ fn distribute_quadtree(
             },
             y0,
             y1,
-            members: Vec::new(),
+            start: starts[k],
+            end: starts[k + 1],
         })
         .collect();
-    for (i, c) in corners.iter().enumerate() {
-        let k = (((c.x - x0) / step) as usize).min(initial - 1);
-        nodes[k].members.push(i);
-    }
-    nodes.retain(|n| !n.members.is_empty());
+    let mut scratch = Vec::new();
+    let mut next = Vec::with_capacity(target.max(nodes.len()) * 4);
 
     // Breadth-first rounds while a whole round cannot overshoot the target.
     loop {
@@ -469,43 +605,42 @@ fn distribute_quadtree(
                     .iter()
                     .enumerate()
                     .filter(|(_, n)| n.can_split())
-                    .max_by_key(|(i, n)| (n.members.len(), std::cmp::Reverse(*i)))
+                    .max_by_key(|(i, n)| (n.len(), std::cmp::Reverse(*i)))
                 else {
                     break;
                 };
                 let node = nodes.swap_remove(best);
-                nodes.extend(node.split(corners));
+                node.split_into(corners, &mut members, &mut scratch, &mut nodes);
             }
             break;
         }
-        let mut next = Vec::with_capacity(nodes.len() * 4);
-        for node in nodes {
+        next.clear();
+        for &node in &nodes {
             if node.can_split() {
-                next.extend(node.split(corners));
+                node.split_into(corners, &mut members, &mut scratch, &mut next);
             } else {
                 next.push(node);
             }
         }
-        nodes = next;
+        std::mem::swap(&mut nodes, &mut next);
     }
+    let strongest = |&a: &usize, &b: &usize| {
+        corners[a]
+            .response
+            .total_cmp(&corners[b].response)
+            .then(b.cmp(&a))
+    };
     let mut kept: Vec<usize> = nodes
         .iter()
         .filter_map(|n| {
-            n.members.iter().copied().max_by(|&a, &b| {
-                corners[a]
-                    .response
-                    .total_cmp(&corners[b].response)
-                    .then(b.cmp(&a))
-            })
+            members[n.start..n.end]
+                .iter()
+                .map(|&i| i as usize)
+                .max_by(strongest)
         })
         .collect();
     if kept.len() > target {
-        kept.sort_by(|&a, &b| {
-            corners[b]
-                .response
-                .total_cmp(&corners[a].response)
-                .then(a.cmp(&b))
-        });
+        kept.sort_by(|a, b| strongest(b, a));
         kept.truncate(target);
     }
     kept.sort_unstable();
@@ -526,13 +661,16 @@ impl FeatureExtractor for OrbExtractor {
     ) -> Result<Features> {
         self.build_pyramid(image)?;
         let mut features = Features::default();
+        features.keypoints.reserve(self.settings.features);
+        features.descriptors.reserve(self.settings.features);
         let mut positions = Vec::new();
+        self.blurred.resize_with(self.settings.levels, Mat::default);
         for level in 0..self.settings.levels {
-            let level_image = self.levels[level].clone();
+            let level_image = &self.levels[level];
             if level_image.empty() {
                 continue;
             }
-            let corners = self.detect_level(&level_image)?;
+            let corners = self.detect_level(level_image)?;
             let bounds = (
                 EDGE_THRESHOLD as f32,
                 (level_image.cols() - EDGE_THRESHOLD) as f32,
@@ -554,21 +692,23 @@ impl FeatureExtractor for OrbExtractor {
             }));
             on_keypoints(&positions);
             opencv::imgproc::gaussian_blur(
-                &level_image,
-                &mut self.blurred,
+                &self.levels[level],
+                &mut self.blurred[level],
                 Size::new(7, 7),
                 2.0,
                 2.0,
                 core::BORDER_REFLECT_101,
             )?;
-            let step = level_image.cols() as usize;
-            let raw = level_image.data_bytes()?;
-            let blurred = self.blurred.data_bytes()?;
+            let step = self.levels[level].cols() as usize;
+            self.prepare_offsets(step);
+            let raw = self.levels[level].data_bytes()?;
+            let blurred = self.blurred[level].data_bytes()?;
             for (&i, position) in kept.iter().zip(&positions) {
                 let c = corners[i];
                 let (x, y) = (c.x.round() as i32, c.y.round() as i32);
                 let angle = self.orientation(raw, step, x, y);
-                let descriptor = self.describe(blurred, step, x, y, angle);
+                let centre = y as usize * step + x as usize;
+                let descriptor = Self::describe_with(&self.pattern_offsets, blurred, centre, angle);
                 features.keypoints.push(KeyPoint {
                     x: position.x,
                     y: position.y,
@@ -699,6 +839,27 @@ mod tests {
     }
 
     #[test]
+    fn fast_score_is_opencv_fast_response() {
+        // cv::FAST's response of every corner it finds, at a low and a high threshold, is the
+        // score computed here from the image alone.
+        let image = textured_image(400, 320, 1.5);
+        let mat = Mat::new_rows_cols_with_data(320, 400, image.data()).unwrap();
+        let mut compared = 0;
+        for threshold in [7, 20, 40] {
+            let mut keypoints: Vector<core::KeyPoint> = Vector::new();
+            opencv::features2d::fast(&mat, &mut keypoints, threshold, true).unwrap();
+            for kp in keypoints.iter() {
+                let (x, y) = (kp.pt().x as usize, kp.pt().y as usize);
+                let score = fast_score(image.data(), 400, y * 400 + x);
+                assert_eq!(f32::from(score), kp.response(), "({x}, {y}) at {threshold}");
+                assert!(i32::from(score) >= threshold);
+                compared += 1;
+            }
+        }
+        assert!(compared > 100, "{compared} corners compared");
+    }
+
+    #[test]
     fn orientation_follows_a_rotated_gradient() {
         // A linear ramp increasing along direction theta: the intensity centroid lies in that
         // direction, so the angle must be theta.
@@ -723,7 +884,7 @@ mod tests {
     fn descriptors_are_rotation_invariant_for_rotated_patches() {
         // Rotating the image by 90 degrees about a keypoint and adding 90 to its angle must give
         // (nearly) the same descriptor: only rounding of rotated test points differs.
-        let orb = OrbExtractor::new(OrbSettings::default()).unwrap();
+        let mut orb = OrbExtractor::new(OrbSettings::default()).unwrap();
         let size = 61usize;
         let centre = 30i32;
         let image = textured_image(size as u32, size as u32, 3.0);
