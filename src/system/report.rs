@@ -11,6 +11,8 @@ use sg_semantic::SemanticObject;
 
 use super::{FrameRecord, MappingTimes, RunSummary};
 
+mod profile;
+
 /// What the report shows.
 pub struct ReportInput<'a> {
     /// Run summary.
@@ -389,6 +391,11 @@ pub fn render_report(input: &ReportInput<'_>) -> String {
                 mt.loop_correction.as_secs_f64() * 1e3 / kf,
             ),
         ],
+    ));
+    html.push_str(&profile::profile_section(
+        input.records,
+        input.mapping_times,
+        s.keyframes,
     ));
     html.push_str("<h2>Features kept and rejected</h2>");
     html.push_str(&line_plot(
