@@ -4,7 +4,11 @@
 //! the first, grey by OpenCV's conversion), with OpenCV's thread pool (which both use: ours
 //! runs its resizing, FAST and blurring through OpenCV) set to the same count for both, one
 //! group per count: `orb_fr1_xyz_1_thread`, `orb_fr1_xyz_2_thread`.
+//! Times are the process's CPU time (`common/cpu_time.rs`), all threads summed.
 #![allow(missing_docs)] // criterion_group! generates undocumented items
+
+#[path = "common/cpu_time.rs"]
+mod cpu_time;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use opencv::core::{Mat, Vector};
@@ -37,7 +41,7 @@ fn load_frames(count: usize) -> Vec<(Mat, GrayImage)> {
         .collect()
 }
 
-fn orb(c: &mut Criterion) {
+fn orb(c: &mut Criterion<cpu_time::ProcessCpuTime>) {
     let frames = load_frames(10);
     let mut ours = OrbExtractor::new(OrbSettings::default()).expect("extractor");
     let mut opencv_orb = opencv::features2d::ORB::create(
@@ -55,7 +59,7 @@ fn orb(c: &mut Criterion) {
     let default_threads = opencv::core::get_num_threads().expect("threads");
     println!(
         "orb: same {} frames and settings for both (1000 features, 8 levels, 1.2, FAST 20), \
-         OpenCV's pool at the group's thread count for both",
+         OpenCV's pool at the group's thread count for both, process CPU time",
         frames.len()
     );
     for threads in [1, 2] {
@@ -91,5 +95,9 @@ fn orb(c: &mut Criterion) {
     opencv::core::set_num_threads(default_threads).expect("setNumThreads");
 }
 
-criterion_group!(benches, orb);
+criterion_group! {
+    name = benches;
+    config = Criterion::default().with_measurement(cpu_time::ProcessCpuTime);
+    targets = orb
+}
 criterion_main!(benches);

@@ -4,9 +4,12 @@
 //! ([`sg_tracking::rejection::lk`], what the stage runs) and OpenCV's `calcOpticalFlowPyrLK` on
 //! the same input, the same work and the same thread count (`common/lk_peer.rs`, shared with
 //! `examples/lk_versus_opencv.rs`), and ours with the stage's sampled guess
-//! ([`sg_tracking::rejection::track_guided`]).
+//! ([`sg_tracking::rejection::track_guided`]). Times are the process's CPU time
+//! (`common/cpu_time.rs`), all threads summed.
 #![allow(missing_docs)] // criterion_group! generates undocumented items
 
+#[path = "common/cpu_time.rs"]
+mod cpu_time;
 #[path = "common/lk_peer.rs"]
 mod lk_peer;
 
@@ -67,7 +70,7 @@ fn load_pairs(count: usize) -> Vec<Pair> {
         .collect()
 }
 
-fn rejection(c: &mut Criterion) {
+fn rejection(c: &mut Criterion<cpu_time::ProcessCpuTime>) {
     let pairs = load_pairs(8);
     let camera = RgbdCameraSettings::tum_freiburg1();
     let classes = ClassTable::voc();
@@ -192,10 +195,10 @@ fn rejection(c: &mut Criterion) {
 
 /// Our LK against OpenCV's on the same input, work and thread count ([`lk_peer`]): one group
 /// per thread count, so a filter on `lk_alone` runs them all.
-fn lk_alone(c: &mut Criterion) {
+fn lk_alone(c: &mut Criterion<cpu_time::ProcessCpuTime>) {
     let pairs = lk_peer::load_pairs();
     let mut scratch = lk_peer::Scratch::new(&pairs);
-    println!("lk_alone: {}", lk_peer::describe());
+    println!("lk_alone: {}; process CPU time", lk_peer::describe());
     let default_threads = opencv::core::get_num_threads().expect("threads").max(1) as usize;
     for threads in [1usize, 2] {
         let mut group = c.benchmark_group(format!("lk_alone_{threads}_thread"));
@@ -219,5 +222,9 @@ fn lk_alone(c: &mut Criterion) {
     lk_peer::set_opencv_threads(default_threads);
 }
 
-criterion_group!(benches, rejection);
+criterion_group! {
+    name = benches;
+    config = Criterion::default().with_measurement(cpu_time::ProcessCpuTime);
+    targets = rejection
+}
 criterion_main!(benches);
