@@ -396,6 +396,9 @@ pub struct RunSummary {
     pub stage_ms: BTreeMap<String, Percentiles>,
     /// Mean mapping time per keyframe, ms.
     pub mapping_mean_ms: f64,
+    /// Mean time per keyframe of each mapping-thread stage (`cloud`, `voxel+SOR`, `octree`,
+    /// `semantic`), ms.
+    pub mapping_stage_ms: BTreeMap<String, f64>,
     /// Wall time from the first frame to the end of shutdown, s.
     pub wall_s: f64,
     /// Wall time from the first frame to the last tracked frame, s.
@@ -1215,6 +1218,18 @@ impl System {
                 .map_or(f64::NAN, |p| p.median),
             stage_ms,
             mapping_mean_ms,
+            mapping_stage_ms: [
+                ("cloud", output.times.cloud),
+                ("voxel+SOR", output.times.filter),
+                ("octree", output.times.octree),
+                ("semantic", output.times.semantic),
+            ]
+            .into_iter()
+            .map(|(name, total)| {
+                let per_keyframe = total.as_secs_f64() * 1e3 / output.keyframes.max(1) as f64;
+                (name.to_string(), per_keyframe)
+            })
+            .collect(),
             wall_s: 0.0,
             tracking_wall_s,
             fps: if tracking_wall_s > 0.0 {
