@@ -3,6 +3,7 @@
 
 pub mod orb;
 mod pattern;
+mod quadtree;
 
 pub use orb::{OrbExtractor, OrbSettings};
 
