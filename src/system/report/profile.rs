@@ -129,7 +129,7 @@ fn stacked_plot(
     title: &str,
     names: &[(&str, &str)],
     columns: &[(usize, Vec<f64>)],
-    frames: usize,
+    (first, last): (&str, &str),
 ) -> String {
     let (w, h, left, bottom, top) = (900.0, 320.0, 50.0, 30.0, 20.0 + 14.0 * names.len() as f64);
     let mut svg = format!(
@@ -168,14 +168,15 @@ fn stacked_plot(
     }
     let _ = write!(
         svg,
-        r##"<line x1="{left}" y1="{b}" x2="{r}" y2="{b}" stroke="#000"/><line x1="{left}" y1="{top}" x2="{left}" y2="{b}" stroke="#000"/><text x="{}" y="{}" font-size="11" text-anchor="end">{max:.1} ms</text><text x="{}" y="{}" font-size="11" text-anchor="end">0</text><text x="{left}" y="{}" font-size="11">frame 0</text><text x="{r}" y="{}" font-size="11" text-anchor="end">frame {}</text>"##,
+        r##"<line x1="{left}" y1="{b}" x2="{r}" y2="{b}" stroke="#000"/><line x1="{left}" y1="{top}" x2="{left}" y2="{b}" stroke="#000"/><text x="{}" y="{}" font-size="11" text-anchor="end">{max:.1} ms</text><text x="{}" y="{}" font-size="11" text-anchor="end">0</text><text x="{left}" y="{}" font-size="11">{}</text><text x="{r}" y="{}" font-size="11" text-anchor="end">{}</text>"##,
         left - 3.0,
         top + 10.0,
         left - 3.0,
         h - bottom,
         h - bottom + 14.0,
+        escape(first),
         h - bottom + 14.0,
-        frames.saturating_sub(1),
+        escape(last),
         b = h - bottom,
         r = w - 10.0,
     );
@@ -206,6 +207,8 @@ pub fn profile_section(records: &[FrameRecord], mapping: &MappingTimes, keyframe
          on the stage's thread, so under load they include waits for a core; the CPU time of \
          each whole thread is in the CPU line above.</p>",
     );
+    let last = format!("frame {}", records.len().saturating_sub(1));
+    let frames = ("frame 0", last.as_str());
     let tracking = tracking_stages();
     let mut names: Vec<(&str, &str)> = tracking.iter().map(|s| (s.name, s.colour)).collect();
     names.push(("other (rest of the frame)", "#eee"));
@@ -217,7 +220,7 @@ pub fn profile_section(records: &[FrameRecord], mapping: &MappingTimes, keyframe
             &tracking.iter().map(|s| s.time).collect::<Vec<_>>(),
             Some(&|r: &FrameRecord| r.report.times.total),
         ),
-        records.len(),
+        frames,
     ));
     let helpers = helper_stages();
     let names: Vec<(&str, &str)> = helpers.iter().map(|s| (s.name, s.colour)).collect();
@@ -229,7 +232,7 @@ pub fn profile_section(records: &[FrameRecord], mapping: &MappingTimes, keyframe
             &helpers.iter().map(|s| s.time).collect::<Vec<_>>(),
             None,
         ),
-        records.len(),
+        frames,
     ));
     let kf = keyframes.max(1) as f64;
     let mapping_stages = [
@@ -245,7 +248,7 @@ pub fn profile_section(records: &[FrameRecord], mapping: &MappingTimes, keyframe
         &format!("Mapping thread, mean per keyframe over {keyframes} keyframes (ms)"),
         &names,
         &means,
-        1,
+        ("all keyframes", ""),
     ));
     html
 }
@@ -291,14 +294,19 @@ mod tests {
             "t",
             &[("a", "#111"), ("b", "#222")],
             &[(0, vec![1.0, 2.0]), (1, vec![0.0, 3.0])],
-            2,
+            ("frame 0", "frame 1"),
         );
-        assert_eq!(svg.matches(r##"fill="#111"/>"##).count(), 1 + 1, "one bar and the legend");
+        assert_eq!(
+            svg.matches(r##"fill="#111"/>"##).count(),
+            1 + 1,
+            "one bar and the legend"
+        );
         assert_eq!(svg.matches(r##"fill="#222"/>"##).count(), 2 + 1);
         assert!(
             svg.contains("3.0 ms"),
             "the axis maximum is the tallest stack"
         );
-        assert!(stacked_plot("t", &[("a", "#111")], &[], 0).contains("no data"));
+        assert!(svg.contains(">frame 1</text>"));
+        assert!(stacked_plot("t", &[("a", "#111")], &[], ("", "")).contains("no data"));
     }
 }
