@@ -77,8 +77,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     } else {
         DetectorChoice::Annotations
     });
-    let (settings, detector): (Option<SystemSettings>, Option<Box<dyn Detector>>) = match choice
-    {
+    let (settings, detector): (Option<SystemSettings>, Option<Box<dyn Detector>>) = match choice {
         DetectorChoice::Model => {
             let camera = sequence_dir.join("camera.yaml");
             let mut settings = SystemSettings::from_file(&camera)

@@ -53,8 +53,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
 use crossbeam_channel::{bounded, Receiver, Sender};
-pub use masks::MaskTotals;
 use masks::DynamicMasks;
+pub use masks::MaskTotals;
 use nalgebra::{Isometry3, Point3, Vector3};
 use sg_detect::{
     ClassTable, Detection, DetectionStatus, DetectionWorker, Detector, FrameDetections, RgbImage,
@@ -230,6 +230,9 @@ pub struct FrameRecord {
     pub detection_wait: Duration,
     /// Time the tracking thread waited for the frame to be loaded (set by [`run_sequence`]).
     pub load_wait: Duration,
+    /// The frame whose boxes the rejection used (`None` when it had none: no detector, or
+    /// the detections failed, timed out or were dropped).
+    pub boxes_of_frame: Option<u64>,
     /// The rejection scored against the frame's ground-truth dynamic mask
     /// ([`System::track_with_mask`]; `None` without a mask).
     pub mask_score: Option<MaskScore>,
@@ -1024,6 +1027,7 @@ impl System {
             self.tracking_cpu_s += (b - a).max(0.0);
         }
         let detections = found.detections.len();
+        let boxes_of_frame = (found.status == DetectionStatus::Ok).then_some(found.frame_id);
         if report.keyframe {
             if let Some(world_from_camera) = report.world_from_camera {
                 let message = KeyframeMessage {
@@ -1059,6 +1063,7 @@ impl System {
             detector_time: found.detector_time,
             detection_wait,
             load_wait: Duration::ZERO,
+            boxes_of_frame,
             mask_score,
         });
         self.last_tracked = Some(Instant::now());
@@ -1358,8 +1363,8 @@ fn frames_csv(records: &[FrameRecord]) -> String {
          appearance_rejected,regions,f_inliers,no_previous_frame,fit_fallback,survivor_fallback,\
          detections,detection_status,keypoints_with_depth,inliers,keyframe,new_segment,\
          load_wait_ms,orb_ms,detection_wait_ms,detector_ms,rejection_ms,lk_ms,lk_wait_ms,\
-         classify_ms,matching_ms,pose_ms,local_map_ms,keyframe_ms,tracking_ms,mask_tp,mask_fp,\
-         mask_fn\n",
+         classify_ms,matching_ms,pose_ms,local_map_ms,keyframe_ms,tracking_ms,boxes_of_frame,\
+         mask_tp,mask_fp,mask_fn\n",
     );
     for r in records {
         let (t, j) = (&r.report.times, &r.rejection);
@@ -1379,7 +1384,7 @@ fn frames_csv(records: &[FrameRecord]) -> String {
         };
         let _ = writeln!(
             csv,
-            "{},{},{:?},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{},{}",
+            "{},{},{:?},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{},{},{}",
             r.frame_id,
             r.report.timestamp,
             r.report.state,
@@ -1413,6 +1418,7 @@ fn frames_csv(records: &[FrameRecord]) -> String {
             ms(t.local_map),
             ms(t.keyframe),
             ms(t.total),
+            r.boxes_of_frame.map_or(String::new(), |f| f.to_string()),
             mask(|m| m.true_positives),
             mask(|m| m.false_positives),
             mask(|m| m.false_negatives),
