@@ -32,9 +32,10 @@ fn run(sequence: &Path, mode: RejectionMode) -> (serde_json::Value, Vec<String>,
         },
     )
     .expect("run");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
-            .expect("summary.json");
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("summary.json")).expect("summary.json written"),
+    )
+    .expect("summary.json");
     let csv = std::fs::read_to_string(out.join("frames.csv")).expect("frames.csv");
     let mut lines = csv.lines();
     let header: Vec<String> = lines
@@ -73,7 +74,7 @@ fn the_rejection_is_scored_against_the_masks_and_the_boxes_are_the_frames_own() 
     // Mode off rejects nothing: no positives, and every keypoint on a person is missed.
     assert_eq!(scored["true_positives"].as_u64(), Some(0));
     assert_eq!(scored["false_positives"].as_u64(), Some(0));
-    assert!(scored["false_negatives"].as_u64().unwrap() > 0);
+    assert!(scored["false_negatives"].as_u64().expect("false negatives") > 0);
     assert_eq!(scored["recall"].as_f64(), Some(0.0));
 
     let (sg, header_sg, rows_sg) = run(sequence, RejectionMode::Fused);
@@ -87,7 +88,7 @@ fn the_rejection_is_scored_against_the_masks_and_the_boxes_are_the_frames_own() 
     assert_eq!(scored["false_positives"].as_u64(), Some(fp));
     assert_eq!(scored["false_negatives"].as_u64(), Some(fn_));
     assert!(tp > 0, "sg rejects keypoints on the people");
-    let precision = scored["precision"].as_f64().unwrap();
+    let precision = scored["precision"].as_f64().expect("precision");
     assert!((precision - tp as f64 / (tp + fp) as f64).abs() < 1e-12);
     // The same keypoints lie on the masks in both runs (the rejection does not move them).
     assert_eq!(
