@@ -6,7 +6,11 @@
 //!
 //! Environment: `SG_RATIO` (ratio test), `SG_GRAZING` (grazing factor), `SG_BRIDGE`
 //! (occlusion margin in metres, or anything else to disable bridges), `SG_SEMANTIC_DEBUG=1`
-//! (print the measured and true bounds), `SG_STEP` (frames between the keyframes, 10).
+//! (print the measured and true bounds), `SG_STEP` (frames between the keyframes, 10),
+//! `SG_PLANE_Z2` (plane inlier distance per z²), `SG_CLUSTER_TOLERANCE`, `SG_JOIN=0` (no
+//! occluded parts), `SG_PART_FRACTION` (smallest occluded part), `SG_IDEAL=1` (the ideal
+//! sensor instead of the preset's Kinect-like one). The last line is the median, 90% and
+//! largest centre error of the observations.
 
 use sg_detect::ClassTable;
 use sg_geometry::BoundingBox;
@@ -19,12 +23,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let preset: Preset = args.get(1).map_or("static", String::as_str).parse()?;
     let frames: usize = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(300);
     let only = args.get(3).cloned();
-    let options = SimOptions {
+    let mut options = SimOptions {
         frames: Some(frames),
         seed: 3,
         ..SimOptions::new(preset)
     }
     .with_shared_dir(&sg_testdata::shared_dir());
+    if std::env::var_os("SG_IDEAL").is_some() {
+        options.sensor = sg_sim::Sensor::ideal();
+    }
     let sim = Simulation::new(options)?;
     let bounds = sim.world_object_bounds();
     let classes = ClassTable::voc();
@@ -35,6 +42,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Ok(r) = std::env::var("SG_RATIO") {
         config.ratio = r.parse()?;
     }
+    if let Ok(z) = std::env::var("SG_PLANE_Z2") {
+        config.plane_distance_per_z2 = z.parse()?;
+    }
+    if let Ok(t) = std::env::var("SG_CLUSTER_TOLERANCE") {
+        config.cluster_tolerance = t.parse()?;
+    }
+    if let Ok(f) = std::env::var("SG_PART_FRACTION") {
+        config.min_occluded_part_fraction = f.parse()?;
+    }
+    if std::env::var("SG_JOIN").as_deref() == Ok("0") {
+        config.join_occluded_parts = false;
+    }
     if let Ok(m) = std::env::var("SG_BRIDGE") {
         config.occlusion_margin = m.parse().ok();
     }
@@ -43,6 +62,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(10);
+    let mut errors: Vec<f64> = Vec::new();
+    let mut rejected = 0usize;
     for index in (0..frames).step_by(step.max(1)) {
         let frame = sim.frame(index);
         let (w, h) = frame.depth.dimensions();
@@ -93,6 +114,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         + (o.centre.y - c[1]).powi(2)
                         + (o.centre.z - c[2]).powi(2))
                     .sqrt();
+                    errors.push(e);
                     let gs = gt.size();
                     // Purity: the chosen points whose pixel shows this instance (the others
                     // by instance id, 0 = room and clutter).
@@ -141,15 +163,33 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         );
                     }
                 }
-                Extraction::Rejected(r) => println!(
-                    "{index:>4} {:>12}#{} {:>5.1} ms vis {:.2}: rejected {r:?}",
-                    d.class,
-                    gt.instance_id,
-                    ms,
-                    d.visible_fraction.unwrap_or(0.0)
-                ),
+                Extraction::Rejected(r) => {
+                    rejected += 1;
+                    println!(
+                        "{index:>4} {:>12}#{} {:>5.1} ms vis {:.2}: rejected {r:?}",
+                        d.class,
+                        gt.instance_id,
+                        ms,
+                        d.visible_fraction.unwrap_or(0.0)
+                    )
+                }
             }
         }
     }
+    errors.sort_by(f64::total_cmp);
+    let quantile = |q: f64| {
+        errors
+            .get(((errors.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+            .unwrap_or(f64::NAN)
+    };
+    println!(
+        "observations {}, rejected {rejected}: centre error against the exact bounds median \
+         {:.3} m, 90% {:.3} m, max {:.3} m",
+        errors.len(),
+        quantile(0.5),
+        quantile(0.9),
+        quantile(1.0)
+    );
     Ok(())
 }

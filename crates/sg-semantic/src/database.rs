@@ -12,6 +12,7 @@ use crate::error::{Result, SemanticError};
 use crate::extent::{ExtentConfig, ObjectExtent, Surface, ViewClassifier};
 use crate::extract::{MeasuredObservation, ObjectObservation, ObservationView};
 use crate::object::SemanticObject;
+use crate::priors::SizePriors;
 
 /// Settings of an [`ObjectDatabase`].
 #[derive(Debug)]
@@ -40,6 +41,9 @@ pub struct DatabaseConfig {
     /// only extend objects they are associated with). The sofa of the simulator's room is
     /// never fully in view.
     pub partial_views_create: bool,
+    /// An object is confirmed only when its box is plausible for its class
+    /// ([`SizePriors::is_plausible`]; default [`SizePriors::default`]).
+    pub size_priors: SizePriors,
 }
 
 impl Default for DatabaseConfig {
@@ -52,6 +56,7 @@ impl Default for DatabaseConfig {
             merge_other_class_ratio: Some(0.25),
             extent: Some(ExtentConfig::default()),
             partial_views_create: true,
+            size_priors: SizePriors::default(),
         }
     }
 }
@@ -181,6 +186,10 @@ impl ObjectDatabase {
     /// True when the object has been seen in enough keyframes to count as mapped.
     pub fn is_confirmed(&self, object: &SemanticObject) -> bool {
         object.observations >= self.config.confirmation_observations
+            && self
+                .config
+                .size_priors
+                .is_plausible(&object.class, &object.size)
     }
 
     /// The confirmed objects (the semantic map).

@@ -103,6 +103,8 @@ const MIN_PLANE_INLIERS: usize = 20;
 const GRAZING_CAP_TOLERANCES: f32 = 3.0;
 /// Smooth-continuation links never span more than this many clustering tolerances per step.
 const SMOOTH_MAX_STEP_TOLERANCES: f32 = 10.0;
+/// Fewest samples of an occluded part (see [`ExtractorConfig::min_occluded_part_fraction`]).
+pub const MIN_OCCLUDED_PART_SAMPLES: usize = 4;
 /// Fewest border cells through which a background plane continues beyond the box.
 const MIN_CONTINUING_CELLS: usize = 3;
 
@@ -213,12 +215,22 @@ pub struct ExtractorConfig {
     /// `occlusion_max_gap` of it in 3D; see the [module docs](self), step 6.
     #[serde(default = "default_true")]
     pub join_occluded_parts: bool,
+    /// An occluded part is joined only when it has at least this fraction of the chosen
+    /// cluster's samples, and at least [`MIN_OCCLUDED_PART_SAMPLES`] (0.02): a few samples of
+    /// the object behind, left at the edge of a depth discontinuity by noisy depth, are not a
+    /// part of the object in front.
+    #[serde(default = "default_min_occluded_part_fraction")]
+    pub min_occluded_part_fraction: f64,
     /// Seed of the RANSAC sampling.
     pub seed: u64,
 }
 
 fn default_true() -> bool {
     true
+}
+
+fn default_min_occluded_part_fraction() -> f64 {
+    0.02
 }
 
 impl Default for ExtractorConfig {
@@ -255,6 +267,7 @@ impl Default for ExtractorConfig {
             border_margin_px: Some(2.0),
             measure_partial_views: true,
             join_occluded_parts: true,
+            min_occluded_part_fraction: default_min_occluded_part_fraction(),
             seed: 0,
         }
     }
@@ -862,6 +875,7 @@ impl ObjectExtractor {
                 grazing_factor: cfg.grazing_factor as f32,
                 focal: camera.fx.min(camera.fy) as f32,
                 fraction: cfg.background_continuation,
+                min_part_fraction: cfg.min_occluded_part_fraction,
             };
             // The best cluster with its occluded parts; the runner-up is the best candidate
             // outside them.
@@ -1103,6 +1117,8 @@ struct JoinContext<'a> {
     grazing_factor: f32,
     focal: f32,
     fraction: f64,
+    /// Smallest occluded part, as a fraction of the chosen cluster's samples.
+    min_part_fraction: f64,
 }
 
 impl JoinContext<'_> {
@@ -1170,7 +1186,15 @@ impl JoinContext<'_> {
                 behind >= 2 && front == 0 && d2 <= self.max_gap * self.max_gap
             })
             .map(|(c, _)| c as usize)
-            .filter(|&c| self.components[c].len() < self.components[start as usize].len())
+            .filter(|&c| {
+                let (len, start_len) = (
+                    self.components[c].len(),
+                    self.components[start as usize].len(),
+                );
+                len < start_len
+                    && len >= MIN_OCCLUDED_PART_SAMPLES
+                    && len as f64 >= self.min_part_fraction * start_len as f64
+            })
             .filter(|&c| self.eligible(c, &comp_of))
             .collect();
         parts.sort_unstable();

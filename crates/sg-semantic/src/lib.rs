@@ -7,6 +7,7 @@ pub mod extent;
 pub mod extract;
 pub mod mapper;
 pub mod object;
+pub mod priors;
 mod segment;
 
 pub use association::{
@@ -23,3 +24,4 @@ pub use extract::{
 };
 pub use mapper::{Keyframe, KeyframeReport, MapperConfig, MapperStats, ObjectMapper};
 pub use object::SemanticObject;
+pub use priors::{SizePrior, SizePriors};
