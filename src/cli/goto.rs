@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use clap::{Args, ValueEnum};
 use sg_robot::mapio::GridPlane;
-use sg_robot::mission::{goto, GotoOptions, SimOptions};
+use sg_robot::mission::{goto, GotoError, GotoOptions, SimOptions, UnknownPolicy};
+use sg_robot::nav::PlanError;
 use sg_robot::Pose2;
 
 /// How object centres are placed on the grid.
@@ -18,6 +19,17 @@ pub enum PlaneArg {
     Xz,
     /// Grid (x, y) = world (x, y): z-up worlds (ROS).
     Xy,
+}
+
+/// How unknown cells are planned through.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum UnknownArg {
+    /// Known free cells first; when no such path reaches the object, unknown cells are free.
+    Fallback,
+    /// Unknown cells are obstacles.
+    Obstacle,
+    /// Unknown cells are free (move_base's `allow_unknown`).
+    Free,
 }
 
 /// Arguments of `sg-slam goto`.
@@ -51,6 +63,9 @@ pub struct GotoArgs {
     /// How objects.json centres are placed on the grid.
     #[arg(long, value_enum, default_value_t = PlaneArg::Auto)]
     pub plane: PlaneArg,
+    /// Planning through cells the map never observed (the path's unknown share is reported).
+    #[arg(long, value_enum, default_value_t = UnknownArg::Fallback)]
+    pub unknown: UnknownArg,
     /// Plot file (.png or .svg); default RUN_DIR/goto_path.png.
     #[arg(long)]
     pub plot: Option<PathBuf>,
@@ -270,8 +285,22 @@ pub fn run(args: GotoArgs) -> anyhow::Result<()> {
             noise: args.noise,
         }),
         plot: Some(plot.clone()),
+        unknown: match args.unknown {
+            UnknownArg::Fallback => UnknownPolicy::Fallback,
+            UnknownArg::Obstacle => UnknownPolicy::Obstacle,
+            UnknownArg::Free => UnknownPolicy::Free,
+        },
     };
-    let report = goto(&options)?;
+    let report = match goto(&options) {
+        Err(GotoError::Plan(PlanError::NoPath { query, reasons })) => {
+            let why: Vec<String> = reasons
+                .iter()
+                .map(|(id, r)| format!("object {id}: {}", r.explain()))
+                .collect();
+            bail!("no path to {query}: {}", why.join("; "))
+        }
+        other => other?,
+    };
     let plan = &report.plan;
     println!(
         "map {}: {} x {} cells at {} m, origin ({:.3}, {:.3}); {} confirmed objects ({} unconfirmed ignored); inflation radius {:.3} m",
@@ -314,10 +343,12 @@ pub fn run(args: GotoArgs) -> anyhow::Result<()> {
         plan.goal.theta.to_degrees()
     );
     println!(
-        "path: {:.3} m, {} waypoints after smoothing ({} A* cells)",
+        "path: {:.3} m, {} waypoints after smoothing ({} A* cells); unknown cells {} ({:.1}% of the path)",
         plan.length(),
         plan.path.len(),
-        plan.cells.len()
+        plan.cells.len(),
+        if report.unknown_allowed { "allowed" } else { "avoided" },
+        100.0 * report.unknown_share
     );
     for (k, (x, y)) in plan.path.iter().enumerate() {
         println!("  {k:3}: ({x:.3}, {y:.3})");

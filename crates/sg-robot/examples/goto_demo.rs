@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use sg_robot::grid::{GridExt, OccupancyGrid2D, FREE, OCCUPIED, UNKNOWN};
 use sg_robot::mapio::{write_map, GridPlane};
-use sg_robot::mission::{goto, GotoOptions, SimOptions};
+use sg_robot::mission::{goto, GotoOptions, SimOptions, UnknownPolicy};
 use sg_robot::Pose2;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -47,6 +47,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             noise: 0.05,
         }),
         plot: Some(out.join("goto_path.png")),
+        unknown: UnknownPolicy::default(),
     })?;
     println!(
         "goal {:?}, path {:.2} m, {} waypoints",

@@ -8,6 +8,11 @@
 //! camera's own surroundings are usually unknown (depth is only measured from 0.5 m on), so a
 //! start inside an inflated obstacle is moved to the nearest free cell within
 //! [`GotoOptions::snap_start`]; the report says so ([`GotoReport::start_snapped_from`]).
+//!
+//! Unknown cells follow [`UnknownPolicy`] (as move_base's `allow_unknown`): by default a plan
+//! through known free cells is tried first and, when none reaches the object, one that may
+//! cross unknown cells; the report gives the share of the path's cells that are unknown
+//! ([`GotoReport::unknown_share`]), which a robot replans as the map grows.
 
 use std::path::PathBuf;
 
@@ -15,7 +20,9 @@ use nalgebra::Vector2;
 use parry2d_f64::shape::Cuboid;
 
 use crate::base::Base;
-use crate::grid::{FootprintChecker, InflatedGrid, InflationConfig, ObstacleRule, OccupancyGrid2D};
+use crate::grid::{
+    FootprintChecker, GridExt, InflatedGrid, InflationConfig, ObstacleRule, OccupancyGrid2D,
+};
 use crate::kinematics::{wrap_angle, Pose2};
 use crate::mapio::{read_map_with_frame, read_objects, GridPlane, MapError};
 use crate::nav::{
@@ -56,6 +63,18 @@ pub struct SimOptions {
     pub noise: f64,
 }
 
+/// How unknown cells are planned through.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum UnknownPolicy {
+    /// Unknown cells are obstacles.
+    Obstacle,
+    /// Unknown cells are free (move_base's `allow_unknown`).
+    Free,
+    /// Known free cells only when that reaches the object, else unknown cells are free.
+    #[default]
+    Fallback,
+}
+
 /// What [`goto`] does.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GotoOptions {
@@ -81,6 +100,8 @@ pub struct GotoOptions {
     pub sim: Option<SimOptions>,
     /// Plot file (`.png` or `.svg`), if any.
     pub plot: Option<PathBuf>,
+    /// How unknown cells are planned through.
+    pub unknown: UnknownPolicy,
 }
 
 /// Result of driving the plan on the simulated base.
@@ -120,6 +141,10 @@ pub struct GotoReport {
     pub start_snapped_from: Option<Pose2>,
     /// The plan.
     pub plan: NavPlan,
+    /// Whether the plan may cross unknown cells.
+    pub unknown_allowed: bool,
+    /// Fraction of the plan's A* cells that are unknown in the map (0 when they are all known).
+    pub unknown_share: f64,
     /// The simulation result, when asked for.
     pub sim: Option<SimOutcome>,
 }
@@ -159,29 +184,49 @@ pub fn goto(options: &GotoOptions) -> Result<GotoReport, GotoError> {
     let run_objects = read_objects(&options.run_dir.join("objects.json"), plane)?;
     let objects = run_objects.goals;
     let footprint = Cuboid::new(Vector2::new(length / 2.0, width / 2.0));
-    let inflated = InflatedGrid::new(&grid, &footprint, InflationConfig::default());
     let planner = PlannerConfig {
         standoff: options.standoff,
     };
+    let query = GoalQuery::parse(&options.object);
     let requested = options.start.unwrap_or_else(|| first_camera_pose(plane));
-    let (start, start_snapped_from) = if inflated.is_free_at(requested.x, requested.y) {
-        (requested, None)
-    } else {
-        match nearest_free_cell(&inflated, requested.x, requested.y, options.snap_start) {
-            Some(((ix, iy), _)) => {
-                let (x, y) = inflated.cell_centre(ix, iy);
-                (Pose2::new(x, y, requested.theta), Some(requested))
-            }
-            None => (requested, None), // the planner reports the blocked start
-        }
+    let attempts: &[bool] = match options.unknown {
+        UnknownPolicy::Obstacle => &[false],
+        UnknownPolicy::Free => &[true],
+        UnknownPolicy::Fallback => &[false, true],
     };
-    let plan = plan_to_object(
-        &inflated,
-        start,
-        &objects,
-        &GoalQuery::parse(&options.object),
-        &planner,
-    )?;
+    let mut outcome = None;
+    for (k, &unknown_allowed) in attempts.iter().enumerate() {
+        let inflated = InflatedGrid::new(
+            &grid,
+            &footprint,
+            InflationConfig {
+                rule: ObstacleRule {
+                    unknown_is_obstacle: !unknown_allowed,
+                    ..ObstacleRule::default()
+                },
+                ..InflationConfig::default()
+            },
+        );
+        let (start, start_snapped_from) = snapped_start(&inflated, requested, options.snap_start);
+        match plan_to_object(&inflated, start, &objects, &query, &planner) {
+            Ok(plan) => {
+                outcome = Some((inflated, start, start_snapped_from, plan, unknown_allowed));
+                break;
+            }
+            Err(PlanError::NoPath { .. } | PlanError::StartBlocked { .. })
+                if k + 1 < attempts.len() => {}
+            Err(e) => return Err(e.into()),
+        }
+    }
+    let Some((inflated, start, start_snapped_from, plan, unknown_allowed)) = outcome else {
+        return Err(GotoError::Option("no planning attempt".into()));
+    };
+    let unknown_cells = plan
+        .cells
+        .iter()
+        .filter(|&&(ix, iy)| grid.value(ix, iy).is_none_or(|v| v < 0))
+        .count();
+    let unknown_share = unknown_cells as f64 / plan.cells.len().max(1) as f64;
     let sim = match options.sim {
         None => None,
         Some(sim) => {
@@ -244,6 +289,23 @@ pub fn goto(options: &GotoOptions) -> Result<GotoReport, GotoError> {
         start,
         start_snapped_from,
         plan,
+        unknown_allowed,
+        unknown_share,
         sim,
     })
+}
+
+/// The start: `requested` when it is free in `inflated`, else the nearest free cell within
+/// `snap` metres (with the requested pose), else `requested` (the planner reports it blocked).
+fn snapped_start(inflated: &InflatedGrid, requested: Pose2, snap: f64) -> (Pose2, Option<Pose2>) {
+    if inflated.is_free_at(requested.x, requested.y) {
+        return (requested, None);
+    }
+    match nearest_free_cell(inflated, requested.x, requested.y, snap) {
+        Some(((ix, iy), _)) => {
+            let (x, y) = inflated.cell_centre(ix, iy);
+            (Pose2::new(x, y, requested.theta), Some(requested))
+        }
+        None => (requested, None),
+    }
 }

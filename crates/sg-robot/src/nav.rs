@@ -90,6 +90,22 @@ pub enum NoPathReason {
     Unreachable,
 }
 
+impl NoPathReason {
+    /// Why, in words a user can act on.
+    pub fn explain(self) -> &'static str {
+        match self {
+            NoPathReason::NoFreeStandoff => {
+                "no cell around the object at the standoff is free for the footprint: the \
+                 gaps next to it are too small, or it stands in an obstacle or off the map"
+            }
+            NoPathReason::Unreachable => {
+                "free cells around the object exist, but obstacles enclose them: none \
+                 connects to the start"
+            }
+        }
+    }
+}
+
 /// Planning failures. [`PlanError::NoPath`] is the normal "cannot get there" answer.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {

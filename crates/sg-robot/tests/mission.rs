@@ -6,7 +6,7 @@ use sg_robot::mapio::{
     database_with_objects, read_map, read_map_with_frame, write_map, write_map_with_frame,
     GridPlane, KnownObject,
 };
-use sg_robot::mission::{goto, GotoError, GotoOptions, SimOptions};
+use sg_robot::mission::{goto, GotoError, GotoOptions, SimOptions, UnknownPolicy};
 use sg_robot::nav::PlanError;
 use sg_robot::Pose2;
 
@@ -100,8 +100,12 @@ fn goto_drives_to_the_chair_and_plots() {
             noise: 0.05,
         }),
         plot: Some(plot.clone()),
+        unknown: UnknownPolicy::default(),
     };
     let report = goto(&options).expect("goto");
+    // A path through known free cells exists: unknown cells are not needed.
+    assert!(!report.unknown_allowed);
+    assert_eq!(report.unknown_share, 0.0);
     assert_eq!((report.object_count, report.unconfirmed_objects), (2, 1));
     assert_eq!(report.plan.object.id, 0);
     // XZ plane: the chair's grid centre is (x, z) = (3.5, 0.5).
@@ -233,4 +237,54 @@ fn sg_octree_grids_plan_and_place_objects_with_their_frame() {
     );
     // ... and the world point's height above the floor is 1 - 0.4 = 0.6 m.
     assert!((p.z - 0.6).abs() < 1e-9);
+}
+
+/// The chair stands in space the map never observed (unknown all around it, as behind a desk
+/// that hid it from the camera): with unknown cells as obstacles no standoff cell is free; the
+/// default policy plans through unknown cells and says how much of the path is unknown.
+#[test]
+fn a_chair_in_unobserved_space_is_reached_through_unknown_cells() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut grid = room();
+    grid.fill_box(2.4, -0.6, 4.6, 1.6, UNKNOWN);
+    grid.fill_box(3.3, 0.3, 3.7, 0.7, OCCUPIED);
+    write_map(&grid, dir.path(), "map").expect("write");
+    write_objects(dir.path());
+    let options = GotoOptions {
+        run_dir: dir.path().to_path_buf(),
+        object: "chair".into(),
+        start: Some(Pose2::new(0.0, -1.0, 0.0)),
+        snap_start: 0.0,
+        standoff: 0.5,
+        footprint: [0.4, 0.3],
+        plane: Some(GridPlane::XZ),
+        sim: None,
+        plot: None,
+        unknown: UnknownPolicy::Obstacle,
+    };
+    match goto(&options) {
+        Err(GotoError::Plan(PlanError::NoPath { reasons, .. })) => {
+            assert_eq!(reasons.len(), 1);
+            assert!(reasons[0].1.explain().contains("standoff"));
+        }
+        other => panic!("expected no path, got {other:?}"),
+    }
+    for unknown in [UnknownPolicy::Fallback, UnknownPolicy::Free] {
+        let report = goto(&GotoOptions {
+            unknown,
+            ..options.clone()
+        })
+        .expect("a plan through unknown cells");
+        assert!(report.unknown_allowed);
+        // The goal is on the standoff ring, 0.5 m + the chair's half diagonal from it, inside
+        // the unknown square: the path's last cells are unknown, its first (the start) known.
+        let [cx, cy] = report.plan.object.centre_xy;
+        let ring = report.plan.object.radius() + 0.5;
+        assert!((report.plan.goal.x - cx).hypot(report.plan.goal.y - cy) - ring < 0.05);
+        assert!(
+            report.unknown_share > 0.0 && report.unknown_share < 1.0,
+            "{}",
+            report.unknown_share
+        );
+    }
 }
