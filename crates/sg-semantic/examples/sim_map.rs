@@ -1,5 +1,7 @@
-//! The object map of a sg-sim sequence from its ground-truth poses and its visible boxes (the
-//! detections of a perfect detector), without tracking: every `STEP`-th frame is a keyframe.
+//! The object map of a sg-sim sequence from its ground-truth poses and its boxes (those of
+//! `annotations.json`, what `sg-slam run --detector annotations` reads: amodal, the whole
+//! silhouette; `SG_VISIBLE=1`: the visible boxes), without tracking: every `STEP`-th frame is a
+//! keyframe.
 //! Writes `OUT/objects.json` and `OUT/KeyFrameTrajectory.txt` for `sim_evaluate`, and prints
 //! the mapping time per keyframe.
 //!
@@ -35,6 +37,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         options.sensor = sg_sim::Sensor::ideal();
     }
     let sim = Simulation::new(options)?;
+    let visible_boxes = std::env::var_os("SG_VISIBLE").is_some();
     let classes = ClassTable::voc();
     let mut config = MapperConfig::default();
     let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
@@ -58,8 +61,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut times = Vec::new();
     for (k, index) in (0..frames).step_by(step).enumerate() {
         let frame = sim.frame(index);
-        let detections: Vec<Detection> = frame
-            .visible_detections()
+        let boxes = if visible_boxes {
+            frame.visible_detections()
+        } else {
+            frame.detections.clone()
+        };
+        let detections: Vec<Detection> = boxes
             .iter()
             .filter_map(|b| {
                 let id = classes.id_of(&b.class)?;

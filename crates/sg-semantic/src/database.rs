@@ -21,7 +21,9 @@ pub struct DatabaseConfig {
     pub costs: CostModel,
     /// The gates (default: same class; bottle 0.2 m, chair 1.0 m, tvmonitor 0.5 m, 0.6 m).
     pub gates: Gates,
-    /// Keyframes an object must be seen in before it counts as mapped (2).
+    /// Keyframes an object must be seen in before it counts as mapped (3: a detector's
+    /// occasional false box, or a shifted box that starts a second object next to the first,
+    /// is seldom repeated three times before it merges or stops).
     pub confirmation_observations: u32,
     /// After each keyframe, two objects of one class are merged (observation-weighted mean,
     /// the older id kept) when the intersection of their boxes covers at least this fraction
@@ -51,7 +53,7 @@ impl Default for DatabaseConfig {
         Self {
             costs: CostModel::default(),
             gates: Gates::default(),
-            confirmation_observations: 2,
+            confirmation_observations: 3,
             merge_overlap: Some(0.5),
             merge_other_class_ratio: Some(0.25),
             extent: Some(ExtentConfig::default()),
@@ -861,12 +863,14 @@ mod tests {
             0,
             &[obs("tvmonitor", [0.1, -0.2, 1.5], [0.5, 0.3, 0.05], 0.9)],
         );
+        for keyframe in 1..3 {
+            db.integrate(
+                keyframe,
+                &[obs("tvmonitor", [0.1, -0.2, 1.5], [0.5, 0.3, 0.05], 0.9)],
+            );
+        }
         db.integrate(
-            1,
-            &[obs("tvmonitor", [0.1, -0.2, 1.5], [0.5, 0.3, 0.05], 0.9)],
-        );
-        db.integrate(
-            1,
+            2,
             &[obs("bottle", [1.0, 0.0, 1.0], [0.07, 0.25, 0.07], 0.5)],
         );
         let dir = tempfile::tempdir().expect("temp dir");

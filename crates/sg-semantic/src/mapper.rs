@@ -28,7 +28,7 @@ pub struct Keyframe<'a> {
 }
 
 /// Settings of an [`ObjectMapper`].
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct MapperConfig {
     /// Object extraction.
     pub extractor: ExtractorConfig,
@@ -37,6 +37,31 @@ pub struct MapperConfig {
     /// Static detections with a lower score are ignored (default 0; the reference used
     /// 0.9-0.95 with its CNN).
     pub min_score: f32,
+    /// A static detection whose box lies inside one dynamic detection's box by more than this
+    /// fraction of its area is ignored (counted in [`MapperStats::ignored_detections`]; 0.7,
+    /// `None`: never): a part of a person that the detector labels as an object (a "chair"
+    /// on a seated person's lap), whose depth is the person's, never becomes an object.
+    pub max_inside_dynamic: Option<f64>,
+}
+
+impl Default for MapperConfig {
+    fn default() -> Self {
+        Self {
+            extractor: ExtractorConfig::default(),
+            database: DatabaseConfig::default(),
+            min_score: 0.0,
+            max_inside_dynamic: Some(0.7),
+        }
+    }
+}
+
+/// The fraction of `inner`'s area inside `outer`.
+fn fraction_inside(inner: &BoundingBox, outer: &BoundingBox) -> f64 {
+    let area = inner.area();
+    if area <= 0.0 {
+        return 0.0;
+    }
+    inner.intersection(outer).map_or(0.0, |i| i.area() / area)
 }
 
 /// Counters of what the mapper did, over all keyframes.
@@ -46,7 +71,8 @@ pub struct MapperStats {
     pub keyframes: u64,
     /// Detections of dynamic classes (never objects; their boxes are masked).
     pub dynamic_detections: u64,
-    /// Detections below `min_score` or with a class unknown to the table.
+    /// Detections below `min_score`, with a class unknown to the table, or inside a dynamic
+    /// detection's box (see [`MapperConfig::max_inside_dynamic`]).
     pub ignored_detections: u64,
     /// Static detections that gave an object observation.
     pub observations: u64,
@@ -84,6 +110,7 @@ pub struct ObjectMapper {
     database: ObjectDatabase,
     classes: ClassTable,
     min_score: f32,
+    max_inside_dynamic: Option<f64>,
     stats: MapperStats,
 }
 
@@ -107,6 +134,7 @@ impl ObjectMapper {
             database: ObjectDatabase::new(config.database),
             classes,
             min_score: config.min_score,
+            max_inside_dynamic: config.max_inside_dynamic,
             stats: MapperStats::default(),
         })
     }
@@ -176,6 +204,12 @@ impl ObjectMapper {
                 Some(false) if d.score >= self.min_score => static_detections.push((k, bbox)),
                 _ => self.stats.ignored_detections += 1,
             }
+        }
+        if let Some(limit) = self.max_inside_dynamic {
+            let before = static_detections.len();
+            static_detections
+                .retain(|(_, b)| dynamic_boxes.iter().all(|d| fraction_inside(b, d) <= limit));
+            self.stats.ignored_detections += (before - static_detections.len()) as u64;
         }
         let mut report = KeyframeReport::default();
         let static_boxes: Vec<BoundingBox> = static_detections.iter().map(|d| d.1).collect();
