@@ -63,6 +63,11 @@ pub struct GotoArgs {
     /// How objects.json centres are placed on the grid.
     #[arg(long, value_enum, default_value_t = PlaneArg::Auto)]
     pub plane: PlaneArg,
+    /// When no cell at --standoff is free (an object on a desk), approach at a standoff up to
+    /// this much wider, metres (0: never; an object in a closed cupboard would otherwise be
+    /// "reached" in front of the cupboard).
+    #[arg(long, default_value_t = 0.0)]
+    pub max_extra_standoff: f64,
     /// Planning through cells the map never observed (the path's unknown share is reported).
     #[arg(long, value_enum, default_value_t = UnknownArg::Fallback)]
     pub unknown: UnknownArg,
@@ -290,6 +295,7 @@ pub fn run(args: GotoArgs) -> anyhow::Result<()> {
             UnknownArg::Obstacle => UnknownPolicy::Obstacle,
             UnknownArg::Free => UnknownPolicy::Free,
         },
+        max_extra_standoff: args.max_extra_standoff,
     };
     let report = match goto(&options) {
         Err(GotoError::Plan(PlanError::NoPath { query, reasons })) => {
@@ -297,7 +303,17 @@ pub fn run(args: GotoArgs) -> anyhow::Result<()> {
                 .iter()
                 .map(|(id, r)| format!("object {id}: {}", r.explain()))
                 .collect();
-            bail!("no path to {query}: {}", why.join("; "))
+            let hint = if args.max_extra_standoff == 0.0
+                && reasons
+                    .iter()
+                    .any(|(_, r)| *r == sg_robot::nav::NoPathReason::NoFreeStandoff)
+            {
+                " (--max-extra-standoff 1.0 approaches from farther, e.g. in front of the desk \
+                 an object stands on)"
+            } else {
+                ""
+            };
+            bail!("no path to {query}: {}{hint}", why.join("; "))
         }
         other => other?,
     };
@@ -333,14 +349,15 @@ pub fn run(args: GotoArgs) -> anyhow::Result<()> {
         ),
     }
     println!(
-        "goal: {} #{} at ({:.3}, {:.3}); stand at ({:.3}, {:.3}) facing {:.1} deg",
+        "goal: {} #{} at ({:.3}, {:.3}); stand at ({:.3}, {:.3}) facing {:.1} deg, standoff {:.2} m",
         plan.object.class,
         plan.object.id,
         plan.object.centre_xy[0],
         plan.object.centre_xy[1],
         plan.goal.x,
         plan.goal.y,
-        plan.goal.theta.to_degrees()
+        plan.goal.theta.to_degrees(),
+        report.standoff
     );
     println!(
         "path: {:.3} m, {} waypoints after smoothing ({} A* cells); unknown cells {} ({:.1}% of the path)",

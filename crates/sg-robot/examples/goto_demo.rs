@@ -48,6 +48,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }),
         plot: Some(out.join("goto_path.png")),
         unknown: UnknownPolicy::default(),
+        max_extra_standoff: 1.0,
     })?;
     println!(
         "goal {:?}, path {:.2} m, {} waypoints",

@@ -102,6 +102,8 @@ pub struct GotoOptions {
     pub plot: Option<PathBuf>,
     /// How unknown cells are planned through.
     pub unknown: UnknownPolicy,
+    /// When no cell at `standoff` is free, the standoff may grow by up to this much, metres.
+    pub max_extra_standoff: f64,
 }
 
 /// Result of driving the plan on the simulated base.
@@ -145,6 +147,9 @@ pub struct GotoReport {
     pub unknown_allowed: bool,
     /// Fraction of the plan's A* cells that are unknown in the map (0 when they are all known).
     pub unknown_share: f64,
+    /// The standoff of the plan (wider than [`GotoOptions::standoff`] when no cell at that
+    /// standoff was free).
+    pub standoff: f64,
     /// The simulation result, when asked for.
     pub sim: Option<SimOutcome>,
 }
@@ -177,6 +182,12 @@ pub fn goto(options: &GotoOptions) -> Result<GotoReport, GotoError> {
             options.standoff
         )));
     }
+    if !(options.max_extra_standoff.is_finite() && options.max_extra_standoff >= 0.0) {
+        return Err(GotoError::Option(format!(
+            "max extra standoff {} must be non-negative",
+            options.max_extra_standoff
+        )));
+    }
     let (grid, frame) = read_map_with_frame(&options.run_dir.join("map.yaml"))?;
     let plane = options
         .plane
@@ -195,6 +206,7 @@ pub fn goto(options: &GotoOptions) -> Result<GotoReport, GotoError> {
         UnknownPolicy::Fallback => &[false, true],
     };
     let mut outcome = None;
+    let mut standoff_used = options.standoff;
     for (k, &unknown_allowed) in attempts.iter().enumerate() {
         let inflated = InflatedGrid::new(
             &grid,
@@ -208,8 +220,9 @@ pub fn goto(options: &GotoOptions) -> Result<GotoReport, GotoError> {
             },
         );
         let (start, start_snapped_from) = snapped_start(&inflated, requested, options.snap_start);
-        match plan_to_object(&inflated, start, &objects, &query, &planner) {
-            Ok(plan) => {
+        match plan_with_wider_standoff(&inflated, start, &objects, &query, &planner, options) {
+            Ok((plan, standoff)) => {
+                standoff_used = standoff;
                 outcome = Some((inflated, start, start_snapped_from, plan, unknown_allowed));
                 break;
             }
@@ -291,8 +304,46 @@ pub fn goto(options: &GotoOptions) -> Result<GotoReport, GotoError> {
         plan,
         unknown_allowed,
         unknown_share,
+        standoff: standoff_used,
         sim,
     })
+}
+
+/// [`plan_to_object`] at the requested standoff, and when no standoff cell of any matching
+/// object is free (an object standing on a desk, whose ring lies on the desk), at standoffs
+/// widened by a grid cell at a time up to [`GotoOptions::max_extra_standoff`]: the nearest
+/// free approach. Returns the plan and the standoff used.
+fn plan_with_wider_standoff(
+    inflated: &InflatedGrid,
+    start: Pose2,
+    objects: &[crate::nav::NavGoalObject],
+    query: &GoalQuery,
+    planner: &PlannerConfig,
+    options: &GotoOptions,
+) -> Result<(NavPlan, f64), PlanError> {
+    let first = plan_to_object(inflated, start, objects, query, planner);
+    let no_free_ring = |e: &PlanError| match e {
+        PlanError::NoPath { reasons, .. } => reasons
+            .iter()
+            .all(|(_, r)| *r == crate::nav::NoPathReason::NoFreeStandoff),
+        _ => false,
+    };
+    let error = match first {
+        Ok(plan) => return Ok((plan, planner.standoff)),
+        Err(e) if no_free_ring(&e) => e,
+        Err(e) => return Err(e),
+    };
+    let steps = (options.max_extra_standoff / inflated.resolution).floor() as usize;
+    for k in 1..=steps {
+        let standoff = planner.standoff + k as f64 * inflated.resolution;
+        let wider = PlannerConfig { standoff };
+        match plan_to_object(inflated, start, objects, query, &wider) {
+            Ok(plan) => return Ok((plan, standoff)),
+            Err(e) if no_free_ring(&e) => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Err(error)
 }
 
 /// The start: `requested` when it is free in `inflated`, else the nearest free cell within

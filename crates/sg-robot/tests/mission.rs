@@ -101,6 +101,7 @@ fn goto_drives_to_the_chair_and_plots() {
         }),
         plot: Some(plot.clone()),
         unknown: UnknownPolicy::default(),
+        max_extra_standoff: 0.0,
     };
     let report = goto(&options).expect("goto");
     // A path through known free cells exists: unknown cells are not needed.
@@ -261,6 +262,7 @@ fn a_chair_in_unobserved_space_is_reached_through_unknown_cells() {
         sim: None,
         plot: None,
         unknown: UnknownPolicy::Obstacle,
+        max_extra_standoff: 0.0,
     };
     match goto(&options) {
         Err(GotoError::Plan(PlanError::NoPath { reasons, .. })) => {
@@ -287,4 +289,51 @@ fn a_chair_in_unobserved_space_is_reached_through_unknown_cells() {
             report.unknown_share
         );
     }
+}
+
+/// The tv stands on a desk that fills its standoff ring: no free cell at the requested standoff,
+/// so the approach widens the ring to the nearest free one, in front of the desk.
+#[test]
+fn an_object_on_a_desk_is_approached_from_in_front_of_the_desk() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut grid = room();
+    grid.fill_box(-1.0, 1.5, 0.5, 2.9, OCCUPIED);
+    write_map(&grid, dir.path(), "map").expect("write");
+    write_objects(dir.path());
+    let options = GotoOptions {
+        run_dir: dir.path().to_path_buf(),
+        object: "tvmonitor".into(),
+        start: Some(Pose2::new(0.0, -1.0, 0.0)),
+        snap_start: 0.0,
+        standoff: 0.5,
+        footprint: [0.4, 0.3],
+        plane: Some(GridPlane::XZ),
+        sim: None,
+        plot: None,
+        unknown: UnknownPolicy::Obstacle,
+        max_extra_standoff: 0.0,
+    };
+    assert!(matches!(
+        goto(&options),
+        Err(GotoError::Plan(PlanError::NoPath { .. }))
+    ));
+    let report = goto(&GotoOptions {
+        max_extra_standoff: 1.0,
+        ..options
+    })
+    .expect("a plan at a wider standoff");
+    assert!(
+        report.standoff > 0.5 && report.standoff <= 1.5,
+        "{}",
+        report.standoff
+    );
+    // The goal is in front of the desk (below its edge y = 1.5, by the inflation radius).
+    assert!(
+        report.plan.goal.y < 1.5 - report.inflation_radius + 1e-9,
+        "{:?}",
+        report.plan.goal
+    );
+    let [cx, cy] = report.plan.object.centre_xy;
+    let ring = report.plan.object.radius() + report.standoff;
+    assert!(((report.plan.goal.x - cx).hypot(report.plan.goal.y - cy) - ring).abs() < 0.05);
 }
