@@ -254,24 +254,23 @@ fn check_visible(a: &Accuracy) {
 
 /// The same checks with the walkers of [`Crowd::Fr3`] (the default since 2026-12-13: people
 /// 1.25-1.9 m in front of the first camera, a median 24% of walking_xyz's image). Not met,
-/// measured 2026-12-13: ATE 0.0049 m and every object mapped once, but one false object (a
-/// chair 0.35 x 0.05 x 0.01 m at [0.36, 0.28, 2.29], a sliver on the desk's front edge in front
-/// of chair #5), the monitor's map box reaching 0.6 m behind it (centre error 0.29 m against
-/// the visible surface) and the desk's 0.13 m; median centre / size error 0.019 / 0.049 m. The
-/// walkers now hide the desk and chair #5 often; the cause in the semantic mapping is not
-/// analysed yet.
+/// measured 2026-12-22: every object mapped once, median centre error 0.016 m, but one false
+/// object (a chair 0.20 x 0.13 x 0.31 m at [0.42, 0.25, 2.44], on the desk's front edge in front
+/// of chair #5: large enough for the chair's size prior) and a max centre error of 0.25 m
+/// against the visible surface.
 #[test]
-#[ignore = "not met with Crowd::Fr3: a false chair sliver on the desk, the monitor 0.29 m off"]
+#[ignore = "not met with Crowd::Fr3: a false chair on the desk's edge, max centre error 0.25 m"]
 fn walking_xyz_objects_end_to_end_fr3_crowd() {
     let (_, by_visible) = run_and_evaluate("system-objects-fr3", Crowd::Fr3);
     check_visible(&by_visible);
 }
 
-/// The same bounds against the objects' solids. Not met, measured 2026-12-12: median centre
-/// 0.045 m, median size 0.087 m, but chair #5's legs behind the desk are never in view: its
-/// map centre is 0.107 m from its solid's (0.011 m from its visible surface's).
+/// The same bounds against the objects' solids. Not met, measured 2026-12-22: every object
+/// once, no false object, max centre error 0.094 m, but median centre 0.059 m (limit 0.05) and
+/// median size 0.112 m (limit 0.10): what no frame shows (chair #5's legs behind the desk) is
+/// not completed.
 #[test]
-#[ignore = "max centre error against the solids not met: chair #5's legs are never in view (0.107 m)"]
+#[ignore = "medians against the solids not met: centre 0.059 m, size 0.112 m (unseen parts not completed)"]
 fn walking_xyz_objects_end_to_end_match_the_solids() {
     let (by_geometry, _) = run_and_evaluate("system-objects-solids", Crowd::Light);
     let a = &by_geometry;
