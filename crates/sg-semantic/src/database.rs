@@ -84,6 +84,8 @@ pub struct ObjectDatabase {
     objects: Vec<SemanticObject>,
     /// The fused surfaces of the objects that have one, by object id (not in `objects.json`).
     extents: HashMap<u64, ObjectExtent>,
+    /// The keyframes that saw each object, increasing, by object id.
+    keyframes: HashMap<u64, Vec<u64>>,
     next_id: u64,
     config: DatabaseConfig,
 }
@@ -125,6 +127,9 @@ struct ObjectRecord {
     /// Derived (observations >= the confirmation threshold); ignored when reading.
     #[serde(default)]
     confirmed: bool,
+    /// The keyframes that saw the object, increasing (absent in files without it).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    keyframes: Vec<u64>,
 }
 
 /// `(intersection / smaller volume, intersection / union volume)` of two objects' boxes
@@ -165,6 +170,7 @@ impl ObjectDatabase {
         Self {
             objects: Vec::new(),
             extents: HashMap::new(),
+            keyframes: HashMap::new(),
             next_id: 0,
             config,
         }
@@ -192,6 +198,12 @@ impl ObjectDatabase {
                 .config
                 .size_priors
                 .is_plausible(&object.class, &object.size)
+    }
+
+    /// The keyframes that saw object `id`, increasing (empty for an unknown id, or an object
+    /// loaded from a file without them).
+    pub fn keyframes(&self, id: u64) -> &[u64] {
+        self.keyframes.get(&id).map_or(&[], Vec::as_slice)
     }
 
     /// The confirmed objects (the semantic map).
@@ -315,6 +327,10 @@ impl ObjectDatabase {
         for (row, column) in matches {
             let id = self.objects[column].id;
             self.fuse_into(column, &inputs[row], keyframe);
+            let seen = self.keyframes.entry(id).or_default();
+            if let Err(at) = seen.binary_search(&keyframe) {
+                seen.insert(at, keyframe);
+            }
             report.fused.push((row, id));
         }
         for row in unmatched_rows {
@@ -330,6 +346,7 @@ impl ObjectDatabase {
                 input.observation,
                 keyframe,
             ));
+            self.keyframes.insert(id, vec![keyframe]);
             if let (Some(cfg), Some(points)) = (&self.config.extent, input.points) {
                 let mut extent = ObjectExtent::new(cfg.voxel_size);
                 extent.add(
@@ -472,6 +489,11 @@ impl ObjectDatabase {
             });
             let b = self.objects.remove(j);
             self.extents.remove(&b.id);
+            let b_keyframes = self.keyframes.remove(&b.id).unwrap_or_default();
+            let seen = self.keyframes.entry(self.objects[i].id).or_default();
+            seen.extend(b_keyframes);
+            seen.sort_unstable();
+            seen.dedup();
             let a = &mut self.objects[i];
             if b.observations > a.observations {
                 // The better-observed object's class wins (equal for one class).
@@ -507,6 +529,7 @@ impl ObjectDatabase {
                 .map(|o| ObjectRecord {
                     object: o.clone(),
                     confirmed: self.is_confirmed(o),
+                    keyframes: self.keyframes(o.id).to_vec(),
                 })
                 .collect(),
         };
@@ -544,8 +567,15 @@ impl ObjectDatabase {
             )));
         }
         let mut objects: Vec<SemanticObject> = Vec::with_capacity(file.objects.len());
+        let mut keyframes = HashMap::new();
         for (k, record) in file.objects.into_iter().enumerate() {
             let o = record.object;
+            let mut seen = record.keyframes;
+            seen.sort_unstable();
+            seen.dedup();
+            if !seen.is_empty() {
+                keyframes.insert(o.id, seen);
+            }
             if !(o.centre.iter().chain(&o.size).all(|v| v.is_finite())
                 && o.size.iter().all(|&s| s >= 0.0)
                 && o.confidence.is_finite())
@@ -566,6 +596,7 @@ impl ObjectDatabase {
         Ok(Self {
             objects,
             extents: HashMap::new(),
+            keyframes,
             next_id,
             config,
         })
@@ -894,8 +925,11 @@ mod tests {
             value["objects"][1]["confirmed"],
             serde_json::Value::Bool(false)
         );
+        assert_eq!(first["keyframes"], serde_json::json!([0, 1, 2]));
         let back = ObjectDatabase::load(&path, DatabaseConfig::default()).expect("loads");
         assert_eq!(back.objects(), db.objects());
+        assert_eq!(back.keyframes(0), &[0, 1, 2]);
+        assert_eq!(back.keyframes(1), &[2]);
         // New ids continue after the loaded ones.
         let mut back = back;
         let r = back.integrate(5, &[obs("sofa", [3.0; 3], [1.0; 3], 1.0)]);
