@@ -46,11 +46,11 @@ pub struct ExtentConfig {
     /// cluster (0).
     pub min_observation_fraction: f64,
     /// Of the cells that qualify, a connected part (cells touching by a face, edge or corner)
-    /// counts only when it holds at least this fraction of their hits (0.1): the cells of a
+    /// counts only when it holds at least this fraction of their hits (0.05): the cells of a
     /// neighbouring object that views attached, apart from the object, do not stretch its box
     /// (with Kinect-like depth, noise and quantisation at a depth discontinuity attach a few
     /// samples of the surface behind in many views); parts of the object seen apart (legs
-    /// below a desk) hold more.
+    /// below a desk) hold more (at 0.1 a desk's far legs were cut off in some runs).
     pub min_component_fraction: f64,
     /// A known cell is compared with the depth sample at its pixel within this distance along
     /// the ray (metres; 0.05).
@@ -68,7 +68,7 @@ impl Default for ExtentConfig {
             min_hit_ratio: 0.7,
             min_observation_fraction: 0.0,
             view_tolerance: 0.05,
-            min_component_fraction: 0.1,
+            min_component_fraction: 0.05,
             max_voxels: 100_000,
         }
     }
