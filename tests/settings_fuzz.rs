@@ -63,6 +63,7 @@ const VALID: &[(&str, &[&str])] = &[
     ("Rejection.maxPatchMad", &[]),
     ("Rejection.fallbackRatio", &["0"]),
     ("Rejection.overlapFlow", &["0"]),
+    ("Rejection.holdFrames", &["0", "300"]),
     ("Detection.detector", &[]),
     // A model name or folder: any text (unused with --detector none).
     ("Detection.model", ANY),
