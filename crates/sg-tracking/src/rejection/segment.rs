@@ -67,8 +67,10 @@ pub struct SegmentationSettings {
     /// off the torso more often, same precision: walking presets recall 0.943-0.948 instead
     /// of 0.959-0.961, sitting_static 0.805 instead of 0.828).
     pub max_depth_step: f64,
-    /// Frames a dynamic box is held when the detector misses it in the next frame (1). Held
-    /// boxes are only used for segmentation, never as boxes of the current frame's detections.
+    /// Frames a dynamic box is held when the detector misses it in the next frame (1). A held
+    /// box moves with the flow of its object's keypoints ([`super::carry`]). Held boxes are
+    /// only used for segmentation, never as boxes of the current frame's detections. Longer
+    /// holds lost more frames on fr1_xyz with 8 people pasted in (`docs/benchmarks.md`).
     pub hold_frames: u32,
     /// Width of the ring of pixels around the (dilated) box whose depth samples support the
     /// static planes (floor, desk top, walls) that the object must not grow into, pixels (24;
