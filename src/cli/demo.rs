@@ -33,8 +33,8 @@ pub struct DemoArgs {
     #[arg(long)]
     pub shared_dir: Option<PathBuf>,
     /// Detector of the run: `model` (the shipped CNN, what a user runs) or `annotations` (the
-    /// simulator's boxes: a perfect detector). Default: model when built with the
-    /// `opencv-dnn` feature, else annotations.
+    /// simulator's boxes: a perfect detector). Default: model when it is found (built with the
+    /// `opencv-dnn` feature and the model in `$SG_SHARED_DIR/models`), else annotations.
     #[arg(long, value_name = "model|annotations")]
     pub detector: Option<DetectorChoice>,
 }
@@ -72,11 +72,16 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
 
     print_detector_recall(&sequence_dir);
 
-    let choice = args.detector.unwrap_or(if cfg!(feature = "opencv-dnn") {
-        DetectorChoice::Model
-    } else {
-        DetectorChoice::Annotations
-    });
+    let choice = match args.detector {
+        Some(choice) => choice,
+        None => match default_model() {
+            Ok(()) => DetectorChoice::Model,
+            Err(e) => {
+                println!("no CNN to run ({e:#}); the run uses the simulator's boxes instead");
+                DetectorChoice::Annotations
+            }
+        },
+    };
     let (settings, detector): (Option<SystemSettings>, Option<Box<dyn Detector>>) = match choice {
         DetectorChoice::Model => {
             let camera = sequence_dir.join("camera.yaml");
@@ -167,6 +172,19 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         run_dir.join("report.html").display()
     );
     Ok(())
+}
+
+/// Whether the shipped model can be found (the demo's default detector).
+#[cfg(feature = "opencv-dnn")]
+fn default_model() -> anyhow::Result<()> {
+    use sg_detect::locate::{ModelSearch, DEFAULT_MODEL_NAME};
+    ModelSearch::new(DEFAULT_MODEL_NAME).find()?;
+    Ok(())
+}
+
+#[cfg(not(feature = "opencv-dnn"))]
+fn default_model() -> anyhow::Result<()> {
+    anyhow::bail!("built without the opencv-dnn feature")
 }
 
 /// Runs the shipped CNN on every 5th frame of the rendered sequence and prints its person
