@@ -67,6 +67,19 @@ fn people_are_composited_by_depth_test_into_fr1_xyz() {
     );
 }
 
+/// The sequence's ground-truth poses sorted by time, as `sg_sim::augment::interpolate` takes them.
+fn sorted_truth(sequence: &TumSequence) -> Vec<(f64, nalgebra::Isometry3<f64>)> {
+    let mut truth: Vec<(f64, nalgebra::Isometry3<f64>)> = sequence
+        .groundtruth()
+        .expect("ground truth")
+        .poses
+        .iter()
+        .map(|p| (p.timestamp, p.pose))
+        .collect();
+    truth.sort_by(|a, b| a.0.total_cmp(&b.0));
+    truth
+}
+
 /// Fraction of the composited person pixels at least 0.3 m above the floor whose real surface
 /// lies less than 0.1 m behind the person (the person touches or stands inside it), over every
 /// 5th frame of an augmentation of fr1_xyz's first 120 frames with 4 actors.
@@ -84,14 +97,7 @@ fn touching_fraction(body_radius: f64) -> (f64, usize) {
     let settings = sg_geometry::RgbdCameraSettings::tum_freiburg1();
     let real = TumSequence::open(&source).expect("source");
     let augmented = TumSequence::open(&out).expect("output");
-    let mut truth: Vec<(f64, nalgebra::Isometry3<f64>)> = real
-        .groundtruth()
-        .expect("ground truth")
-        .poses
-        .iter()
-        .map(|p| (p.timestamp, p.pose))
-        .collect();
-    truth.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let truth = sorted_truth(&real);
     let (mut body, mut touching) = (0usize, 0usize);
     for index in (0..augmented.len()).step_by(5) {
         let a = real.load_frame(index).expect("real frame");
@@ -168,16 +174,10 @@ fn people_in_front_are_pasted_with_their_own_depth_at_their_distances() {
     let settings = sg_geometry::RgbdCameraSettings::tum_freiburg1();
     let real = TumSequence::open(&source).expect("source");
     let augmented = TumSequence::open(&out).expect("output");
-    let mut truth: Vec<(f64, nalgebra::Isometry3<f64>)> = real
-        .groundtruth()
-        .expect("ground truth")
-        .poses
-        .iter()
-        .map(|p| (p.timestamp, p.pose))
-        .collect();
-    truth.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let first = sg_sim::augment::interpolate(&truth, real.load_frame(0).unwrap().timestamp)
-        .expect("first pose");
+    let truth = sorted_truth(&real);
+    let first =
+        sg_sim::augment::interpolate(&truth, real.load_frame(0).expect("first frame").timestamp)
+            .expect("first pose");
     // The walking lines lie `nearest..farthest` in front of the first camera along its
     // horizontal viewing direction; a body point is within a body's half depth and a walker's
     // reach of its line, so its horizontal distance ahead of the first camera is bounded.
